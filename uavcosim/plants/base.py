@@ -1,0 +1,131 @@
+"""The one contract every plant implements (JSBSim and the simplified lateral model).
+
+Modelled on Gymnasium's ``Env.reset/step``: the closed loop in :mod:`uavcosim.sim` talks to a plant
+only through :class:`Plant`, and nothing upstream branches on which plant it is. Units are SI and
+radians; frames as ``DESIGN.md``: x north, y east (m), altitude up (m), heading from +x toward +y,
+roll positive right wing down.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+class PlantDiverged(RuntimeError):
+    """Raised by :meth:`Plant.step` when the physics leaves its valid envelope.
+
+    ``reason`` is a short human-readable text (NaN state, ground contact, stall, overspeed, ...).
+    """
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+class PlantSetupError(ValueError):
+    """A plant cannot be built or trimmed for the requested aircraft / condition (bad input)."""
+
+
+@dataclass(frozen=True, slots=True)
+class InitialCondition:
+    """Where and how the vehicle starts: local position (m), heading (rad), speed (m/s), altitude (m)."""
+
+    x_m: float
+    y_m: float
+    heading_rad: float
+    speed_mps: float
+    altitude_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleState:
+    """True vehicle state as the plant reports it after a step (SI, radians)."""
+
+    t_s: float
+    x_m: float
+    y_m: float
+    altitude_m: float
+    speed_mps: float          # true airspeed (no wind modelled)
+    course_rad: float         # direction of the horizontal velocity, from +x toward +y
+    roll_rad: float
+    roll_rate_rps: float      # d(phi)/dt
+    yaw_rad: float            # heading psi
+    yaw_rate_rps: float       # d(psi)/dt
+    pitch_rad: float = 0.0
+    pitch_rate_rps: float = 0.0
+    climb_rate_mps: float = 0.0
+
+    @property
+    def velocity_mps(self) -> np.ndarray:
+        """Horizontal velocity [vx, vy] in m/s."""
+        return np.array([self.speed_mps * np.cos(self.course_rad), self.speed_mps * np.sin(self.course_rad)])
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """Actuator commands for one control period.
+
+    ``aileron_rad`` positive rolls right wing down; ``rudder_rad`` in the sign of
+    :mod:`uavcosim.airframe`; ``elevator_rad`` and ``throttle`` (0..1) come from the longitudinal
+    holds and are ignored by plants that hold altitude and speed by construction (the simplified one).
+    """
+
+    aileron_rad: float
+    rudder_rad: float
+    elevator_rad: float = 0.0
+    throttle: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class Limits:
+    """Deflection limits (rad), Eq. 6 of the paper by default."""
+
+    max_aileron_rad: float
+    max_rudder_rad: float
+
+
+@dataclass(frozen=True, slots=True)
+class ModelTerms:
+    """The lateral model terms of Eq. 5 at the current state, as the PBC (Eq. 42) needs them.
+
+    ``inertia`` I (2x2, kg m^2), ``dissipation`` dF/dUpsilon_dot (2,, N m) and ``input_matrix`` M (2x2,
+    N m per rad) in  I * Upsilon_ddot + dF/dUpsilon_dot = M u,  Upsilon = [phi, psi], u = [da, dr].
+    """
+
+    inertia: np.ndarray
+    dissipation: np.ndarray
+    input_matrix: np.ndarray
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """A vehicle the closed loop can fly.
+
+    Use as a context manager (``with make_plant(...) as p:``) so that resources (JSBSim's static state)
+    are released on every path.
+    """
+
+    name: str
+    aircraft: str
+    limits: Limits
+
+    def reset(self, ic: InitialCondition) -> VehicleState:
+        """Place (and trim) the vehicle at ``ic``; returns the state at t = 0."""
+        ...
+
+    def step(self, cmd: Command, dt_s: float) -> VehicleState:
+        """Hold ``cmd`` for ``dt_s`` seconds (one control period); raises :class:`PlantDiverged`."""
+        ...
+
+    def model_terms(self, state: VehicleState) -> ModelTerms:
+        """I, dF/dUpsilon_dot and M of Eq. 5 at ``state`` (for the PBC of Eq. 42)."""
+        ...
+
+    def close(self) -> None: ...
+
+    def __enter__(self) -> Plant: ...
+
+    def __exit__(self, *exc: object) -> None: ...
