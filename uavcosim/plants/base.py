@@ -108,9 +108,10 @@ class Plant(Protocol):
     are released on every path.
     """
 
-    name: str
-    aircraft: str
-    limits: Limits
+    name: str                 # "jsbsim" or "simplified"
+    aircraft: str             # model name
+    limits: Limits            # deflection limits the plant enforces
+    trim_command: Command     # trimmed elevator/throttle (feed-forward of the longitudinal holds)
 
     def reset(self, ic: InitialCondition) -> VehicleState:
         """Place (and trim) the vehicle at ``ic``; returns the state at t = 0."""
