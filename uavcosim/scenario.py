@@ -38,6 +38,8 @@ __all__ = [
     "parse_scenario",
     "replace",
     "validate",
+    "to_document",
+    "planner_memory_bytes",
     "MEMORY_LIMIT_BYTES",
 ]
 
@@ -578,3 +580,27 @@ def replace(sc: Scenario, **changes: Any) -> Scenario:
         base = top.get(sec, getattr(sc, sec))
         top[sec] = dataclasses.replace(base, **vals)
     return validate(dataclasses.replace(sc, **top))
+
+
+def to_document(sc: Scenario) -> dict[str, Any]:
+    """The TOML document (plain dict, file units) that parses back into ``sc``: ``parse_scenario(to_document(sc))``."""
+
+    def plain(obj: Any) -> Any:
+        if isinstance(obj, enum.Enum):
+            return obj.value
+        if isinstance(obj, tuple):
+            return [plain(o) for o in obj]
+        if dataclasses.is_dataclass(obj):
+            return {f.name: plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+                    if getattr(obj, f.name) is not None}
+        return obj
+
+    doc = plain(sc)
+    doc.pop("source", None)
+    for key in ("forbidden", "intruders"):
+        if not doc[key]:
+            doc.pop(key)
+    for it in doc.get("intruders", []):
+        if not it["maneuvers"]:
+            it.pop("maneuvers")
+    return doc

@@ -1,0 +1,164 @@
+"""Scenario files: every file loads, values round-trip, defaults are the paper's, bad input is rejected."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from tests.conftest import SCENARIOS
+from uavcosim.scenario import (
+    ControllerSpec,
+    PlannerSpec,
+    ScenarioError,
+    TerminalValue,
+    load_scenario,
+    parse_scenario,
+    planner_memory_bytes,
+    replace,
+    to_document,
+)
+
+MINIMAL = {"uav": {"position_m": [60.0, 300.0]}, "target": {"position_m": [2340.0, 300.0]}}
+
+
+def test_there_are_the_paper_cases():
+    names = {p.stem for p in SCENARIOS}
+    assert {"case1_static", "case2_tracking", "case3_cluttered"} <= names
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_every_scenario_loads_and_round_trips(path):
+    sc = load_scenario(path)
+    assert sc.description.strip(), "every scenario says what it exercises"
+    assert sc.name == path.stem
+    again = parse_scenario(to_document(sc), source=str(path))
+    assert again == sc
+    doc = tomllib.loads(path.read_text())
+    # values read are the values written
+    assert sc.uav.position_m == tuple(float(v) for v in doc["uav"]["position_m"])
+    assert sc.target.position_m == tuple(float(v) for v in doc["target"]["position_m"])
+    assert len(sc.forbidden) == len(doc.get("forbidden", []))
+
+
+def test_paper_cases_initial_conditions_table_2():
+    c1 = load_scenario("scenarios/case1_static.toml")
+    c2 = load_scenario("scenarios/case2_tracking.toml")
+    c3 = load_scenario("scenarios/case3_cluttered.toml")
+    assert (c1.uav.position_m, c1.uav.heading_deg, c1.target.position_m) == ((60, 300), 0, (2340, 300))
+    assert (c2.uav.position_m, c2.uav.heading_deg) == ((30, 30), 45)
+    assert math.hypot(*c2.target.velocity_mps) == pytest.approx(6.0)
+    assert math.hypot(*c2.intruders[0].velocity_mps) == pytest.approx(30.0, abs=1e-3)
+    assert (c3.uav.position_m, c3.uav.heading_deg, c3.target.position_m) == ((30, 750), 0, (1450, 750))
+    assert len(c3.forbidden) >= 8
+    for sc in (c1, c2, c3):
+        assert sc.uav.speed_mps == 30.0
+
+
+def test_case2_intruder_would_pass_within_safety_distance_near_13s():
+    sc = load_scenario("scenarios/case2_tracking.toml")
+    h = math.radians(sc.uav.heading_deg)
+    best = min((math.dist((sc.uav.position_m[0] + sc.uav.speed_mps * t * math.cos(h),
+                           sc.uav.position_m[1] + sc.uav.speed_mps * t * math.sin(h)),
+                          (sc.intruders[0].position_m[0] + sc.intruders[0].velocity_mps[0] * t,
+                           sc.intruders[0].position_m[1] + sc.intruders[0].velocity_mps[1] * t)), t)
+               for t in [k * 0.1 for k in range(400)])
+    assert best[0] < sc.planner.safety_distance_m
+    assert 11.0 <= best[1] <= 15.0
+
+
+def test_defaults_are_the_papers_tables():
+    sc = parse_scenario(MINIMAL)
+    p, c = sc.planner, sc.controller
+    # Table 1
+    assert sc.uav.speed_mps == 30.0
+    assert c.max_roll_deg == 30.0
+    assert (p.reward_step, p.reward_target, p.reward_obstacle) == (-1e-10, 20.0, -20.0)
+    assert (c.max_aileron_deg, c.max_rudder_deg) == (25.0, 30.0)
+    assert p.safety_distance_m == 50.0
+    assert p.step_s == 1.0
+    # Sec. 3.2 and 5.2.1
+    assert p.discount == 0.6
+    assert p.p_forward == 0.9
+    assert sc.grid.cell_m == 30.0
+    assert sc.noise.enabled
+    assert p == PlannerSpec() and c == ControllerSpec()
+
+
+def test_replace_revalidates_and_supports_dotted_keys():
+    sc = parse_scenario(MINIMAL)
+    assert replace(sc, seed=7).seed == 7
+    r = replace(sc, **{"planner.terminal_value": TerminalValue.ZERO, "planner.backtracking": False})
+    assert r.planner.terminal_value is TerminalValue.ZERO and not r.planner.backtracking
+    with pytest.raises(ScenarioError, match="planner.discount"):
+        replace(sc, **{"planner.discount": 1.5})
+
+
+def test_memory_estimate_is_cells_times_layers():
+    sc = parse_scenario({**MINIMAL, "grid": {"size": [100, 50]}, "planner": {"horizon_steps": 99}})
+    assert planner_memory_bytes(sc) == 100 * 50 * 100 * 10
+
+
+def test_missing_file_is_a_scenario_error(tmp_path):
+    with pytest.raises(ScenarioError, match="cannot read"):
+        load_scenario(tmp_path / "nope.toml")
+
+
+# ---------------------------------------------------------------- hypothesis: mutations never crash
+
+VALID = tomllib.loads(open("scenarios/case2_tracking.toml").read()) if SCENARIOS else MINIMAL
+
+_values = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
+                    st.text(max_size=8), st.lists(st.floats(-1e4, 1e4), max_size=3),
+                    st.dictionaries(st.text(max_size=5), st.integers(), max_size=2))
+
+
+def _paths(doc, prefix=()):
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            yield prefix + (k,)
+            yield from _paths(v, prefix + (k,))
+    elif isinstance(doc, list):
+        for n, v in enumerate(doc):
+            yield prefix + (n,)
+            yield from _paths(v, prefix + (n,))
+
+
+ALL_PATHS = list(_paths(VALID))
+
+
+def _mutate(doc, path, value, delete):
+    import copy
+    d = copy.deepcopy(doc)
+    node = d
+    for k in path[:-1]:
+        node = node[k]
+    if delete:
+        del node[path[-1]]
+    elif value is None:
+        if isinstance(node, dict):
+            node[str(path[-1]) + "_typo"] = 1
+    else:
+        node[path[-1]] = value
+    return d
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutations=st.lists(st.tuples(st.sampled_from(ALL_PATHS), _values, st.booleans()), min_size=1, max_size=3))
+def test_random_mutations_load_or_raise_scenario_error(mutations):
+    doc = VALID
+    for path, value, delete in mutations:
+        try:
+            doc = _mutate(doc, path, value, delete)
+        except (KeyError, IndexError, TypeError):
+            continue
+    try:
+        sc = parse_scenario(doc, source="mutated.toml")
+    except ScenarioError as e:
+        assert str(e).startswith("mutated.toml: ")
+        assert e.problems
+    else:
+        assert sc.uav.speed_mps > 0

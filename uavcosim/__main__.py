@@ -1,0 +1,7 @@
+"""``python -m uavcosim`` runs the command line."""
+
+import sys
+
+from uavcosim.cli import main
+
+sys.exit(main())

@@ -1,0 +1,205 @@
+"""The ``uavcosim`` command line.
+
+Bad input (a scenario, a flag) prints one line on stderr and exits 2, with no traceback and nothing
+written; a run that flew but did not reach its target collision-free exits 1; success exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from uavcosim import __version__
+from uavcosim.scenario import ScenarioError, load_scenario
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+EPILOG = """examples:
+  uavcosim validate scenarios/*.toml
+  uavcosim plan scenarios/local_minimum.toml --out runs/lm --no-backtracking
+  uavcosim run scenarios/case3_cluttered.toml --out runs/case3            # JSBSim plant
+  uavcosim run scenarios/case2_tracking.toml --plant simplified --out runs/case2 --seed 7
+  uavcosim compare scenarios/case1_static.toml --out runs/cmp1
+  uavcosim bench planner --out runs/bench_planner.json
+"""
+
+
+class UsageError(Exception):
+    """Bad command-line input detected after argument parsing (exit 2)."""
+
+
+def _err(msg: str) -> None:
+    print(f"uavcosim: error: {' '.join(str(msg).split())}", file=sys.stderr)
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    worst = EXIT_OK
+    for f in args.files:
+        try:
+            sc = load_scenario(f)
+        except ScenarioError as e:
+            print(f"{f}: error: {' '.join(str(e).removeprefix(f'{f}: ').split())}")
+            worst = EXIT_BAD_INPUT
+        else:
+            print(f"{f}: ok ({sc.name}: grid {sc.grid.size[0]}x{sc.grid.size[1]}, {len(sc.forbidden)} forbidden, "
+                  f"{len(sc.intruders)} intruders)")
+    return worst
+
+
+def _load_with_overrides(args: argparse.Namespace):
+    """Load the scenario and apply the planner flags common to ``plan`` and ``run``."""
+    from uavcosim.scenario import Solver, TerminalValue, replace
+
+    sc = load_scenario(args.scenario)
+    changes: dict[str, object] = {}
+    if getattr(args, "no_backtracking", False):
+        changes["planner.backtracking"] = False
+    if getattr(args, "solver", None):
+        changes["planner.solver"] = Solver(args.solver)
+    if getattr(args, "terminal", None):
+        changes["planner.terminal_value"] = TerminalValue(args.terminal)
+    if getattr(args, "seed", None) is not None:
+        changes["seed"] = args.seed
+    return replace(sc, **changes) if changes else sc
+
+
+def _check_out(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory")
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    sc = _load_with_overrides(args)
+    _check_out(args.out)
+    from uavcosim.io.plan_output import write_plan
+    from uavcosim.planner.api import plan_scenario
+
+    result = plan_scenario(sc)
+    write_plan(sc, result, args.out, plots=not args.no_plots)
+    print(f"{sc.name}: plan {result.status} ({len(result.grid_path)} steps, reached_target="
+          f"{str(result.reached_target).lower()}, solve {result.solve_ms:.2f} ms) -> {args.out / 'plan.json'}")
+    return EXIT_OK
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    sc = _load_with_overrides(args)
+    _check_out(args.out)
+    from uavcosim.sim import PlantKind, simulate
+
+    fg = _flightgear(args.flightgear)
+    result = simulate(sc, plant=PlantKind(args.plant), flightgear=fg,
+                      progress=None if args.quiet else sys.stderr.isatty())
+    result.write(args.out, plots=not args.no_plots)
+    s = result.summary
+    print(f"{sc.name} on {s.plant}: {s.outcome}{' (' + s.reason + ')' if s.reason else ''}, collision_free="
+          f"{str(s.collision_free).lower()}, {s.sim_time_s:.1f} s simulated in {s.wall_time_s:.2f} s "
+          f"({s.realtime_factor:.0f}x real time) -> {args.out}")
+    return EXIT_OK if result.success else EXIT_FAILED
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    sc = _load_with_overrides(args)
+    _check_out(args.out)
+    from uavcosim.compare import compare_plants
+
+    report = compare_plants(sc)
+    report.write(args.out, plots=not args.no_plots)
+    print(report.to_markdown())
+    return EXIT_OK if report.all_success else EXIT_FAILED
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    if args.what == "planner":
+        from uavcosim.planner.bench import run_planner_bench
+
+        run_planner_bench(args.out, quick=args.quick)
+    else:
+        from uavcosim.bench import run_loop_bench
+
+        run_loop_bench(args.out, quick=args.quick)
+    return EXIT_OK
+
+
+def _flightgear(value: str | None) -> str | None:
+    if value is None:
+        return None
+    host, _, port = value.rpartition(":")
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        raise UsageError(f"--flightgear {value!r}: expected HOST:PORT with a port in 1..65535")
+    return f"{host or '127.0.0.1'}:{port}"
+
+
+def _add_planner_flags(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--no-backtracking", action="store_true", help="plain greedy rollout of the policy")
+    s.add_argument("--solver", choices=["policy-iteration", "fast"], help="override planner.solver")
+    s.add_argument("--terminal", choices=["zero", "euclidean", "cost-to-go"],
+                   help="override planner.terminal_value")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="uavcosim",
+        description="MDP collision avoidance for fixed-wing UAVs, flown on JSBSim (or the paper's simplified "
+                    "lateral model) with a flatness reference and a passivity-based lateral controller.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"uavcosim {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    v = sub.add_parser("validate", help="check scenario files (one line per file)")
+    v.add_argument("files", nargs="+", metavar="FILE")
+    v.set_defaults(func=cmd_validate)
+
+    pl = sub.add_parser("plan", help="plan once from the start state; write plan.json and figures")
+    pl.add_argument("scenario", type=Path)
+    pl.add_argument("--out", type=Path, required=True)
+    pl.add_argument("--no-plots", action="store_true")
+    _add_planner_flags(pl)
+    pl.set_defaults(func=cmd_plan)
+
+    r = sub.add_parser("run", help="fly a scenario in closed loop; write summary.json, timeseries.csv, figures")
+    r.add_argument("scenario", type=Path)
+    r.add_argument("--out", type=Path, required=True)
+    r.add_argument("--plant", choices=["jsbsim", "simplified"], default="jsbsim")
+    r.add_argument("--seed", type=int, help="override the scenario's seed")
+    r.add_argument("--no-plots", action="store_true")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--flightgear", nargs="?", const="127.0.0.1:5550", metavar="HOST:PORT",
+                   help="stream JSBSim's FlightGear native-FDM output over UDP (default 127.0.0.1:5550)")
+    _add_planner_flags(r)
+    r.set_defaults(func=cmd_run)
+
+    c = sub.add_parser("compare", help="fly a scenario on both plants; write the gap table and overlays")
+    c.add_argument("scenario", type=Path)
+    c.add_argument("--out", type=Path, required=True)
+    c.add_argument("--no-plots", action="store_true")
+    c.set_defaults(func=cmd_compare)
+
+    b = sub.add_parser("bench", help="benchmarks: planner solvers, or the closed loop against bare JSBSim")
+    b.add_argument("what", choices=["planner", "loop"])
+    b.add_argument("--out", type=Path, required=True, help="JSON file for the rows")
+    b.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
+    b.set_defaults(func=cmd_bench)
+
+    cp = sub.add_parser("campaign", help="Monte Carlo encounter campaigns (not available yet)")
+    cp.add_argument("rest", nargs=argparse.REMAINDER)
+    cp.set_defaults(func=lambda a: (_err("'campaign' is not available yet (campaign issue)"), EXIT_BAD_INPUT)[1])
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ScenarioError, UsageError) as e:
+        _err(e)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        _err("interrupted")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
