@@ -1,14 +1,35 @@
 """uavcosim: MDP collision avoidance for fixed-wing UAVs, co-simulated on JSBSim.
 
-The top level offers the Python API of ``DESIGN.md`` (what the CLI itself uses)::
+The top level offers the Python API of ``DESIGN.md``, the same path the CLI takes::
 
     import uavcosim
-    sc = uavcosim.load_scenario("scenarios/case2_tracking.toml")
+    sc = uavcosim.load_scenario("scenarios/case2_tracking.toml")   # frozen dataclasses, validated
     sc = uavcosim.replace(sc, seed=7)
+    plan = uavcosim.plan(sc)                                        # PlanResult: grid path, waypoints
+    result = uavcosim.simulate(sc, plant="jsbsim")                  # SimResult: summary, channels
+    result.write("runs/case2")                                      # summary.json, timeseries.csv, figures
 """
+
+from __future__ import annotations
+
+from typing import Any
 
 from uavcosim.scenario import Scenario, ScenarioError, load_scenario, replace
 
 __version__ = "0.1.0"
 
-__all__ = ["Scenario", "ScenarioError", "load_scenario", "replace", "__version__"]
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "replace", "plan", "simulate", "__version__"]
+
+
+def plan(sc: Scenario) -> Any:
+    """Plan once from the scenario's start state (``uavcosim plan``); returns a ``PlanResult``."""
+    from uavcosim.planner.api import plan_scenario
+
+    return plan_scenario(sc)
+
+
+def simulate(sc: Scenario, plant: str = "jsbsim", **kwargs: Any) -> Any:
+    """Fly ``sc`` in closed loop (``uavcosim run``); returns a :class:`~uavcosim.io.results.SimResult`."""
+    from uavcosim.sim import simulate as _simulate
+
+    return _simulate(sc, plant, **kwargs)

@@ -1,0 +1,114 @@
+"""Results of a closed-loop run: named channels, a summary, and their files.
+
+``SimResult`` follows python-control's ``TimeResponseData``: named channels (numpy arrays, one sample per
+control tick) plus a :class:`Summary`, with :meth:`SimResult.to_csv` and :meth:`SimResult.write`. The files
+are fixed by ``DESIGN.md``: ``summary.json`` and ``timeseries.csv`` (true, not noisy, positions).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Outcome", "Summary", "SimResult", "BASE_CHANNELS"]
+
+
+class Outcome(enum.Enum):
+    REACHED = "reached_target"
+    TIMEOUT = "timeout"
+    DIVERGED = "diverged"
+
+
+BASE_CHANNELS = ("t_s", "x_m", "y_m", "altitude_m", "speed_mps", "roll_deg", "roll_ref_deg", "yaw_deg",
+                 "yaw_ref_deg", "aileron_deg", "rudder_deg", "elevator_deg", "throttle", "x_ref_m", "y_ref_m",
+                 "target_x_m", "target_y_m")
+
+
+@dataclass(frozen=True)
+class Summary:
+    """The keys of ``summary.json`` (``DESIGN.md``); angles in degrees, times in seconds."""
+
+    scenario: str
+    plant: str
+    aircraft: str
+    seed: int
+    outcome: str
+    reason: str
+    collision_free: bool
+    min_intruder_separation_m: float | None
+    min_forbidden_clearance_m: float | None
+    time_to_target_s: float | None
+    max_abs_roll_deg: float
+    max_abs_aileron_deg: float
+    max_abs_rudder_deg: float
+    max_abs_roll_error_deg: float
+    max_abs_yaw_error_deg: float
+    replans: int
+    mean_replan_ms: float
+    max_replan_ms: float
+    sim_time_s: float
+    wall_time_s: float
+    realtime_factor: float
+    max_abs_altitude_error_m: float = 0.0
+    max_abs_speed_error_mps: float = 0.0
+    planner_failures: int = 0
+    wall_time_breakdown_s: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        def clean(v: Any) -> Any:
+            if isinstance(v, float):
+                return None if not math.isfinite(v) else round(v, 6)
+            if isinstance(v, dict):
+                return {k: clean(x) for k, x in v.items()}
+            return v
+        return {k: clean(v) for k, v in dataclasses.asdict(self).items()}
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """A closed-loop run: ``channels`` (name -> array over ticks), ``summary``, and the plans flown."""
+
+    summary: Summary
+    channels: dict[str, np.ndarray]
+    scenario: Any                                    # uavcosim.scenario.Scenario
+    plans: tuple[dict[str, Any], ...] = ()           # {t_s, waypoints_m (N,2), status}
+
+    @property
+    def success(self) -> bool:
+        """Reached the target without a collision (exit code 0)."""
+        return self.summary.outcome == Outcome.REACHED.value and self.summary.collision_free
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.channels[name]
+
+    def to_csv(self, path: str | Path) -> Path:
+        """One row per control tick; floats printed with 9 significant digits (byte-stable for a seed)."""
+        path = Path(path)
+        names = list(self.channels)
+        cols = [self.channels[n] for n in names]
+        lines = [",".join(names)]
+        for row in zip(*cols, strict=True):
+            lines.append(",".join(format(float(v), ".9g") for v in row))
+        path.write_text("\n".join(lines) + "\n")
+        return path
+
+    def write(self, out_dir: str | Path, plots: bool = True) -> list[Path]:
+        """Write ``summary.json``, ``timeseries.csv`` and (unless ``plots=False``) the figures."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        written = [self.to_csv(out / "timeseries.csv")]
+        summary = out / "summary.json"
+        summary.write_text(json.dumps(self.summary.to_dict(), indent=2) + "\n")
+        written.append(summary)
+        if plots:
+            from uavcosim.io.plots import plot_run
+
+            written += plot_run(self, out)
+        return written

@@ -1,0 +1,247 @@
+"""The closed loop: sense, replan when due, control, step the plant, log (Sec. 5 of the paper).
+
+Only this module wires planner, reference, controller and plant together (``DESIGN.md``). Each control
+tick (``controller.rate_hz``):
+
+1. sense: the plant's true state plus band-limited noise on roll, yaw and position (Sec. 5.1);
+2. predict conflicts with every intruder from its current state (Eq. 7-10); replan every
+   ``planner.replan_period_s`` and at once when a new conflict appears; a plan becomes a flatness
+   reference (Sec. 3.4) that starts from the vehicle's current state;
+3. the PBC (Eq. 42) turns the reference into aileron and rudder, saturated to Eq. 6; the longitudinal
+   holds give elevator and throttle;
+4. the plant advances one control period.
+
+The run ends on capture (``target.capture_radius_m``), timeout (``duration_s``) or divergence; the outputs
+are complete in every case. Nothing here branches on which plant it flies.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import sys
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from uavcosim.control.holds import LongitudinalHolds
+from uavcosim.control.noise import SensorNoise
+from uavcosim.control.pbc import Measurement, PBCController
+from uavcosim.io.results import BASE_CHANNELS, Outcome, SimResult, Summary
+from uavcosim.planner.api import Planner
+from uavcosim.planner.flatness import ReferenceStart, build_reference
+from uavcosim.planner.predict import predict_conflicts
+from uavcosim.plants.base import Command, InitialCondition, Limits, Plant, PlantDiverged
+from uavcosim.scenario import Scenario
+from uavcosim.world import World, rect_clearance
+
+__all__ = ["PlantKind", "make_plant", "simulate", "limits_of"]
+
+
+class PlantKind(enum.Enum):
+    JSBSIM = "jsbsim"
+    SIMPLIFIED = "simplified"
+
+
+def limits_of(sc: Scenario) -> Limits:
+    """Deflection limits of Eq. 6 from the scenario (rad)."""
+    return Limits(math.radians(sc.controller.max_aileron_deg), math.radians(sc.controller.max_rudder_deg))
+
+
+def make_plant(kind: PlantKind | str, sc: Scenario, flightgear: str | None = None) -> Plant:
+    """Build (not yet reset) the plant of ``kind`` for ``sc``; use it as a context manager."""
+    kind = PlantKind(kind)
+    if kind is PlantKind.SIMPLIFIED:
+        from uavcosim.plants.simplified import SimplifiedPlant
+
+        if flightgear:
+            raise ValueError("--flightgear needs the JSBSim plant")
+        return SimplifiedPlant(rate_hz=sc.plant.rate_hz, limits=limits_of(sc))
+    from uavcosim.plants.jsbsim import JSBSimPlant
+
+    return JSBSimPlant(aircraft=sc.uav.aircraft, rate_hz=sc.plant.rate_hz, origin_lat_deg=sc.plant.origin_lat_deg,
+                       origin_lon_deg=sc.plant.origin_lon_deg, limits=limits_of(sc), flightgear=flightgear)
+
+
+def _wrap(a: float) -> float:
+    """Wrap an angle to (-pi, pi]."""
+    return math.pi - (math.pi - a) % (2.0 * math.pi)
+
+
+class _Progress:
+    def __init__(self, total: int, enabled: bool):
+        self.total, self.enabled, self.last = total, enabled, -1
+
+    def update(self, k: int) -> None:
+        if not self.enabled:
+            return
+        pct = int(100 * k / max(1, self.total))
+        if pct != self.last:
+            self.last = pct
+            bar = "#" * (pct // 4)
+            print(f"\r[{bar:<25}] {pct:3d}%", end="", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.enabled:
+            print(file=sys.stderr)
+
+
+def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightgear: str | None = None,
+             progress: bool | None = None, plant_factory: Callable[[Scenario], Plant] | None = None) -> SimResult:
+    """Fly ``sc`` in closed loop on ``plant``; returns a :class:`SimResult` (outputs complete on every path)."""
+    kind = PlantKind(plant)
+    rng = np.random.default_rng(sc.seed)
+    world = World(sc)
+    dt = 1.0 / sc.controller.rate_hz
+    n_ticks = int(round(sc.duration_s * sc.controller.rate_hz))
+    replan_every = int(round(sc.planner.replan_period_s * sc.controller.rate_hz))
+    ref_roll_max = math.radians(sc.controller.reference_max_roll_deg)
+    r_safe = sc.planner.safety_distance_m
+    n_intr = len(sc.intruders)
+
+    planner = Planner(sc)
+    controller = PBCController(sc.controller, limits_of(sc))
+    noise = SensorNoise(sc.noise, rng)
+
+    log = {name: np.full(n_ticks + 1, np.nan) for name in BASE_CHANNELS}
+    for k in range(n_intr):
+        log[f"intruder{k}_x_m"] = np.full(n_ticks + 1, np.nan)
+        log[f"intruder{k}_y_m"] = np.full(n_ticks + 1, np.nan)
+    plans: list[dict] = []
+    replan_ms: list[float] = []
+    wall = {"planner": 0.0, "reference": 0.0, "controller": 0.0, "plant": 0.0}
+    outcome, reason, t_reached = Outcome.TIMEOUT, f"target not reached within {sc.duration_s:g} s", None
+    failures = 0
+    bar = _Progress(n_ticks, sys.stderr.isatty() if progress is None else progress)
+
+    t_wall0 = time.perf_counter()
+    factory = plant_factory or (lambda s: make_plant(kind, s, flightgear))
+    with factory(sc) as p:
+        ic = InitialCondition(sc.uav.position_m[0], sc.uav.position_m[1], sc.uav.heading_rad, sc.uav.speed_mps,
+                              sc.uav.altitude_m)
+        state = p.reset(ic)
+        holds = LongitudinalHolds(sc.uav.altitude_m, sc.uav.speed_mps, p.trim_command, dt)
+        reference = None
+        in_conflict = np.zeros(n_intr, dtype=bool)
+        k_last = 0
+        for k in range(n_ticks + 1):
+            t = k * dt
+            k_last = k
+            intr_pos, intr_vel = world.intruders_at(t)
+            target_xy = world.target_at(t)
+            # -- log the true state of this tick
+            log["t_s"][k] = t
+            log["x_m"][k], log["y_m"][k] = state.x_m, state.y_m
+            log["altitude_m"][k], log["speed_mps"][k] = state.altitude_m, state.speed_mps
+            log["roll_deg"][k], log["yaw_deg"][k] = math.degrees(state.roll_rad), math.degrees(state.yaw_rad)
+            log["target_x_m"][k], log["target_y_m"][k] = target_xy
+            for j in range(n_intr):
+                log[f"intruder{j}_x_m"][k], log[f"intruder{j}_y_m"][k] = intr_pos[j]
+            if math.hypot(state.x_m - target_xy[0], state.y_m - target_xy[1]) <= sc.target.capture_radius_m:
+                outcome, reason, t_reached = Outcome.REACHED, "", t
+                break
+            if k == n_ticks:
+                break
+            # -- sense
+            d_roll, d_yaw, d_x, d_y = noise.sample(t)
+            meas_xy = np.array([state.x_m + d_x, state.y_m + d_y])
+            meas_yaw = _wrap(state.yaw_rad + d_yaw)
+            meas_roll = state.roll_rad + d_roll
+            # -- predict and replan
+            t0 = time.perf_counter()
+            new_conflict = False
+            if n_intr:
+                pred = predict_conflicts(meas_xy, state.velocity_mps, intr_pos, intr_vel, r_safe,
+                                         sc.planner.lookahead_s)
+                new_conflict = bool(np.any(pred.conflict & ~in_conflict))
+                in_conflict = pred.conflict
+            if reference is None or k % replan_every == 0 or new_conflict:
+                result = planner.plan(t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, world.target_velocity())
+                t1 = time.perf_counter()
+                replan_ms.append((t1 - t0) * 1e3)
+                wall["planner"] += t1 - t0
+                wp = np.asarray(result.waypoints_m, dtype=float)
+                if len(wp) < 2:
+                    failures += 1
+                if len(wp) >= 2 or reference is None:
+                    if len(wp) < 2:  # no admissible path yet: hold the heading until the next replan
+                        wp = np.array([meas_xy, meas_xy + 300.0 * np.array([math.cos(meas_yaw), math.sin(meas_yaw)])])
+                    start = ReferenceStart(float(meas_xy[0]), float(meas_xy[1]), meas_yaw, state.yaw_rate_rps,
+                                           meas_roll, state.roll_rate_rps)
+                    reference = build_reference(wp, t, start, sc.uav.speed_mps, ref_roll_max)
+                    plans.append({"t_s": t, "waypoints_m": wp, "status": str(getattr(result, "status", ""))})
+                wall["reference"] += time.perf_counter() - t1
+            # -- control
+            t2 = time.perf_counter()
+            ref = reference.sample(t)
+            terms = p.model_terms(state)
+            out = controller.command(Measurement(meas_roll, state.roll_rate_rps, meas_yaw, state.yaw_rate_rps),
+                                     ref, terms)
+            elevator, throttle = holds.command(state)
+            cmd = Command(out.aileron_rad, out.rudder_rad, elevator, throttle)
+            log["roll_ref_deg"][k], log["yaw_ref_deg"][k] = math.degrees(ref.roll_rad), math.degrees(ref.yaw_rad)
+            log["x_ref_m"][k], log["y_ref_m"][k] = ref.x_m, ref.y_m
+            log["aileron_deg"][k], log["rudder_deg"][k] = math.degrees(out.aileron_rad), math.degrees(out.rudder_rad)
+            log["elevator_deg"][k], log["throttle"][k] = math.degrees(elevator), throttle
+            t3 = time.perf_counter()
+            wall["controller"] += t3 - t2
+            try:
+                state = p.step(cmd, dt)
+            except PlantDiverged as e:
+                outcome, reason = Outcome.DIVERGED, e.reason
+                wall["plant"] += time.perf_counter() - t3
+                break
+            wall["plant"] += time.perf_counter() - t3
+            bar.update(k)
+        aircraft = p.aircraft
+        plant_name = p.name
+    bar.close()
+    wall_s = time.perf_counter() - t_wall0
+
+    n = k_last + 1
+    ch = {name: arr[:n] for name, arr in log.items()}
+    # the last row has no command when the run ended on it: repeat the previous one (a held command)
+    for name in ("roll_ref_deg", "yaw_ref_deg", "x_ref_m", "y_ref_m", "aileron_deg", "rudder_deg", "elevator_deg",
+                 "throttle"):
+        a = ch[name]
+        if n >= 2 and np.isnan(a[-1]):
+            a[-1] = a[-2]
+    summary = _summarise(sc, ch, outcome, reason, t_reached, plant_name, aircraft, replan_ms, wall, wall_s,
+                         failures, n_intr)
+    return SimResult(summary=summary, channels=ch, scenario=sc, plans=tuple(plans))
+
+
+def _summarise(sc, ch, outcome, reason, t_reached, plant_name, aircraft, replan_ms, wall, wall_s, failures,
+               n_intr) -> Summary:
+    xy = np.column_stack([ch["x_m"], ch["y_m"]])
+    min_sep = None
+    if n_intr:
+        seps = [np.hypot(ch[f"intruder{j}_x_m"] - ch["x_m"], ch[f"intruder{j}_y_m"] - ch["y_m"]) for j in range(n_intr)]
+        min_sep = float(np.min(np.concatenate(seps)))
+    min_clear = float(np.min(rect_clearance(sc.forbidden, xy))) if sc.forbidden else None
+    collision_free = (min_clear is None or min_clear >= 0.0) and (min_sep is None or
+                                                                  min_sep >= sc.planner.safety_distance_m)
+    roll_err = ch["roll_deg"] - ch["roll_ref_deg"]
+    yaw_err = (ch["yaw_deg"] - ch["yaw_ref_deg"] + 180.0) % 360.0 - 180.0
+
+    def amax(a: np.ndarray) -> float:
+        a = a[np.isfinite(a)]
+        return float(np.max(np.abs(a))) if a.size else 0.0
+
+    sim_time = float(ch["t_s"][-1])
+    return Summary(
+        scenario=sc.name, plant=plant_name, aircraft=aircraft, seed=sc.seed, outcome=outcome.value, reason=reason,
+        collision_free=bool(collision_free), min_intruder_separation_m=min_sep, min_forbidden_clearance_m=min_clear,
+        time_to_target_s=t_reached, max_abs_roll_deg=amax(ch["roll_deg"]), max_abs_aileron_deg=amax(ch["aileron_deg"]),
+        max_abs_rudder_deg=amax(ch["rudder_deg"]), max_abs_roll_error_deg=amax(roll_err),
+        max_abs_yaw_error_deg=amax(yaw_err), replans=len(replan_ms),
+        mean_replan_ms=float(np.mean(replan_ms)) if replan_ms else 0.0,
+        max_replan_ms=float(np.max(replan_ms)) if replan_ms else 0.0, sim_time_s=sim_time, wall_time_s=wall_s,
+        realtime_factor=sim_time / wall_s if wall_s > 0 else math.inf,
+        max_abs_altitude_error_m=amax(ch["altitude_m"] - sc.uav.altitude_m),
+        max_abs_speed_error_mps=amax(ch["speed_mps"] - sc.uav.speed_mps), planner_failures=failures,
+        wall_time_breakdown_s={k: round(v, 4) for k, v in wall.items()},
+    )
+
+
