@@ -88,8 +88,13 @@ class _Progress:
 
 
 def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightgear: str | None = None,
-             progress: bool | None = None, plant_factory: Callable[[Scenario], Plant] | None = None) -> SimResult:
-    """Fly ``sc`` in closed loop on ``plant``; returns a :class:`SimResult` (outputs complete on every path)."""
+             progress: bool | None = None, plant_factory: Callable[[Scenario], Plant] | None = None,
+             replan: bool = True) -> SimResult:
+    """Fly ``sc`` in closed loop on ``plant``; returns a :class:`SimResult` (outputs complete on every path).
+
+    ``replan=False`` plans once at t = 0 and tracks that one reference to the end: the plant comparison uses it
+    so that both plants fly the same reference.
+    """
     kind = PlantKind(plant)
     rng = np.random.default_rng(sc.seed)
     world = World(sc)
@@ -156,7 +161,7 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                                          sc.planner.lookahead_s)
                 new_conflict = bool(np.any(pred.conflict & ~in_conflict))
                 in_conflict = pred.conflict
-            if reference is None or k % replan_every == 0 or new_conflict:
+            if reference is None or (replan and (k % replan_every == 0 or new_conflict)):
                 result = planner.plan(t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, world.target_velocity())
                 t1 = time.perf_counter()
                 replan_ms.append((t1 - t0) * 1e3)
