@@ -1,0 +1,97 @@
+"""Closed loop on the simplified plant: every scenario flies, outputs as DESIGN.md fixes them, determinism."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tests.conftest import SCENARIOS
+from uavcosim import load_scenario, replace, simulate
+from uavcosim.io.results import BASE_CHANNELS
+
+SUMMARY_KEYS = {"scenario", "plant", "aircraft", "seed", "outcome", "reason", "collision_free",
+                "min_intruder_separation_m", "min_forbidden_clearance_m", "time_to_target_s", "max_abs_roll_deg",
+                "max_abs_aileron_deg", "max_abs_rudder_deg", "max_abs_roll_error_deg", "max_abs_yaw_error_deg",
+                "replans", "mean_replan_ms", "max_replan_ms", "sim_time_s", "wall_time_s", "realtime_factor"}
+CSV_KEYS = {"t_s", "x_m", "y_m", "altitude_m", "speed_mps", "roll_deg", "roll_ref_deg", "yaw_deg", "yaw_ref_deg",
+            "aileron_deg", "rudder_deg", "target_x_m", "target_y_m"}
+
+
+def assert_invariants(result):
+    """Checked on every run: deflections within Eq. 6 limits, finite channels."""
+    sc = result.scenario
+    assert np.all(np.abs(result["aileron_deg"]) <= sc.controller.max_aileron_deg + 1e-9)
+    assert np.all(np.abs(result["rudder_deg"]) <= sc.controller.max_rudder_deg + 1e-9)
+    for name in BASE_CHANNELS:
+        assert np.all(np.isfinite(result[name])), name
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {p.stem: simulate(load_scenario(p), plant="simplified", progress=False) for p in SCENARIOS}
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_every_scenario_flies_on_the_simplified_plant(runs, path):
+    r = runs[path.stem]
+    s = r.summary
+    assert_invariants(r)
+    assert s.outcome == "reached_target", (s.outcome, s.reason)
+    assert s.collision_free, (s.min_forbidden_clearance_m, s.min_intruder_separation_m)
+    assert s.max_abs_roll_deg <= r.scenario.controller.max_roll_deg
+    assert s.time_to_target_s is not None and s.time_to_target_s <= r.scenario.duration_s
+    # the run really ended at the target
+    d = math.hypot(r["x_m"][-1] - r["target_x_m"][-1], r["y_m"][-1] - r["target_y_m"][-1])
+    assert d <= r.scenario.target.capture_radius_m
+
+
+def test_local_minimum_needs_backtracking_in_closed_loop():
+    sc = load_scenario("scenarios/local_minimum.toml")
+    plain = simulate(replace(sc, **{"planner.backtracking": False}), plant="simplified", progress=False)
+    assert_invariants(plain)
+    assert plain.summary.outcome != "reached_target" or not plain.summary.collision_free
+
+
+def test_outputs_as_design_fixes_them(tmp_path, runs):
+    r = runs["case2_tracking"]
+    r.write(tmp_path, plots=True)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert SUMMARY_KEYS <= summary.keys()
+    header = (tmp_path / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert CSV_KEYS <= set(header)
+    assert {"intruder0_x_m", "intruder0_y_m"} <= set(header)
+    for fig in ("trajectory.png", "separation.png", "attitude.png", "deflections.png"):
+        assert (tmp_path / fig).stat().st_size > 10_000
+    # the true positions: the separation in the CSV is the summary's
+    data = np.genfromtxt(tmp_path / "timeseries.csv", delimiter=",", names=True)
+    sep = np.hypot(data["intruder0_x_m"] - data["x_m"], data["intruder0_y_m"] - data["y_m"]).min()
+    assert sep == pytest.approx(summary["min_intruder_separation_m"], abs=1e-3)
+
+
+def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path):
+    sc = replace(load_scenario("scenarios/case1_static.toml"), duration_s=20.0)
+    a = simulate(sc, plant="simplified", progress=False).to_csv(tmp_path / "a.csv").read_bytes()
+    b = simulate(sc, plant="simplified", progress=False).to_csv(tmp_path / "b.csv").read_bytes()
+    c = simulate(replace(sc, seed=99), plant="simplified", progress=False).to_csv(tmp_path / "c.csv").read_bytes()
+    assert a == b
+    assert a != c
+
+
+def test_run_cli_exit_codes(tmp_path):
+    ok = subprocess.run([sys.executable, "-m", "uavcosim", "run", "scenarios/case1_static.toml", "--plant",
+                         "simplified", "--out", str(tmp_path / "ok"), "--no-plots"], capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    assert (tmp_path / "ok" / "summary.json").exists()
+    short = tmp_path / "short.toml"
+    short.write_text(open("scenarios/case1_static.toml").read().replace("duration_s = 160.0", "duration_s = 5.0"))
+    to = subprocess.run([sys.executable, "-m", "uavcosim", "run", str(short), "--plant", "simplified", "--out",
+                         str(tmp_path / "to"), "--no-plots"], capture_output=True, text=True)
+    assert to.returncode == 1, to.stderr
+    s = json.loads((tmp_path / "to" / "summary.json").read_text())
+    assert s["outcome"] == "timeout" and s["reason"]
+    assert (tmp_path / "to" / "timeseries.csv").exists()
