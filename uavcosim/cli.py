@@ -89,8 +89,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     from uavcosim.sim import PlantKind, simulate
 
     fg = _flightgear(args.flightgear)
-    result = simulate(sc, plant=PlantKind(args.plant), flightgear=fg,
-                      progress=None if args.quiet else sys.stderr.isatty())
+    shim = None
+    if args.mavlink:
+        from uavcosim.mavlink import MavlinkShim
+
+        try:
+            shim = MavlinkShim(args.mavlink, args.mavlink_format)
+        except ValueError as e:
+            raise UsageError(f"--mavlink: {e}") from None
+    try:
+        result = simulate(sc, plant=PlantKind(args.plant), flightgear=fg, mavlink=shim,
+                          progress=None if args.quiet else sys.stderr.isatty())
+    finally:
+        if shim is not None:
+            shim.close()
     result.write(args.out, plots=not args.no_plots)
     s = result.summary
     print(f"{sc.name} on {s.plant}: {s.outcome}{' (' + s.reason + ')' if s.reason else ''}, collision_free="
@@ -167,6 +179,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--flightgear", nargs="?", const="127.0.0.1:5550", metavar="HOST:PORT",
                    help="stream JSBSim's FlightGear native-FDM output over UDP (default 127.0.0.1:5550)")
+    r.add_argument("--mavlink", metavar="URL",
+                   help="also stream the commands over MAVLink, e.g. udpout:127.0.0.1:14550")
+    r.add_argument("--mavlink-format", choices=["attitude", "actuators", "rc-override"], default="attitude",
+                   help="SET_ATTITUDE_TARGET, SET_ACTUATOR_CONTROL_TARGET or RC_CHANNELS_OVERRIDE")
     _add_planner_flags(r)
     r.set_defaults(func=cmd_run)
 

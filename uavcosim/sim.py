@@ -22,6 +22,7 @@ import math
 import sys
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -29,6 +30,7 @@ from uavcosim.control.holds import LongitudinalHolds
 from uavcosim.control.noise import SensorNoise
 from uavcosim.control.pbc import Measurement, PBCController
 from uavcosim.io.results import BASE_CHANNELS, Outcome, SimResult, Summary
+from uavcosim.mavlink.shim import Setpoint
 from uavcosim.planner.api import Planner
 from uavcosim.planner.flatness import ReferenceStart, build_reference
 from uavcosim.planner.predict import predict_conflicts
@@ -37,6 +39,8 @@ from uavcosim.scenario import Scenario
 from uavcosim.world import World, rect_clearance
 
 __all__ = ["PlantKind", "make_plant", "simulate", "limits_of"]
+
+_MAX_ELEVATOR_RAD = math.radians(25.0)  # elevator range used to normalise the MAVLink pitch channel
 
 
 class PlantKind(enum.Enum):
@@ -89,11 +93,12 @@ class _Progress:
 
 def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightgear: str | None = None,
              progress: bool | None = None, plant_factory: Callable[[Scenario], Plant] | None = None,
-             replan: bool = True) -> SimResult:
+             replan: bool = True, mavlink: Any | None = None) -> SimResult:
     """Fly ``sc`` in closed loop on ``plant``; returns a :class:`SimResult` (outputs complete on every path).
 
     ``replan=False`` plans once at t = 0 and tracks that one reference to the end: the plant comparison uses it
-    so that both plants fly the same reference.
+    so that both plants fly the same reference. ``mavlink``: a :class:`~uavcosim.mavlink.MavlinkShim` that
+    receives every tick's commands (the optional stream to SITL or hardware).
     """
     kind = PlantKind(plant)
     rng = np.random.default_rng(sc.seed)
@@ -106,7 +111,8 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
     n_intr = len(sc.intruders)
 
     planner = Planner(sc)
-    controller = PBCController(sc.controller, limits_of(sc))
+    lim = limits_of(sc)
+    controller = PBCController(sc.controller, lim)
     noise = SensorNoise(sc.noise, rng)
 
     log = {name: np.full(n_ticks + 1, np.nan) for name in BASE_CHANNELS}
@@ -189,6 +195,9 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
             log["x_ref_m"][k], log["y_ref_m"][k] = ref.x_m, ref.y_m
             log["aileron_deg"][k], log["rudder_deg"][k] = math.degrees(out.aileron_rad), math.degrees(out.rudder_rad)
             log["elevator_deg"][k], log["throttle"][k] = math.degrees(elevator), throttle
+            if mavlink is not None:
+                mavlink.send(Setpoint(t, out.aileron_rad, out.rudder_rad, elevator, throttle, lim.max_aileron_rad,
+                                      lim.max_rudder_rad, _MAX_ELEVATOR_RAD, ref.roll_rad, ref.yaw_rad))
             t3 = time.perf_counter()
             wall["controller"] += t3 - t2
             try:

@@ -1,0 +1,109 @@
+"""Lateral model terms of Eq. 5, derived from the airframe data (paper Appendix A's form).
+
+The paper writes the roll/yaw dynamics in the generalised coordinates Upsilon = [phi, psi] as
+
+    I * Upsilon_ddot + dF/dUpsilon_dot = M u,      u = [delta_a, delta_r]            (Eq. 5)
+
+Appendix A prints closed-form constants for dF/dUpsilon_dot and M, but they are garbled (phi and psi
+mixed, moments depending on the heading psi, rate terms and V^2 terms added inside one bracket, so the
+dimensions do not agree). We keep the *form* and derive the terms from the rigid-body equations and the
+Aerosonde aerodynamic derivatives (:mod:`uavcosim.airframe`) at pitch theta = 0 (level turn), so that the
+simplified plant and the JSBSim model describe one aircraft. Derivation: ``docs/simplified-model.md``.
+
+Summary (theta = 0): body rates p = phi_dot, q = psi_dot sin(phi), r = psi_dot cos(phi). With
+J2 = [[Jx, -Jxz], [-Jxz, Jz]], D = diag(Jx, Jz) J2^-1 (exact decoupling of the Jxz product of inertia),
+T = diag(1, 1/cos(phi)) (maps r_dot to psi_ddot) and qSb = 1/2 rho V^2 S b:
+
+    I  = diag(Jx, Jz)                                           (constant, symmetric positive definite)
+    M  = qSb T D [[C_ell_da, C_ell_dr], [C_n_da, C_n_dr]]
+    dF = -T ( D [L_a - g_L, N_a - g_N] + [0, Jz psi_dot phi_dot sin(phi)] )
+
+with the aerodynamic moments L_a = qSb (C_ell_beta beta + C_ell_p p b/2V + C_ell_r r b/2V), N_a likewise
+with the C_n derivatives, and the gyroscopic terms g_L = (Jz - Jy) q r - Jxz p q,
+g_N = (Jy - Jx) p q + Jxz q r. This is the exact rigid-body roll/yaw dynamics at theta = 0, rewritten in
+the paper's form; nothing is linearised.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from uavcosim.airframe import Airframe
+from uavcosim.plants.base import ModelTerms
+
+__all__ = ["lateral_model_terms", "lateral_terms_scalar", "MIN_SPEED_MPS", "MAX_ROLL_FOR_TERMS_RAD"]
+
+MIN_SPEED_MPS = 1.0
+"""Below this airspeed (m/s) the aerodynamic model is meaningless; :func:`lateral_model_terms` refuses."""
+
+MAX_ROLL_FOR_TERMS_RAD = math.radians(85.0)
+"""|roll| beyond this makes the psi coordinate singular (1/cos(phi)); refused."""
+
+
+def lateral_terms_scalar(af: Airframe, roll_rad: float, roll_rate_rps: float, yaw_rate_rps: float,
+                         sideslip_rad: float, speed_mps: float, rho_kgpm3: float
+                         ) -> tuple[float, float, float, float, float, float, float, float]:
+    """The Eq. 5 terms as plain floats (fast path for the integrator).
+
+    Returns ``(Ix, Iz, dF_phi, dF_psi, M00, M01, M10, M11)``: I = diag(Ix, Iz) (kg m^2), dF (N m),
+    M (N m per rad). See the module docstring for the formulas. No validation (callers validate).
+    """
+    phi, p, psi_dot, beta, v = roll_rad, roll_rate_rps, yaw_rate_rps, sideslip_rad, speed_mps
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    q = psi_dot * sphi
+    r = psi_dot * cphi
+    qsb = 0.5 * rho_kgpm3 * v * v * af.wing_area_m2 * af.span_m
+    k = af.span_m / (2.0 * v)
+    # aerodynamic (non-control) moments, N m
+    l_a = qsb * (af.c_ell_beta * beta + af.c_ell_p * k * p + af.c_ell_r * k * r)
+    n_a = qsb * (af.c_n_beta * beta + af.c_n_p * k * p + af.c_n_r * k * r)
+    # gyroscopic terms of omega x (J omega), roll and yaw rows
+    g_l = (af.jz - af.jy) * q * r - af.jxz * p * q
+    g_n = (af.jy - af.jx) * p * q + af.jxz * q * r
+    # D = diag(Jx, Jz) J2^-1 with J2 = [[Jx, -Jxz], [-Jxz, Jz]]
+    det = af.jx * af.jz - af.jxz * af.jxz
+    d00 = af.jx * af.jz / det
+    d01 = af.jx * af.jxz / det
+    d10 = af.jz * af.jxz / det
+    d11 = af.jz * af.jx / det
+    a_l = l_a - g_l
+    a_n = n_a - g_n
+    inv_c = 1.0 / cphi
+    df_phi = -(d00 * a_l + d01 * a_n)
+    df_psi = -(d10 * a_l + d11 * a_n + af.jz * psi_dot * p * sphi) * inv_c
+    b00, b01, b10, b11 = af.c_ell_delta_a, af.c_ell_delta_r, af.c_n_delta_a, af.c_n_delta_r
+    m00 = qsb * (d00 * b00 + d01 * b10)
+    m01 = qsb * (d00 * b01 + d01 * b11)
+    m10 = qsb * (d10 * b00 + d11 * b10) * inv_c
+    m11 = qsb * (d10 * b01 + d11 * b11) * inv_c
+    return af.jx, af.jz, df_phi, df_psi, m00, m01, m10, m11
+
+
+def lateral_model_terms(af: Airframe, roll_rad: float, roll_rate_rps: float, yaw_rate_rps: float,
+                        sideslip_rad: float, speed_mps: float, rho_kgpm3: float) -> ModelTerms:
+    """I, dF/dUpsilon_dot and M of Eq. 5 at one flight condition (SI units, radians).
+
+    ``roll_rad`` phi, ``roll_rate_rps`` phi_dot, ``yaw_rate_rps`` psi_dot (Euler rates, theta = 0),
+    ``sideslip_rad`` beta (positive: air from the right, i.e. velocity to the right of the nose),
+    ``speed_mps`` true airspeed V, ``rho_kgpm3`` air density. Used by the simplified plant with its own
+    state and by the JSBSim plant with JSBSim's measured speed, density and sideslip.
+
+    Raises ValueError for non-finite input, V < :data:`MIN_SPEED_MPS`, rho <= 0 or |phi| beyond
+    :data:`MAX_ROLL_FOR_TERMS_RAD` (where the psi coordinate is singular).
+    """
+    vals = (roll_rad, roll_rate_rps, yaw_rate_rps, sideslip_rad, speed_mps, rho_kgpm3)
+    if not all(math.isfinite(x) for x in vals):
+        raise ValueError(f"lateral_model_terms: non-finite input {vals!r}")
+    if speed_mps < MIN_SPEED_MPS:
+        raise ValueError(f"lateral_model_terms: airspeed {speed_mps!r} m/s below {MIN_SPEED_MPS} m/s")
+    if rho_kgpm3 <= 0.0:
+        raise ValueError(f"lateral_model_terms: air density must be > 0, got {rho_kgpm3!r}")
+    if abs(roll_rad) > MAX_ROLL_FOR_TERMS_RAD:
+        raise ValueError(f"lateral_model_terms: |roll| {math.degrees(roll_rad):.1f} deg is beyond the model's "
+                         f"{math.degrees(MAX_ROLL_FOR_TERMS_RAD):.0f} deg")
+    ix, iz, df0, df1, m00, m01, m10, m11 = lateral_terms_scalar(af, roll_rad, roll_rate_rps, yaw_rate_rps,
+                                                                sideslip_rad, speed_mps, rho_kgpm3)
+    return ModelTerms(inertia=np.array([[ix, 0.0], [0.0, iz]]), dissipation=np.array([df0, df1]),
+                      input_matrix=np.array([[m00, m01], [m10, m11]]))

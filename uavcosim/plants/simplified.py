@@ -1,0 +1,207 @@
+"""The paper's simplified lateral model (Sec. 2.2, Eq. 1-6) as a pure ODE and a fixed-step RK4 plant.
+
+State ``x = [x_m, y_m, course_rad, roll_rad, roll_rate_rps, yaw_rad, yaw_rate_rps]`` (x north, y east):
+
+- Eq. 1 with theta = 0: the position moves along the velocity direction (course chi) at constant V;
+- Eq. 4: chi_dot = g tan(phi) / V (coordinated turn), plus the side-force relaxation
+  qbar S C_Y_beta beta / (m V) which is zero in a coordinated turn (beta = 0) and turns the velocity toward
+  the nose when the aircraft sideslips (so heading and course cannot drift apart without bound);
+- Eq. 5: I Upsilon_ddot + dF/dUpsilon_dot = M u for Upsilon = [phi, psi], terms from
+  :func:`uavcosim.plants.lateral.lateral_model_terms` with the sideslip beta = wrap(chi - psi);
+- Eq. 6: deflections saturated to the limits.
+
+Sideslip sign: beta > 0 when the velocity is to the right of the nose (chi > psi), the book's convention;
+with C_n_beta > 0 the weathercock moment then yaws the nose right, toward the velocity (stable). (The
+brief's ``beta = psi - chi`` has the opposite sign and would make the weathercock mode unstable.)
+
+Speed and altitude are constant by construction; elevator and throttle are ignored.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavcosim.airframe import AEROSONDE, G_MPS2, Airframe
+from uavcosim.plants.base import (
+    Command,
+    InitialCondition,
+    Limits,
+    ModelTerms,
+    PlantDiverged,
+    PlantSetupError,
+    VehicleState,
+)
+from uavcosim.plants.lateral import lateral_model_terms, lateral_terms_scalar
+
+__all__ = ["SimplifiedParams", "simplified_dynamics", "SimplifiedPlant", "wrap_angle", "MAX_ROLL_RAD",
+           "STATE_NAMES"]
+
+MAX_ROLL_RAD = math.radians(80.0)
+"""|roll| beyond this raises :class:`PlantDiverged` (the model's envelope)."""
+
+STATE_NAMES = ("x_m", "y_m", "course_rad", "roll_rad", "roll_rate_rps", "yaw_rad", "yaw_rate_rps")
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap an angle (rad) to (-pi, pi]."""
+    return math.pi - (math.pi - a) % (2.0 * math.pi)
+
+
+@dataclass(frozen=True, slots=True)
+class SimplifiedParams:
+    """Parameters of :func:`simplified_dynamics`: airframe, constant airspeed (m/s), density (kg/m^3), limits."""
+
+    airframe: Airframe
+    speed_mps: float
+    rho_kgpm3: float
+    limits: Limits
+
+
+def _saturate(u0: float, u1: float, lim: Limits) -> tuple[float, float]:
+    return (min(max(u0, -lim.max_aileron_rad), lim.max_aileron_rad),
+            min(max(u1, -lim.max_rudder_rad), lim.max_rudder_rad))
+
+
+def _rhs(x: np.ndarray | list[float], da: float, dr: float, p: SimplifiedParams) -> list[float]:
+    _, _, chi, phi, phi_dot, psi, psi_dot = (float(v) for v in x)
+    af, v = p.airframe, p.speed_mps
+    beta = wrap_angle(chi - psi)
+    ix, iz, df0, df1, m00, m01, m10, m11 = lateral_terms_scalar(af, phi, phi_dot, psi_dot, beta, v, p.rho_kgpm3)
+    phi_dd = (m00 * da + m01 * dr - df0) / ix
+    psi_dd = (m10 * da + m11 * dr - df1) / iz
+    side = 0.5 * p.rho_kgpm3 * v * v * af.wing_area_m2 * af.c_y_beta * beta / (af.mass_kg * v)
+    chi_dot = G_MPS2 * math.tan(phi) / v + side
+    return [v * math.cos(chi), v * math.sin(chi), chi_dot, phi_dot, phi_dd, psi_dot, psi_dd]
+
+
+def simplified_dynamics(t: float, x: np.ndarray, u: np.ndarray, params: SimplifiedParams) -> np.ndarray:
+    """Time derivative of the state (Eq. 1, 4, 5 with the deflections saturated by Eq. 6).
+
+    ``t`` (s) is unused (the model is time invariant) and kept for the ``f(t, x, u, params)`` form;
+    ``x`` the 7-state above (SI, rad); ``u = [delta_a, delta_r]`` (rad). Returns ``xdot`` (7,).
+    """
+    da, dr = _saturate(float(u[0]), float(u[1]), params.limits)
+    return np.array(_rhs(x, da, dr, params))
+
+
+class SimplifiedPlant:
+    """Fixed-step RK4 integration of :func:`simplified_dynamics`, implementing the ``Plant`` protocol.
+
+    ``rate_hz`` is the integration rate: ``step(cmd, dt_s)`` takes ``dt_s * rate_hz`` substeps, which must be
+    an integer (ValueError otherwise, as DESIGN.md's integer rate ratios). ``rho_kgpm3`` None uses the
+    airframe's density. The command is held (zero-order hold) over the step and saturated to ``limits``.
+    """
+
+    name = "simplified"
+
+    def __init__(self, airframe: Airframe = AEROSONDE, rate_hz: float = 200.0,
+                 limits: Limits = Limits(math.radians(25.0), math.radians(30.0)),  # noqa: B008 (frozen)
+                 rho_kgpm3: float | None = None):
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise PlantSetupError(f"simplified plant: rate_hz must be > 0, got {rate_hz!r}")
+        if limits.max_aileron_rad <= 0 or limits.max_rudder_rad <= 0:
+            raise PlantSetupError(f"simplified plant: deflection limits must be > 0, got {limits!r}")
+        rho = airframe.rho_kgpm3 if rho_kgpm3 is None else float(rho_kgpm3)
+        if not rho > 0:
+            raise PlantSetupError(f"simplified plant: air density must be > 0, got {rho_kgpm3!r}")
+        self.airframe = airframe
+        self.aircraft = airframe.name
+        self.rate_hz = float(rate_hz)
+        self.limits = limits
+        self.rho_kgpm3 = rho
+        self.trim_command = Command(0.0, 0.0, 0.0, 0.0)
+        self._params: SimplifiedParams | None = None
+        self._x: np.ndarray | None = None
+        self._t = 0.0
+        self._altitude = 0.0
+
+    # -- protocol ----------------------------------------------------------------------------------------
+    def reset(self, ic: InitialCondition) -> VehicleState:
+        """Wings level, no rates, heading = course = ``ic.heading_rad`` at ``ic``'s position; t = 0."""
+        if not (math.isfinite(ic.speed_mps) and ic.speed_mps >= 1.0):
+            raise PlantSetupError(f"simplified plant: speed must be >= 1 m/s, got {ic.speed_mps!r}")
+        self._params = SimplifiedParams(self.airframe, float(ic.speed_mps), self.rho_kgpm3, self.limits)
+        h = float(ic.heading_rad)
+        self._x = np.array([ic.x_m, ic.y_m, h, 0.0, 0.0, h, 0.0], dtype=float)
+        self._t = 0.0
+        self._altitude = float(ic.altitude_m)
+        return self._state()
+
+    def step(self, cmd: Command, dt_s: float) -> VehicleState:
+        """Hold ``cmd`` (saturated, Eq. 6) for ``dt_s`` seconds with RK4 substeps at ``rate_hz``."""
+        if self._x is None or self._params is None:
+            raise RuntimeError("simplified plant: reset() must be called before step()")
+        n_f = dt_s * self.rate_hz
+        n = int(round(n_f))
+        if n < 1 or abs(n_f - n) > 1e-9 * max(1.0, n_f):
+            raise ValueError(f"simplified plant: dt_s={dt_s!r} is not an integer number of {1.0 / self.rate_hz:g} s "
+                             f"substeps (rate {self.rate_hz:g} Hz)")
+        da, dr = _saturate(float(cmd.aileron_rad), float(cmd.rudder_rad), self.limits)
+        if not (math.isfinite(da) and math.isfinite(dr)):
+            raise PlantDiverged(f"non-finite command aileron={cmd.aileron_rad!r} rudder={cmd.rudder_rad!r}")
+        h = dt_s / n
+        p = self._params
+        x = self._x
+        for _ in range(n):
+            x = self._rk4(x, da, dr, p, h)
+            if not np.all(np.isfinite(x)):
+                raise PlantDiverged(f"simplified plant: non-finite state at t={self._t:.3f} s")
+            if abs(x[3]) > MAX_ROLL_RAD:
+                raise PlantDiverged(f"simplified plant: |roll| {math.degrees(x[3]):.1f} deg exceeds "
+                                    f"{math.degrees(MAX_ROLL_RAD):.0f} deg at t={self._t:.3f} s")
+        self._x = x
+        self._t += dt_s
+        return self._state()
+
+    def model_terms(self, state: VehicleState) -> ModelTerms:
+        """Eq. 5 terms at ``state`` (sideslip = wrap(course - yaw)), for the PBC of Eq. 42."""
+        beta = wrap_angle(state.course_rad - state.yaw_rad)
+        return lateral_model_terms(self.airframe, state.roll_rad, state.roll_rate_rps, state.yaw_rate_rps, beta,
+                                   state.speed_mps, self.rho_kgpm3)
+
+    def close(self) -> None:
+        self._x = None
+
+    def __enter__(self) -> SimplifiedPlant:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- internals ---------------------------------------------------------------------------------------
+    @property
+    def raw_state(self) -> np.ndarray:
+        """A copy of the 7-state (see :data:`STATE_NAMES`)."""
+        if self._x is None:
+            raise RuntimeError("simplified plant: not reset")
+        return self._x.copy()
+
+    def set_raw_state(self, x: np.ndarray) -> VehicleState:
+        """Set the 7-state directly (tests and analyses: e.g. start in a steady turn)."""
+        if self._params is None:
+            raise RuntimeError("simplified plant: reset() must be called first")
+        x = np.asarray(x, dtype=float)
+        if x.shape != (7,) or not np.all(np.isfinite(x)):
+            raise ValueError(f"simplified plant: state must be 7 finite numbers, got {x!r}")
+        self._x = x.copy()
+        return self._state()
+
+    @staticmethod
+    def _rk4(x: np.ndarray, da: float, dr: float, p: SimplifiedParams, h: float) -> np.ndarray:
+        k1 = np.array(_rhs(x, da, dr, p))
+        k2 = np.array(_rhs(x + 0.5 * h * k1, da, dr, p))
+        k3 = np.array(_rhs(x + 0.5 * h * k2, da, dr, p))
+        k4 = np.array(_rhs(x + h * k3, da, dr, p))
+        return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    def _state(self) -> VehicleState:
+        if self._x is None or self._params is None:
+            raise RuntimeError("simplified plant: not reset")
+        x = self._x
+        return VehicleState(t_s=self._t, x_m=float(x[0]), y_m=float(x[1]), altitude_m=self._altitude,
+                            speed_mps=self._params.speed_mps, course_rad=wrap_angle(float(x[2])),
+                            roll_rad=float(x[3]), roll_rate_rps=float(x[4]), yaw_rad=wrap_angle(float(x[5])),
+                            yaw_rate_rps=float(x[6]))
