@@ -1,0 +1,76 @@
+"""Simplified plant against JSBSim on the same references, and golden traces of both.
+
+The users' own workflow: both plants fly one reference (the first plan, no replanning, no noise); the gap
+between them is pinned per case, and each plant's trace is pinned against ``tests/data/golden_*``
+(regenerate with ``tools/regen_golden.py`` after a deliberate change). A failure prints a per-channel
+max-difference table.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uavcosim import load_scenario
+from uavcosim.compare import plant_gap
+from uavcosim.golden import GOLDEN_CASES, diff_table, golden_run, read_trace
+
+DATA = Path(__file__).parent / "data"
+
+# Stated tolerances of the simplified-vs-JSBSim gap (docs/plant-comparison.md has the measured values).
+GAP_LIMITS = {  # case: (max position m, max heading deg, max roll deg)
+    "heading_step": (30.0, 10.0, 10.0),
+    "case1": (30.0, 10.0, 10.0),
+    "case3": (30.0, 10.0, 10.0),
+}
+
+
+@pytest.fixture(scope="module")
+def traces():
+    out = {}
+    for case, path in GOLDEN_CASES.items():
+        sc = load_scenario(path)
+        out[case] = {plant: golden_run(sc, plant) for plant in ("simplified", "jsbsim")}
+    return out
+
+
+@pytest.mark.parametrize("case", list(GOLDEN_CASES))
+@pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
+def test_golden_trace(traces, case, plant):
+    golden = read_trace(DATA / f"golden_{case}_{plant}.csv")
+    ok, table = diff_table(golden, traces[case][plant])
+    assert ok, f"\n{case} on {plant} differs from tests/data/golden_{case}_{plant}.csv:\n{table}"
+
+
+@pytest.mark.parametrize("case", list(GOLDEN_CASES))
+def test_simplified_matches_jsbsim_within_stated_gap(traces, case):
+    class _R:  # plant_gap reads channels by name
+        def __init__(self, ch):
+            self.ch = ch
+
+        def __getitem__(self, k):
+            return self.ch[k]
+
+    g = plant_gap(_R(traces[case]["simplified"]), _R(traces[case]["jsbsim"]))
+    pos, hdg, roll = GAP_LIMITS[case]
+    assert g.common_s >= 30.0
+    assert g.max_position_m <= pos, g
+    assert g.max_heading_deg <= hdg, g
+    assert g.max_roll_deg <= roll, g
+
+
+def test_diff_table_reports_the_failing_channel():
+    t = np.arange(5.0)
+    golden = {k: np.zeros(5) for k in ("x_m", "y_m", "altitude_m", "speed_mps", "roll_deg", "yaw_deg",
+                                       "aileron_deg", "rudder_deg")}
+    golden["t_s"] = t
+    new = {k: v.copy() for k, v in golden.items()}
+    new["roll_deg"][3] = 1.5
+    new["yaw_deg"][2] = 359.95   # wraps to -0.05: within tolerance
+    ok, table = diff_table(golden, new)
+    assert not ok
+    row = next(line for line in table.splitlines() if line.startswith("roll_deg"))
+    assert "FAIL" in row and "1.5" in row and "3.00" in row
+    assert "PASS" in next(line for line in table.splitlines() if line.startswith("yaw_deg"))
