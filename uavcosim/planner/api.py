@@ -1,0 +1,173 @@
+"""The planner as the closed loop and the CLI use it: occupancy -> MDP solve -> path extraction.
+
+:class:`Planner` is built once per scenario (static occupancy, cost-to-go cache, solver buffers) and
+:meth:`Planner.plan` replans from the current measured state. All settings come from ``scenario.planner`` and
+``scenario.grid`` (the CLI overrides them with :func:`uavcosim.scenario.replace` before building).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from uavcosim.planner.backtrack import PlanStatus, extract_path
+from uavcosim.planner.mdp import (
+    Model,
+    heading_to_action,
+    solve_fast,
+    solve_fast_heading,
+    solve_policy_iteration,
+    terminal_values,
+)
+from uavcosim.planner.occupancy import build_occupancy, cell_centre, cell_of, forbidden_margin_m, static_blocked
+from uavcosim.scenario import Scenario, Solver, TerminalValue
+
+__all__ = ["Planner", "PlanResult", "PlanStatus", "plan_scenario", "PlannerInputError"]
+
+
+class PlannerInputError(ValueError):
+    """The planner was called with a state it cannot plan from (e.g. the UAV off the grid)."""
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """One plan.
+
+    ``grid_path``: [(i, j, t)] from the start cell at layer 0 (t = step index; t > horizon means the path was
+    continued beyond the last layer with the terminal value as heuristic). ``waypoints_m`` (N, 2): the cell
+    centres of the path, the start cell's centre first. ``times_s`` (N,): absolute times of the waypoints.
+    """
+
+    grid_path: list[tuple[int, int, int]]
+    waypoints_m: np.ndarray
+    times_s: np.ndarray
+    reached_target: bool
+    status: PlanStatus
+    solve_ms: float
+    total_ms: float
+    occupancy_ms: float
+    extract_ms: float
+    t_s: float
+    start_action: int
+    policy0: np.ndarray            # (nx, ny) int8: optimal action at layer 0 (Fig. 7b)
+    value0: np.ndarray             # (nx, ny) float64: V at layer 0
+    static_blocked: np.ndarray     # (nx, ny) bool: inflated forbidden rectangles
+    blocked: np.ndarray            # (T+1, nx, ny) bool
+    intruder_tracks_m: np.ndarray  # (T+1, K, 2) predicted intruder positions per layer
+    target_track_m: np.ndarray     # (T+1, 2) predicted target position per layer
+    target_cells: np.ndarray       # (T+1, 2) target cell per layer (-1 off the grid)
+    expansions: int
+    revisited: bool
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def message(self) -> str:
+        """One line for people: what happened."""
+        return {
+            PlanStatus.REACHED: f"reached the target in {len(self.grid_path) - 1} steps",
+            PlanStatus.OSCILLATION: "greedy rollout oscillates (revisits cells) without reaching the target",
+            PlanStatus.STALL: "greedy rollout stalls: the policy drives into a blocked cell",
+            PlanStatus.NO_ADMISSIBLE_PATH: "no admissible path (heading continuity, free cells, no revisits)",
+            PlanStatus.HORIZON: "admissible path ends at the step limit short of the target",
+        }[self.status]
+
+
+class Planner:
+    """Replanning MDP planner for one scenario (paper Sec. 3). Static parts are computed here once."""
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        sp = scenario.planner
+        self.spec = sp
+        self.nx, self.ny = scenario.grid.size
+        self.cell_m = scenario.grid.cell_m
+        self.n_layers = sp.horizon_steps + 1
+        self.margin_m = forbidden_margin_m(scenario)
+        self.static = static_blocked(scenario.forbidden, self.nx, self.ny, self.cell_m, self.margin_m)
+        self._terminal_cache: dict[tuple[int, int], np.ndarray] = {}
+        self._buffers = (np.empty((self.n_layers, self.nx, self.ny)),
+                         np.empty((sp.horizon_steps, self.nx, self.ny), dtype=np.int8))
+
+    def settings(self) -> dict[str, Any]:
+        sp = self.spec
+        return {
+            "solver": sp.solver.value, "terminal_value": sp.terminal_value.value,
+            "backtracking": sp.backtracking, "heading_in_state": sp.heading_in_state,
+            "discount": sp.discount, "p_forward": sp.p_forward, "reward_target": sp.reward_target,
+            "reward_obstacle": sp.reward_obstacle, "reward_step": sp.reward_step,
+            "safety_distance_m": sp.safety_distance_m, "horizon_steps": sp.horizon_steps, "step_s": sp.step_s,
+            "cell_m": self.cell_m, "grid_size": [self.nx, self.ny], "forbidden_margin_m": self.margin_m,
+        }
+
+    def _terminal(self, target_ij: tuple[int, int]) -> np.ndarray:
+        sp = self.spec
+        if sp.terminal_value is TerminalValue.ZERO:
+            key = (-2, -2)
+        else:
+            key = (int(target_ij[0]), int(target_ij[1]))
+        tv = self._terminal_cache.get(key)
+        if tv is None:
+            tv = terminal_values(sp.terminal_value, self.static, target_ij, sp.reward_target, sp.discount)
+            if len(self._terminal_cache) > 256:
+                self._terminal_cache.clear()
+            self._terminal_cache[key] = tv
+        return tv
+
+    def plan(self, t_s: float, uav_xy: np.ndarray, uav_heading_rad: float, intr_pos: np.ndarray,
+             intr_vel: np.ndarray, target_xy: np.ndarray, target_vel: np.ndarray) -> PlanResult:
+        """Plan from the current measured state at time ``t_s`` (s); positions m, velocities m/s, heading rad."""
+        t0 = time.perf_counter()
+        sp = self.spec
+        start = cell_of(np.asarray(uav_xy, dtype=float).reshape(2), self.cell_m)
+        if not (0 <= start[0] < self.nx and 0 <= start[1] < self.ny):
+            raise PlannerInputError(f"UAV position {list(np.asarray(uav_xy, dtype=float))} m is off the "
+                                    f"{self.nx}x{self.ny} grid of {self.cell_m:g} m cells")
+        occ = build_occupancy(self.static, self.n_layers, sp.step_s, self.cell_m,
+                              np.asarray(intr_pos, dtype=float).reshape(-1, 2),
+                              np.asarray(intr_vel, dtype=float).reshape(-1, 2), sp.safety_distance_m,
+                              target_xy, target_vel)
+        t_last = occ.target_ij[-1]
+        if t_last[0] < 0:   # the target leaves the grid within the horizon: aim the terminal value at its last cell
+            on = np.flatnonzero(occ.target_ij[:, 0] >= 0)
+            t_last = occ.target_ij[on[-1]] if on.size else t_last
+        model = Model.from_spec(occ.blocked, occ.target_ij, self._terminal((int(t_last[0]), int(t_last[1]))), sp)
+        t1 = time.perf_counter()
+        a0 = heading_to_action(uav_heading_rad)
+        if sp.heading_in_state:   # fast solver only: policy iteration has no heading-state variant
+            hsol = solve_fast_heading(model)
+            t2 = time.perf_counter()
+            ext = extract_path(model, hsol.value, hsol.policy, (int(start[0]), int(start[1])), a0, sp.backtracking)
+            value0, policy0 = hsol.value[0, a0].copy(), hsol.policy[0, a0].copy()
+        else:
+            if sp.solver is Solver.POLICY_ITERATION:
+                sol = solve_policy_iteration(model)
+            else:
+                sol = solve_fast(model, out=self._buffers)
+            t2 = time.perf_counter()
+            ext = extract_path(model, sol.value, sol.policy, (int(start[0]), int(start[1])), a0, sp.backtracking)
+            value0, policy0 = sol.value[0].copy(), sol.policy[0].copy()
+        t3 = time.perf_counter()
+        n = len(ext.cells)
+        grid_path = [(int(ext.cells[k, 0]), int(ext.cells[k, 1]), k) for k in range(n)]
+        waypoints = cell_centre(ext.cells, self.cell_m)
+        return PlanResult(
+            grid_path=grid_path, waypoints_m=waypoints, times_s=t_s + np.arange(n) * sp.step_s,
+            reached_target=ext.reached, status=ext.status, solve_ms=(t2 - t1) * 1e3,
+            total_ms=(time.perf_counter() - t0) * 1e3, occupancy_ms=(t1 - t0) * 1e3, extract_ms=(t3 - t2) * 1e3,
+            t_s=float(t_s), start_action=a0, policy0=policy0, value0=value0, static_blocked=self.static,
+            blocked=occ.blocked, intruder_tracks_m=occ.intruder_xy, target_track_m=occ.target_xy,
+            target_cells=occ.target_ij, expansions=ext.expansions, revisited=ext.revisited,
+            settings=self.settings())
+
+
+def plan_scenario(scenario: Scenario) -> PlanResult:
+    """Plan once from the scenario's start at t = 0 with the intruders' and the target's initial states."""
+    intr_pos = np.array([it.position_m for it in scenario.intruders], dtype=float).reshape(-1, 2)
+    intr_vel = np.array([it.velocity_mps for it in scenario.intruders], dtype=float).reshape(-1, 2)
+    return Planner(scenario).plan(0.0, np.asarray(scenario.uav.position_m), math.radians(scenario.uav.heading_deg),
+                                  intr_pos, intr_vel, np.asarray(scenario.target.position_m),
+                                  np.asarray(scenario.target.velocity_mps))
