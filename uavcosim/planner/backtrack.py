@@ -283,8 +283,8 @@ def extract_path(model: Model, value: np.ndarray, policy: np.ndarray, start_ij: 
     """Extract the path from ``start_ij`` at layer 0 (see the module docstring).
 
     ``value`` (T+1, nx, ny) and ``policy`` (T, nx, ny), or with a heading axis after the layer axis
-    (T+1, 8, nx, ny) / (T, 8, nx, ny) when the heading is in the state. ``max_steps``: longest path in steps; default T + nx * ny (continue beyond the horizon with the terminal
-    value as heuristic). Pass T to stop at the horizon. ``continuity``: check (1) (backtracking only).
+    (T+1, 8, nx, ny) / (T, 8, nx, ny) when the heading is in the state. ``max_steps``: longest path in steps;
+    default T + nx * ny (continue beyond the horizon with the terminal value as heuristic). Pass T to stop at the horizon. ``continuity``: check (1) (backtracking only).
     """
     T = model.horizon
     nx, ny = model.shape
@@ -312,7 +312,8 @@ def extract_path(model: Model, value: np.ndarray, policy: np.ndarray, start_ij: 
             pi, pj, pa, n = bi, bj, ba, best
         revisited = False
     else:
-        code, n, revisited = _greedy(*args[:3], np.ascontiguousarray(pol4), *args[3:], i0, j0, int(start_action) % 8, steps, pi, pj, pa)
+        code, n, revisited = _greedy(*args[:3], np.ascontiguousarray(pol4), *args[3:], i0, j0,
+                                     int(start_action) % 8, steps, pi, pj, pa)
         expansions = n
     cells = np.stack([pi[: n + 1], pj[: n + 1]], axis=1)
     return Extraction(cells=cells, actions=pa[1: n + 1].copy(), status=_CODES[code], revisited=bool(revisited),
