@@ -284,7 +284,8 @@ def extract_path(model: Model, value: np.ndarray, policy: np.ndarray, start_ij: 
 
     ``value`` (T+1, nx, ny) and ``policy`` (T, nx, ny), or with a heading axis after the layer axis
     (T+1, 8, nx, ny) / (T, 8, nx, ny) when the heading is in the state. ``max_steps``: longest path in steps;
-    Pass T to stop at the horizon. ``continuity``: check (1) (backtracking only).
+    default T + nx * ny (continue beyond the horizon with the terminal value as heuristic). Pass T to stop
+    at the horizon. ``continuity``: check (1) (backtracking only).
     """
     T = model.horizon
     nx, ny = model.shape
