@@ -1,0 +1,135 @@
+"""Passivity-based lateral controller (paper Sec. 4, Eq. 40-48).
+
+With Upsilon = [phi, psi] and the model terms of Eq. 5 (I, dF/dUpsilon_dot, M, supplied as
+:class:`~uavcosim.plants.base.ModelTerms` by whichever plant is flown), the control law is
+
+    u = M^-1 [ I Upsilon_ddot_r + dF/dUpsilon_dot - k1 e_dot - k2 e ],   e = Upsilon - Upsilon_r   (Eq. 42)
+
+which turns the closed loop into I e_ddot + k1 e_dot + k2 e = 0 (Eq. 44-45), with the storage function
+H = 1/2 e^T k2 e + 1/2 e_dot^T I e_dot (Eq. 46) and H_dot = -e_dot^T k1 e_dot <= 0 (Eq. 48).
+
+Gains (:meth:`PBCController.gains_for`): k2 = S W^2 S, k1 = 2 zeta S W S with S = I^(1/2) and
+W = diag(w_roll, w_yaw). For the diagonal I of :mod:`uavcosim.plants.lateral` this is k2 = I W^2,
+k1 = 2 zeta I W, i.e. each error axis is a second-order system of natural frequency w and damping zeta.
+
+Saturation (Eq. 6) and anti-windup: the law has no integrator, so there is no state to wind up; once the
+demand is back inside the limits the output is exactly Eq. 42 again. When the demand exceeds a limit the
+whole deflection vector is scaled by one factor s in (0, 1] (direction-preserving), so the applied
+generalised moment is M (s u) = s * (the designed moment): the roll/yaw moment ratio that the M^-1
+decoupling computed is kept. Per-axis clipping would instead change the moment's direction (M couples
+aileron and rudder strongly: rolling without yawing needs rudder), turning a roll demand into an unwanted
+yaw moment. Details: ``docs/pbc.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavcosim.plants.base import Limits, ModelTerms
+from uavcosim.scenario import ControllerSpec
+
+__all__ = ["Measurement", "ControlOutput", "PBCController", "storage_function", "wrap_pi", "ControllerError"]
+
+
+class ControllerError(ValueError):
+    """Bad controller input: non-positive frequencies, a singular input matrix, non-finite measurement."""
+
+
+def wrap_pi(a: float) -> float:
+    """Wrap an angle (rad) to (-pi, pi]."""
+    return math.pi - (math.pi - a) % (2.0 * math.pi)
+
+
+@dataclass(frozen=True, slots=True)
+class Measurement:
+    """Measured lateral state: roll phi (rad), phi_dot (rad/s), yaw psi (rad), psi_dot (rad/s)."""
+
+    roll_rad: float
+    roll_rate_rps: float
+    yaw_rad: float
+    yaw_rate_rps: float
+
+
+@dataclass(frozen=True, slots=True)
+class ControlOutput:
+    """Saturated aileron and rudder (rad), the unsaturated Eq. 42 demand (2,) and whether it was scaled."""
+
+    aileron_rad: float
+    rudder_rad: float
+    unsaturated: np.ndarray
+    saturated: bool
+
+
+def _sqrtm_spd(a: np.ndarray) -> np.ndarray:
+    w, v = np.linalg.eigh(0.5 * (a + a.T))
+    if np.any(w <= 0):
+        raise ControllerError(f"inertia matrix is not positive definite: eigenvalues {w!r}")
+    return (v * np.sqrt(w)) @ v.T
+
+
+def storage_function(err: np.ndarray, err_dot: np.ndarray, terms: ModelTerms, k2: np.ndarray) -> float:
+    """Stored energy H of Eq. 46: 1/2 e^T k2 e + 1/2 e_dot^T I e_dot (J, with e in rad, e_dot in rad/s)."""
+    e = np.asarray(err, dtype=float)
+    ed = np.asarray(err_dot, dtype=float)
+    return float(0.5 * e @ (k2 @ e) + 0.5 * ed @ (terms.inertia @ ed))
+
+
+class PBCController:
+    """The PBC of Eq. 42 with the gains of :meth:`gains_for` and the saturation of Eq. 6.
+
+    Sees the vehicle only through :class:`ModelTerms` (per call) and :class:`Limits`; holds no state
+    between calls (no integrator), so the same controller serves any plant and any number of replans.
+    """
+
+    def __init__(self, spec: ControllerSpec, limits: Limits):
+        for name in ("roll_natural_freq_rps", "yaw_natural_freq_rps", "damping_ratio"):
+            v = getattr(spec, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ControllerError(f"controller.{name} must be > 0, got {v!r}")
+        if not (limits.max_aileron_rad > 0 and limits.max_rudder_rad > 0):
+            raise ControllerError(f"deflection limits must be > 0, got {limits!r}")
+        self.spec = spec
+        self.limits = limits
+        self._w = np.array([spec.roll_natural_freq_rps, spec.yaw_natural_freq_rps])
+        self._zeta = spec.damping_ratio
+        self._lim = np.array([limits.max_aileron_rad, limits.max_rudder_rad])
+
+    def gains_for(self, terms: ModelTerms) -> tuple[np.ndarray, np.ndarray]:
+        """(k1, k2), both symmetric positive definite: k2 = S W^2 S, k1 = 2 zeta S W S, S = I^(1/2)."""
+        inertia = np.asarray(terms.inertia, dtype=float)
+        if inertia[0, 1] == 0.0 and inertia[1, 0] == 0.0:  # the usual diagonal I: no eigendecomposition
+            d = np.diag(inertia)
+            if np.any(d <= 0):
+                raise ControllerError(f"inertia matrix is not positive definite: {inertia!r}")
+            return np.diag(2.0 * self._zeta * d * self._w), np.diag(d * self._w**2)
+        s = _sqrtm_spd(inertia)
+        wm = np.diag(self._w)
+        return 2.0 * self._zeta * s @ wm @ s, s @ wm @ wm @ s
+
+    def errors(self, meas: Measurement, ref) -> tuple[np.ndarray, np.ndarray]:
+        """Tracking error e = Upsilon - Upsilon_r (Eq. 40; yaw wrapped to (-pi, pi]) and its rate (rad, rad/s)."""
+        e = np.array([meas.roll_rad - ref.roll_rad, wrap_pi(meas.yaw_rad - ref.yaw_rad)])
+        ed = np.array([meas.roll_rate_rps - ref.roll_rate, meas.yaw_rate_rps - ref.yaw_rate])
+        return e, ed
+
+    def command(self, meas: Measurement, ref, terms: ModelTerms) -> ControlOutput:
+        """Eq. 42 for the reference sample ``ref`` (a ``RefSample``: roll_rad, roll_rate, roll_acc, yaw_rad,
+        yaw_rate, yaw_acc), saturated by direction-preserving scaling to the Eq. 6 limits."""
+        e, ed = self.errors(meas, ref)
+        if not (np.all(np.isfinite(e)) and np.all(np.isfinite(ed))):
+            raise ControllerError(f"non-finite measurement or reference: {meas!r}, {ref!r}")
+        k1, k2 = self.gains_for(terms)
+        acc_r = np.array([ref.roll_acc, ref.yaw_acc])
+        tau = terms.inertia @ acc_r + terms.dissipation - k1 @ ed - k2 @ e
+        try:
+            u = np.linalg.solve(terms.input_matrix, tau)
+        except np.linalg.LinAlgError as exc:
+            raise ControllerError(f"input matrix M is singular: {terms.input_matrix!r}") from exc
+        ratio = float(np.max(np.abs(u) / self._lim))
+        if ratio > 1.0:
+            us = np.clip(u / ratio, -self._lim, self._lim)  # clip only removes rounding (<= 1 ulp)
+            return ControlOutput(float(us[0]), float(us[1]), u, True)
+        return ControlOutput(float(u[0]), float(u[1]), u, False)
