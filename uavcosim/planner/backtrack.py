@@ -277,15 +277,78 @@ def _greedy(blocked, target_ij, V, policy, p, q, r_tgt, r_obs, r_step, gamma, i0
     return (1 if revisited else 4), max_steps, revisited
 
 
+@njit(cache=True)
+def _action_between(di, dj):
+    for c in range(8):
+        if DI[c] == di and DJ[c] == dj:
+            return c
+    return -1
+
+
+@njit(cache=True)
+def _shortcut(blocked, target_ij, cells_i, cells_j, acts, n, a0, reached, out_i, out_j, out_a):
+    """Remove the detours a depth-first search leaves: from each kept cell jump to the farthest later path
+    cell that is its 8-neighbour, when the jump keeps heading continuity with the actions before and after,
+    every later cell (now entered earlier) is still free at its new layer, and the target is still entered at
+    its layer. The result is a subsequence of the path, so it never revisits a cell. Returns its length.
+    """
+    T = blocked.shape[0] - 1
+    out_i[0] = cells_i[0]
+    out_j[0] = cells_j[0]
+    out_a[0] = a0
+    k = 0        # old index of the last kept cell
+    shift = 0    # old index - new index of the cells after it
+    m_new = 0
+    while k < n:
+        prev = out_a[m_new]
+        chosen = k + 1
+        a_chosen = acts[k + 1]
+        for m in range(n, k + 1, -1):
+            di = cells_i[m] - cells_i[k]
+            dj = cells_j[m] - cells_j[k]
+            if max(abs(di), abs(dj)) != 1:
+                continue
+            a = _action_between(di, dj)
+            d = abs(a - prev) % 8
+            if min(d, 8 - d) > 1:
+                continue
+            if m < n:
+                d = abs(acts[m + 1] - a) % 8
+                if min(d, 8 - d) > 1:
+                    continue
+            s_new = shift + (m - k - 1)
+            ok = True
+            for r in range(m, n + 1):
+                if blocked[min(r - s_new, T), cells_i[r], cells_j[r]]:
+                    ok = False
+                    break
+            if ok and reached:
+                layer = min(n - s_new, T)
+                if target_ij[layer, 0] != cells_i[n] or target_ij[layer, 1] != cells_j[n]:
+                    ok = False
+            if ok:
+                chosen = m
+                a_chosen = a
+                shift = s_new
+                break
+        m_new += 1
+        out_i[m_new] = cells_i[chosen]
+        out_j[m_new] = cells_j[chosen]
+        out_a[m_new] = a_chosen
+        k = chosen
+    return m_new
+
+
 def extract_path(model: Model, value: np.ndarray, policy: np.ndarray, start_ij: tuple[int, int],
                  start_action: int, backtracking: bool, max_steps: int | None = None,
-                 continuity: bool = True) -> Extraction:
+                 continuity: bool = True, shortcut: bool = True) -> Extraction:
     """Extract the path from ``start_ij`` at layer 0 (see the module docstring).
 
     ``value`` (T+1, nx, ny) and ``policy`` (T, nx, ny), or with a heading axis after the layer axis
     (T+1, 8, nx, ny) / (T, 8, nx, ny) when the heading is in the state. ``max_steps``: longest path in steps;
     default T + nx * ny (continue beyond the horizon with the terminal value as heuristic). Pass T to stop
-    at the horizon. ``continuity``: check (1) (backtracking only).
+    at the horizon. ``continuity``: check (1) (backtracking only). ``shortcut``: remove the detours a
+    depth-first search leaves in its path (backtracking only; every shortcut keeps checks (1)-(3)).
     """
     T = model.horizon
     nx, ny = model.shape
@@ -311,6 +374,12 @@ def extract_path(model: Model, value: np.ndarray, policy: np.ndarray, start_ij: 
                                                pi, pj, pa, bi, bj, ba)
         if code == 3:   # no admissible path: hand back the deepest admissible partial path
             pi, pj, pa, n = bi, bj, ba, best
+        if shortcut and n > 1:
+            oi = np.empty(n + 1, dtype=np.int64)
+            oj = np.empty(n + 1, dtype=np.int64)
+            oa = np.empty(n + 1, dtype=np.int64)
+            n = _shortcut(args[0], args[1], pi, pj, pa, n, int(start_action) % 8, code == 0, oi, oj, oa)
+            pi, pj, pa = oi, oj, oa
         revisited = False
     else:
         code, n, revisited = _greedy(*args[:3], np.ascontiguousarray(pol4), *args[3:], i0, j0,
