@@ -115,27 +115,24 @@
     </contact>
   </ground_reactions>
 
-  <!-- Propulsion [MA]: electric motor + fixed-pitch 20 in propeller, thrust line through the CG
-       (the book's model has no thrust moment). Files in aircraft/aerosonde/Engines/ (JSBSim looks
-       in <aircraft dir>/Engines before its engine path). -->
+  <!-- Propulsion [MA]: thrust-commanded electric drive along the body x axis through the CG (the
+       book's model has no thrust moment and no propeller torque), files in aircraft/aerosonde/Engines/
+       (JSBSim looks in <aircraft dir>/Engines before its engine path). -->
   <propulsion>
     <engine file="aerosonde_motor">
-      <location unit="IN"> <x> -12.0 </x> <y> 0.0 </y> <z> 0.0 </z> </location>  <!-- [EST] nose -->
-      <orient unit="DEG"> <pitch> 0.0 </pitch> <roll> 0.0 </roll> <yaw> 0.0 </yaw> </orient>
-      <thruster file="aerosonde_prop">
-        <location unit="IN"> <x> -12.0 </x> <y> 0.0 </y> <z> 0.0 </z> </location>
+      <thruster file="aerosonde_thrust">
+        <location unit="IN"> <x> -12.0 </x> <y> 0.0 </y> <z> 0.0 </z> </location>  <!-- [EST] nose -->
         <orient unit="DEG"> <pitch> 0.0 </pitch> <roll> 0.0 </roll> <yaw> 0.0 </yaw> </orient>
-        <sense> 1 </sense>          <!-- clockwise seen from behind -->
-        <p_factor> 0.0 </p_factor>  <!-- [BM] has none -->
       </thruster>
     </engine>
   </propulsion>
 
   <!-- Flight control system. Each surface: the normalised command (-1..1, JSBSim's usual
        fcs/*-cmd-norm, plus the trim input) is clipped to -1..1 and scaled by the surface's maximum
-       deflection, then passes a servo rate limit.  Maximum deflections: aileron 25 deg and rudder
+       deflection, with no servo dynamics (Eq. 5 has none; a rate-limited actuator also freezes during JSBSim's trim, whose
+       time step is zero).  Maximum deflections: aileron 25 deg and rudder
        30 deg (Eq. 6 of the paper); elevator 25 deg [EST] (the paper bounds only delta_a and
-       delta_r).  Rate limit 10.47 rad/s = 600 deg/s [EST] (a typical small servo, 0.10 s/60 deg). -->
+       delta_r).  -->
   <flight_control name="aerosonde">
     <property value="0.436332313"> fcs/aileron-max-rad </property>   <!-- 25 deg, Eq. 6 -->
     <property value="0.523598776"> fcs/rudder-max-rad </property>    <!-- 30 deg, Eq. 6 -->
@@ -153,7 +150,6 @@
       </pure_gain>
       <actuator name="fcs/elevator-actuator">
         <input> fcs/elevator-control </input>
-        <rate_limit> 10.47 </rate_limit>
         <output> fcs/elevator-pos-rad </output>
       </actuator>
     </channel>
@@ -170,7 +166,6 @@
       </pure_gain>
       <actuator name="fcs/aileron-actuator">
         <input> fcs/aileron-control </input>
-        <rate_limit> 10.47 </rate_limit>
         <output> fcs/aileron-pos-rad </output>
       </actuator>
     </channel>
@@ -187,13 +182,14 @@
       </pure_gain>
       <actuator name="fcs/rudder-actuator">
         <input> fcs/rudder-control </input>
-        <rate_limit> 10.47 </rate_limit>
         <output> fcs/rudder-pos-rad </output>
       </actuator>
     </channel>
   </flight_control>
 
   <aerodynamics>
+    <!-- Range JSBSim's trim searches for alpha [EST]: below the book's stall blending (alpha0 = 27 deg). -->
+    <alphalimits unit="DEG"> <min> -10.0 </min> <max> 20.0 </max> </alphalimits>
     <!-- The book's constants, declared once as properties (read back by tests and by the
          plant's model terms).  All from [BM] Appendix E unless marked. -->
     <property value="0.28">     aero/book/C_L_0 </property>

@@ -1,18 +1,23 @@
 <?xml version="1.0"?>
 <!--
-  Electric motor of the Aerosonde model (uavcosim, aircraft/aerosonde).
+  Propulsion of the Aerosonde model (uavcosim, aircraft/aerosonde): a thrust-commanded electric
+  drive, thrust = throttle * T_max, no propeller torque (the book's model has none: k_T_P = 0 [BM]).
 
-  JSBSim's <electric_engine> delivers shaft power = throttle * <power>; the propeller
-  (aerosonde_prop.xml) finds its own rpm from the torque balance.
+  Why not a JSBSim propeller: with a 20 in propeller (rotor inertia ~2e-3 kg m^2) JSBSim's
+  propeller model is stiff at zero rpm (its first step applies P/(1 rad/s) of torque) and
+  JSBSim's trim could not trim the model (docs/aircraft.md records what was tried).
 
-  <power>: 867.7 W = the shaft power of the motor/propeller model of McLain's propulsion
-  addendum to Beard & McLain (2012) at full throttle and V = 30 m/s, rho = 1.2682 kg/m^3:
-  V_max = 44.4 V (12 cells x 3.7 V), K_V = K_Q = (1/145 rpm/V) -> 0.0659 V s/rad,
-  R = 0.042 ohm, i0 = 1.5 A, D = 0.508 m, C_Q(J) = 0.005230 + 0.004970 J - 0.01664 J^2,
-  solved for the motor/propeller torque balance (derivation in docs/aircraft.md):
-  Omega = 660.5 rad/s (6307 rpm), J = 0.562, Q = 1.314 N m, P = Q Omega = 867.7 W,
-  thrust 23.9 N against a drag of 15.0 N at 30 m/s level (a thrust margin of 1.6).
+  How the number below becomes thrust: JSBSim's <electric_engine> hands throttle * <power>,
+  converted to ft lbf/s, to its thruster; the "direct" thruster (aerosonde_thrust.xml) uses that
+  number as thrust in lbf. So <power> = T_max[lbf] / 0.7375621 (ft lbf/s per W).
+
+  T_max = 23.86 N (5.364 lbf): the thrust at full throttle and V = 30 m/s of the motor/propeller
+  model of McLain's propulsion addendum to Beard and McLain (2012): V_max = 44.4 V, K_V = 145 rpm/V
+  (K_Q = K_V = 0.0659 V s/rad), R = 0.042 ohm, i0 = 1.5 A, D = 0.508 m,
+  C_T = 0.09357 - 0.06044 J - 0.1079 J^2, C_Q = 0.005230 + 0.004970 J - 0.01664 J^2, rho = 1.2682,
+  torque balance solved for Omega = 660.5 rad/s (6307 rpm), J = 0.562 (docs/aircraft.md).
+  Against a drag of 15.0 N at 30 m/s level this is a thrust margin of 1.59 (trim throttle ~0.63).
 -->
 <electric_engine name="aerosonde_motor">
-  <power unit="WATTS"> 867.7 </power>  <!-- McLain addendum motor at full throttle, V = 30 m/s (see above) -->
+  <power unit="WATTS"> 7.2727 </power>  <!-- = 5.364 lbf / 0.7375621: T_max = 23.86 N (see above) -->
 </electric_engine>
