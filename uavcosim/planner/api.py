@@ -91,6 +91,7 @@ class Planner:
         self._terminal_cache: dict[tuple[int, int], np.ndarray] = {}
         self._buffers = (np.empty((self.n_layers, self.nx, self.ny)),
                          np.empty((sp.horizon_steps, self.nx, self.ny), dtype=np.int8))
+        _warm_up()
 
     def settings(self) -> dict[str, Any]:
         sp = self.spec
@@ -162,6 +163,18 @@ class Planner:
             blocked=occ.blocked, intruder_tracks_m=occ.intruder_xy, target_track_m=occ.target_xy,
             target_cells=occ.target_ij, expansions=ext.expansions, revisited=ext.revisited,
             settings=self.settings())
+
+
+def _warm_up() -> None:
+    """Load (or compile) the numba kernels on a tiny problem so that plan timings measure the work only."""
+    blocked = np.zeros((3, 3, 3), dtype=bool)
+    tij = np.full((3, 2), 2, dtype=np.int64)
+    model = Model(blocked, tij, np.zeros((3, 3)))
+    sol = solve_fast(model)
+    for bt in (True, False):
+        extract_path(model, sol.value, sol.policy, (0, 0), 0, bt)
+    build_occupancy(blocked[0], 3, 1.0, 1.0, np.zeros((1, 2)), np.zeros((1, 2)), 1.0, np.zeros(2), np.zeros(2))
+    terminal_values(TerminalValue.COST_TO_GO, blocked[0], (1, 1), 1.0, 0.5)
 
 
 def plan_scenario(scenario: Scenario) -> PlanResult:

@@ -75,7 +75,7 @@ def predict_conflict_scalar(own_pos: tuple[float, float], own_vel: tuple[float, 
     speed = math.sqrt(vr[0] ** 2 + vr[1] ** 2)
     if speed <= REL_SPEED_EPS_MPS:
         miss = math.hypot(d[0], d[1])
-        return miss, 0.0, miss <= r_safe_m
+        return float(miss), 0.0, bool(miss <= r_safe_m)
 
     def cross(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
         return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
@@ -84,5 +84,5 @@ def predict_conflict_scalar(own_pos: tuple[float, float], own_vel: tuple[float, 
     dm = cross(vhat, cross(d, vhat))                      # Eq. 7
     miss = math.sqrt(dm[0] ** 2 + dm[1] ** 2 + dm[2] ** 2)
     t_cpa = -(d[0] * vr[0] + d[1] * vr[1]) / speed**2
-    conflict = miss <= r_safe_m and 0.0 <= t_cpa <= lookahead_s   # Eq. 10 + look-ahead window
-    return miss, t_cpa, conflict
+    conflict = bool(miss <= r_safe_m and 0.0 <= t_cpa <= lookahead_s)   # Eq. 10 + look-ahead window
+    return float(miss), float(t_cpa), conflict
