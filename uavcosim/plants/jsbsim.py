@@ -172,6 +172,7 @@ class JSBSimPlant:
 
         adir = Path(aircraft_dir) if aircraft_dir is not None else PROJECT_AIRCRAFT_DIR
         path = resolve_aircraft(self.aircraft, adir)
+        jsbsim.FGJSBBase().debug_lvl = 0  # JSBSim's static console level: no start-up banner
         fdm = jsbsim.FGFDMExec(jsbsim.get_default_root_dir())
         fdm.set_debug_level(0)
         fdm.set_aircraft_path(str(path))
