@@ -1,0 +1,21 @@
+"""The planner benchmark in quick mode: schema of the rows and agreement of every solver with the fast one."""
+
+from __future__ import annotations
+
+import json
+
+from uavcosim.planner.bench import layers_for, run_planner_bench
+
+
+def test_quick_bench(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    rows = run_planner_bench(out, quick=True)
+    assert json.loads(out.read_text()) == rows
+    solvers = {r["solver"] for r in rows}
+    assert {"fast", "policy-iteration", "pymdptoolbox-vi", "pymdptoolbox-pi", "replan"} <= solvers
+    for r in rows:
+        assert {"solver", "nx", "ny", "layers", "median_ms", "ns_per_state_action", "peak_mb"} <= r.keys()
+        if "max_rel_diff_vs_fast" in r:
+            assert r["max_rel_diff_vs_fast"] <= 1e-9, r
+    assert "fast" in capsys.readouterr().out
+    assert [layers_for(s) for s in (25, 50, 100, 200)] == [60, 120, 240, 300]

@@ -1,0 +1,337 @@
+"""Planner benchmark: the fast solver against policy iteration and pymdptoolbox on the same MDPs.
+
+``uavcosim bench planner --out FILE.json`` calls :func:`run_planner_bench`. Grids of 25^2, 50^2, 100^2 and
+200^2 cells with horizons growing with the side (layers = min(300, max(60, round(2.4 side))): 60, 120, 240,
+300), one world per size (forbidden rectangles, two intruders, a moving target, cost-to-go terminal value).
+Every solver gets the identical :class:`~uavcosim.planner.mdp.Model` (the pymdptoolbox ones its flattened
+form, :func:`~uavcosim.planner.mdp.flatten`). Slow solvers are skipped beyond a size; their rows say so.
+
+pymdptoolbox 4.0b3 is used through two thin subclasses that only change its set-up, not its iterations:
+
+* its constructor's validity check (``mdptoolbox.util.check``, which densifies sparse matrices) is not
+  run; instead the flattened matrices are checked row-stochastic here once;
+* ValueIteration's iteration bound (``_boundIter``, O(S^2 A), minutes at 10^5 states) is not computed;
+  ``max_iter`` is set explicitly (10 (layers + 2); the time-expanded DAG converges exactly after layers + 1
+  sweeps);
+* PolicyIteration runs with iterative evaluation (its matrix evaluation solves a dense S x S system) and its
+  policy matrix is assembled sparse (the library builds it dense, S^2 floats).
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+import tracemalloc
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from uavcosim.planner.mdp import (
+    N_ACTIONS,
+    FlatMDP,
+    Model,
+    flatten,
+    solve_fast,
+    solve_fast_heading,
+    solve_fast_numpy,
+    solve_policy_iteration,
+    terminal_values,
+)
+from uavcosim.planner.occupancy import build_occupancy, static_blocked
+from uavcosim.scenario import Rect, TerminalValue
+
+__all__ = ["run_planner_bench", "bench_model", "layers_for"]
+
+CELL_M = 30.0
+SIDES = (25, 50, 100, 200)
+QUICK_SIDES = (8, 12)
+SLOW_MAX_SIDE = 50          # policy iteration and pymdptoolbox: minutes beyond this
+HEADING_MAX_SIDE = 100      # heading-in-state tables: 8x the memory (about 0.9 GB at 200^2 x 300)
+
+
+def layers_for(side: int) -> int:
+    """Horizon layers (decision layers T) for a grid side."""
+    return min(300, max(60, round(2.4 * side)))
+
+
+def bench_model(side: int, layers: int) -> Model:
+    """A deterministic world scaled to the grid: five rectangles, two intruders, a moving target."""
+    ext = side * CELL_M
+    rects = tuple(Rect((fx * ext, fy * ext), ((fx + w) * ext, (fy + h) * ext)) for fx, fy, w, h in
+                  ((0.30, 0.10, 0.08, 0.35), (0.30, 0.55, 0.08, 0.30), (0.55, 0.30, 0.10, 0.40),
+                   (0.75, 0.05, 0.05, 0.25), (0.75, 0.70, 0.05, 0.25)))
+    static = static_blocked(rects, side, side, CELL_M, 21.2)
+    intr_pos = np.array([[0.9 * ext, 0.5 * ext], [0.5 * ext, 0.95 * ext]])
+    intr_vel = np.array([[-30.0, 0.0], [0.0, -30.0]])
+    occ = build_occupancy(static, layers + 1, 1.0, CELL_M, intr_pos, intr_vel, 50.0,
+                          np.array([0.92 * ext, 0.45 * ext]), np.array([0.0, 6.0]))
+    last = occ.target_ij[-1] if occ.target_ij[-1, 0] >= 0 else occ.target_ij[0]
+    term = terminal_values(TerminalValue.COST_TO_GO, static, (int(last[0]), int(last[1])), 20.0, 0.6)
+    return Model(occ.blocked, occ.target_ij, term)
+
+
+# --------------------------------------------------------------------------- pymdptoolbox adapters
+
+
+def _toolbox_classes() -> tuple[type, type]:
+    import mdptoolbox.mdp as tb
+
+    def setup(obj: Any, P: list, R: np.ndarray, discount: float, epsilon: float, max_iter: int) -> None:
+        # what mdptoolbox.mdp.MDP.__init__ sets, without util.check (densifies) and with R as (S, A)
+        obj.discount = float(discount)
+        obj.epsilon = float(epsilon)
+        obj.max_iter = int(max_iter)
+        obj.S, obj.A = R.shape[0], len(P)
+        obj.P = tuple(P)
+        obj.R = tuple(np.ascontiguousarray(R[:, a]) for a in range(obj.A))
+        obj.verbose = False
+        obj.time = None
+        obj.iter = 0
+        obj.V = None
+        obj.policy = None
+
+    class ToolboxVI(tb.ValueIteration):
+        def __init__(self, P: list, R: np.ndarray, discount: float, epsilon: float, max_iter: int):
+            setup(self, P, R, discount, epsilon, max_iter)
+            self.V = np.zeros(self.S)
+            self.thresh = epsilon * (1 - self.discount) / self.discount   # as the library, no _boundIter
+
+    class ToolboxPI(tb.PolicyIteration):
+        def __init__(self, P: list, R: np.ndarray, discount: float, epsilon: float, max_iter: int,
+                     eval_max_iter: int):
+            setup(self, P, R, discount, epsilon, max_iter)
+            self.policy, _ = self._bellmanOperator(np.zeros(self.S))     # the library's default policy0
+            self.eval_type = "iterative"
+            self._eval_max_iter = int(eval_max_iter)
+
+        def _computePpolicyPRpolicy(self):  # noqa: N802 - the library's name
+            rows = []
+            Rpolicy = np.zeros(self.S)
+            for a in range(self.A):
+                mask = (self.policy == a).astype(float)
+                rows.append(sp.diags(mask) @ self.P[a])
+                ind = mask > 0
+                Rpolicy[ind] = self.R[a][ind]
+            return sp.csr_matrix(sum(rows[1:], rows[0])), Rpolicy
+
+        def _evalPolicyIterative(self, V0=0, epsilon=0.0001, max_iter=10000):  # noqa: N802
+            return super()._evalPolicyIterative(V0, self.epsilon, self._eval_max_iter)
+
+    return ToolboxVI, ToolboxPI
+
+
+# --------------------------------------------------------------------------- timing helpers
+
+
+def _time(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
+    ts = []
+    out = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts) * 1e3, out
+
+
+def _peak_mb(fn: Callable[[], Any]) -> tuple[float, float, Any]:
+    """(elapsed ms, peak traced MB, result) of one call under tracemalloc (numpy/scipy buffers)."""
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    t0 = time.perf_counter()
+    out = fn()
+    ms = (time.perf_counter() - t0) * 1e3
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return ms, peak / 1e6, out
+
+
+def _row(solver: str, side: int, layers: int, ms: float | None, sa: int, peak: float | None,
+         **extra: Any) -> dict[str, Any]:
+    row: dict[str, Any] = {"solver": solver, "nx": side, "ny": side, "layers": layers,
+                           "median_ms": None if ms is None else round(ms, 4),
+                           "ns_per_state_action": None if ms is None else round(ms * 1e6 / sa, 4),
+                           "peak_mb": None if peak is None else round(peak, 2)}
+    row.update(extra)
+    return row
+
+
+def _rel_diff(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b) / np.maximum(np.maximum(np.abs(a), np.abs(b)), 1e-300)))
+
+
+def _check_stochastic(mats: list[sp.csr_matrix]) -> None:
+    for m in mats:
+        s = np.asarray(m.sum(axis=1)).ravel()
+        if not np.allclose(s, 1.0):
+            raise RuntimeError("flattened MDP is not row-stochastic")
+
+
+# --------------------------------------------------------------------------- the benchmark
+
+
+def _bench_size(side: int, layers: int, quick: bool) -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = []
+    model = bench_model(side, layers)
+    sa = model.n_state_actions
+    slow_ok = side <= SLOW_MAX_SIDE or quick
+    reps = 3 if quick else (20 if side <= 100 else 7)
+
+    # fast (numba), buffers reused as the planner does
+    buffers = (np.empty((layers + 1, side, side)), np.empty((layers, side, side), dtype=np.int8))
+    solve_fast(model, out=buffers)
+    ms, fast = _time(lambda: solve_fast(model, out=buffers), reps)
+    _, peak, _ = _peak_mb(lambda: solve_fast(model))
+    rows.append(_row("fast", side, layers, ms, sa, peak, policy_table_mb=round(fast.policy.nbytes / 1e6, 2)))
+    v_fast = fast.value.copy()
+
+    ms, _ = _time(lambda: solve_fast_numpy(model), max(1, reps // 4))
+    _, peak, res = _peak_mb(lambda: solve_fast_numpy(model))
+    rows.append(_row("fast-numpy", side, layers, ms, sa, peak, max_rel_diff_vs_fast=_rel_diff(res.value, v_fast)))
+
+    if side <= HEADING_MAX_SIDE or quick:
+        solve_fast_heading(model)
+        ms, _ = _time(lambda: solve_fast_heading(model), max(1, reps // 4))
+        _, peak, _ = _peak_mb(lambda: solve_fast_heading(model))
+        rows.append(_row("fast-heading", side, layers, ms, sa, peak,
+                         note="state (cell, heading, t), 3 actions: 24 state-actions per cell-layer; "
+                              "ns_per_state_action is per the plain MDP's 8"))
+    else:
+        rows.append(_row("fast-heading", side, layers, None, sa, None,
+                         skipped=f"value table 8x larger (~{8 * 9 * (layers + 1) * side * side / 1e9:.1f} GB)"))
+
+    reason = f"takes minutes beyond {SLOW_MAX_SIDE}x{SLOW_MAX_SIDE} cells"
+    flat: FlatMDP | None = flatten(model) if slow_ok else None
+    if flat is not None:
+        ms, peak, pi = _peak_mb(lambda: solve_policy_iteration(model, flat=flat))
+        rows.append(_row("policy-iteration", side, layers, ms, sa, peak, iterations=pi.iterations,
+                         max_rel_diff_vs_fast=_rel_diff(pi.value, v_fast)))
+    else:
+        rows.append(_row("policy-iteration", side, layers, None, sa, None, skipped=reason))
+
+    try:
+        ToolboxVI, ToolboxPI = _toolbox_classes()
+    except ImportError:
+        ToolboxVI = ToolboxPI = None
+    for name in ("pymdptoolbox-vi", "pymdptoolbox-pi"):
+        if ToolboxVI is None:
+            rows.append(_row(name, side, layers, None, sa, None, skipped="pymdptoolbox is not installed"))
+            continue
+        if flat is None:
+            rows.append(_row(name, side, layers, None, sa, None, skipped=reason))
+            continue
+        mats = flat.transition_matrices()
+        _check_stochastic(mats)
+        max_iter = 10 * (layers + 2)
+        if name == "pymdptoolbox-vi":
+            solver = ToolboxVI(mats, flat.reward, model.discount, epsilon=1e-10, max_iter=max_iter)
+        else:
+            solver = ToolboxPI(mats, flat.reward, model.discount, epsilon=1e-10, max_iter=max_iter,
+                               eval_max_iter=max_iter)
+        ms, peak, _ = _peak_mb(solver.run)
+        v = flat.unflatten(np.array(solver.V))
+        rows.append(_row(name, side, layers, ms, sa, peak, iterations=int(solver.iter),
+                         max_rel_diff_vs_fast=_rel_diff(v, v_fast)))
+    return rows
+
+
+def _bench_replan(side: int, layers: int, reps: int) -> dict[str, Any]:
+    """A whole replan (occupancy, fast solve, backtracking) through :class:`Planner` on a scenario."""
+    from uavcosim.planner.api import Planner
+    from uavcosim.scenario import GridSpec, IntruderSpec, PlannerSpec, Scenario, TargetSpec, UavSpec, validate
+
+    ext = side * CELL_M
+    sc = validate(Scenario(
+        uav=UavSpec(position_m=(0.05 * ext, 0.5 * ext)), target=TargetSpec(position_m=(0.92 * ext, 0.45 * ext),
+                                                                          velocity_mps=(0.0, 6.0)),
+        grid=GridSpec(cell_m=CELL_M, size=(side, side)),
+        forbidden=tuple(Rect((fx * ext, fy * ext), ((fx + w) * ext, (fy + h) * ext)) for fx, fy, w, h in
+                        ((0.30, 0.10, 0.08, 0.35), (0.30, 0.55, 0.08, 0.30), (0.55, 0.30, 0.10, 0.40))),
+        intruders=(IntruderSpec((0.9 * ext, 0.5 * ext), (-30.0, 0.0)),),
+        planner=PlannerSpec(horizon_steps=layers)))
+    planner = Planner(sc)
+    ip = np.array([[0.9 * ext, 0.5 * ext]])
+    iv = np.array([[-30.0, 0.0]])
+    args = (np.array(sc.uav.position_m), 0.0, ip, iv, np.array(sc.target.position_m), np.array([0.0, 6.0]))
+    planner.plan(0.0, *args)
+    totals, solves = [], []
+    res = None
+    for _ in range(reps):
+        res = planner.plan(0.0, *args)
+        totals.append(res.total_ms)
+        solves.append(res.solve_ms)
+    ms = statistics.median(totals)
+    assert res is not None
+    return _row("replan", side, layers, ms, layers * side * side * N_ACTIONS, None,
+                note="Planner.plan: occupancy + fast solve + backtracking", solve_median_ms=statistics.median(solves),
+                status=str(res.status), path_steps=len(res.grid_path) - 1)
+
+
+def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    def ms(solver: str, side: int) -> float | None:
+        for r in rows:
+            if r["solver"] == solver and r["nx"] == side and r["median_ms"] is not None:
+                return r["median_ms"]
+        return None
+
+    out: dict[str, Any] = {}
+    fast = [(r["nx"] * r["ny"] * r["layers"], r["median_ms"]) for r in rows if r["solver"] == "fast"]
+    if len(fast) >= 2:
+        x = np.log([f[0] for f in fast])
+        y = np.log([f[1] for f in fast])
+        out["fast_loglog_slope"] = round(float(np.polyfit(x, y, 1)[0]), 3)
+    for side in sorted({r["nx"] for r in rows}):
+        f = ms("fast", side)
+        for other in ("policy-iteration", "pymdptoolbox-vi", "pymdptoolbox-pi", "fast-numpy"):
+            o = ms(other, side)
+            if f and o:
+                out[f"speedup_vs_{other}_{side}"] = round(o / f, 1)
+    return out
+
+
+def _print_table(rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
+    hdr = f"{'solver':<18}{'grid':>9}{'layers':>7}{'median ms':>12}{'ns/(s,a)':>10}{'peak MB':>9}  note"
+    print(hdr)
+    print("-" * len(hdr))
+    for r in rows:
+        grid = f"{r['nx']}x{r['ny']}"
+        if r["median_ms"] is None:
+            print(f"{r['solver']:<18}{grid:>9}{r['layers']:>7}{'-':>12}{'-':>10}{'-':>9}  skipped: {r['skipped']}")
+            continue
+        peak = "-" if r["peak_mb"] is None else f"{r['peak_mb']:.1f}"
+        note = []
+        if "iterations" in r:
+            note.append(f"{r['iterations']} iterations")
+        if "max_rel_diff_vs_fast" in r:
+            note.append(f"max rel diff vs fast {r['max_rel_diff_vs_fast']:.1e}")
+        if "policy_table_mb" in r:
+            note.append(f"policy table {r['policy_table_mb']:.1f} MB")
+        if r["solver"] == "replan":
+            note.append(f"solve {r['solve_median_ms']:.3f} ms, {r['status']}")
+        print(f"{r['solver']:<18}{grid:>9}{r['layers']:>7}{r['median_ms']:>12.3f}{r['ns_per_state_action']:>10.3f}"
+              f"{peak:>9}  {', '.join(note)}")
+    for k, v in summary.items():
+        print(f"{k}: {v}")
+
+
+def run_planner_bench(out_json: Path, quick: bool = False) -> list[dict[str, Any]]:
+    """Run the benchmark, write the rows to ``out_json`` (a JSON list), print a table; returns the rows.
+
+    ``quick``: tiny grids only (a smoke test of every solver, seconds).
+    """
+    sides = QUICK_SIDES if quick else SIDES
+    rows: list[dict[str, Any]] = []
+    for side in sides:
+        layers = 12 if quick else layers_for(side)
+        rows += _bench_size(side, layers, quick)
+    rep_side = sides[-1] if quick else 50
+    rows.append(_bench_replan(rep_side, 12 if quick else layers_for(rep_side), 5 if quick else 50))
+    summary = _summary(rows)
+    _print_table(rows, summary)
+    out = Path(out_json)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(rows, indent=1) + "\n")
+    return rows
