@@ -37,9 +37,9 @@
   </fileheader>
 
   <metrics>
-    <wingarea unit="FT2"> 5.92015 </wingarea>   <!-- S = 0.55 m^2 [BM] -->
+    <wingarea unit="FT2"> 5.920151 </wingarea>   <!-- S = 0.55 m^2 [BM] -->
     <wingspan unit="FT"> 9.5 </wingspan>        <!-- b = 2.8956 m [BM] -->
-    <chord unit="FT"> 0.623163 </chord>         <!-- c = 0.18994 m [BM] -->
+    <chord unit="FT"> 0.6231627 </chord>         <!-- c = 0.18994 m [BM] -->
     <!-- The moment data of [BM] are about the centre of gravity: reference point = CG. -->
     <location name="AERORP" unit="IN"> <x> 0.0 </x> <y> 0.0 </y> <z> 0.0 </z> </location>
     <location name="EYEPOINT" unit="IN"> <x> -10.0 </x> <y> 0.0 </y> <z> 2.0 </z> </location> <!-- [EST] -->
@@ -47,16 +47,16 @@
   </metrics>
 
   <mass_balance>
-    <ixx unit="SLUG*FT2"> 0.608046 </ixx>   <!-- Jx = 0.8244 kg m^2 [BM] -->
-    <iyy unit="SLUG*FT2"> 0.837133 </iyy>   <!-- Jy = 1.135 kg m^2 [BM] -->
-    <izz unit="SLUG*FT2"> 1.297372 </izz>   <!-- Jz = 1.759 kg m^2 [BM] -->
-    <!-- Jxz = +0.1204 kg m^2 [BM] = 0.088802 slug ft^2, with the book's inertia matrix
+    <ixx unit="SLUG*FT2"> 0.6080462 </ixx>   <!-- Jx = 0.8244 kg m^2 [BM] -->
+    <iyy unit="SLUG*FT2"> 0.8371330 </iyy>   <!-- Jy = 1.135 kg m^2 [BM] -->
+    <izz unit="SLUG*FT2"> 1.2973718 </izz>   <!-- Jz = 1.759 kg m^2 [BM] -->
+    <!-- Jxz = +0.1204 kg m^2 [BM] = 0.0888025 slug ft^2, with the book's inertia matrix
          [[Jx, 0, -Jxz], [0, Jy, 0], [-Jxz, 0, Jz]].  JSBSim puts <ixz> into the (1,3) element
          of its inertia matrix unchanged ("the sign of the inertia cross products are not
          modified by JSBSim", FGMassBalance.h; the xz product is the same in the structural and
          body frames), so the book's matrix needs ixz = -Jxz.  A test reads the matrix back from
          JSBSim (FGMassBalance.get_J) and compares it with the book's. -->
-    <ixz unit="SLUG*FT2"> -0.088802 </ixz>
+    <ixz unit="SLUG*FT2"> -0.0888025 </ixz>
     <emptywt unit="LBS"> 29.762405 </emptywt>   <!-- m = 13.5 kg [BM] -->
     <location name="CG" unit="IN"> <x> 0.0 </x> <y> 0.0 </y> <z> 0.0 </z> </location>
   </mass_balance>

@@ -43,8 +43,8 @@ class HoldGains:
     k_v: float = 0.12            # throttle per (m/s) of airspeed error
     k_vi: float = 0.03           # throttle per (m/s s)
     elevator_max_rad: float = math.radians(25.0)
-    elevator_per_g_rad: float = -0.0928   # aerosonde at 30 m/s, see elevator_per_g
-    alpha_per_g_rad: float = 0.122        # aerosonde at 30 m/s, see elevator_per_g
+    elevator_per_g_rad: float = -0.09292  # aerosonde at 30 m/s, see elevator_per_g
+    alpha_per_g_rad: float = 0.12226      # aerosonde at 30 m/s, see elevator_per_g
 
     def __post_init__(self) -> None:
         for name in ("k_h", "k_hi", "k_hd", "theta_max_rad", "k_theta", "k_q", "k_v", "k_vi", "elevator_max_rad"):
@@ -59,7 +59,7 @@ def elevator_per_g(af: Airframe, speed_mps: float, rho_kgpm3: float | None = Non
     One extra g of load factor needs Delta C_L = C_L_trim = m g / (q S); attached-flow lift gives
     Delta alpha = Delta C_L / C_L_alpha (the elevator's own lift neglected) and the pitch balance
     C_m_alpha Delta alpha + C_m_delta_e Delta delta_e = 0 gives Delta delta_e = -C_m_alpha/C_m_delta_e
-    Delta alpha. Aerosonde at 30 m/s: (-0.0928, 0.122) rad.
+    Delta alpha. Aerosonde at 30 m/s (rho 1.2682): (-0.0929, 0.1223) rad.
     """
     rho = af.rho_kgpm3 if rho_kgpm3 is None else rho_kgpm3
     if not (speed_mps > 0.0 and rho > 0.0):

@@ -29,10 +29,12 @@ from __future__ import annotations
 
 import math
 import tempfile
+import warnings
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import jsbsim
+import numpy as np
 
 import uavcosim
 from uavcosim.airframe import Airframe
@@ -223,6 +225,12 @@ class JSBSimPlant:
         """Read ``prop`` in SI."""
         return prop.to_si(self._node(prop).get_double_value())
 
+    def read(self, prop: Prop) -> float:
+        """The current value of a catalog property in SI (diagnostics and tests)."""
+        if self._fdm is None:
+            raise PlantSetupError(f"aircraft {self.aircraft!r}: plant is closed")
+        return self._get(prop)
+
     def _set(self, prop: Prop, value_si: float) -> None:
         """Write ``prop`` given in SI."""
         self._node(prop).set_double_value(prop.from_si(value_si))
@@ -243,7 +251,9 @@ class JSBSimPlant:
             book[nm] = self._pm.get_node(key).get_double_value()
         fdm = self._fdm
         fdm.run_ic()  # evaluates mass balance so that get_J is filled
-        j = fdm.get_mass_balance().get_J() * SLUGFT2_KGM2
+        with warnings.catch_warnings():  # JSBSim returns a numpy.matrix
+            warnings.simplefilter("ignore", PendingDeprecationWarning)
+            j = np.asarray(fdm.get_mass_balance().get_J()) * SLUGFT2_KGM2
         return Airframe(
             name=self.aircraft,
             mass_kg=fdm["inertia/mass-slugs"] * 14.593902937206364,

@@ -1,0 +1,174 @@
+"""JSBSimPlant behaviour: protocol, aircraft resolution, step rules, divergence, model terms, output."""
+
+from __future__ import annotations
+
+import math
+import shutil
+import socket
+
+import numpy as np
+import pytest
+
+from uavcosim.airframe import AEROSONDE, G_MPS2
+from uavcosim.control.holds import LongitudinalHolds
+from uavcosim.plants.base import Command, InitialCondition, Plant, PlantDiverged, PlantSetupError
+from uavcosim.plants.jsbsim import PROJECT_AIRCRAFT_DIR, JSBSimPlant, parse_flightgear
+from uavcosim.plants.jsbsim_props import P
+from uavcosim.plants.lateral import lateral_model_terms
+
+IC = InitialCondition(60.0, 300.0, 0.0, 30.0, 300.0)
+
+
+@pytest.fixture
+def plant():
+    with JSBSimPlant() as p:
+        yield p
+
+
+def test_is_a_plant_and_defaults(plant):
+    assert isinstance(plant, Plant)
+    assert plant.name == "jsbsim" and plant.aircraft == "aerosonde"
+    assert plant.limits.max_aileron_rad == pytest.approx(math.radians(25.0))
+    assert plant.limits.max_rudder_rad == pytest.approx(math.radians(30.0))
+
+
+def test_reset_places_and_trims(plant):
+    s = plant.reset(InitialCondition(60.0, 300.0, math.radians(45.0), 30.0, 300.0))
+    assert (s.t_s, s.x_m, s.y_m) == pytest.approx((0.0, 60.0, 300.0), abs=1e-6)
+    assert s.altitude_m == pytest.approx(300.0, abs=1e-6) and s.speed_mps == pytest.approx(30.0, abs=1e-9)
+    assert s.yaw_rad == pytest.approx(math.radians(45.0), abs=1e-9)
+    assert plant.trim_command.elevator_rad < 0.0 < plant.trim_command.throttle < 1.0
+    # hands off at the trim: 10 s later it is still level at the same speed, on course
+    s = plant.step(plant.trim_command, 10.0)
+    assert s.altitude_m == pytest.approx(300.0, abs=0.5) and s.speed_mps == pytest.approx(30.0, abs=0.1)
+    assert math.hypot(s.x_m - 60.0, s.y_m - 300.0) == pytest.approx(300.0, rel=2e-3)
+    assert math.atan2(s.y_m - 300.0, s.x_m - 60.0) == pytest.approx(math.radians(45.0), abs=2e-3)
+
+
+def test_step_must_be_whole_jsbsim_steps(plant):
+    plant.reset(IC)
+    plant.step(plant.trim_command, 0.02)       # 4 steps at 200 Hz
+    for bad in (0.0, 0.001, 0.0125, -0.02):
+        with pytest.raises(ValueError, match="whole number"):
+            plant.step(plant.trim_command, bad)
+
+
+def test_bad_aircraft_names_it():
+    with pytest.raises(PlantSetupError, match="no_such_plane"):
+        JSBSimPlant("no_such_plane")
+    with pytest.raises(PlantSetupError, match="not a model name"):
+        JSBSimPlant("../c172x")
+
+
+def test_aircraft_dir_override_and_shipped_aircraft(tmp_path):
+    shutil.copytree(PROJECT_AIRCRAFT_DIR / "aerosonde", tmp_path / "myuav")
+    (tmp_path / "myuav" / "aerosonde.xml").rename(tmp_path / "myuav" / "myuav.xml")
+    with JSBSimPlant("myuav", aircraft_dir=tmp_path) as p:
+        assert p.reset(IC).speed_mps == pytest.approx(30.0)
+    with JSBSimPlant("c172x", aircraft_dir=tmp_path) as p:   # falls through to JSBSim's own data
+        assert p.airframe is None
+
+
+def test_close_twice_is_safe_and_closed_plant_refuses():
+    p = JSBSimPlant()
+    p.close()
+    p.close()
+    with pytest.raises(PlantSetupError, match="closed"):
+        p.reset(IC)
+
+
+def test_untrimmable_condition_names_aircraft_and_condition():
+    with JSBSimPlant() as p, pytest.raises(PlantSetupError, match=r"aerosonde.*8\.0 m/s"):
+        p.reset(InitialCondition(0.0, 0.0, 0.0, 8.0, 300.0))    # far below the stall speed (~17 m/s)
+
+
+def test_full_down_elevator_diverges_with_a_reason(plant):
+    plant.reset(IC)
+    with pytest.raises(PlantDiverged) as info:
+        for _ in range(3000):
+            plant.step(Command(0.0, 0.0, math.radians(25.0), 1.0), 0.02)
+    assert any(w in info.value.reason for w in ("ground", "overspeed", "attitude"))
+
+
+def test_full_up_elevator_idle_stalls(plant):
+    plant.reset(IC)
+    with pytest.raises(PlantDiverged) as info:
+        for _ in range(3000):
+            plant.step(Command(0.0, 0.0, -math.radians(25.0), 0.0), 0.02)
+    assert "stall" in info.value.reason or "attitude" in info.value.reason
+
+
+def test_model_terms_are_the_books_at_the_current_qbar(plant):
+    s = plant.reset(IC)
+    s = plant.step(Command(math.radians(3.0), 0.0, plant.trim_command.elevator_rad, plant.trim_command.throttle), 0.5)
+    terms = plant.model_terms(s)
+    ref = lateral_model_terms(AEROSONDE, s.roll_rad, s.roll_rate_rps, s.yaw_rate_rps, plant.read(P.BETA),
+                              s.speed_mps, plant.read(P.RHO))
+    for a, b in ((terms.inertia, ref.inertia), (terms.dissipation, ref.dissipation),
+                 (terms.input_matrix, ref.input_matrix)):
+        assert np.allclose(a, b, rtol=1e-5, atol=1e-9)
+    # JSBSim's air at 300 m is thinner than the book's 1.2682: M scales with the actual q-bar
+    assert plant.read(P.RHO) < AEROSONDE.rho_kgpm3
+
+
+def test_model_terms_predict_jsbsims_roll_and_yaw_acceleration(plant):
+    """Eq. 5 at trim (no rates, no sideslip): I Upsilon_ddot = M u; JSBSim's p_dot, r_dot agree."""
+    s = plant.reset(IC)
+    m = plant.model_terms(s)
+    u = np.array([math.radians(4.0), math.radians(-3.0)])
+    plant.step(Command(u[0], u[1], plant.trim_command.elevator_rad, plant.trim_command.throttle), 1 / plant.rate_hz)
+    pdot = plant._fdm["accelerations/pdot-rad_sec2"]
+    rdot = plant._fdm["accelerations/rdot-rad_sec2"]
+    pred = np.linalg.solve(m.inertia, m.input_matrix @ u - m.dissipation)
+    assert pdot == pytest.approx(pred[0], rel=5e-3) and rdot == pytest.approx(pred[1], rel=5e-3)
+
+
+def test_model_terms_unavailable_for_shipped_aircraft():
+    with JSBSimPlant("c172x") as p:
+        s = p.reset(InitialCondition(0.0, 0.0, 0.0, 50.0, 300.0))
+        with pytest.raises(NotImplementedError, match="c172x"):
+            p.model_terms(s)
+
+
+def test_thirty_degree_turn_with_roll_pd_and_holds(plant):
+    """20 s at 30 deg bank (aileron roll PD, rudder 0): holds within +-10 m / +-2 m/s, and the turn rate
+    is g tan(phi)/V (Eq. 4) within 8 % (the uncoordinated turn slips a little: the book's C_Y_beta
+    side force then carries part of the turn)."""
+    s = plant.reset(IC)
+    holds = LongitudinalHolds(300.0, 30.0, plant.trim_command, 0.02)
+    err_h = err_v = 0.0
+    ratios = []
+    for _ in range(1000):
+        e, t = holds.command(s)
+        da = 0.6 * (math.radians(30.0) - s.roll_rad) - 0.08 * s.roll_rate_rps
+        s = plant.step(Command(da, 0.0, e, t), 0.02)
+        err_h, err_v = max(err_h, abs(s.altitude_m - 300.0)), max(err_v, abs(s.speed_mps - 30.0))
+        if s.t_s > 5.0:
+            ratios.append(s.yaw_rate_rps / (G_MPS2 * math.tan(s.roll_rad) / s.speed_mps))
+    assert err_h < 10.0 and err_v < 2.0
+    assert s.roll_rad == pytest.approx(math.radians(30.0), abs=math.radians(1.0))
+    assert np.mean(ratios) == pytest.approx(1.0, abs=0.08)
+    assert err_h < 1.0 and err_v < 0.5   # what the holds actually achieve (docs/jsbsim-plant.md)
+
+
+def test_flightgear_native_fdm_over_udp():
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(5.0)
+    port = sock.getsockname()[1]
+    try:
+        with JSBSimPlant(flightgear=f"127.0.0.1:{port}") as p:
+            p.reset(IC)
+            p.step(p.trim_command, 0.2)
+            data, _ = sock.recvfrom(4096)
+    finally:
+        sock.close()
+    assert len(data) == 408 and int.from_bytes(data[:4], "big") == 24    # FGNetFDM version 24
+
+
+def test_parse_flightgear():
+    assert parse_flightgear("") == ("127.0.0.1", 5550)
+    assert parse_flightgear(":5600") == ("127.0.0.1", 5600)
+    assert parse_flightgear("10.0.0.2:5501") == ("10.0.0.2", 5501)
+    with pytest.raises(ValueError, match="port"):
+        parse_flightgear("host:99999")
