@@ -42,13 +42,14 @@ __all__ = ["ReferenceStart", "RefSample", "RefSamples", "Reference", "build_refe
            "EQ31_CONSTANT", "cross_track_m"]
 
 EQ31_CONSTANT = 5.83
-"""(1 + w t) e^(-w t) = 0.05 at w t = 4.74; the paper rounds its omega_n t_s to 5.83 (Eq. 31)."""
+"""omega_n t_s of Eq. 31 as the paper prints it. Note (1 + 5.83) e^(-5.83) = 0.020: 5.83 is the 2 % band;
+Eq. 30's 5 % band would give 4.74. We keep the paper's 5.83 (the more conservative, slower shaping)."""
 
 DEFAULT_DT_S = 0.02
 DEFAULT_ROLL_SETTLING_S = 2.5     # Eq. 31: omega_n = 5.83 / 2.5 = 2.33 rad/s for the roll shaping filter
 DEFAULT_LOOKAHEAD_S = 3.0         # look-ahead >= V * 3 s and >= the minimum turn radius (197 m at 30 m/s, 25 deg)
 DEFAULT_BLEND_RATE = 2.0          # rad/s, decay of the yaw-rate start blend
-_SETTLE_ROLL = 1e-3               # rad: the reference ends once past the last waypoint and this level
+CARROT_SPEED_FRACTION = 0.5       # the look-ahead point advances at least at this fraction of V
 
 
 class FlatnessError(ValueError):
@@ -104,11 +105,12 @@ class Reference:
     """A reference on a uniform time grid from ``t0_s`` to ``t_end_s``; straight flight after the end."""
 
     def __init__(self, t0_s: float, dt_s: float, grid: np.ndarray, speed_mps: float, waypoints_m: np.ndarray,
-                 start: ReferenceStart, start_projected: bool, max_roll_rad: float):
+                 start: ReferenceStart, start_projected: bool, max_roll_rad: float, t_path_end_s: float):
         self.t0_s = float(t0_s)
         self.dt_s = float(dt_s)
         self._grid = grid                     # (n, 8) in the order of _COLS
-        self._rows = grid.tolist()
+        self._first = grid[0].tolist()
+        self._last = grid[-1].tolist()
         self._n = grid.shape[0]
         self.t_end_s = self.t0_s + (self._n - 1) * self.dt_s
         self.speed_mps = float(speed_mps)
@@ -116,25 +118,24 @@ class Reference:
         self.start = start
         self.start_projected = start_projected   # True if the start roll/rate had to be made admissible
         self.max_roll_rad = float(max_roll_rad)
+        self.t_path_end_s = float(t_path_end_s)  # when the reference passes the last waypoint (<= t_end_s)
 
     def sample(self, t_s: float) -> RefSample:
         """The reference at ``t_s`` (s); before t0 the start values, after t_end straight flight."""
         u = (t_s - self.t0_s) / self.dt_s
         if u <= 0.0:
-            r = self._rows[0]
+            r = self._first
             return RefSample(t_s, r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7])
         i = int(u)
         if i >= self._n - 1:
-            r = self._rows[-1]
+            r = self._last
             d = (t_s - self.t_end_s) * self.speed_mps
             c, s = math.cos(r[2]), math.sin(r[2])
             return RefSample(t_s, r[0] + d * c, r[1] + d * s, r[2], 0.0, 0.0, 0.0, 0.0, 0.0)
         f = u - i
-        a = self._rows[i]
-        b = self._rows[i + 1]
-        g = 1.0 - f
-        return RefSample(t_s, g * a[0] + f * b[0], g * a[1] + f * b[1], g * a[2] + f * b[2], g * a[3] + f * b[3],
-                         g * a[4] + f * b[4], g * a[5] + f * b[5], g * a[6] + f * b[6], g * a[7] + f * b[7])
+        ab = self._grid[i:i + 2]
+        r = (ab[0] + f * (ab[1] - ab[0])).tolist()
+        return RefSample(t_s, r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7])
 
     def sample_many(self, ts: np.ndarray) -> RefSamples:
         """Vectorised :meth:`sample` for an array of times (s)."""
@@ -225,22 +226,28 @@ def _point_at(wx, wy, cum, s):
 
 
 @numba.njit(cache=True)
-def _simulate(wx, wy, x0, y0, psi0, phi0, phid0, c0, v, phi_max, omega, lookahead, blend, dt, max_steps, out):
-    """Fly the reference model on the grid; fills ``out`` (max_steps, 8), returns the number of rows."""
+def _simulate(wx, wy, x0, y0, psi0, phi0, phid0, c0, v, phi_max, omega, lookahead, carrot_speed, blend, dt,
+              max_steps, out):
+    """Fly the reference model on the grid; fills ``out`` (max_steps, 8); returns (rows, row where the
+    projection passed the last waypoint or -1)."""
     g = 9.80665
     n = wx.shape[0]
     cum = np.zeros(n)
     for k in range(n - 1):
         cum[k + 1] = cum[k] + math.hypot(wx[k + 1] - wx[k], wy[k + 1] - wy[k])
     total = cum[n - 1]
-    # initial segment: the closest of the first three
+    # initial projection: the closest of the first three segments
     seg = 0
     best = 1e300
+    s0 = 0.0
     for k in range(min(3, n - 1)):
-        s, d = _seg_proj(x0, y0, wx[k], wy[k], wx[k + 1], wy[k + 1])
+        sk, d = _seg_proj(x0, y0, wx[k], wy[k], wx[k + 1], wy[k + 1])
         if d < best - 1e-9:
             best = d
             seg = k
+            s0 = sk
+    s_here = cum[seg] + min(max(s0, 0.0), 1.0) * (cum[seg + 1] - cum[seg])
+    s_carrot = s_here + lookahead
     # exact transition of the critically damped filter z = [phi - phi_c, phi_dot] over dt and dt/2
     e1 = math.exp(-omega * dt)
     a00, a01, a10, a11 = e1 * (1 + omega * dt), e1 * dt, -e1 * omega * omega * dt, e1 * (1 - omega * dt)
@@ -250,22 +257,36 @@ def _simulate(wx, wy, x0, y0, psi0, phi0, phid0, c0, v, phi_max, omega, lookahea
     x, y, psi, phi, phid = x0, y0, psi0, phi0, phid0
     gv = g / v
     passed_end = False
+    i_end = -1
     rows = 0
     for i in range(max_steps):
         t = i * dt
-        # -- guidance: L1 toward the look-ahead point
-        while True:
-            s0, d0 = _seg_proj(x, y, wx[seg], wy[seg], wx[seg + 1], wy[seg + 1])
-            if seg < n - 2:
-                s1, d1 = _seg_proj(x, y, wx[seg + 1], wy[seg + 1], wx[seg + 2], wy[seg + 2])
-                if s0 >= 1.0 or d1 < d0:
-                    seg += 1
-                    continue
-            break
-        s_here = cum[seg] + s0 * (cum[seg + 1] - cum[seg])
-        if s_here >= total:
+        # -- progress: the closest segment between the current one and the carrot's (monotone), so loops
+        #    tighter than the turn radius are cut instead of orbited
+        k_c = seg
+        while k_c < n - 2 and cum[k_c + 1] <= s_carrot:
+            k_c += 1
+        best = 1e300
+        k_best = seg
+        s_best = 0.0
+        for k in range(seg, k_c + 1):
+            sk, d = _seg_proj(x, y, wx[k], wy[k], wx[k + 1], wy[k + 1])
+            if d < best - 1e-9:
+                best = d
+                k_best = k
+                s_best = sk
+        seg = k_best
+        if seg == n - 2:
+            s_new = cum[seg] + max(s_best, 0.0) * (cum[seg + 1] - cum[seg])   # extension beyond the end
+        else:
+            s_new = cum[seg] + min(max(s_best, 0.0), 1.0) * (cum[seg + 1] - cum[seg])
+        s_here = max(s_here, s_new)
+        if s_here >= total and not passed_end:
             passed_end = True
-        lx, ly = _point_at(wx, wy, cum, s_here + lookahead)
+            i_end = i
+        # -- the carrot: look-ahead ahead of the projection, and never slower than carrot_speed
+        s_carrot = max(s_here + lookahead, s_carrot + carrot_speed * dt)
+        lx, ly = _point_at(wx, wy, cum, s_carrot)
         l1 = math.hypot(lx - x, ly - y)
         eta = math.atan2(ly - y, lx - x) - psi
         eta = math.pi - (math.pi - eta) % (2.0 * math.pi)
@@ -310,7 +331,7 @@ def _simulate(wx, wy, x0, y0, psi0, phi0, phid0, c0, v, phi_max, omega, lookahea
         x += v * dt * (math.cos(psi) + 4.0 * math.cos(psi_m) + math.cos(psi_1)) / 6.0
         y += v * dt * (math.sin(psi) + 4.0 * math.sin(psi_m) + math.sin(psi_1)) / 6.0
         psi, phi, phid = psi_1, phi_1, phid_1
-    return rows
+    return rows, i_end
 
 
 def _clean_waypoints(waypoints_m: np.ndarray) -> np.ndarray:
@@ -368,10 +389,12 @@ def build_reference(waypoints_m: np.ndarray, t0_s: float, start: ReferenceStart,
     t_max = 2.0 * (length + dist0) / speed_mps + 60.0
     max_steps = int(t_max / dt_s) + 2
     out = np.empty((max_steps, 8))
-    rows = _simulate(np.ascontiguousarray(w[:, 0]), np.ascontiguousarray(w[:, 1]), float(start.x_m),
+    rows, i_end = _simulate(np.ascontiguousarray(w[:, 0]), np.ascontiguousarray(w[:, 1]), float(start.x_m),
                      float(start.y_m), float(start.yaw_rad), phi0, phid0, c0, float(speed_mps), float(max_roll_rad),
-                     omega, la, float(blend_rate_rps), float(dt_s), max_steps, out)
+                     omega, la, CARROT_SPEED_FRACTION * float(speed_mps), float(blend_rate_rps), float(dt_s),
+                     max_steps, out)
     grid = out[:rows].copy()
     # exact in continuous time; remove float rounding only (|phi| <= phi_max is the contract)
     np.clip(grid[:, 5], -max_roll_rad, max_roll_rad, out=grid[:, 5])
-    return Reference(t0_s, dt_s, grid, speed_mps, w, start, projected, max_roll_rad)
+    t_path_end = t0_s + (i_end if i_end >= 0 else rows - 1) * dt_s
+    return Reference(t0_s, dt_s, grid, speed_mps, w, start, projected, max_roll_rad, t_path_end)
