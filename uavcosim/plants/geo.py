@@ -11,7 +11,7 @@ at 2.5 km). The map is linear, hence its inverse is exact and the round trip is 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 WGS84_A_M = 6378137.0
 """WGS-84 semi-major axis, m."""
@@ -37,12 +37,16 @@ class LocalTangentPlane:
     lat0_deg: float
     lon0_deg: float
     h0_m: float = 0.0
+    _k: tuple[float, float, float, float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not (-89.0 <= self.lat0_deg <= 89.0):
             raise ValueError(f"origin latitude {self.lat0_deg} deg: must be within +-89 deg")
         if not (-180.0 <= self.lon0_deg <= 180.0):
             raise ValueError(f"origin longitude {self.lon0_deg} deg: must be within +-180 deg")
+        k_lat, k_lon = self.metres_per_rad
+        # cached for the per-tick conversions: (lat0, lon0 in rad, m per rad lat, m per rad lon)
+        object.__setattr__(self, "_k", (math.radians(self.lat0_deg), math.radians(self.lon0_deg), k_lat, k_lon))
 
     @property
     def metres_per_rad(self) -> tuple[float, float]:
@@ -59,11 +63,11 @@ class LocalTangentPlane:
 
     def to_geodetic(self, x_m: float, y_m: float) -> tuple[float, float]:
         """Local (x north, y east) in m -> (latitude, longitude) in radians."""
-        k_lat, k_lon = self.metres_per_rad
-        return math.radians(self.lat0_deg) + x_m / k_lat, math.radians(self.lon0_deg) + y_m / k_lon
+        lat0, lon0, k_lat, k_lon = self._k
+        return lat0 + x_m / k_lat, lon0 + y_m / k_lon
 
     def to_local(self, lat_rad: float, lon_rad: float) -> tuple[float, float]:
         """(latitude, longitude) in radians -> local (x north, y east) in m."""
-        k_lat, k_lon = self.metres_per_rad
-        dlon = (lon_rad - math.radians(self.lon0_deg) + math.pi) % (2.0 * math.pi) - math.pi
-        return (lat_rad - math.radians(self.lat0_deg)) * k_lat, dlon * k_lon
+        lat0, lon0, k_lat, k_lon = self._k
+        dlon = (lon_rad - lon0 + math.pi) % (2.0 * math.pi) - math.pi
+        return (lat_rad - lat0) * k_lat, dlon * k_lon

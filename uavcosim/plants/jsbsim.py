@@ -80,6 +80,10 @@ class SurfaceScale:
     rudder_rad: float
 
 
+_RHO_SI = P.RHO.to_si(1.0)
+_MAX_ROLL_RAD = math.radians(85.0)
+_MAX_PITCH_RAD = math.radians(60.0)
+
 NOMINAL_SCALE = SurfaceScale(math.radians(25.0), math.radians(25.0), math.radians(30.0))
 
 
@@ -178,6 +182,9 @@ class JSBSimPlant:
         fdm = jsbsim.FGFDMExec(jsbsim.get_default_root_dir())
         fdm.set_debug_level(0)
         fdm.set_aircraft_path(str(path))
+        # the model's own <output> files (c172x opens a CSV even with output disabled) go to a temp dir
+        self._tmp = tempfile.TemporaryDirectory(prefix="uavcosim-jsbsim-")
+        fdm.set_output_path(self._tmp.name)
         try:
             ok = fdm.load_model(self.aircraft)
         except jsbsim.BaseError as exc:
@@ -196,8 +203,11 @@ class JSBSimPlant:
         self.airframe: Airframe | None = self._airframe_from_model()
         if flightgear is not None:
             self._setup_flightgear(flightgear)
+        else:
+            fdm.disable_output()  # no files from the model's own <output> directives
         n = self._node
         self._w_cmd = (n(P.AILERON_CMD), n(P.ELEVATOR_CMD), n(P.RUDDER_CMD), n(P.THROTTLE_CMD))
+        self._beta, self._rho = n(P.BETA), n(P.RHO)
         self._r = tuple(
             n(p)
             for p in (
@@ -269,7 +279,6 @@ class JSBSimPlant:
 
     def _setup_flightgear(self, spec: str) -> None:
         host, port = parse_flightgear(spec)
-        self._tmp = tempfile.TemporaryDirectory(prefix="uavcosim-fg-")
         out = Path(self._tmp.name) / "flightgear.xml"
         out.write_text(
             '<?xml version="1.0"?>\n'
@@ -378,20 +387,19 @@ class JSBSimPlant:
         return self._read_state(check=True)
 
     def _read_state(self, check: bool = False) -> VehicleState:
-        (t, lat, lon, h, agl, vt, vn, ve, hdot, phi, theta, psi, phidot, thetadot, psidot, alpha) = (
+        (t, lat, lon, h, agl, vt, vn, ve, hdot, phi, theta, psi, phidot, thetadot, psidot, alpha) = [
             node.get_double_value() for node in self._r
-        )
+        ]
         x, y = self.geo.to_local(lat, lon)
         # continuous yaw: unwrap JSBSim's psi (0..2 pi) against the previous sample
         yaw = self._yaw_prev + ((psi - self._yaw_prev + math.pi) % (2.0 * math.pi) - math.pi)
         self._yaw_prev = yaw
-        speed = vt * FT_M
         state = VehicleState(
             t_s=t - self._t0,
             x_m=x,
             y_m=y,
             altitude_m=h * FT_M,
-            speed_mps=speed,
+            speed_mps=vt * FT_M,
             course_rad=math.atan2(ve, vn),
             roll_rad=phi,
             roll_rate_rps=phidot,
@@ -402,9 +410,17 @@ class JSBSimPlant:
             climb_rate_mps=hdot * FT_M,
         )
         if check:
-            reason = self._divergence(state, agl * FT_M, alpha)
-            if reason:
-                raise PlantDiverged(reason)
+            agl_m = agl * FT_M
+            # cheap envelope test first; the reason is worked out only when something is off
+            if not (
+                math.isfinite(x + y + h + vt + phi + theta + psi + alpha + agl)
+                and agl_m >= self.min_altitude_m
+                and alpha <= self.max_alpha_rad
+                and state.speed_mps <= self._max_speed_mps
+                and abs(phi) <= _MAX_ROLL_RAD
+                and abs(theta) <= _MAX_PITCH_RAD
+            ):
+                raise PlantDiverged(self._divergence(state, agl_m, alpha))
         return state
 
     def _divergence(self, s: VehicleState, agl_m: float, alpha: float) -> str:
@@ -423,12 +439,12 @@ class JSBSimPlant:
             )
         if s.speed_mps > self._max_speed_mps:
             return f"overspeed: {s.speed_mps:.1f} m/s > {self._max_speed_mps:.1f} m/s at t = {s.t_s:.2f} s"
-        if abs(s.roll_rad) > math.radians(85.0) or abs(s.pitch_rad) > math.radians(60.0):
+        if abs(s.roll_rad) > _MAX_ROLL_RAD or abs(s.pitch_rad) > _MAX_PITCH_RAD:
             return (
                 f"attitude upset: roll {math.degrees(s.roll_rad):.0f} deg, pitch "
                 f"{math.degrees(s.pitch_rad):.0f} deg at t = {s.t_s:.2f} s"
             )
-        return ""
+        return f"left the envelope at t = {s.t_s:.2f} s"
 
     def model_terms(self, state: VehicleState) -> ModelTerms:
         """I, dF/dUpsilon_dot and M of Eq. 5 from the aircraft's own data at the current q-bar.
@@ -448,9 +464,9 @@ class JSBSimPlant:
             state.roll_rad,
             state.roll_rate_rps,
             state.yaw_rate_rps,
-            self._get(P.BETA),
+            self._beta.get_double_value(),
             state.speed_mps,
-            self._get(P.RHO),
+            self._rho.get_double_value() * _RHO_SI,
         )
 
     def bare_steps(self, n: int) -> None:
@@ -463,6 +479,7 @@ class JSBSimPlant:
         """Release the FGFDMExec (JSBSim holds static state); safe to call more than once."""
         self._w_cmd = ()
         self._r = ()
+        self._beta = self._rho = None
         self._nodes = {}
         self._pm = None
         self._fdm = None
