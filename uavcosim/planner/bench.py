@@ -12,7 +12,8 @@ pymdptoolbox 4.0b3 is used through two thin subclasses that only change its set-
   run; instead the flattened matrices are checked row-stochastic here once;
 * ValueIteration's iteration bound (``_boundIter``, O(S^2 A), minutes at 10^5 states) is not computed;
   ``max_iter`` is set explicitly (10 (layers + 2); the time-expanded DAG converges exactly after layers + 1
-  sweeps);
+  sweeps) and ``epsilon`` = 1e-300, so both stop only when the values no longer change (its span criterion
+  with a practical epsilon stops early and leaves the tiny far-from-target values unconverged);
 * PolicyIteration runs with iterative evaluation (its matrix evaluation solves a dense S x S system) and its
   policy matrix is assembled sparse (the library builds it dense, S^2 floats).
 """
@@ -227,9 +228,9 @@ def _bench_size(side: int, layers: int, quick: bool) -> list[dict[str, Any]]:
         _check_stochastic(mats)
         max_iter = 10 * (layers + 2)
         if name == "pymdptoolbox-vi":
-            solver = ToolboxVI(mats, flat.reward, model.discount, epsilon=1e-10, max_iter=max_iter)
+            solver = ToolboxVI(mats, flat.reward, model.discount, epsilon=1e-300, max_iter=max_iter)
         else:
-            solver = ToolboxPI(mats, flat.reward, model.discount, epsilon=1e-10, max_iter=max_iter,
+            solver = ToolboxPI(mats, flat.reward, model.discount, epsilon=1e-300, max_iter=max_iter,
                                eval_max_iter=max_iter)
         ms, peak, _ = _peak_mb(solver.run)
         v = flat.unflatten(np.array(solver.V))

@@ -431,13 +431,15 @@ def flatten(model: Model) -> FlatMDP:
                    shape=(nx, ny))
 
 
-def solve_policy_iteration(model: Model, theta: float = 1e-12, max_iter: int = 100_000,
+def solve_policy_iteration(model: Model, theta: float = 1e-300, max_iter: int = 100_000,
                            flat: FlatMDP | None = None) -> Solution:
     """Policy iteration exactly as Appendix B, on the flattened MDP (the reference solver; slow).
 
     1. Initialisation: V = 0, pi = action 0 everywhere.
     2. Policy evaluation: repeat V(s) <- sum_s' P^pi [R + gamma V(s')] over all s (a synchronous sweep) until
-       the largest change theta_k < ``theta``.
+       the largest change theta_k < ``theta``. The default 1e-300 means "until nothing changes": on the
+       time-expanded DAG that happens after T + 1 sweeps, and it keeps the far-from-target values (as small
+       as 20 * 0.6**d) exact instead of cutting them off at an absolute tolerance.
     3. Policy improvement: pi(s) <- argmax_a sum_s' P^a [R + gamma V(s')]; an action is replaced only when
        the new one is strictly better (by more than 1e-14 relative), so ties cannot make it cycle; stop when
        no action changed, else go to 2.
