@@ -4,7 +4,7 @@ Only this module wires planner, reference, controller and plant together (``DESI
 tick (``controller.rate_hz``):
 
 1. sense: the plant's true state plus band-limited noise on roll, yaw and position (Sec. 5.1);
-2. predict conflicts with every intruder from its current state (Eq. 7-10); replan every
+2. predict conflicts with every intruder from its current state (Eq. 7-10, checked at 10 Hz); replan every
    ``planner.replan_period_s`` and at once when a new conflict appears; a plan becomes a flatness
    reference (Sec. 3.4) that starts from the vehicle's current state;
 3. the PBC (Eq. 42) turns the reference into aileron and rudder, saturated to Eq. 6; the longitudinal
@@ -36,10 +36,12 @@ from uavcosim.planner.flatness import ReferenceStart, build_reference
 from uavcosim.planner.predict import predict_conflicts
 from uavcosim.plants.base import Command, InitialCondition, Limits, Plant, PlantDiverged
 from uavcosim.scenario import Scenario
-from uavcosim.world import World, rect_clearance
+from uavcosim.world import World, intruder_state, rect_clearance
 
 __all__ = ["PlantKind", "make_plant", "simulate", "limits_of"]
 
+CONFLICT_CHECK_HZ = 10.0
+"""Rate (Hz) of the closest-approach check that triggers an immediate replan on a new conflict."""
 _MAX_ELEVATOR_RAD = math.radians(25.0)  # elevator range used to normalise the MAVLink pitch channel
 
 
@@ -109,6 +111,16 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
     ref_roll_max = math.radians(sc.controller.reference_max_roll_deg)
     r_safe = sc.planner.safety_distance_m
     n_intr = len(sc.intruders)
+    check_every = max(1, int(round(sc.controller.rate_hz / CONFLICT_CHECK_HZ)))
+    # ground truth of the moving parts at every tick, computed once (vectorised)
+    t_grid = np.arange(n_ticks + 1) * dt
+    if n_intr:
+        tracks = [intruder_state(it, t_grid) for it in sc.intruders]
+        intr_pos_all = np.stack([tr[0] for tr in tracks], axis=1)   # (ticks, K, 2)
+        intr_vel_all = np.stack([tr[1] for tr in tracks], axis=1)
+    else:
+        intr_pos_all = intr_vel_all = np.zeros((n_ticks + 1, 0, 2))
+    target_all = world.target_at(t_grid)
 
     planner = Planner(sc)
     lim = limits_of(sc)
@@ -139,8 +151,8 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
         for k in range(n_ticks + 1):
             t = k * dt
             k_last = k
-            intr_pos, intr_vel = world.intruders_at(t)
-            target_xy = world.target_at(t)
+            intr_pos, intr_vel = intr_pos_all[k], intr_vel_all[k]
+            target_xy = target_all[k]
             # -- log the true state of this tick
             log["t_s"][k] = t
             log["x_m"][k], log["y_m"][k] = state.x_m, state.y_m
@@ -162,7 +174,7 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
             # -- predict and replan
             t0 = time.perf_counter()
             new_conflict = False
-            if n_intr:
+            if n_intr and k % check_every == 0:
                 pred = predict_conflicts(meas_xy, state.velocity_mps, intr_pos, intr_vel, r_safe,
                                          sc.planner.lookahead_s)
                 new_conflict = bool(np.any(pred.conflict & ~in_conflict))
