@@ -110,8 +110,9 @@ def test_deflections_never_exceed_limits(phi, phid, psid, beta, v, err, acc, w_r
 def test_storage_function_non_increasing_closed_loop():
     """Eq. 48: noise-free, unsaturated, H(e, e_dot) never increases and dH/dt = -e_dot^T k1 e_dot.
 
-    The control is recomputed every 1 ms (a continuous-time approximation of Eq. 42) on the simplified plant;
-    the reference is analytic with exact derivatives, starting from an initial error."""
+    The control is recomputed every 1 ms (a continuous-time approximation of Eq. 42) on the simplified plant
+    with the exact model terms (sideslip included, the premise of Eq. 43-48); the reference is analytic with
+    exact derivatives, starting from an initial error."""
     c = PBCController(SPEC, LIM)
     dt = 1e-3
 
@@ -126,7 +127,7 @@ def test_storage_function_non_increasing_closed_loop():
         hs, hdot_pred = [], []
         for k in range(6000):
             t = k * dt
-            terms = p.model_terms(s)
+            terms = p.exact_model_terms(s)
             r = ref_at(t)
             out = c.command(meas_of(s), r, terms)
             assert not out.saturated
@@ -144,15 +145,20 @@ def test_storage_function_non_increasing_closed_loop():
     np.testing.assert_allclose(hdot, 0.5 * (hp[:-1] + hp[1:]), rtol=1e-2, atol=1e-3 * abs(hp.min()))   # 1-ms ZOH
 
 
-def fly_reference(waypoints, noise_on, seed=1, heading=0.0, spec=SPEC, replan_every_s=None):
-    """Closed loop at 50 Hz on the simplified plant (200 Hz) along a flatness reference; returns the errors."""
+def fly_reference(waypoints, noise_on, seed=1, heading=0.0, spec=SPEC, replan_every_s=None, plant_airframe=AEROSONDE):
+    """Closed loop at 50 Hz on the simplified plant (200 Hz) along a flatness reference; returns the errors.
+
+    The controller's model terms always come from the nominal airframe (``SimplifiedPlant.model_terms`` of a
+    nominal plant), the flown plant may be a perturbed one (model mismatch)."""
     dt = 0.02
     ctl = PBCController(spec, LIM)
     noise = SensorNoise(NoiseSpec(enabled=noise_on), np.random.default_rng(seed))
     phi_max = math.radians(spec.reference_max_roll_deg)
     errs, defl = [], []
-    with SimplifiedPlant(limits=LIM) as p:
+    nominal = SimplifiedPlant(limits=LIM)
+    with SimplifiedPlant(airframe=plant_airframe, limits=LIM) as p:
         s = p.reset(InitialCondition(float(waypoints[0, 0]), float(waypoints[0, 1]), heading, V, 300.0))
+        nominal.reset(InitialCondition(0.0, 0.0, 0.0, V, 300.0))
         ref = build_reference(waypoints, 0.0, ReferenceStart(s.x_m, s.y_m, s.yaw_rad, 0.0, 0.0, 0.0), V, phi_max)
         for k in range(int((ref.t_path_end_s + 5.0) / dt)):
             t = k * dt
@@ -162,7 +168,7 @@ def fly_reference(waypoints, noise_on, seed=1, heading=0.0, spec=SPEC, replan_ev
                 ref = build_reference(waypoints, t, ReferenceStart(s.x_m + d_x, s.y_m + d_y, m.yaw_rad, m.yaw_rate_rps,
                                                                    m.roll_rad, m.roll_rate_rps), V, phi_max)
             r = ref.sample(t)
-            out = ctl.command(m, r, p.model_terms(s))
+            out = ctl.command(m, r, nominal.model_terms(s))
             errs.append((s.roll_rad - r.roll_rad, wrap_pi(s.yaw_rad - r.yaw_rad), s.roll_rad))
             defl.append((out.aileron_rad, out.rudder_rad))
             s = p.step(Command(out.aileron_rad, out.rudder_rad), dt)
@@ -194,6 +200,20 @@ def test_tracks_90_deg_turn_within_3_deg(noise_on):
 
 def test_tracks_zigzag_with_replanning_within_3_deg():
     (roll_err, yaw_err, roll_max), _ = fly_reference(zigzag(), True, heading=math.atan2(1, 2), replan_every_s=1.0)
+    assert roll_err <= 3.0 and yaw_err <= 3.0 and roll_max <= 30.0
+
+
+PERTURBED = dataclasses.replace(AEROSONDE, c_ell_p=AEROSONDE.c_ell_p * 1.3, c_n_r=AEROSONDE.c_n_r * 0.7,
+                                c_n_beta=AEROSONDE.c_n_beta * 0.7, c_ell_delta_a=AEROSONDE.c_ell_delta_a * 0.8,
+                                c_n_delta_r=AEROSONDE.c_n_delta_r * 0.8, jx=AEROSONDE.jx * 1.2, jz=AEROSONDE.jz * 1.2)
+
+
+@pytest.mark.parametrize("path", ["corner", "zigzag"])
+def test_robust_to_model_mismatch(path):
+    """Plant derivatives, control power and inertia 20-30 % off the controller's model: still within 3 deg."""
+    w, h = (corner(90.0), 0.0) if path == "corner" else (zigzag(), math.atan2(1, 2))
+    (roll_err, yaw_err, roll_max), (ail, rud) = fly_reference(w, True, heading=h, replan_every_s=1.0,
+                                                              plant_airframe=PERTURBED)
     assert roll_err <= 3.0 and yaw_err <= 3.0 and roll_max <= 30.0
 
 

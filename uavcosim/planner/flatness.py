@@ -47,7 +47,8 @@ Eq. 30's 5 % band would give 4.74. We keep the paper's 5.83 (the more conservati
 
 DEFAULT_DT_S = 0.02
 DEFAULT_ROLL_SETTLING_S = 2.5     # Eq. 31: omega_n = 5.83 / 2.5 = 2.33 rad/s for the roll shaping filter
-DEFAULT_LOOKAHEAD_S = 3.0         # look-ahead >= V * 3 s and >= the minimum turn radius (197 m at 30 m/s, 25 deg)
+DEFAULT_LOOKAHEAD_S = 3.0         # look-ahead >= V * 3 s ...
+DEFAULT_LOOKAHEAD_TURN_RADII = 1.0  # ... and >= this many minimum turn radii (197 m at 30 m/s, 25 deg)
 DEFAULT_BLEND_RATE = 2.0          # rad/s, decay of the yaw-rate start blend
 CARROT_SPEED_FRACTION = 0.5       # the look-ahead point advances at least at this fraction of V
 
@@ -372,7 +373,8 @@ def build_reference(waypoints_m: np.ndarray, t0_s: float, start: ReferenceStart,
     if dt_s <= 0 or roll_settling_time_s <= 0 or blend_rate_rps <= 0:
         raise FlatnessError("build_reference: dt_s, roll_settling_time_s and blend_rate_rps must be > 0")
     r_min = speed_mps**2 / (G_MPS2 * math.tan(max_roll_rad))
-    la = max(DEFAULT_LOOKAHEAD_S * speed_mps, r_min) if lookahead_m is None else float(lookahead_m)
+    la = (max(DEFAULT_LOOKAHEAD_S * speed_mps, DEFAULT_LOOKAHEAD_TURN_RADII * r_min) if lookahead_m is None
+          else float(lookahead_m))
     if not (math.isfinite(la) and la > 0):
         raise FlatnessError(f"build_reference: lookahead_m must be > 0, got {lookahead_m!r}")
     w = _clean_waypoints(waypoints_m)

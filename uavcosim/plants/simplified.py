@@ -157,7 +157,18 @@ class SimplifiedPlant:
         return self._state()
 
     def model_terms(self, state: VehicleState) -> ModelTerms:
-        """Eq. 5 terms at ``state`` (sideslip = wrap(course - yaw)), for the PBC of Eq. 42."""
+        """Eq. 5 terms at ``state`` for the PBC of Eq. 42, evaluated at zero sideslip as Appendix A does.
+
+        The sideslip (weathercock) moment C_n_beta beta is a passive restoring moment that turns the nose
+        toward the velocity; the controller should not cancel it (cancelling it exactly makes the yaw loop
+        depend on knowing C_n_beta precisely: with 30 % error and the default yaw gain the nose diverges from
+        the velocity, see ``docs/pbc.md``). :meth:`exact_model_terms` gives the terms the plant integrates.
+        """
+        return lateral_model_terms(self.airframe, state.roll_rad, state.roll_rate_rps, state.yaw_rate_rps, 0.0,
+                                   state.speed_mps, self.rho_kgpm3)
+
+    def exact_model_terms(self, state: VehicleState) -> ModelTerms:
+        """Eq. 5 terms exactly as the plant integrates them (sideslip = wrap(course - yaw))."""
         beta = wrap_angle(state.course_rad - state.yaw_rad)
         return lateral_model_terms(self.airframe, state.roll_rad, state.roll_rate_rps, state.yaw_rate_rps, beta,
                                    state.speed_mps, self.rho_kgpm3)
