@@ -287,28 +287,38 @@ def _action_between(di, dj):
 
 @njit(cache=True)
 def _shortcut(blocked, target_ij, cells_i, cells_j, acts, n, a0, reached, out_i, out_j, out_a):
-    """Remove the detours a depth-first search leaves: from each kept cell jump to the farthest later path
-    cell that is its 8-neighbour, when the jump keeps heading continuity with the actions before and after,
-    every later cell (now entered earlier) is still free at its new layer, and the target is still entered at
-    its layer. The result is a subsequence of the path, so it never revisits a cell. Returns its length.
+    """Straighten the path a depth-first search returns (string pulling along the 8 headings).
+
+    From each kept cell k, replace the sub-path up to the farthest later path cell m that lies on a straight
+    line from k along one of the 8 headings by that straight run of L <= m - k moves, when: the run's heading
+    is within one 45 deg step of the action before k and of the action leaving m; every run cell is on the
+    grid, free at the layer it is now entered, and on no other kept or later cell of the path; every later
+    cell, now entered L - (m - k) layers earlier, is still free then; and the target is still entered at its
+    layer. All three checks of Remark 4 therefore hold on the result. Returns the new length.
     """
     T = blocked.shape[0] - 1
+    nx = blocked.shape[1]
+    ny = blocked.shape[2]
+    used = np.zeros((nx, ny), dtype=np.int64)     # how many cells of (kept prefix + remaining old path) are here
+    for r in range(n + 1):
+        used[cells_i[r], cells_j[r]] += 1
     out_i[0] = cells_i[0]
     out_j[0] = cells_j[0]
     out_a[0] = a0
     k = 0        # old index of the last kept cell
-    shift = 0    # old index - new index of the cells after it
-    m_new = 0
+    m_new = 0    # its new index
     while k < n:
         prev = out_a[m_new]
-        chosen = k + 1
-        a_chosen = acts[k + 1]
+        best_m = -1
+        best_a = -1
+        best_len = 0
         for m in range(n, k + 1, -1):
             di = cells_i[m] - cells_i[k]
             dj = cells_j[m] - cells_j[k]
-            if max(abs(di), abs(dj)) != 1:
+            L = max(abs(di), abs(dj))
+            if L > m - k or not (di == 0 or dj == 0 or abs(di) == abs(dj)):
                 continue
-            a = _action_between(di, dj)
+            a = _action_between(di // L, dj // L)
             d = abs(a - prev) % 8
             if min(d, 8 - d) > 1:
                 continue
@@ -316,26 +326,48 @@ def _shortcut(blocked, target_ij, cells_i, cells_j, acts, n, a0, reached, out_i,
                 d = abs(acts[m + 1] - a) % 8
                 if min(d, 8 - d) > 1:
                     continue
-            s_new = shift + (m - k - 1)
             ok = True
-            for r in range(m, n + 1):
-                if blocked[min(r - s_new, T), cells_i[r], cells_j[r]]:
+            # the old cells k+1..m-1 leave the path: run cells may reuse them, nothing else
+            for r in range(k + 1, m):
+                used[cells_i[r], cells_j[r]] -= 1
+            for s in range(1, L):
+                ci = cells_i[k] + s * DI[a]
+                cj = cells_j[k] + s * DJ[a]
+                if used[ci, cj] > 0 or blocked[min(m_new + s, T), ci, cj]:
                     ok = False
                     break
+            shift = (m - k) - L
+            if ok:
+                for r in range(m, n + 1):
+                    if blocked[min(r - (k - m_new) - shift, T), cells_i[r], cells_j[r]]:
+                        ok = False
+                        break
             if ok and reached:
-                layer = min(n - s_new, T)
+                layer = min(n - (k - m_new) - shift, T)
                 if target_ij[layer, 0] != cells_i[n] or target_ij[layer, 1] != cells_j[n]:
                     ok = False
             if ok:
-                chosen = m
-                a_chosen = a
-                shift = s_new
+                best_m = m
+                best_a = a
+                best_len = L
                 break
-        m_new += 1
-        out_i[m_new] = cells_i[chosen]
-        out_j[m_new] = cells_j[chosen]
-        out_a[m_new] = a_chosen
-        k = chosen
+            for r in range(k + 1, m):
+                used[cells_i[r], cells_j[r]] += 1
+        if best_m < 0:
+            m_new += 1
+            out_i[m_new] = cells_i[k + 1]
+            out_j[m_new] = cells_j[k + 1]
+            out_a[m_new] = acts[k + 1]
+            k += 1
+            continue
+        for s in range(1, best_len + 1):
+            m_new += 1
+            out_i[m_new] = cells_i[k] + s * DI[best_a]
+            out_j[m_new] = cells_j[k] + s * DJ[best_a]
+            out_a[m_new] = best_a
+            if s < best_len:
+                used[out_i[m_new], out_j[m_new]] += 1
+        k = best_m
     return m_new
 
 
