@@ -123,11 +123,37 @@ def test_model_terms_predict_jsbsims_roll_and_yaw_acceleration(plant):
     assert pdot == pytest.approx(pred[0], rel=5e-3) and rdot == pytest.approx(pred[1], rel=5e-3)
 
 
-def test_model_terms_unavailable_for_shipped_aircraft():
+def test_identification_recovers_the_books_derivatives(plant):
+    """The identification used for shipped aircraft, run on the aerosonde, gives back the book's numbers.
+
+    Exception by physics, not error: JSBSim's identified C_Y_beta is the body-axis derivative, the book's
+    wind-axis C_Y_beta minus the drag coefficient (the drag vector turns with beta)."""
+    plant.reset(IC)
+    idf = plant.identify_airframe(IC)
+    for name in ("c_ell_beta", "c_ell_p", "c_ell_r", "c_ell_delta_a", "c_ell_delta_r", "c_n_beta", "c_n_p",
+                 "c_n_r", "c_n_delta_a", "c_n_delta_r", "c_y_delta_r", "c_m_alpha", "c_m_q", "c_m_delta_e",
+                 "c_l_alpha", "c_l_delta_e", "c_l_0", "c_m_0"):
+        assert getattr(idf, name) == pytest.approx(getattr(AEROSONDE, name), rel=1e-3, abs=1e-6), name
+    c_d_trim = idf.c_d_p
+    assert idf.c_y_beta == pytest.approx(AEROSONDE.c_y_beta - c_d_trim, rel=2e-3)
+    assert idf.jx == pytest.approx(AEROSONDE.jx, rel=1e-6) and idf.jxz == pytest.approx(AEROSONDE.jxz, rel=1e-5)
+
+
+def test_shipped_aircraft_get_identified_model_terms_that_predict_jsbsim():
+    """c172x has no book data: its derivatives are identified at the trim point, and Eq. 5 with them
+    predicts JSBSim's roll and yaw accelerations 0.3 s into an aileron/rudder step (surfaces settled,
+    rates and sideslip building up) within 5 % of the step's acceleration."""
     with JSBSimPlant("c172x") as p:
         s = p.reset(InitialCondition(0.0, 0.0, 0.0, 50.0, 300.0))
-        with pytest.raises(NotImplementedError, match="c172x"):
-            p.model_terms(s)
+        assert p.airframe_source == "identified" and p.airframe.c_ell_delta_a > 0 and p.airframe.c_n_r < 0
+        u = np.array([math.radians(4.0), math.radians(-3.0)])
+        s = p.step(Command(u[0], u[1], p.trim_command.elevator_rad, p.trim_command.throttle), 0.3)
+        m = p.model_terms(s)
+        pred = np.linalg.solve(m.inertia, m.input_matrix @ u - m.dissipation)
+        pdot, rdot = p._fdm["accelerations/pdot-rad_sec2"], p._fdm["accelerations/rdot-rad_sec2"]
+        scale = np.abs(np.linalg.solve(m.inertia, m.input_matrix @ u))
+    assert abs(pdot - pred[0]) < 0.05 * scale[0]
+    assert abs(rdot / math.cos(s.roll_rad) - pred[1]) < 0.05 * scale[1]   # psi_ddot ~ r_dot / cos(phi)
 
 
 def test_thirty_degree_turn_with_roll_pd_and_holds(plant):

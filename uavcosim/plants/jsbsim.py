@@ -27,6 +27,7 @@ elevator is commanded in absolute terms and ``trim_command.elevator_rad`` is its
 
 from __future__ import annotations
 
+import logging
 import math
 import tempfile
 import warnings
@@ -64,6 +65,52 @@ PROJECT_AIRCRAFT_DIR = Path(uavcosim.__file__).resolve().parents[1] / "aircraft"
 AILERON_SIGN = +1.0
 ELEVATOR_SIGN = +1.0
 RUDDER_SIGN = +1.0
+
+
+_LOG = logging.getLogger("uavcosim.jsbsim")
+_JSBSIM_LEVELS = {0: logging.DEBUG, 1: logging.DEBUG, 2: logging.INFO, 3: logging.WARNING, 4: logging.ERROR,
+                  5: logging.CRITICAL, 6: logging.INFO}
+_BENIGN = ("unable to open the file", "Output to this file is disabled")
+
+
+class JSBSimLogBridge(jsbsim.FGLogger):
+    """Routes JSBSim's log records into Python's :mod:`logging` (logger ``uavcosim.jsbsim``).
+
+    JSBSim prints to stdout by default; the closed loop's outputs must stay clean. One known benign
+    record is demoted to DEBUG: JSBSim re-opens a model's own CSV output on every ``run_ic`` and
+    reports that it cannot (c172x declares one), although output is disabled.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._level = logging.INFO
+        self._parts: list[str] = []
+
+    def set_level(self, level) -> None:
+        self._level = _JSBSIM_LEVELS.get(int(level), logging.INFO)
+        self._parts = []
+
+    def file_location(self, filename: str, line: int) -> None:
+        self._parts.append(f"{filename}:{line}: ")
+
+    def message(self, message: str) -> None:
+        self._parts.append(message)
+
+    def format(self, format) -> None:  # noqa: A002 (JSBSim's name)
+        pass
+
+    def flush(self) -> None:
+        text = "".join(self._parts).strip()
+        self._parts = []
+        if text:
+            level = logging.DEBUG if any(b in text for b in _BENIGN) else self._level
+            _LOG.log(level, "%s", text)
+
+
+def _install_log_bridge() -> None:
+    """Make JSBSim log through :class:`JSBSimLogBridge` in this thread (idempotent)."""
+    if not isinstance(jsbsim.get_logger(), JSBSimLogBridge):
+        jsbsim.set_logger(JSBSimLogBridge())
 
 
 @dataclass(frozen=True, slots=True)
@@ -178,6 +225,7 @@ class JSBSimPlant:
 
         adir = Path(aircraft_dir) if aircraft_dir is not None else PROJECT_AIRCRAFT_DIR
         path = resolve_aircraft(self.aircraft, adir)
+        _install_log_bridge()
         jsbsim.FGJSBBase().debug_lvl = 0  # JSBSim's static console level: no start-up banner
         fdm = jsbsim.FGFDMExec(jsbsim.get_default_root_dir())
         fdm.set_debug_level(0)
@@ -201,6 +249,7 @@ class JSBSimPlant:
             self._optional(P.RUDDER_MAX, NOMINAL_SCALE.rudder_rad),
         )
         self.airframe: Airframe | None = self._airframe_from_model()
+        self.airframe_source = "model" if self.airframe is not None else "none"
         if flightgear is not None:
             self._setup_flightgear(flightgear)
         else:
@@ -261,9 +310,7 @@ class JSBSimPlant:
             book[nm] = self._pm.get_node(key).get_double_value()
         fdm = self._fdm
         fdm.run_ic()  # evaluates mass balance so that get_J is filled
-        with warnings.catch_warnings():  # JSBSim returns a numpy.matrix
-            warnings.simplefilter("ignore", PendingDeprecationWarning)
-            j = np.asarray(fdm.get_mass_balance().get_J()) * SLUGFT2_KGM2
+        j = self._inertia_si()
         return Airframe(
             name=self.aircraft,
             mass_kg=fdm["inertia/mass-slugs"] * 14.593902937206364,
@@ -319,23 +366,12 @@ class JSBSimPlant:
                 f"aircraft {self.aircraft!r}: cannot trim at speed {ic.speed_mps} m/s, altitude "
                 f"{ic.altitude_m} m (need speed > 0 and altitude > {self.min_altitude_m} m)"
             )
-        errors = []
-        for mode, label in ((1, "full"), (0, "longitudinal")):
-            self._apply_ic(ic)
-            try:
-                self._fdm.do_trim(mode)
-            except jsbsim.BaseError as exc:
-                errors.append(f"{label}: {exc}")
-                continue
-            if self._trimmed_state_ok():
-                self.trim_mode = label
-                break
-            errors.append(f"{label}: trimmed state not finite / not level")
-        else:
-            raise PlantSetupError(
-                f"aircraft {self.aircraft!r}: JSBSim trim failed for level flight at "
-                f"{ic.speed_mps:.1f} m/s, altitude {ic.altitude_m:.0f} m ({'; '.join(errors)})"
-            )
+        self._trim(ic)
+        if self.airframe_source != "model":
+            # no book data in the model: identify the derivatives at this trim point, then trim again
+            self.airframe = self.identify_airframe(ic)
+            self.airframe_source = "identified"
+            self._trim(ic)
         # move the trim solution: roll/yaw into the trim tabs, elevator into the absolute command
         a = self._get(P.AILERON_CMD) + self._get(P.ROLL_TRIM)
         r = self._get(P.RUDDER_CMD) + self._get(P.YAW_TRIM)
@@ -359,6 +395,147 @@ class JSBSimPlant:
         self._yaw_prev = ic.heading_rad
         self._max_speed_mps = self.max_speed_factor * ic.speed_mps
         return self._read_state()
+
+    def _trim(self, ic: InitialCondition) -> None:
+        errors = []
+        for mode, label in ((1, "full"), (0, "longitudinal")):
+            self._apply_ic(ic)
+            try:
+                self._fdm.do_trim(mode)
+            except jsbsim.BaseError as exc:
+                errors.append(f"{label}: {exc}")
+                continue
+            if self._trimmed_state_ok():
+                self.trim_mode = label
+                return
+            errors.append(f"{label}: trimmed state not finite / not level")
+        raise PlantSetupError(
+            f"aircraft {self.aircraft!r}: JSBSim trim failed for level flight at "
+            f"{ic.speed_mps:.1f} m/s, altitude {ic.altitude_m:.0f} m ({'; '.join(errors)})"
+        )
+
+    def identify_airframe(self, ic: InitialCondition) -> Airframe:
+        """Identify an :class:`Airframe` from JSBSim's own aerodynamics at the current trim point.
+
+        Call right after a successful trim at ``ic``. Each derivative is a central difference of
+        JSBSim's aerodynamic forces/moments about the CG for a perturbation of one variable (alpha,
+        beta, p, q, r, or one control command in project radians), every other variable at trim;
+        each evaluation is JSBSim's ``run_ic`` repeated until the surface actuators (lags, rate
+        limits) have settled. Control derivatives are per project command radian (they include the
+        model's FCS gain), as the PBC's M needs them. Longitudinal values complete the dataclass:
+        c_l_0/c_m_0 from the trim point, c_d_p = c_d at trim. See docs/jsbsim-plant.md.
+        """
+        fdm = self._fdm
+        lat, lon = self.geo.to_geodetic(ic.x_m, ic.y_m)
+        alpha_t = self._get(P.ALPHA)
+        base = {p: self._node(p).get_double_value() for p in (P.AILERON_CMD, P.ELEVATOR_CMD, P.RUDDER_CMD)}
+        de_t = (base[P.ELEVATOR_CMD] + self._get(P.PITCH_TRIM)) * self.scale.elevator_rad * ELEVATOR_SIGN
+        out = [
+            self._node(q)
+            for q in (P.FX_AERO, P.FY_AERO, P.FZ_AERO, P.ROLL_MOMENT_AERO, P.PITCH_MOMENT_AERO, P.YAW_MOMENT_AERO)
+        ]
+
+        def evaluate(alpha=alpha_t, beta=0.0, p=0.0, q=0.0, r=0.0, da=0.0, de=0.0, dr=0.0):
+            self._set(P.IC_LAT, lat)
+            self._set(P.IC_LON, lon)
+            self._set(P.IC_H_SL, ic.altitude_m)
+            self._set(P.IC_VT, ic.speed_mps)
+            self._set(P.IC_PSI, ic.heading_rad)
+            self._set(P.IC_PHI, 0.0)
+            self._set(P.IC_GAMMA, 0.0)
+            self._set(P.IC_ALPHA, alpha)
+            self._set(P.IC_BETA, beta)
+            self._set(P.IC_P, p)
+            self._set(P.IC_Q, q)
+            self._set(P.IC_R, r)
+            sc = self.scale
+            self._node(P.AILERON_CMD).set_double_value(base[P.AILERON_CMD] + AILERON_SIGN * da / sc.aileron_rad)
+            self._node(P.ELEVATOR_CMD).set_double_value(base[P.ELEVATOR_CMD] + ELEVATOR_SIGN * de / sc.elevator_rad)
+            self._node(P.RUDDER_CMD).set_double_value(base[P.RUDDER_CMD] + RUDDER_SIGN * dr / sc.rudder_rad)
+            prev: list[float] = []
+            for _ in range(200):  # run_ic until lags/rate limits of the actuators have settled
+                fdm.run_ic()
+                vals = [node.get_double_value() for node in out]
+                tol = 1e-9 * (1.0 + max(map(abs, vals)))
+                if prev and max(abs(a - b) for a, b in zip(vals, prev, strict=True)) <= tol:
+                    break
+                prev = vals
+            fx, fy, fz = (P.FX_AERO.to_si(v) for v in vals[:3])
+            l_, m_, n_ = (P.ROLL_MOMENT_AERO.to_si(v) for v in vals[3:])
+            ca, sa = math.cos(alpha), math.sin(alpha)
+            return (-(fx * ca + fz * sa), fy, -(-fx * sa + fz * ca), l_, m_, n_)   # drag, side, lift, L, M, N
+
+        rho = self._get(P.RHO)
+        v = ic.speed_mps
+        s, b, c = (self._get(pp) for pp in (P.WING_AREA, P.SPAN, P.CHORD))
+        qs = 0.5 * rho * v * v * s
+        k_b, k_c = b / (2.0 * v), c / (2.0 * v)
+
+        def d(index: int, scale: float, **pert: float) -> float:
+            ((name, h),) = pert.items()
+            plus = evaluate(**{name: h})[index]
+            minus = evaluate(**{name: -h})[index]
+            return (plus - minus) / (2.0 * h * scale)
+
+        D, Y, L, RL, PM, YM = range(6)  # noqa: N806 (indices of evaluate's result)
+        da, dr, dee = 0.5 * self.scale.aileron_rad, 0.5 * self.scale.rudder_rad, 0.2 * self.scale.elevator_rad
+        trim = evaluate()
+        # longitudinal (alpha perturbation about the trim alpha)
+        def d_alpha(index: int, scale: float) -> float:
+            h = 0.01
+            return (evaluate(alpha=alpha_t + h)[index] - evaluate(alpha=alpha_t - h)[index]) / (2.0 * h * scale)
+
+        c_l_alpha = d_alpha(L, qs)
+        c_d_alpha = d_alpha(D, qs)
+        c_m_alpha = d_alpha(PM, qs * c)
+        c_l_de = d(L, qs, de=dee)
+        c_m_de = d(PM, qs * c, de=dee)
+        c_l_t, c_d_t, c_m_t = trim[L] / qs, trim[D] / qs, trim[PM] / (qs * c)
+        fields_ = dict(
+            c_l_0=c_l_t - c_l_alpha * alpha_t - c_l_de * de_t,
+            c_l_alpha=c_l_alpha,
+            c_l_delta_e=c_l_de,
+            c_d_0=c_d_t - c_d_alpha * alpha_t,
+            c_d_alpha=c_d_alpha,
+            c_d_p=c_d_t,
+            c_m_0=c_m_t - c_m_alpha * alpha_t - c_m_de * de_t,
+            c_m_alpha=c_m_alpha,
+            c_m_q=d(PM, qs * c * k_c, q=0.05),
+            c_m_delta_e=c_m_de,
+            c_y_beta=d(Y, qs, beta=0.02),
+            c_y_delta_r=d(Y, qs, dr=dr),
+            c_ell_beta=d(RL, qs * b, beta=0.02),
+            c_ell_p=d(RL, qs * b * k_b, p=0.05),
+            c_ell_r=d(RL, qs * b * k_b, r=0.05),
+            c_ell_delta_a=d(RL, qs * b, da=da),
+            c_ell_delta_r=d(RL, qs * b, dr=dr),
+            c_n_beta=d(YM, qs * b, beta=0.02),
+            c_n_p=d(YM, qs * b * k_b, p=0.05),
+            c_n_r=d(YM, qs * b * k_b, r=0.05),
+            c_n_delta_a=d(YM, qs * b, da=da),
+            c_n_delta_r=d(YM, qs * b, dr=dr),
+        )
+        for p_ in (P.AILERON_CMD, P.ELEVATOR_CMD, P.RUDDER_CMD):
+            self._node(p_).set_double_value(base[p_])
+        j = self._inertia_si()
+        return Airframe(
+            name=self.aircraft,
+            mass_kg=self._get(P.MASS),
+            jx=float(j[0, 0]),
+            jy=float(j[1, 1]),
+            jz=float(j[2, 2]),
+            jxz=float(-j[0, 2]),
+            wing_area_m2=s,
+            span_m=b,
+            chord_m=c,
+            rho_kgpm3=rho,
+            **fields_,
+        )
+
+    def _inertia_si(self) -> np.ndarray:
+        with warnings.catch_warnings():  # JSBSim returns a numpy.matrix
+            warnings.simplefilter("ignore", PendingDeprecationWarning)
+            return np.asarray(self._fdm.get_mass_balance().get_J()) * SLUGFT2_KGM2
 
     def _trimmed_state_ok(self) -> bool:
         vals = [node.get_double_value() for node in self._r]

@@ -33,6 +33,7 @@ class Unit(Enum):
 
     NONE = 1.0          # dimensionless / normalised (-1..1, 0..1)
     FT = FT_M           # ft -> m
+    FT2 = FT_M**2       # ft^2 -> m^2
     FPS = FT_M          # ft/s -> m/s
     FPS2 = FT_M         # ft/s^2 -> m/s^2
     KT = KT_MPS         # kt -> m/s
@@ -116,7 +117,16 @@ class P:
     QBAR = Prop("aero/qbar-psf", Unit.PSF)
     RHO = Prop("atmosphere/rho-slugs_ft3", Unit.SLUGFT3)
     ROLL_MOMENT_AERO = Prop("moments/l-aero-lbsft", Unit.LBFFT)
+    PITCH_MOMENT_AERO = Prop("moments/m-aero-lbsft", Unit.LBFFT)
     YAW_MOMENT_AERO = Prop("moments/n-aero-lbsft", Unit.LBFFT)
+    FX_AERO = Prop("forces/fbx-aero-lbs", Unit.LBF)
+    FY_AERO = Prop("forces/fby-aero-lbs", Unit.LBF)
+    FZ_AERO = Prop("forces/fbz-aero-lbs", Unit.LBF)
+    # mass and geometry
+    MASS = Prop("inertia/mass-slugs", Unit.SLUG)
+    WING_AREA = Prop("metrics/Sw-sqft", Unit.FT2)
+    SPAN = Prop("metrics/bw-ft", Unit.FT)
+    CHORD = Prop("metrics/cbarw-ft", Unit.FT)
     # flight controls (normalised) and surfaces
     AILERON_CMD = Prop("fcs/aileron-cmd-norm", Unit.NONE)
     ELEVATOR_CMD = Prop("fcs/elevator-cmd-norm", Unit.NONE)
