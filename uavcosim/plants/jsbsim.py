@@ -627,12 +627,14 @@ class JSBSimPlant:
         """I, dF/dUpsilon_dot and M of Eq. 5 from the aircraft's own data at the current q-bar.
 
         Uses :func:`uavcosim.plants.lateral.lateral_model_terms` with the speed of ``state``, the
-        sideslip and the air density JSBSim has now. Raises ``NotImplementedError`` for an aircraft
-        without ``aero/book/*`` data (JSBSim's shipped models); see docs/jsbsim-plant.md.
+        sideslip and the air density JSBSim has now. The airframe is the model's own (``aero/book/*``)
+        or, for JSBSim's shipped models, identified at :meth:`reset` (:meth:`identify_airframe`);
+        before that first reset such a plant raises ``NotImplementedError``. See docs/jsbsim-plant.md.
         """
         if self.airframe is None:
             raise NotImplementedError(
-                f"aircraft {self.aircraft!r}: no aero/book/* data in the model, so no Eq. 5 model terms"
+                f"aircraft {self.aircraft!r}: no aero/book/* data in the model and not identified yet "
+                "(call reset first), so no Eq. 5 model terms"
             )
         from uavcosim.plants.lateral import lateral_model_terms  # noqa: PLC0415 (sibling written in parallel)
 
