@@ -102,6 +102,9 @@ class Planner:
             "reward_obstacle": sp.reward_obstacle, "reward_step": sp.reward_step,
             "safety_distance_m": sp.safety_distance_m, "horizon_steps": sp.horizon_steps, "step_s": sp.step_s,
             "cell_m": self.cell_m, "grid_size": [self.nx, self.ny], "forbidden_margin_m": self.margin_m,
+            "intruder_radius_m": sp.safety_distance_m + 0.5 * math.sqrt(2.0) * self.cell_m,
+            # heading_in_state has only the fast variant (policy iteration is not offered for it)
+            "solver_used": "fast-heading" if sp.heading_in_state else sp.solver.value,
         }
 
     def _terminal(self, target_ij: tuple[int, int]) -> np.ndarray:
