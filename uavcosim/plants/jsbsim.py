@@ -16,7 +16,11 @@ longitudinal holds (:mod:`uavcosim.control.holds`). What this module does:
 - detects divergence (NaN, ground proximity, stall alpha, overspeed, attitude upset) and raises
   :class:`~uavcosim.plants.base.PlantDiverged` with the reason;
 - gives the lateral model terms of Eq. 5 at the current dynamic pressure from the aircraft's own
-  data (:meth:`JSBSimPlant.model_terms`).
+  data (:meth:`JSBSimPlant.model_terms`): the book constants a model in ``aircraft/`` declares
+  (``aero/book/*``), or, for JSBSim's shipped models, derivatives identified from JSBSim's own
+  aerodynamics at the trim point (:meth:`JSBSimPlant.identify_airframe`);
+- routes JSBSim's console messages into Python logging (:class:`JSBSimLogBridge`) and can stream
+  FlightGear native-FDM packets over UDP (``flightgear="HOST:PORT"``).
 
 Trim tabs: after trim the roll/yaw trim of the solution is moved to JSBSim's
 ``fcs/roll-trim-cmd-norm`` / ``fcs/yaw-trim-cmd-norm`` (for a symmetric model they are zero), so
@@ -308,19 +312,18 @@ class JSBSimPlant:
             if not self._pm.hasNode(key):
                 return None
             book[nm] = self._pm.get_node(key).get_double_value()
-        fdm = self._fdm
-        fdm.run_ic()  # evaluates mass balance so that get_J is filled
+        self._fdm.run_ic()  # evaluates the mass balance so that get_J is filled
         j = self._inertia_si()
         return Airframe(
             name=self.aircraft,
-            mass_kg=fdm["inertia/mass-slugs"] * 14.593902937206364,
+            mass_kg=self._get(P.MASS),
             jx=float(j[0, 0]),
             jy=float(j[1, 1]),
             jz=float(j[2, 2]),
             jxz=float(-j[0, 2]),
-            wing_area_m2=fdm["metrics/Sw-sqft"] * FT_M**2,
-            span_m=fdm["metrics/bw-ft"] * FT_M,
-            chord_m=fdm["metrics/cbarw-ft"] * FT_M,
+            wing_area_m2=self._get(P.WING_AREA),
+            span_m=self._get(P.SPAN),
+            chord_m=self._get(P.CHORD),
             **book,
         )
 
