@@ -38,7 +38,9 @@ def check_path(res, uav_heading_rad: float) -> None:
     """The three checks of Remark 4 on a returned plan, plus geometry of the steps."""
     path = res.grid_path
     cells = [(i, j) for i, j, _ in path]
-    assert len(set(cells)) == len(cells), "revisits a cell"
+    inner = cells[:-1] if res.reached_target else cells   # the target may be re-entered (start in its cell)
+    assert len(set(inner)) == len(inner) and (not res.reached_target or cells[-1] not in cells[1:-1]), \
+        "revisits a cell"
     T = res.blocked.shape[0] - 1
     a_prev = int(round(uav_heading_rad / (math.pi / 4))) % 8
     for n in range(1, len(path)):
@@ -166,9 +168,26 @@ def test_moving_intruder_blocks_cells_at_their_layer_only():
             assert not blocked[min(n, T), i, j]
 
 
-def test_planner_rejects_off_grid_start():
+def test_planner_off_grid_and_bad_input():
     sc = validate(Scenario(uav=UavSpec(position_m=(45.0, 45.0)), target=TargetSpec(position_m=(600.0, 300.0)),
                            grid=GridSpec(cell_m=CELL, size=(NX, NY))))
+    planner = Planner(sc)
+    res = planner.plan(0.0, np.array([-10.0, 5.0]), 0.0, np.zeros((0, 2)), np.zeros((0, 2)),
+                       np.array([600.0, 300.0]), np.zeros(2))
+    assert res.status is PlanStatus.OFF_GRID and not res.reached_target and res.waypoints_m.shape == (1, 2)
     with pytest.raises(PlannerInputError):
-        Planner(sc).plan(0.0, np.array([-10.0, 5.0]), 0.0, np.zeros((0, 2)), np.zeros((0, 2)),
-                         np.array([600.0, 300.0]), np.zeros(2))
+        planner.plan(0.0, np.array([np.nan, 5.0]), 0.0, np.zeros((0, 2)), np.zeros((0, 2)),
+                     np.array([600.0, 300.0]), np.zeros(2))
+
+
+def test_target_in_the_start_cell_can_be_re_entered():
+    """The UAV is in the target's cell but outside the capture radius: the path leaves and comes back."""
+    T = 12
+    blocked = np.zeros((T + 1, 9, 9), dtype=bool)
+    tij = np.tile([[4, 4]], (T + 1, 1))
+    m = Model(blocked, tij, np.zeros((9, 9)))
+    sol = solve_fast(m)
+    ext = extract_path(m, sol.value, sol.policy, (4, 4), 0, backtracking=True)
+    assert ext.reached and tuple(ext.cells[-1]) == (4, 4) and tuple(ext.cells[0]) == (4, 4)
+    inner = [tuple(c) for c in ext.cells[1:-1]]
+    assert len(set(inner)) == len(inner) and (4, 4) not in inner

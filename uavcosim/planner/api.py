@@ -30,7 +30,7 @@ __all__ = ["Planner", "PlanResult", "PlanStatus", "plan_scenario", "PlannerInput
 
 
 class PlannerInputError(ValueError):
-    """The planner was called with a state it cannot plan from (e.g. the UAV off the grid)."""
+    """The planner was called with an invalid state (a non-finite position)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,6 +73,7 @@ class PlanResult:
             PlanStatus.STALL: "greedy rollout stalls: the policy drives into a blocked cell",
             PlanStatus.NO_ADMISSIBLE_PATH: "no admissible path (heading continuity, free cells, no revisits)",
             PlanStatus.HORIZON: "admissible path ends at the step limit short of the target",
+            PlanStatus.OFF_GRID: "the vehicle is outside the planner grid: no plan",
         }[self.status]
 
 
@@ -126,10 +127,12 @@ class Planner:
         """Plan from the current measured state at time ``t_s`` (s); positions m, velocities m/s, heading rad."""
         t0 = time.perf_counter()
         sp = self.spec
-        start = cell_of(np.asarray(uav_xy, dtype=float).reshape(2), self.cell_m)
+        xy = np.asarray(uav_xy, dtype=float).reshape(2)
+        if not np.all(np.isfinite(xy)):
+            raise PlannerInputError(f"UAV position {list(xy)} m is not finite")
+        start = cell_of(xy, self.cell_m)
         if not (0 <= start[0] < self.nx and 0 <= start[1] < self.ny):
-            raise PlannerInputError(f"UAV position {list(np.asarray(uav_xy, dtype=float))} m is off the "
-                                    f"{self.nx}x{self.ny} grid of {self.cell_m:g} m cells")
+            return self._off_grid(t_s, xy, uav_heading_rad, t0)
         occ = build_occupancy(self.static, self.n_layers, sp.step_s, self.cell_m,
                               np.asarray(intr_pos, dtype=float).reshape(-1, 2),
                               np.asarray(intr_vel, dtype=float).reshape(-1, 2), sp.safety_distance_m,
@@ -165,6 +168,20 @@ class Planner:
             t_s=float(t_s), start_action=a0, policy0=policy0, value0=value0, static_blocked=self.static,
             blocked=occ.blocked, intruder_tracks_m=occ.intruder_xy, target_track_m=occ.target_xy,
             target_cells=occ.target_ij, expansions=ext.expansions, revisited=ext.revisited,
+            settings=self.settings())
+
+
+    def _off_grid(self, t_s: float, xy: np.ndarray, heading_rad: float, t0: float) -> PlanResult:
+        """The vehicle left the grid (it may, in closed loop): no plan; the caller holds its heading."""
+        T = self.spec.horizon_steps
+        empty = np.zeros((self.nx, self.ny))
+        return PlanResult(
+            grid_path=[], waypoints_m=xy.reshape(1, 2).copy(), times_s=np.array([float(t_s)]), reached_target=False,
+            status=PlanStatus.OFF_GRID, solve_ms=0.0, total_ms=(time.perf_counter() - t0) * 1e3, occupancy_ms=0.0,
+            extract_ms=0.0, t_s=float(t_s), start_action=heading_to_action(heading_rad),
+            policy0=empty.astype(np.int8), value0=empty, static_blocked=self.static,
+            blocked=np.broadcast_to(self.static, (T + 1, self.nx, self.ny)), intruder_tracks_m=np.zeros((T + 1, 0, 2)),
+            target_track_m=np.zeros((T + 1, 2)), target_cells=np.full((T + 1, 2), -1), expansions=0, revisited=False,
             settings=self.settings())
 
 

@@ -48,6 +48,7 @@ class PlanStatus(enum.Enum):
     STALL = "stall"                            # greedy rollout: the policy drives into a blocked cell / off the grid
     NO_ADMISSIBLE_PATH = "no-admissible-path"  # backtracking exhausted every admissible branch
     HORIZON = "horizon"                        # the step limit ended an admissible path short of the target
+    OFF_GRID = "off-grid"                      # the vehicle is outside the planner grid: no plan
 
     def __str__(self) -> str:
         return self.value
@@ -189,7 +190,9 @@ def _backtrack(blocked, target_ij, V, p, q, r_tgt, r_obs, r_step, gamma, i0, j0,
             tn = min(n + 1, T)
             if ci < 0 or ci >= nx or cj < 0 or cj >= ny:
                 continue
-            if blocked[tn, ci, cj] or on_path[ci, cj] or tried[ci, cj, a]:
+            is_target = ci == target_ij[tn, 0] and cj == target_ij[tn, 1]
+            # never revisit a cell, except to enter the target (a target still in the start cell)
+            if blocked[tn, ci, cj] or (on_path[ci, cj] and not is_target) or tried[ci, cj, a]:
                 continue
             tried[ci, cj, a] = True
             expansions += 1
@@ -204,7 +207,7 @@ def _backtrack(blocked, target_ij, V, p, q, r_tgt, r_obs, r_step, gamma, i0, j0,
                     best_i[m] = path_i[m]
                     best_j[m] = path_j[m]
                     best_a[m] = path_a[m]
-            if ci == target_ij[tn, 0] and cj == target_ij[tn, 1]:
+            if is_target:
                 return 0, n, best_len, expansions
             if n >= max_steps:
                 return 4, n, best_len, expansions
@@ -316,7 +319,7 @@ def _shortcut(blocked, target_ij, cells_i, cells_j, acts, n, a0, reached, out_i,
             di = cells_i[m] - cells_i[k]
             dj = cells_j[m] - cells_j[k]
             L = max(abs(di), abs(dj))
-            if L > m - k or not (di == 0 or dj == 0 or abs(di) == abs(dj)):
+            if L == 0 or L > m - k or not (di == 0 or dj == 0 or abs(di) == abs(dj)):
                 continue
             a = _action_between(di // L, dj // L)
             d = abs(a - prev) % 8
