@@ -61,6 +61,12 @@ def test_elevator_per_g_from_the_books_static_balance():
     assert (g.elevator_per_g_rad, g.alpha_per_g_rad) == pytest.approx((de, da), rel=2e-3)
 
 
+def test_gains_for_airframe_carry_its_feed_forward():
+    g = HoldGains.for_airframe(AEROSONDE, 25.0, k_v=0.2)
+    assert (g.elevator_per_g_rad, g.alpha_per_g_rad) == pytest.approx(elevator_per_g(AEROSONDE, 25.0))
+    assert g.k_v == 0.2 and g.k_h == HoldGains().k_h
+
+
 def test_throttle_anti_windup():
     """Saturated at full throttle for a long time: the integrator stops, recovery is immediate."""
     h = holds()

@@ -46,6 +46,12 @@ class HoldGains:
     elevator_per_g_rad: float = -0.09292  # aerosonde at 30 m/s, see elevator_per_g
     alpha_per_g_rad: float = 0.12226      # aerosonde at 30 m/s, see elevator_per_g
 
+    @classmethod
+    def for_airframe(cls, af: Airframe, speed_mps: float, rho_kgpm3: float | None = None, **kw: float) -> HoldGains:
+        """Default gains with the turn feed-forward of ``af`` at ``speed_mps`` (see :func:`elevator_per_g`)."""
+        de, da = elevator_per_g(af, speed_mps, rho_kgpm3)
+        return cls(elevator_per_g_rad=de, alpha_per_g_rad=da, **kw)
+
     def __post_init__(self) -> None:
         for name in ("k_h", "k_hi", "k_hd", "theta_max_rad", "k_theta", "k_q", "k_v", "k_vi", "elevator_max_rad"):
             v = getattr(self, name)
