@@ -45,6 +45,14 @@ def test_reset_places_and_trims(plant):
     assert math.atan2(s.y_m - 300.0, s.x_m - 60.0) == pytest.approx(math.radians(45.0), abs=2e-3)
 
 
+def test_initial_position_is_exact(plant):
+    """No float64 latitude round-off at t = 0: a start on a grid-cell boundary stays on it (case 3)."""
+    s = plant.reset(InitialCondition(30.0, 750.0, 0.0, 30.0, 300.0))
+    assert (s.x_m, s.y_m) == (30.0, 750.0)
+    s = plant.step(plant.trim_command, 1.0)
+    assert s.x_m == pytest.approx(60.0, abs=0.05) and s.y_m == pytest.approx(750.0, abs=0.01)
+
+
 def test_step_must_be_whole_jsbsim_steps(plant):
     plant.reset(IC)
     plant.step(plant.trim_command, 0.02)       # 4 steps at 200 Hz

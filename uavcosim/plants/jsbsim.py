@@ -226,6 +226,7 @@ class JSBSimPlant:
         self._fdm = None
         self._tmp: tempfile.TemporaryDirectory | None = None
         self._ic: InitialCondition | None = None
+        self._dxy = (0.0, 0.0)  # IC round-off correction, set at reset
 
         adir = Path(aircraft_dir) if aircraft_dir is not None else PROJECT_AIRCRAFT_DIR
         path = resolve_aircraft(self.aircraft, adir)
@@ -395,6 +396,12 @@ class JSBSimPlant:
         )
         self._ic = ic
         self._t0 = self._r[0].get_double_value()
+        # JSBSim keeps the position as float64 latitude/longitude: reading the IC back gives it with
+        # ~1e-9 m of round-off, which moves a start on a grid-cell boundary (case 3: y = 750 m = 25
+        # cells) into the neighbouring cell. Remove that constant offset so t = 0 is the IC exactly.
+        self._dxy = (0.0, 0.0)
+        x0, y0 = self.geo.to_local(self._r[1].get_double_value(), self._r[2].get_double_value())
+        self._dxy = (ic.x_m - x0, ic.y_m - y0)
         self._yaw_prev = ic.heading_rad
         self._max_speed_mps = self.max_speed_factor * ic.speed_mps
         return self._read_state()
@@ -571,6 +578,8 @@ class JSBSimPlant:
             node.get_double_value() for node in self._r
         ]
         x, y = self.geo.to_local(lat, lon)
+        x += self._dxy[0]
+        y += self._dxy[1]
         # continuous yaw: unwrap JSBSim's psi (0..2 pi) against the previous sample
         yaw = self._yaw_prev + ((psi - self._yaw_prev + math.pi) % (2.0 * math.pi) - math.pi)
         self._yaw_prev = yaw
