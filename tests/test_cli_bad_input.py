@@ -66,7 +66,7 @@ CASES = [
      "must exceed min_m"),
     ("intruder-too-close", ("position_m = [900.0, 300.0]", "position_m = [90.0, 300.0]"),
      "intruders[0].position_m", "safety distance"),
-    ("rate-not-integer", ("rate_hz = 50.0", "rate_hz = 45.0"), "planner.step_s", "integer number"),
+    ("rate-not-integer", ("discount = 0.6", "discount = 0.6\nstep_s = 1.01"), "planner.step_s", "integer number"),
     ("plant-rate-ratio", ("[controller]", "[plant]\nrate_hz = 120.0\n[controller]"), "plant.rate_hz",
      "integer multiple"),
     ("memory", ("size = [40, 20]", "size = [4000, 2000]"), "grid.size", "GiB"),

@@ -20,10 +20,12 @@ from uavcosim.golden import GOLDEN_CASES, diff_table, golden_run, read_trace
 DATA = Path(__file__).parent / "data"
 
 # Stated tolerances of the simplified-vs-JSBSim gap (docs/plant-comparison.md has the measured values).
+# Measured when the golden traces were made: heading_step 6.2 m / 0.09 deg / 0.06 deg, case1 1.5 m / 0.01 / 0.03,
+# case3 2.2 m / 0.04 / 0.05; the limits leave about 2x margin and stay well inside one 30 m cell.
 GAP_LIMITS = {  # case: (max position m, max heading deg, max roll deg)
-    "heading_step": (30.0, 10.0, 10.0),
-    "case1": (30.0, 10.0, 10.0),
-    "case3": (30.0, 10.0, 10.0),
+    "heading_step": (12.0, 0.5, 0.5),
+    "case1": (5.0, 0.5, 0.5),
+    "case3": (6.0, 0.5, 0.5),
 }
 
 

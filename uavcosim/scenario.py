@@ -166,8 +166,8 @@ class ControllerSpec:
     reference_max_roll_deg: float = 25.0   # the flatness reference keeps this margin below max_roll_deg
     max_aileron_deg: float = 25.0
     max_rudder_deg: float = 30.0
-    roll_natural_freq_rps: float = 6.0
-    yaw_natural_freq_rps: float = 2.0
+    roll_natural_freq_rps: float = 10.0
+    yaw_natural_freq_rps: float = 4.0
     damping_ratio: float = 1.0
 
 

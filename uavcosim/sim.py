@@ -98,8 +98,9 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
              replan: bool = True, mavlink: Any | None = None) -> SimResult:
     """Fly ``sc`` in closed loop on ``plant``; returns a :class:`SimResult` (outputs complete on every path).
 
-    ``replan=False`` plans once at t = 0 and tracks that one reference to the end: the plant comparison uses it
-    so that both plants fly the same reference. ``mavlink``: a :class:`~uavcosim.mavlink.MavlinkShim` that
+    ``replan=False`` plans once at t = 0 from the scenario's nominal start (not the plant's reported state) and
+    tracks that one reference to the end: the plant comparison uses it so that both plants fly the same
+    reference. ``mavlink``: a :class:`~uavcosim.mavlink.MavlinkShim` that
     receives every tick's commands (the optional stream to SITL or hardware).
     """
     kind = PlantKind(plant)
@@ -180,6 +181,8 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                 new_conflict = bool(np.any(pred.conflict & ~in_conflict))
                 in_conflict = pred.conflict
             if reference is None or (replan and (k % replan_every == 0 or new_conflict)):
+                if not replan:  # the single plan is the scenario's: the same for every plant
+                    meas_xy, meas_yaw, meas_roll = np.asarray(sc.uav.position_m, float), sc.uav.heading_rad, 0.0
                 result = planner.plan(t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, world.target_velocity())
                 t1 = time.perf_counter()
                 replan_ms.append((t1 - t0) * 1e3)
