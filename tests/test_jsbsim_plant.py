@@ -109,7 +109,7 @@ def test_full_up_elevator_idle_stalls(plant):
 def test_model_terms_are_the_books_at_the_current_qbar(plant):
     s = plant.reset(IC)
     s = plant.step(Command(math.radians(3.0), 0.0, plant.trim_command.elevator_rad, plant.trim_command.throttle), 0.5)
-    terms = plant.model_terms(s)
+    terms = plant.exact_model_terms(s)
     ref = lateral_model_terms(AEROSONDE, s.roll_rad, s.roll_rate_rps, s.yaw_rate_rps, plant.read(P.BETA),
                               s.speed_mps, plant.read(P.RHO))
     for a, b in ((terms.inertia, ref.inertia), (terms.dissipation, ref.dissipation),
@@ -122,7 +122,7 @@ def test_model_terms_are_the_books_at_the_current_qbar(plant):
 def test_model_terms_predict_jsbsims_roll_and_yaw_acceleration(plant):
     """Eq. 5 at trim (no rates, no sideslip): I Upsilon_ddot = M u; JSBSim's p_dot, r_dot agree."""
     s = plant.reset(IC)
-    m = plant.model_terms(s)
+    m = plant.exact_model_terms(s)
     u = np.array([math.radians(4.0), math.radians(-3.0)])
     plant.step(Command(u[0], u[1], plant.trim_command.elevator_rad, plant.trim_command.throttle), 1 / plant.rate_hz)
     pdot = plant._fdm["accelerations/pdot-rad_sec2"]
@@ -156,7 +156,7 @@ def test_shipped_aircraft_get_identified_model_terms_that_predict_jsbsim():
         assert p.airframe_source == "identified" and p.airframe.c_ell_delta_a > 0 and p.airframe.c_n_r < 0
         u = np.array([math.radians(4.0), math.radians(-3.0)])
         s = p.step(Command(u[0], u[1], p.trim_command.elevator_rad, p.trim_command.throttle), 0.3)
-        m = p.model_terms(s)
+        m = p.exact_model_terms(s)
         pred = np.linalg.solve(m.inertia, m.input_matrix @ u - m.dissipation)
         pdot, rdot = p._fdm["accelerations/pdot-rad_sec2"], p._fdm["accelerations/rdot-rad_sec2"]
         scale = np.abs(np.linalg.solve(m.inertia, m.input_matrix @ u))

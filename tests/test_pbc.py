@@ -40,8 +40,9 @@ def test_gains_diagonal():
     c = PBCController(SPEC, LIM)
     k1, k2 = c.gains_for(terms_at())
     jx, jz = AEROSONDE.jx, AEROSONDE.jz
-    np.testing.assert_allclose(k2, np.diag([jx * 6.0**2, jz * 2.0**2]))
-    np.testing.assert_allclose(k1, np.diag([2 * 1.0 * jx * 6.0, 2 * 1.0 * jz * 2.0]))
+    wr, wy, z = SPEC.roll_natural_freq_rps, SPEC.yaw_natural_freq_rps, SPEC.damping_ratio
+    np.testing.assert_allclose(k2, np.diag([jx * wr**2, jz * wy**2]))
+    np.testing.assert_allclose(k1, np.diag([2 * z * jx * wr, 2 * z * jz * wy]))
 
 
 def test_gains_general_inertia_give_the_specified_modes():
@@ -54,7 +55,8 @@ def test_gains_general_inertia_give_the_specified_modes():
         assert np.all(np.linalg.eigvalsh(k) > 0)
     a = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(inertia, k2), -np.linalg.solve(inertia, k1)]])
     ev = np.sort(np.linalg.eigvals(a).real)
-    np.testing.assert_allclose(ev, [-6, -6, -2, -2], atol=1e-4)
+    wr, wy = SPEC.roll_natural_freq_rps, SPEC.yaw_natural_freq_rps
+    np.testing.assert_allclose(ev, sorted([-wr, -wr, -wy, -wy]), atol=1e-4)
 
 
 def test_exact_inverse_when_unsaturated():

@@ -20,12 +20,13 @@ from uavcosim.golden import GOLDEN_CASES, diff_table, golden_run, read_trace
 DATA = Path(__file__).parent / "data"
 
 # Stated tolerances of the simplified-vs-JSBSim gap (docs/plant-comparison.md has the measured values).
-# Measured when the golden traces were made: heading_step 6.2 m / 0.09 deg / 0.06 deg, case1 1.5 m / 0.01 / 0.03,
-# case3 2.2 m / 0.04 / 0.05; the limits leave about 2x margin and stay well inside one 30 m cell.
+# Measured when the golden traces were made (position m / heading deg / roll deg): heading_step 1.4 / 1.08 / 0.09,
+# case1 0.8 / 0.35 / 0.03, case3 1.2 / 0.92 / 0.07. The heading gap is JSBSim's sideslip in turns (the
+# controller's model terms assume beta = 0, Appendix A). The limits leave about 2x margin, far inside one cell.
 GAP_LIMITS = {  # case: (max position m, max heading deg, max roll deg)
-    "heading_step": (12.0, 0.5, 0.5),
-    "case1": (5.0, 0.5, 0.5),
-    "case3": (6.0, 0.5, 0.5),
+    "heading_step": (3.0, 2.0, 0.3),
+    "case1": (2.0, 1.0, 0.3),
+    "case3": (3.0, 2.0, 0.3),
 }
 
 

@@ -26,10 +26,10 @@ from typing import Any
 
 import numpy as np
 
-from uavcosim.control.holds import LongitudinalHolds
+from uavcosim.control.holds import HoldGains, LongitudinalHolds
 from uavcosim.control.noise import SensorNoise
 from uavcosim.control.pbc import Measurement, PBCController
-from uavcosim.io.results import BASE_CHANNELS, Outcome, SimResult, Summary
+from uavcosim.io.results import Outcome, SimResult, Summary
 from uavcosim.mavlink.shim import Setpoint
 from uavcosim.planner.api import Planner
 from uavcosim.planner.flatness import ReferenceStart, build_reference
@@ -40,6 +40,8 @@ from uavcosim.world import World, intruder_state, rect_clearance
 
 __all__ = ["PlantKind", "make_plant", "simulate", "limits_of"]
 
+REFERENCE_HORIZON_S = 30.0
+"""Length (s) of each reference built while replanning."""
 CONFLICT_CHECK_HZ = 10.0
 """Rate (Hz) of the closest-approach check that triggers an immediate replan on a new conflict."""
 _MAX_ELEVATOR_RAD = math.radians(25.0)  # elevator range used to normalise the MAVLink pitch channel
@@ -113,6 +115,9 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
     r_safe = sc.planner.safety_distance_m
     n_intr = len(sc.intruders)
     check_every = max(1, int(round(sc.controller.rate_hz / CONFLICT_CHECK_HZ)))
+    # a replanning loop uses each reference for one replan period; build it long enough to outlast a few
+    # failed replans, not the whole path
+    ref_horizon_s = max(REFERENCE_HORIZON_S, 10.0 * sc.planner.replan_period_s) if replan else None
     # ground truth of the moving parts at every tick, computed once (vectorised)
     t_grid = np.arange(n_ticks + 1) * dt
     if n_intr:
@@ -128,10 +133,9 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
     controller = PBCController(sc.controller, lim)
     noise = SensorNoise(sc.noise, rng)
 
-    log = {name: np.full(n_ticks + 1, np.nan) for name in BASE_CHANNELS}
-    for k in range(n_intr):
-        log[f"intruder{k}_x_m"] = np.full(n_ticks + 1, np.nan)
-        log[f"intruder{k}_y_m"] = np.full(n_ticks + 1, np.nan)
+    # per tick: the true state, then (when a command was computed) the reference and the commands
+    state_rows: list[tuple[float, ...]] = []
+    cmd_rows: list[tuple[float, ...]] = []
     plans: list[dict] = []
     replan_ms: list[float] = []
     wall = {"planner": 0.0, "reference": 0.0, "controller": 0.0, "plant": 0.0}
@@ -145,24 +149,19 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
         ic = InitialCondition(sc.uav.position_m[0], sc.uav.position_m[1], sc.uav.heading_rad, sc.uav.speed_mps,
                               sc.uav.altitude_m)
         state = p.reset(ic)
-        holds = LongitudinalHolds(sc.uav.altitude_m, sc.uav.speed_mps, p.trim_command, dt)
+        gains = HoldGains.for_airframe(p.airframe, sc.uav.speed_mps) if p.airframe is not None else None
+        holds = LongitudinalHolds(sc.uav.altitude_m, sc.uav.speed_mps, p.trim_command, dt, gains=gains)
         reference = None
         in_conflict = np.zeros(n_intr, dtype=bool)
         k_last = 0
+        target_x, target_y = target_all[:, 0].tolist(), target_all[:, 1].tolist()
+        capture_m = sc.target.capture_radius_m
         for k in range(n_ticks + 1):
             t = k * dt
             k_last = k
-            intr_pos, intr_vel = intr_pos_all[k], intr_vel_all[k]
-            target_xy = target_all[k]
-            # -- log the true state of this tick
-            log["t_s"][k] = t
-            log["x_m"][k], log["y_m"][k] = state.x_m, state.y_m
-            log["altitude_m"][k], log["speed_mps"][k] = state.altitude_m, state.speed_mps
-            log["roll_deg"][k], log["yaw_deg"][k] = math.degrees(state.roll_rad), math.degrees(state.yaw_rad)
-            log["target_x_m"][k], log["target_y_m"][k] = target_xy
-            for j in range(n_intr):
-                log[f"intruder{j}_x_m"][k], log[f"intruder{j}_y_m"][k] = intr_pos[j]
-            if math.hypot(state.x_m - target_xy[0], state.y_m - target_xy[1]) <= sc.target.capture_radius_m:
+            state_rows.append((state.x_m, state.y_m, state.altitude_m, state.speed_mps, state.roll_rad,
+                               state.yaw_rad))
+            if math.hypot(state.x_m - target_x[k], state.y_m - target_y[k]) <= capture_m:
                 outcome, reason, t_reached = Outcome.REACHED, "", t
                 break
             if k == n_ticks:
@@ -176,6 +175,7 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
             t0 = time.perf_counter()
             new_conflict = False
             if n_intr and k % check_every == 0:
+                intr_pos, intr_vel = intr_pos_all[k], intr_vel_all[k]
                 pred = predict_conflicts(meas_xy, state.velocity_mps, intr_pos, intr_vel, r_safe,
                                          sc.planner.lookahead_s)
                 new_conflict = bool(np.any(pred.conflict & ~in_conflict))
@@ -183,7 +183,8 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
             if reference is None or (replan and (k % replan_every == 0 or new_conflict)):
                 if not replan:  # the single plan is the scenario's: the same for every plant
                     meas_xy, meas_yaw, meas_roll = np.asarray(sc.uav.position_m, float), sc.uav.heading_rad, 0.0
-                result = planner.plan(t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, world.target_velocity())
+                result = planner.plan(t, meas_xy, meas_yaw, intr_pos_all[k], intr_vel_all[k], target_all[k],
+                                      world.target_velocity())
                 t1 = time.perf_counter()
                 replan_ms.append((t1 - t0) * 1e3)
                 wall["planner"] += t1 - t0
@@ -195,7 +196,8 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                         wp = np.array([meas_xy, meas_xy + 300.0 * np.array([math.cos(meas_yaw), math.sin(meas_yaw)])])
                     start = ReferenceStart(float(meas_xy[0]), float(meas_xy[1]), meas_yaw, state.yaw_rate_rps,
                                            meas_roll, state.roll_rate_rps)
-                    reference = build_reference(wp, t, start, sc.uav.speed_mps, ref_roll_max)
+                    reference = build_reference(wp, t, start, sc.uav.speed_mps, ref_roll_max,
+                                                horizon_s=ref_horizon_s)
                     plans.append({"t_s": t, "waypoints_m": wp, "status": str(getattr(result, "status", ""))})
                 wall["reference"] += time.perf_counter() - t1
             # -- control
@@ -206,10 +208,8 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                                      ref, terms)
             elevator, throttle = holds.command(state)
             cmd = Command(out.aileron_rad, out.rudder_rad, elevator, throttle)
-            log["roll_ref_deg"][k], log["yaw_ref_deg"][k] = math.degrees(ref.roll_rad), math.degrees(ref.yaw_rad)
-            log["x_ref_m"][k], log["y_ref_m"][k] = ref.x_m, ref.y_m
-            log["aileron_deg"][k], log["rudder_deg"][k] = math.degrees(out.aileron_rad), math.degrees(out.rudder_rad)
-            log["elevator_deg"][k], log["throttle"][k] = math.degrees(elevator), throttle
+            cmd_rows.append((ref.roll_rad, ref.yaw_rad, ref.x_m, ref.y_m, out.aileron_rad, out.rudder_rad, elevator,
+                             throttle))
             if mavlink is not None:
                 mavlink.send(Setpoint(t, out.aileron_rad, out.rudder_rad, elevator, throttle, lim.max_aileron_rad,
                                       lim.max_rudder_rad, _MAX_ELEVATOR_RAD, ref.roll_rad, ref.yaw_rad))
@@ -229,13 +229,19 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
     wall_s = time.perf_counter() - t_wall0
 
     n = k_last + 1
-    ch = {name: arr[:n] for name, arr in log.items()}
-    # the last row has no command when the run ended on it: repeat the previous one (a held command)
-    for name in ("roll_ref_deg", "yaw_ref_deg", "x_ref_m", "y_ref_m", "aileron_deg", "rudder_deg", "elevator_deg",
-                 "throttle"):
-        a = ch[name]
-        if n >= 2 and np.isnan(a[-1]):
-            a[-1] = a[-2]
+    st = np.array(state_rows, dtype=float).reshape(n, 6)
+    cm = np.array(cmd_rows, dtype=float).reshape(-1, 8)
+    if len(cm) < n:  # the last row has no command when the run ended on it: the previous one is held
+        cm = np.vstack([cm, cm[-1:] if len(cm) else np.full((1, 8), np.nan)])
+    deg = np.degrees
+    ch = {"t_s": t_grid[:n], "x_m": st[:, 0], "y_m": st[:, 1], "altitude_m": st[:, 2], "speed_mps": st[:, 3],
+          "roll_deg": deg(st[:, 4]), "roll_ref_deg": deg(cm[:, 0]), "yaw_deg": deg(st[:, 5]),
+          "yaw_ref_deg": deg(cm[:, 1]), "aileron_deg": deg(cm[:, 4]), "rudder_deg": deg(cm[:, 5]),
+          "elevator_deg": deg(cm[:, 6]), "throttle": cm[:, 7], "x_ref_m": cm[:, 2], "y_ref_m": cm[:, 3],
+          "target_x_m": target_all[:n, 0], "target_y_m": target_all[:n, 1]}
+    for j in range(n_intr):
+        ch[f"intruder{j}_x_m"] = intr_pos_all[:n, j, 0]
+        ch[f"intruder{j}_y_m"] = intr_pos_all[:n, j, 1]
     summary = _summarise(sc, ch, outcome, reason, t_reached, plant_name, aircraft, replan_ms, wall, wall_s,
                          failures, n_intr)
     return SimResult(summary=summary, channels=ch, scenario=sc, plans=tuple(plans))

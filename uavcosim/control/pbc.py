@@ -96,6 +96,8 @@ class PBCController:
         self._w = np.array([spec.roll_natural_freq_rps, spec.yaw_natural_freq_rps])
         self._zeta = spec.damping_ratio
         self._lim = np.array([limits.max_aileron_rad, limits.max_rudder_rad])
+        self._lim_f = (float(limits.max_aileron_rad), float(limits.max_rudder_rad))
+        self._gain_cache: dict[tuple[float, ...], tuple[float, ...]] = {}
 
     def gains_for(self, terms: ModelTerms) -> tuple[np.ndarray, np.ndarray]:
         """(k1, k2), both symmetric positive definite: k2 = S W^2 S, k1 = 2 zeta S W S, S = I^(1/2)."""
@@ -115,21 +117,48 @@ class PBCController:
         ed = np.array([meas.roll_rate_rps - ref.roll_rate, meas.yaw_rate_rps - ref.yaw_rate])
         return e, ed
 
+    def _gains_scalar(self, inertia: np.ndarray) -> tuple[float, ...]:
+        """(k1 00, 01, 10, 11, k2 00, 01, 10, 11) for ``inertia``, cached: I is constant for a rigid airframe."""
+        key = tuple(inertia.ravel().tolist())
+        g = self._gain_cache.get(key)
+        if g is None:
+            k1, k2 = self.gains_for(ModelTerms(inertia, np.zeros(2), np.eye(2)))
+            g = tuple(k1.ravel().tolist()) + tuple(k2.ravel().tolist())
+            if len(self._gain_cache) > 64:
+                self._gain_cache.clear()
+            self._gain_cache[key] = g
+        return g
+
     def command(self, meas: Measurement, ref, terms: ModelTerms) -> ControlOutput:
         """Eq. 42 for the reference sample ``ref`` (a ``RefSample``: roll_rad, roll_rate, roll_acc, yaw_rad,
-        yaw_rate, yaw_acc), saturated by direction-preserving scaling to the Eq. 6 limits."""
-        e, ed = self.errors(meas, ref)
-        if not (np.all(np.isfinite(e)) and np.all(np.isfinite(ed))):
+        yaw_rate, yaw_acc), saturated by direction-preserving scaling to the Eq. 6 limits.
+
+        Called at the control rate, so the 2x2 algebra is written out in floats (numpy's per-call overhead
+        on 2x2 arrays is ten times the arithmetic); ``tests/test_pbc.py`` checks it against the matrix form.
+        """
+        e0 = meas.roll_rad - ref.roll_rad
+        e1 = wrap_pi(meas.yaw_rad - ref.yaw_rad)
+        ed0 = meas.roll_rate_rps - ref.roll_rate
+        ed1 = meas.yaw_rate_rps - ref.yaw_rate
+        if not (math.isfinite(e0) and math.isfinite(e1) and math.isfinite(ed0) and math.isfinite(ed1)):
             raise ControllerError(f"non-finite measurement or reference: {meas!r}, {ref!r}")
-        k1, k2 = self.gains_for(terms)
-        acc_r = np.array([ref.roll_acc, ref.yaw_acc])
-        tau = terms.inertia @ acc_r + terms.dissipation - k1 @ ed - k2 @ e
-        try:
-            u = np.linalg.solve(terms.input_matrix, tau)
-        except np.linalg.LinAlgError as exc:
-            raise ControllerError(f"input matrix M is singular: {terms.input_matrix!r}") from exc
-        ratio = float(np.max(np.abs(u) / self._lim))
+        a00, a01, a10, a11, b00, b01, b10, b11 = self._gains_scalar(terms.inertia)
+        i00, i01, i10, i11 = terms.inertia.ravel().tolist()
+        d0, d1 = terms.dissipation.tolist()
+        m00, m01, m10, m11 = terms.input_matrix.ravel().tolist()
+        acc0, acc1 = ref.roll_acc, ref.yaw_acc
+        tau0 = i00 * acc0 + i01 * acc1 + d0 - (a00 * ed0 + a01 * ed1) - (b00 * e0 + b01 * e1)
+        tau1 = i10 * acc0 + i11 * acc1 + d1 - (a10 * ed0 + a11 * ed1) - (b10 * e0 + b11 * e1)
+        det = m00 * m11 - m01 * m10
+        scale = max(abs(m00), abs(m01), abs(m10), abs(m11)) ** 2
+        if not math.isfinite(det) or abs(det) <= 1e-12 * scale:
+            raise ControllerError(f"input matrix M is singular: {terms.input_matrix!r}")
+        u0 = (m11 * tau0 - m01 * tau1) / det
+        u1 = (m00 * tau1 - m10 * tau0) / det
+        la, lr = self._lim_f
+        ratio = max(abs(u0) / la, abs(u1) / lr)
         if ratio > 1.0:
-            us = np.clip(u / ratio, -self._lim, self._lim)  # clip only removes rounding (<= 1 ulp)
-            return ControlOutput(float(us[0]), float(us[1]), u, True)
-        return ControlOutput(float(u[0]), float(u[1]), u, False)
+            s0 = min(la, max(-la, u0 / ratio))  # the clip only removes rounding (<= 1 ulp)
+            s1 = min(lr, max(-lr, u1 / ratio))
+            return ControlOutput(s0, s1, np.array([u0, u1]), True)
+        return ControlOutput(u0, u1, np.array([u0, u1]), False)

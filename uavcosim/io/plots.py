@@ -36,7 +36,7 @@ def plot_run(result, out_dir: str | Path) -> list[Path]:
     n_intr = len(sc.intruders)
 
     # Fig. 10: trajectory, obstacles, intruders, raw grid path vs smoothed path (inset)
-    fig, ax = plt.subplots(figsize=(10, 6))
+    fig, (ax, ins) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [3, 1]})
     draw_world(ax, sc)
     for j in range(n_intr):
         ax.plot(ch[f"intruder{j}_x_m"], ch[f"intruder{j}_y_m"], "m--", lw=1, label="intruder" if j == 0 else None)
@@ -51,16 +51,22 @@ def plot_run(result, out_dir: str | Path) -> list[Path]:
     ax.set_title(f"{sc.name}: {s.outcome}, min separation "
                  f"{'-' if s.min_intruder_separation_m is None else f'{s.min_intruder_separation_m:.0f} m'}")
     ax.legend(loc="best", fontsize=8)
-    if result.plans:
+    if result.plans:  # the paper's inset: the first seconds, grid path against the smoothed path
         wp = np.asarray(result.plans[0]["waypoints_m"])
-        ins = ax.inset_axes([0.02, 0.62, 0.3, 0.35])
         k = min(len(wp) - 1, 12)
-        ins.plot(wp[: k + 1, 0], wp[: k + 1, 1], "k.-", lw=0.8, ms=3)
-        sel = (ch["x_m"] >= wp[: k + 1, 0].min() - 60) & (ch["x_m"] <= wp[: k + 1, 0].max() + 60)
-        ins.plot(ch["x_m"][sel], ch["y_m"][sel], "r-", lw=1)
-        ins.set_aspect("equal")
-        ins.tick_params(labelsize=6)
-        ins.set_title("grid vs smoothed", fontsize=7)
+        draw_world(ins, sc, label=False)
+        ins.plot(wp[: k + 1, 0], wp[: k + 1, 1], "k.-", lw=0.8, ms=4, label="grid path")
+        ins.plot(ch["x_ref_m"], ch["y_ref_m"], "b-", lw=0.8, label="reference")
+        ins.plot(ch["x_m"], ch["y_m"], "r-", lw=1.2, label="flown")
+        lo, hi = wp[: k + 1].min(axis=0) - 60, wp[: k + 1].max(axis=0) + 60
+        span = max(hi - lo) / 2
+        mid = (lo + hi) / 2
+        ins.set_xlim(mid[0] - span, mid[0] + span)
+        ins.set_ylim(mid[1] - span, mid[1] + span)
+        ins.set_title("first plan: grid vs smoothed", fontsize=9)
+        ins.legend(fontsize=7)
+    else:
+        ins.set_axis_off()
     fig.tight_layout()
     paths.append(out / "trajectory.png")
     fig.savefig(paths[-1], dpi=110)

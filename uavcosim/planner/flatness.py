@@ -349,14 +349,16 @@ def _clean_waypoints(waypoints_m: np.ndarray) -> np.ndarray:
 def build_reference(waypoints_m: np.ndarray, t0_s: float, start: ReferenceStart, speed_mps: float,
                     max_roll_rad: float, *, dt_s: float = DEFAULT_DT_S,
                     roll_settling_time_s: float = DEFAULT_ROLL_SETTLING_S, lookahead_m: float | None = None,
-                    blend_rate_rps: float = DEFAULT_BLEND_RATE) -> Reference:
+                    blend_rate_rps: float = DEFAULT_BLEND_RATE, horizon_s: float | None = None) -> Reference:
     """A flyable reference along ``waypoints_m`` (N x 2, m) starting at time ``t0_s`` (s) from ``start``.
 
     ``speed_mps`` V (constant), ``max_roll_rad`` the reference's roll bound phi_max. Options:
     ``dt_s`` the grid step, ``roll_settling_time_s`` t_s of the Eq. 27 roll shaping (omega_n = 5.83/t_s,
     Eq. 31), ``lookahead_m`` the guidance look-ahead (default max(V * 3 s, V^2 / (g tan phi_max)), the minimum turn
     radius), ``blend_rate_rps`` the decay of the
-    yaw-rate start blend. A single waypoint (or all equal) means: fly straight on at the start heading.
+    yaw-rate start blend, ``horizon_s`` how long to build it for (default: the whole path and a minute
+    more; the closed loop, which replans every second, asks for less). Past its end the reference goes
+    straight on. A single waypoint (or all equal) means: fly straight on at the start heading.
 
     The start roll and roll rate are used as given when admissible, |phi0| <= phi_max and
     -omega_n (phi_max + phi0) <= phi_dot0 <= omega_n (phi_max - phi0) (then the filter cannot overshoot
@@ -389,6 +391,10 @@ def build_reference(waypoints_m: np.ndarray, t0_s: float, start: ReferenceStart,
     length = float(np.sum(np.hypot(*np.diff(w, axis=0).T)))
     dist0 = float(np.min(np.hypot(w[:, 0] - start.x_m, w[:, 1] - start.y_m)))
     t_max = 2.0 * (length + dist0) / speed_mps + 60.0
+    if horizon_s is not None:
+        if not (math.isfinite(horizon_s) and horizon_s > 0):
+            raise FlatnessError(f"build_reference: horizon_s must be > 0, got {horizon_s!r}")
+        t_max = min(t_max, float(horizon_s))
     max_steps = int(t_max / dt_s) + 2
     out = np.empty((max_steps, 8))
     rows, i_end = _simulate(np.ascontiguousarray(w[:, 0]), np.ascontiguousarray(w[:, 1]), float(start.x_m),

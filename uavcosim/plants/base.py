@@ -13,6 +13,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from uavcosim.airframe import Airframe
+
 
 class PlantDiverged(RuntimeError):
     """Raised by :meth:`Plant.step` when the physics leaves its valid envelope.
@@ -69,7 +71,8 @@ class Command:
     """Actuator commands for one control period.
 
     ``aileron_rad`` positive rolls right wing down; ``rudder_rad`` in the sign of
-    :mod:`uavcosim.airframe`; ``elevator_rad`` and ``throttle`` (0..1) come from the longitudinal
+    :mod:`uavcosim.airframe` (positive: nose left); ``elevator_rad`` positive trailing edge down (nose down,
+    the book's sign) and ``throttle`` (0..1) come from the longitudinal
     holds and are ignored by plants that hold altitude and speed by construction (the simplified one).
     """
 
@@ -110,6 +113,7 @@ class Plant(Protocol):
 
     name: str                 # "jsbsim" or "simplified"
     aircraft: str             # model name
+    airframe: Airframe | None  # the aircraft's data (mass, inertia, derivatives) when known
     limits: Limits            # deflection limits the plant enforces
     trim_command: Command     # trimmed elevator/throttle (feed-forward of the longitudinal holds)
 

@@ -54,6 +54,7 @@ from uavcosim.plants.base import (
 )
 from uavcosim.plants.geo import LocalTangentPlane
 from uavcosim.plants.jsbsim_props import BOOK_PREFIX, FT_M, SLUGFT2_KGM2, P, Prop
+from uavcosim.plants.lateral import lateral_model_terms
 
 DEFAULT_AIRCRAFT = "aerosonde"
 """The project's UAV (``aircraft/aerosonde``), Beard & McLain (2012) Appendix E."""
@@ -636,29 +637,29 @@ class JSBSimPlant:
         return f"left the envelope at t = {s.t_s:.2f} s"
 
     def model_terms(self, state: VehicleState) -> ModelTerms:
-        """I, dF/dUpsilon_dot and M of Eq. 5 from the aircraft's own data at the current q-bar.
+        """I, dF/dUpsilon_dot and M of Eq. 5 for the controller, at the current q-bar and zero sideslip.
 
-        Uses :func:`uavcosim.plants.lateral.lateral_model_terms` with the speed of ``state``, the
-        sideslip and the air density JSBSim has now. The airframe is the model's own (``aero/book/*``)
-        or, for JSBSim's shipped models, identified at :meth:`reset` (:meth:`identify_airframe`);
-        before that first reset such a plant raises ``NotImplementedError``. See docs/jsbsim-plant.md.
+        Zero sideslip is Appendix A's own assumption (beta = 0) and the simplified plant's choice too: if the
+        controller also cancelled the weathercock moment C_n_beta*beta, a weaker real weathercock would leave
+        the nose unheld (docs/pbc.md). :meth:`exact_model_terms` includes JSBSim's measured sideslip.
         """
+        return self._terms(state, 0.0)
+
+    def exact_model_terms(self, state: VehicleState) -> ModelTerms:
+        """Eq. 5 terms with the sideslip JSBSim has now (what JSBSim's own accelerations follow)."""
+        return self._terms(state, self._beta.get_double_value())
+
+    def _terms(self, state: VehicleState, sideslip_rad: float) -> ModelTerms:
+        """The airframe is the model's own (``aero/book/*``) or, for JSBSim's shipped models, identified at
+        :meth:`reset` (:meth:`identify_airframe`); before that first reset such a plant raises
+        ``NotImplementedError``. See docs/jsbsim-plant.md."""
         if self.airframe is None:
             raise NotImplementedError(
                 f"aircraft {self.aircraft!r}: no aero/book/* data in the model and not identified yet "
                 "(call reset first), so no Eq. 5 model terms"
             )
-        from uavcosim.plants.lateral import lateral_model_terms  # noqa: PLC0415 (sibling written in parallel)
-
-        return lateral_model_terms(
-            self.airframe,
-            state.roll_rad,
-            state.roll_rate_rps,
-            state.yaw_rate_rps,
-            self._beta.get_double_value(),
-            state.speed_mps,
-            self._rho.get_double_value() * _RHO_SI,
-        )
+        return lateral_model_terms(self.airframe, state.roll_rad, state.roll_rate_rps, state.yaw_rate_rps,
+                                   sideslip_rad, state.speed_mps, self._rho.get_double_value() * _RHO_SI)
 
     def bare_steps(self, n: int) -> None:
         """Advance JSBSim ``n`` steps holding the current commands (benchmark of bare stepping)."""

@@ -93,8 +93,8 @@ def lateral_model_terms(af: Airframe, roll_rad: float, roll_rate_rps: float, yaw
     Raises ValueError for non-finite input, V < :data:`MIN_SPEED_MPS`, rho <= 0 or |phi| beyond
     :data:`MAX_ROLL_FOR_TERMS_RAD` (where the psi coordinate is singular).
     """
-    vals = (roll_rad, roll_rate_rps, yaw_rate_rps, sideslip_rad, speed_mps, rho_kgpm3)
-    if not all(math.isfinite(x) for x in vals):
+    if not math.isfinite(roll_rad + roll_rate_rps + yaw_rate_rps + sideslip_rad + speed_mps + rho_kgpm3):
+        vals = (roll_rad, roll_rate_rps, yaw_rate_rps, sideslip_rad, speed_mps, rho_kgpm3)
         raise ValueError(f"lateral_model_terms: non-finite input {vals!r}")
     if speed_mps < MIN_SPEED_MPS:
         raise ValueError(f"lateral_model_terms: airspeed {speed_mps!r} m/s below {MIN_SPEED_MPS} m/s")
