@@ -1,0 +1,52 @@
+"""Acceptance on JSBSim (the default plant): every scenario reached, collision-free, within the holds' bounds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.conftest import SCENARIOS
+from tests.test_sim_simplified import assert_invariants
+from uavcosim import load_scenario, replace, simulate
+
+ALTITUDE_BOUND_M = 10.0
+SPEED_BOUND_MPS = 2.0
+TRACKING_BOUND_DEG = 3.0   # the paper's +-3 deg
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {p.stem: simulate(load_scenario(p), plant="jsbsim", progress=False) for p in SCENARIOS}
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_every_scenario_flies_on_jsbsim(runs, path):
+    r = runs[path.stem]
+    s = r.summary
+    assert s.plant == "jsbsim" and s.aircraft == "aerosonde"
+    assert_invariants(r)
+    assert s.outcome == "reached_target", (s.outcome, s.reason)
+    assert s.collision_free, (s.min_forbidden_clearance_m, s.min_intruder_separation_m)
+    assert s.max_abs_roll_deg <= r.scenario.controller.max_roll_deg
+    assert np.max(np.abs(r["altitude_m"] - r.scenario.uav.altitude_m)) <= ALTITUDE_BOUND_M
+    assert np.max(np.abs(r["speed_mps"] - r.scenario.uav.speed_mps)) <= SPEED_BOUND_MPS
+    assert s.max_abs_roll_error_deg <= TRACKING_BOUND_DEG
+    assert s.max_abs_yaw_error_deg <= TRACKING_BOUND_DEG
+
+
+def test_local_minimum_without_backtracking_fails_on_jsbsim():
+    sc = replace(load_scenario("scenarios/local_minimum.toml"), **{"planner.backtracking": False})
+    r = simulate(sc, plant="jsbsim", progress=False)
+    assert_invariants(r)
+    assert not r.success
+    assert r.summary.outcome == "timeout" or not r.summary.collision_free
+
+
+def test_c172x_flies_case1_by_name():
+    sc = load_scenario("scenarios/case1_static.toml")
+    sc = replace(sc, duration_s=30.0, **{"uav.aircraft": "c172x"})
+    r = simulate(sc, plant="jsbsim", progress=False)
+    assert r.summary.aircraft == "c172x"
+    assert_invariants(r)
+    assert r.summary.outcome in ("timeout", "reached_target")   # 30 s is not enough to arrive; it must fly
+    assert np.max(np.abs(r["altitude_m"] - sc.uav.altitude_m)) <= ALTITUDE_BOUND_M
