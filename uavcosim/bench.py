@@ -49,8 +49,8 @@ def run_loop_bench(out_json: str | Path, quick: bool = False, repeats: int = 3) 
             results.append(r)
             loops.append(r.summary.wall_time_s)
             bares.append(_bare_seconds(sc, r.summary.sim_time_s))
-        s = results[0].summary
         loop, bare = statistics.median(loops), statistics.median(bares)
+        s = results[loops.index(loop)].summary if loop in loops else results[0].summary
         rows.append({"case": case, "outcome": s.outcome, "sim_time_s": s.sim_time_s, "loop_wall_s": round(loop, 4),
                      "realtime_factor": round(s.sim_time_s / loop, 1), "bare_jsbsim_wall_s": round(bare, 4),
                      "loop_over_bare": round(loop / bare, 2), "replans": s.replans,

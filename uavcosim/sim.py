@@ -168,7 +168,7 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                 break
             # -- sense
             d_roll, d_yaw, d_x, d_y = noise.sample(t)
-            meas_xy = np.array([state.x_m + d_x, state.y_m + d_y])
+            meas_x, meas_y = state.x_m + d_x, state.y_m + d_y
             meas_yaw = _wrap(state.yaw_rad + d_yaw)
             meas_roll = state.roll_rad + d_roll
             # -- predict and replan
@@ -176,13 +176,14 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
             new_conflict = False
             if n_intr and k % check_every == 0:
                 intr_pos, intr_vel = intr_pos_all[k], intr_vel_all[k]
-                pred = predict_conflicts(meas_xy, state.velocity_mps, intr_pos, intr_vel, r_safe,
+                pred = predict_conflicts(np.array([meas_x, meas_y]), state.velocity_mps, intr_pos, intr_vel, r_safe,
                                          sc.planner.lookahead_s)
                 new_conflict = bool(np.any(pred.conflict & ~in_conflict))
                 in_conflict = pred.conflict
             if reference is None or (replan and (k % replan_every == 0 or new_conflict)):
                 if not replan:  # the single plan is the scenario's: the same for every plant
-                    meas_xy, meas_yaw, meas_roll = np.asarray(sc.uav.position_m, float), sc.uav.heading_rad, 0.0
+                    (meas_x, meas_y), meas_yaw, meas_roll = sc.uav.position_m, sc.uav.heading_rad, 0.0
+                meas_xy = np.array([meas_x, meas_y])
                 result = planner.plan(t, meas_xy, meas_yaw, intr_pos_all[k], intr_vel_all[k], target_all[k],
                                       world.target_velocity())
                 t1 = time.perf_counter()
