@@ -1,0 +1,97 @@
+"""The CLI's other subcommands end to end: plan, compare, bench, flags, --version/--help."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+
+import pytest
+
+from uavcosim import __version__
+from uavcosim.cli import main
+
+
+def _run(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "uavcosim", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_version_and_help():
+    r = _run("--version")
+    assert r.returncode == 0 and __version__ in r.stdout
+    h = _run("--help")
+    assert h.returncode == 0 and "examples:" in h.stdout and "uavcosim run" in h.stdout
+
+
+def test_plan_flags_override_the_scenario(tmp_path):
+    plain = tmp_path / "plain"
+    r = _run("plan", "scenarios/local_minimum.toml", "--out", str(plain), "--no-backtracking", "--no-plots")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((plain / "plan.json").read_text())
+    assert doc["reached_target"] is False and doc["status"] in ("oscillation", "stall")
+    ctg = tmp_path / "ctg"
+    r = _run("plan", "scenarios/local_minimum.toml", "--out", str(ctg), "--no-backtracking", "--terminal",
+             "cost-to-go", "--solver", "policy-iteration")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((ctg / "plan.json").read_text())
+    assert doc["reached_target"] is True
+    assert doc["settings"]["terminal_value"] == "cost-to-go" and doc["settings"]["solver"] == "policy-iteration"
+    assert (ctg / "path.png").exists() and (ctg / "policy.png").exists()
+    assert all(len(step) == 3 for step in doc["grid_path"])
+
+
+def test_compare_writes_table_and_overlays(tmp_path):
+    out = tmp_path / "cmp"
+    r = _run("compare", "scenarios/local_minimum.toml", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((out / "compare.json").read_text())
+    assert doc["gap"]["max_position_m"] <= 30.0
+    assert set(doc["runs"]) == {"simplified", "jsbsim"}
+    assert "max position gap" in (out / "compare.md").read_text()
+    for f in ("overlay_trajectory.png", "overlay_attitude.png", "timeseries_jsbsim.csv", "timeseries_simplified.csv"):
+        assert (out / f).stat().st_size > 0
+
+
+def test_bench_loop_quick(tmp_path):
+    out = tmp_path / "loop.json"
+    r = _run("bench", "loop", "--quick", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    rows = json.loads(out.read_text())
+    assert {row["case"] for row in rows} >= {"case1_static", "case3_cluttered"}
+    for row in rows:
+        assert row["loop_wall_s"] > 0 and row["bare_jsbsim_wall_s"] > 0 and row["loop_over_bare"] > 0
+    assert "loop/bare" in r.stdout
+
+
+@pytest.mark.parametrize("flag", [["--flightgear", "localhost:99999"], ["--flightgear", "nohost"]])
+def test_bad_flightgear_flag_is_bad_input(tmp_path, flag, capsys):
+    rc = main(["run", "scenarios/case1_static.toml", "--out", str(tmp_path / "o"), *flag])
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert "--flightgear" in err and "\n" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_mavlink_stream_during_a_run(tmp_path):
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(0.5)
+    port = rx.getsockname()[1]
+    sc = tmp_path / "short.toml"
+    sc.write_text(open("scenarios/case1_static.toml").read().replace("duration_s = 160.0", "duration_s = 2.0"))
+    rc = main(["run", str(sc), "--plant", "simplified", "--out", str(tmp_path / "o"), "--no-plots", "--quiet",
+               "--mavlink", f"udpout:127.0.0.1:{port}", "--mavlink-format", "actuators"])
+    assert rc == 1  # 2 s is a timeout, and the outputs are written
+    from pymavlink.dialects.v20 import common as mav
+
+    parser, kinds = mav.MAVLink(None), []
+    try:
+        while True:
+            data, _ = rx.recvfrom(4096)
+            kinds += [m.get_type() for m in parser.parse_buffer(data) or []]
+    except TimeoutError:
+        pass
+    rx.close()
+    assert kinds.count("SET_ACTUATOR_CONTROL_TARGET") == 100   # one per 50 Hz tick for 2 s
+    assert "HEARTBEAT" in kinds
