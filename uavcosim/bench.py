@@ -1,6 +1,7 @@
 """Closed-loop benchmark: the whole loop (planner + reference + controller + JSBSim) against bare JSBSim.
 
-For each case, in one run: the closed loop's wall time and real-time factor, and the wall time of bare JSBSim
+For each case, in one run (best of 5, loop and bare interleaved): the closed loop's wall time and real-time
+factor, and the wall time of bare JSBSim
 stepping of the same aircraft for the same simulated duration at the same rate (``JSBSimPlant.bare_steps``,
 no Python per step beyond the call). The ratio of the two is what the loop adds; both are measured in the same
 process minutes apart, so machine noise affects both alike. Reported as ratios, never asserted in tests.
@@ -34,8 +35,10 @@ def _bare_seconds(sc, sim_time_s: float) -> float:
         return time.perf_counter() - t0
 
 
-def run_loop_bench(out_json: str | Path, quick: bool = False, repeats: int = 3) -> list[dict]:
-    """Time every case ``repeats`` times (medians); writes the rows to ``out_json`` and prints a table."""
+def run_loop_bench(out_json: str | Path, quick: bool = False, repeats: int = 5) -> list[dict]:
+    """Time every case ``repeats`` times, loop and bare interleaved; the ratio is of the best (minimum) times,
+    the usual estimate of a computation's own cost on a noisy machine (medians are reported too). Writes the
+    rows to ``out_json`` and prints a table."""
     from uavcosim.sim import simulate
 
     rows = []
@@ -49,17 +52,20 @@ def run_loop_bench(out_json: str | Path, quick: bool = False, repeats: int = 3) 
             results.append(r)
             loops.append(r.summary.wall_time_s)
             bares.append(_bare_seconds(sc, r.summary.sim_time_s))
-        loop, bare = statistics.median(loops), statistics.median(bares)
-        s = results[loops.index(loop)].summary if loop in loops else results[0].summary
+        loop, bare = min(loops), min(bares)
+        s = results[loops.index(loop)].summary
         rows.append({"case": case, "outcome": s.outcome, "sim_time_s": s.sim_time_s, "loop_wall_s": round(loop, 4),
                      "realtime_factor": round(s.sim_time_s / loop, 1), "bare_jsbsim_wall_s": round(bare, 4),
-                     "loop_over_bare": round(loop / bare, 2), "replans": s.replans,
+                     "loop_over_bare": round(loop / bare, 2),
+                     "median_loop_over_bare": round(statistics.median(loops) / statistics.median(bares), 2),
+                     "repeats": len(loops), "replans": s.replans,
                      "mean_replan_ms": round(s.mean_replan_ms, 3), "wall_time_breakdown_s": s.wall_time_breakdown_s})
     Path(out_json).parent.mkdir(parents=True, exist_ok=True)
     Path(out_json).write_text(json.dumps(rows, indent=2) + "\n")
-    print(f"{'case':<18}{'sim s':>8}{'loop s':>9}{'x real time':>13}{'bare s':>9}{'loop/bare':>11}  breakdown (s)")
+    print(f"{'case':<18}{'sim s':>8}{'loop s':>9}{'x real time':>13}{'bare s':>9}{'loop/bare':>11}{'(median)':>10}"
+          "  breakdown of the best loop (s)")
     for r in rows:
         b = ", ".join(f"{k} {v:.3f}" for k, v in r["wall_time_breakdown_s"].items())
         print(f"{r['case']:<18}{r['sim_time_s']:>8.1f}{r['loop_wall_s']:>9.3f}{r['realtime_factor']:>13.0f}"
-              f"{r['bare_jsbsim_wall_s']:>9.3f}{r['loop_over_bare']:>11.2f}  {b}")
+              f"{r['bare_jsbsim_wall_s']:>9.3f}{r['loop_over_bare']:>11.2f}{r['median_loop_over_bare']:>10.2f}  {b}")
     return rows

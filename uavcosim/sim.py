@@ -40,7 +40,7 @@ from uavcosim.world import World, intruder_state, rect_clearance
 
 __all__ = ["PlantKind", "make_plant", "simulate", "limits_of"]
 
-REFERENCE_HORIZON_S = 30.0
+REFERENCE_HORIZON_S = 10.0
 """Length (s) of each reference built while replanning."""
 CONFLICT_CHECK_HZ = 10.0
 """Rate (Hz) of the closest-approach check that triggers an immediate replan on a new conflict."""

@@ -117,12 +117,12 @@ class PBCController:
         ed = np.array([meas.roll_rate_rps - ref.roll_rate, meas.yaw_rate_rps - ref.yaw_rate])
         return e, ed
 
-    def _gains_scalar(self, inertia: np.ndarray) -> tuple[float, ...]:
-        """(k1 00, 01, 10, 11, k2 00, 01, 10, 11) for ``inertia``, cached: I is constant for a rigid airframe."""
-        key = tuple(inertia.ravel().tolist())
+    def _gains_scalar(self, key: tuple[float, ...]) -> tuple[float, ...]:
+        """(k1 00, 01, 10, 11, k2 00, 01, 10, 11) for the inertia ``key`` (I00, I01, I10, I11), cached: I is
+        constant for a rigid airframe."""
         g = self._gain_cache.get(key)
         if g is None:
-            k1, k2 = self.gains_for(ModelTerms(inertia, np.zeros(2), np.eye(2)))
+            k1, k2 = self.gains_for(ModelTerms(np.array(key).reshape(2, 2), np.zeros(2), np.eye(2)))
             g = tuple(k1.ravel().tolist()) + tuple(k2.ravel().tolist())
             if len(self._gain_cache) > 64:
                 self._gain_cache.clear()
@@ -142,10 +142,8 @@ class PBCController:
         ed1 = meas.yaw_rate_rps - ref.yaw_rate
         if not (math.isfinite(e0) and math.isfinite(e1) and math.isfinite(ed0) and math.isfinite(ed1)):
             raise ControllerError(f"non-finite measurement or reference: {meas!r}, {ref!r}")
-        a00, a01, a10, a11, b00, b01, b10, b11 = self._gains_scalar(terms.inertia)
-        i00, i01, i10, i11 = terms.inertia.ravel().tolist()
-        d0, d1 = terms.dissipation.tolist()
-        m00, m01, m10, m11 = terms.input_matrix.ravel().tolist()
+        i00, i01, i10, i11, d0, d1, m00, m01, m10, m11 = terms.scalars
+        a00, a01, a10, a11, b00, b01, b10, b11 = self._gains_scalar((i00, i01, i10, i11))
         acc0, acc1 = ref.roll_acc, ref.yaw_acc
         tau0 = i00 * acc0 + i01 * acc1 + d0 - (a00 * ed0 + a01 * ed1) - (b00 * e0 + b01 * e1)
         tau1 = i10 * acc0 + i11 * acc1 + d1 - (a10 * ed0 + a11 * ed1) - (b10 * e0 + b11 * e1)

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -69,9 +70,10 @@ class ReferenceStart:
     roll_rate_rps: float
 
 
-@dataclass(frozen=True, slots=True)
-class RefSample:
-    """The reference at one time: x_r, y_r (m), psi_r (rad, unwrapped), its rates, phi_r and its rates."""
+class RefSample(NamedTuple):
+    """The reference at one time: x_r, y_r (m), psi_r (rad, unwrapped), its rates, phi_r and its rates.
+
+    A NamedTuple: one is made per control tick."""
 
     t_s: float
     x_m: float
@@ -99,6 +101,7 @@ class RefSamples:
     roll_acc: np.ndarray
 
 
+_CHUNK_ROWS = 64  # rows converted to lists at a time by Reference.sample (1.3 s of reference at 0.02 s)
 _COLS = ("x_m", "y_m", "yaw_rad", "yaw_rate", "yaw_acc", "roll_rad", "roll_rate", "roll_acc")
 
 
@@ -110,6 +113,8 @@ class Reference:
         self.t0_s = float(t0_s)
         self.dt_s = float(dt_s)
         self._grid = grid                     # (n, 8) in the order of _COLS
+        self._chunk_lo = 0                    # rows [lo, lo + len(_chunk)) as lists: sample() interpolates
+        self._chunk: list[list[float]] = []   # in floats, converting only the window it reads
         self._first = grid[0].tolist()
         self._last = grid[-1].tolist()
         self._n = grid.shape[0]
@@ -134,9 +139,14 @@ class Reference:
             c, s = math.cos(r[2]), math.sin(r[2])
             return RefSample(t_s, r[0] + d * c, r[1] + d * s, r[2], 0.0, 0.0, 0.0, 0.0, 0.0)
         f = u - i
-        ab = self._grid[i:i + 2]
-        r = (ab[0] + f * (ab[1] - ab[0])).tolist()
-        return RefSample(t_s, r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7])
+        j = i - self._chunk_lo
+        if j < 0 or j + 1 >= len(self._chunk):
+            self._chunk_lo, j = i, 0
+            self._chunk = self._grid[i:i + _CHUNK_ROWS].tolist()
+        a, b = self._chunk[j], self._chunk[j + 1]
+        return RefSample(t_s, a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2]),
+                         a[3] + f * (b[3] - a[3]), a[4] + f * (b[4] - a[4]), a[5] + f * (b[5] - a[5]),
+                         a[6] + f * (b[6] - a[6]), a[7] + f * (b[7] - a[7]))
 
     def sample_many(self, ts: np.ndarray) -> RefSamples:
         """Vectorised :meth:`sample` for an array of times (s)."""

@@ -52,10 +52,11 @@ def predict_conflicts(own_pos: np.ndarray, own_vel: np.ndarray, intr_pos: np.nda
         raise ValueError(f"intr_pos {p2.shape} and intr_vel {v2.shape} must have the same shape (K, 2)")
     d = p2 - p1                                   # relative position of the intruder (m)
     vr = v2 - v1                                  # Eq. 9 (m/s)
-    vr2 = np.einsum("ki,ki->k", vr, vr)
+    vx, vy = vr[:, 0], vr[:, 1]                   # columns: cheaper than einsum for the few intruders of a tick
+    vr2 = vx * vx + vy * vy
     moving = vr2 > REL_SPEED_EPS_MPS**2
     safe_vr2 = np.where(moving, vr2, 1.0)
-    t_cpa = np.where(moving, -np.einsum("ki,ki->k", d, vr) / safe_vr2, 0.0)
+    t_cpa = np.where(moving, -(d[:, 0] * vx + d[:, 1] * vy) / safe_vr2, 0.0)
     # Eq. 7 in 2-D: d_m = d - (d . V̂r) V̂r = d + t_cpa * Vr (the relative position at the CPA)
     dm = d + t_cpa[:, None] * vr
     miss = np.hypot(dm[:, 0], dm[:, 1])

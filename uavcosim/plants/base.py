@@ -9,7 +9,7 @@ roll positive right wing down.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -42,9 +42,12 @@ class InitialCondition:
     altitude_m: float
 
 
-@dataclass(frozen=True, slots=True)
-class VehicleState:
-    """True vehicle state as the plant reports it after a step (SI, radians)."""
+class VehicleState(NamedTuple):
+    """True vehicle state as the plant reports it after a step (SI, radians).
+
+    A NamedTuple rather than a dataclass: one is made per control tick, and its construction is a
+    measurable part of the loop's cost.
+    """
 
     t_s: float
     x_m: float
@@ -90,17 +93,64 @@ class Limits:
     max_rudder_rad: float
 
 
-@dataclass(frozen=True, slots=True)
 class ModelTerms:
     """The lateral model terms of Eq. 5 at the current state, as the PBC (Eq. 42) needs them.
 
     ``inertia`` I (2x2, kg m^2), ``dissipation`` dF/dUpsilon_dot (2,, N m) and ``input_matrix`` M (2x2,
     N m per rad) in  I * Upsilon_ddot + dF/dUpsilon_dot = M u,  Upsilon = [phi, psi], u = [da, dr].
+
+    Immutable. Stored as ten floats (:attr:`scalars`, row-major I, dF, M) because the terms are made and used
+    once per control tick, where building three small numpy arrays costs more than the arithmetic; the array
+    views are made on access.
     """
 
-    inertia: np.ndarray
-    dissipation: np.ndarray
-    input_matrix: np.ndarray
+    __slots__ = ("_s",)
+
+    def __init__(self, inertia: np.ndarray, dissipation: np.ndarray, input_matrix: np.ndarray):
+        i = np.asarray(inertia, dtype=float)
+        d = np.asarray(dissipation, dtype=float)
+        m = np.asarray(input_matrix, dtype=float)
+        if i.shape != (2, 2) or d.shape != (2,) or m.shape != (2, 2):
+            raise ValueError(f"ModelTerms: shapes must be (2, 2), (2,), (2, 2); got {i.shape}, {d.shape}, {m.shape}")
+        object.__setattr__(self, "_s", tuple(i.ravel().tolist() + d.tolist() + m.ravel().tolist()))
+
+    @classmethod
+    def from_scalars(cls, i00: float, i01: float, i10: float, i11: float, d0: float, d1: float, m00: float,
+                     m01: float, m10: float, m11: float) -> ModelTerms:
+        """Build from floats without any array (the per-tick path)."""
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "_s", (i00, i01, i10, i11, d0, d1, m00, m01, m10, m11))
+        return obj
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError("ModelTerms is immutable")
+
+    @property
+    def scalars(self) -> tuple[float, ...]:
+        """(I00, I01, I10, I11, dF0, dF1, M00, M01, M10, M11)."""
+        return self._s
+
+    @property
+    def inertia(self) -> np.ndarray:
+        return np.array(self._s[0:4]).reshape(2, 2)
+
+    @property
+    def dissipation(self) -> np.ndarray:
+        return np.array(self._s[4:6])
+
+    @property
+    def input_matrix(self) -> np.ndarray:
+        return np.array(self._s[6:10]).reshape(2, 2)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, ModelTerms) and self._s == other._s
+
+    def __hash__(self) -> int:
+        return hash(self._s)
+
+    def __repr__(self) -> str:
+        return (f"ModelTerms(inertia={self.inertia.tolist()}, dissipation={self.dissipation.tolist()}, "
+                f"input_matrix={self.input_matrix.tolist()})")
 
 
 @runtime_checkable

@@ -28,8 +28,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from uavcosim.airframe import Airframe
 from uavcosim.plants.base import ModelTerms
 
@@ -105,5 +103,4 @@ def lateral_model_terms(af: Airframe, roll_rad: float, roll_rate_rps: float, yaw
                          f"{math.degrees(MAX_ROLL_FOR_TERMS_RAD):.0f} deg")
     ix, iz, df0, df1, m00, m01, m10, m11 = lateral_terms_scalar(af, roll_rad, roll_rate_rps, yaw_rate_rps,
                                                                 sideslip_rad, speed_mps, rho_kgpm3)
-    return ModelTerms(inertia=np.array([[ix, 0.0], [0.0, iz]]), dissipation=np.array([df0, df1]),
-                      input_matrix=np.array([[m00, m01], [m10, m11]]))
+    return ModelTerms.from_scalars(ix, 0.0, 0.0, iz, df0, df1, m00, m01, m10, m11)
