@@ -106,3 +106,20 @@ def test_no_intruders_and_shape_errors():
     assert pred.miss_m.shape == (0,)
     with pytest.raises(ValueError):
         predict_conflicts(np.zeros(2), np.ones(2), np.zeros((2, 2)), np.zeros((3, 2)), 50.0, 60.0)
+
+
+def test_few_intruder_path_equals_vectorised_path():
+    """Up to SMALL_K intruders the floats path runs; it must give the vectorised path's numbers."""
+    from uavcosim.planner.predict import SMALL_K
+
+    rng = np.random.default_rng(11)
+    K = 64
+    own_p, own_v = rng.normal(0, 300, 2), rng.normal(0, 30, 2)
+    pos, vel = rng.normal(0, 600, (K, 2)), rng.normal(0, 30, (K, 2))
+    vel[:3] = own_v
+    whole = predict_conflicts(own_p, own_v, pos, vel, 150.0, 20.0)
+    for lo in range(0, K, SMALL_K):
+        part = predict_conflicts(own_p, own_v, pos[lo:lo + SMALL_K], vel[lo:lo + SMALL_K], 150.0, 20.0)
+        np.testing.assert_allclose(part.miss_m, whole.miss_m[lo:lo + SMALL_K], rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(part.t_cpa_s, whole.t_cpa_s[lo:lo + SMALL_K], rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(part.conflict, whole.conflict[lo:lo + SMALL_K])

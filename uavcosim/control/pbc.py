@@ -24,7 +24,7 @@ yaw moment. Details: ``docs/pbc.md``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -43,8 +43,7 @@ def wrap_pi(a: float) -> float:
     return math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
-@dataclass(frozen=True, slots=True)
-class Measurement:
+class Measurement(NamedTuple):
     """Measured lateral state: roll phi (rad), phi_dot (rad/s), yaw psi (rad), psi_dot (rad/s)."""
 
     roll_rad: float
@@ -53,8 +52,7 @@ class Measurement:
     yaw_rate_rps: float
 
 
-@dataclass(frozen=True, slots=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """Saturated aileron and rudder (rad), the unsaturated Eq. 42 demand (2,) and whether it was scaled."""
 
     aileron_rad: float

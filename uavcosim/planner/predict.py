@@ -50,6 +50,8 @@ def predict_conflicts(own_pos: np.ndarray, own_vel: np.ndarray, intr_pos: np.nda
     v2 = np.asarray(intr_vel, dtype=float).reshape(-1, 2)
     if p2.shape != v2.shape:
         raise ValueError(f"intr_pos {p2.shape} and intr_vel {v2.shape} must have the same shape (K, 2)")
+    if len(p2) <= SMALL_K:
+        return _predict_few(p1.tolist(), v1.tolist(), p2.tolist(), v2.tolist(), r_safe_m, lookahead_s)
     d = p2 - p1                                   # relative position of the intruder (m)
     vr = v2 - v1                                  # Eq. 9 (m/s)
     vx, vy = vr[:, 0], vr[:, 1]                   # columns: cheaper than einsum for the few intruders of a tick
@@ -62,6 +64,27 @@ def predict_conflicts(own_pos: np.ndarray, own_vel: np.ndarray, intr_pos: np.nda
     miss = np.hypot(dm[:, 0], dm[:, 1])
     conflict = (miss <= r_safe_m) & (t_cpa >= 0.0) & (t_cpa <= lookahead_s)
     return Prediction(miss_m=miss, t_cpa_s=t_cpa, conflict=conflict)
+
+
+SMALL_K = 8
+"""Up to this many intruders the same formulas run on floats: numpy's per-call cost (~1 us an operation
+here) exceeds the arithmetic for a handful of intruders, and the loop checks conflicts at 10 Hz."""
+
+
+def _predict_few(p1: list[float], v1: list[float], p2: list[list[float]], v2: list[list[float]], r_safe_m: float,
+                 lookahead_s: float) -> Prediction:
+    miss, tc, conf = [], [], []
+    for (px, py), (wx, wy) in zip(p2, v2, strict=True):
+        dx, dy = px - p1[0], py - p1[1]
+        vx, vy = wx - v1[0], wy - v1[1]
+        vr2 = vx * vx + vy * vy
+        t = -(dx * vx + dy * vy) / vr2 if vr2 > REL_SPEED_EPS_MPS**2 else 0.0
+        m = math.hypot(dx + t * vx, dy + t * vy)
+        miss.append(m)
+        tc.append(t)
+        conf.append(m <= r_safe_m and 0.0 <= t <= lookahead_s)
+    return Prediction(miss_m=np.array(miss, dtype=float), t_cpa_s=np.array(tc, dtype=float),
+                      conflict=np.array(conf, dtype=bool))
 
 
 def predict_conflict_scalar(own_pos: tuple[float, float], own_vel: tuple[float, float],
