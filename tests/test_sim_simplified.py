@@ -95,3 +95,26 @@ def test_run_cli_exit_codes(tmp_path):
     s = json.loads((tmp_path / "to" / "summary.json").read_text())
     assert s["outcome"] == "timeout" and s["reason"]
     assert (tmp_path / "to" / "timeseries.csv").exists()
+
+
+def test_new_conflict_from_a_maneuver_triggers_an_immediate_replan():
+    """An intruder that turns toward the UAV at t = 11.5 s makes a new conflict; the loop replans within the
+    10 Hz check, not at the next 5 s replan period; the logged intruder track follows the maneuver."""
+    from uavcosim.scenario import parse_scenario
+
+    doc = {"duration_s": 25.0, "grid": {"size": [80, 40]},
+           "uav": {"position_m": [60.0, 600.0], "heading_deg": 0.0},
+           "target": {"position_m": [2300.0, 600.0]},
+           "intruders": [{"position_m": [1600.0, 900.0], "velocity_mps": [0.0, 10.0],
+                          "maneuvers": [{"at_s": 11.5, "velocity_mps": [-29.75, -20.75]}]}],
+           "planner": {"replan_period_s": 5.0}, "noise": {"enabled": False}}
+    sc = parse_scenario(doc)
+    r = simulate(sc, plant="simplified", progress=False)
+    times = [p["t_s"] for p in r.plans]
+    off_period = [t for t in times if abs(t / 5.0 - round(t / 5.0)) > 1e-9]
+    assert off_period, times
+    assert 11.5 <= off_period[0] <= 11.6 + 1e-9
+    k = int(round(15.0 * sc.controller.rate_hz))
+    assert r["intruder0_x_m"][k] == pytest.approx(1600.0 - 29.75 * 3.5)
+    assert r["intruder0_y_m"][k] == pytest.approx(900.0 + 10.0 * 11.5 - 20.75 * 3.5)
+    assert r.summary.collision_free

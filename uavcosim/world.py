@@ -21,14 +21,13 @@ def intruder_state(spec: IntruderSpec, t_s: float | np.ndarray) -> tuple[np.ndar
     t = np.asarray(t_s, dtype=float)
     pos = np.asarray(spec.position_m, dtype=float) + t[..., None] * np.asarray(spec.velocity_mps, dtype=float)
     vel = np.broadcast_to(np.asarray(spec.velocity_mps, dtype=float), pos.shape).copy()
-    t_prev, v_prev = 0.0, np.asarray(spec.velocity_mps, dtype=float)
-    for m in spec.maneuvers:
+    v_prev = np.asarray(spec.velocity_mps, dtype=float)
+    for m in spec.maneuvers:  # each maneuver adds the velocity change times the time since it
         v_new = np.asarray(m.velocity_mps, dtype=float)
         after = t >= m.at_s
         pos = pos + np.where(after[..., None], (t - m.at_s)[..., None] * (v_new - v_prev), 0.0)
         vel = np.where(after[..., None], v_new, vel)
-        t_prev, v_prev = m.at_s, v_new
-    del t_prev
+        v_prev = v_new
     return pos, vel
 
 

@@ -315,19 +315,7 @@ class JSBSimPlant:
                 return None
             book[nm] = self._pm.get_node(key).get_double_value()
         self._fdm.run_ic()  # evaluates the mass balance so that get_J is filled
-        j = self._inertia_si()
-        return Airframe(
-            name=self.aircraft,
-            mass_kg=self._get(P.MASS),
-            jx=float(j[0, 0]),
-            jy=float(j[1, 1]),
-            jz=float(j[2, 2]),
-            jxz=float(-j[0, 2]),
-            wing_area_m2=self._get(P.WING_AREA),
-            span_m=self._get(P.SPAN),
-            chord_m=self._get(P.CHORD),
-            **book,
-        )
+        return self._airframe_with(self._get(P.WING_AREA), self._get(P.SPAN), self._get(P.CHORD), **book)
 
     def _setup_flightgear(self, spec: str) -> None:
         host, port = parse_flightgear(spec)
@@ -528,20 +516,15 @@ class JSBSimPlant:
         )
         for p_ in (P.AILERON_CMD, P.ELEVATOR_CMD, P.RUDDER_CMD):
             self._node(p_).set_double_value(base[p_])
+        return self._airframe_with(s, b, c, rho_kgpm3=rho, **fields_)
+
+    def _airframe_with(self, wing_area_m2: float, span_m: float, chord_m: float, **aero: float) -> Airframe:
+        """An :class:`Airframe` of the loaded model's mass and inertia (book axes: Jxz = -JSBSim's ixz entry)
+        with the given geometry and aerodynamic data."""
         j = self._inertia_si()
-        return Airframe(
-            name=self.aircraft,
-            mass_kg=self._get(P.MASS),
-            jx=float(j[0, 0]),
-            jy=float(j[1, 1]),
-            jz=float(j[2, 2]),
-            jxz=float(-j[0, 2]),
-            wing_area_m2=s,
-            span_m=b,
-            chord_m=c,
-            rho_kgpm3=rho,
-            **fields_,
-        )
+        return Airframe(name=self.aircraft, mass_kg=self._get(P.MASS), jx=float(j[0, 0]), jy=float(j[1, 1]),
+                        jz=float(j[2, 2]), jxz=float(-j[0, 2]), wing_area_m2=wing_area_m2, span_m=span_m,
+                        chord_m=chord_m, **aero)
 
     def _inertia_si(self) -> np.ndarray:
         with warnings.catch_warnings():  # JSBSim returns a numpy.matrix
