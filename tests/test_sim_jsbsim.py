@@ -50,3 +50,14 @@ def test_c172x_flies_case1_by_name():
     assert_invariants(r)
     assert r.summary.outcome in ("timeout", "reached_target")   # 30 s is not enough to arrive; it must fly
     assert np.max(np.abs(r["altitude_m"] - sc.uav.altitude_m)) <= ALTITUDE_BOUND_M
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
+def test_outcome_is_robust_to_the_noise_seed(path, plant):
+    """Five other noise seeds: the same outcome (reached, collision-free). 20 seeds each were checked by hand:
+    all 160 runs reached collision-free (docs/reproduction.md)."""
+    sc = load_scenario(path)
+    for seed in (101, 202, 303, 404, 505):
+        r = simulate(replace(sc, seed=seed), plant=plant, progress=False)
+        assert r.success, (seed, r.summary.outcome, r.summary.reason, r.summary.min_forbidden_clearance_m)
