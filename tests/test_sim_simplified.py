@@ -118,3 +118,11 @@ def test_new_conflict_from_a_maneuver_triggers_an_immediate_replan():
     assert r["intruder0_x_m"][k] == pytest.approx(1600.0 - 29.75 * 3.5)
     assert r["intruder0_y_m"][k] == pytest.approx(900.0 + 10.0 * 11.5 - 20.75 * 3.5)
     assert r.summary.collision_free
+
+
+def test_realtime_pacing_never_runs_ahead_of_the_wall_clock():
+    sc = replace(load_scenario("scenarios/case1_static.toml"), duration_s=1.0)
+    r = simulate(sc, plant="simplified", progress=False, realtime=True)
+    assert r.summary.sim_time_s == pytest.approx(1.0)
+    assert r.summary.wall_time_s >= 0.98    # a lower bound only: a loaded machine may be slower, never faster
+    assert r.summary.realtime_factor <= 1.02

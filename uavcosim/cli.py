@@ -99,7 +99,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise UsageError(f"--mavlink: {e}") from None
     try:
         result = simulate(sc, plant=PlantKind(args.plant), flightgear=fg, mavlink=shim,
-                          progress=None if args.quiet else sys.stderr.isatty())
+                          progress=None if args.quiet else sys.stderr.isatty(),
+                          realtime=args.realtime or fg is not None)
     finally:
         if shim is not None:
             shim.close()
@@ -178,7 +179,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-plots", action="store_true")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--flightgear", nargs="?", const="127.0.0.1:5550", metavar="HOST:PORT",
-                   help="stream JSBSim's FlightGear native-FDM output over UDP (default 127.0.0.1:5550)")
+                   help="live view: stream JSBSim's FlightGear native-FDM output over UDP (default 127.0.0.1:5550); "
+                        "implies --realtime")
+    r.add_argument("--realtime", action="store_true", help="pace the run to the wall clock (for SITL, live views)")
     r.add_argument("--mavlink", metavar="URL",
                    help="also stream the commands over MAVLink, e.g. udpout:127.0.0.1:14550")
     r.add_argument("--mavlink-format", choices=["attitude", "actuators", "rc-override"], default="attitude",

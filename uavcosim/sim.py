@@ -97,13 +97,14 @@ class _Progress:
 
 def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightgear: str | None = None,
              progress: bool | None = None, plant_factory: Callable[[Scenario], Plant] | None = None,
-             replan: bool = True, mavlink: Any | None = None) -> SimResult:
+             replan: bool = True, mavlink: Any | None = None, realtime: bool = False) -> SimResult:
     """Fly ``sc`` in closed loop on ``plant``; returns a :class:`SimResult` (outputs complete on every path).
 
     ``replan=False`` plans once at t = 0 from the scenario's nominal start (not the plant's reported state) and
     tracks that one reference to the end: the plant comparison uses it so that both plants fly the same
     reference. ``mavlink``: a :class:`~uavcosim.mavlink.MavlinkShim` that
-    receives every tick's commands (the optional stream to SITL or hardware).
+    receives every tick's commands (the optional stream to SITL or hardware). ``realtime`` paces the loop to the
+    wall clock (a live FlightGear view, SITL): it sleeps so that simulated time never runs ahead of real time.
     """
     kind = PlantKind(plant)
     rng = np.random.default_rng(sc.seed)
@@ -224,6 +225,10 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                 break
             wall["plant"] += time.perf_counter() - t3
             bar.update(k)
+            if realtime:
+                ahead = (t + dt) - (time.perf_counter() - t_wall0)
+                if ahead > 0.0:
+                    time.sleep(ahead)
         aircraft = p.aircraft
         plant_name = p.name
     bar.close()
