@@ -118,3 +118,23 @@ def test_write_plan(tmp_path):
     assert isinstance(doc["solve_ms"], float)
     files = write_plan(sc, res, tmp_path / "np", plots=False)
     assert [p.name for p in files] == ["plan.json"]
+
+
+def test_static_world_reuses_the_solution_exactly():
+    """No intruders and a still target: every replan poses the same MDP; the reused solution gives exactly the
+    path a fresh solve gives, and a world with an intruder is re-solved."""
+    from uavcosim.planner.api import Planner
+
+    sc = load("case1_static")
+    planner = Planner(sc)
+    none = np.zeros((0, 2))
+    tgt, still = np.asarray(sc.target.position_m), np.zeros(2)
+    first = planner.plan(0.0, np.array([60.0, 300.0]), 0.0, none, none, tgt, still)
+    second = planner.plan(1.0, np.array([95.0, 310.0]), 0.1, none, none, tgt, still)
+    fresh = Planner(sc).plan(1.0, np.array([95.0, 310.0]), 0.1, none, none, tgt, still)
+    assert not first.reused_solution and second.reused_solution and not fresh.reused_solution
+    assert second.grid_path == fresh.grid_path
+    np.testing.assert_array_equal(second.policy0, fresh.policy0)
+    intr = np.array([[1500.0, 300.0]])
+    third = planner.plan(2.0, np.array([125.0, 310.0]), 0.0, intr, np.array([[-30.0, 0.0]]), tgt, still)
+    assert not third.reused_solution

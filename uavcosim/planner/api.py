@@ -63,6 +63,7 @@ class PlanResult:
     expansions: int
     revisited: bool
     settings: dict[str, Any] = field(default_factory=dict)
+    reused_solution: bool = False  # the MDP was the previous plan's (same blocked layers and target): not re-solved
 
     @property
     def message(self) -> str:
@@ -92,7 +93,29 @@ class Planner:
         self._terminal_cache: dict[tuple[int, int], np.ndarray] = {}
         self._buffers = (np.empty((self.n_layers, self.nx, self.ny)),
                          np.empty((sp.horizon_steps, self.nx, self.ny), dtype=np.int8))
+        self._last: tuple[np.ndarray, np.ndarray, np.ndarray, Any] | None = None  # (blocked, target_ij, terminal, sol)
         _warm_up()
+
+    def _solve(self, model: Model) -> tuple[Any, bool]:
+        """The model's solution, reusing the previous one when the model is the same.
+
+        The time-expanded MDP depends only on the blocked layers, the target's cell per layer and the terminal
+        value, not on where the vehicle is: in a static world (no intruders, a still target) every replan poses
+        the same MDP, so it is solved once and only the path is extracted again. Exact, not an approximation.
+        """
+        sp = self.spec
+        last = self._last
+        if (last is not None and last[2] is model.terminal and np.array_equal(last[1], model.target_ij)
+                and np.array_equal(last[0], model.blocked)):
+            return last[3], True
+        if sp.heading_in_state:   # fast solver only: policy iteration has no heading-state variant
+            sol = solve_fast_heading(model)
+        elif sp.solver is Solver.POLICY_ITERATION:
+            sol = solve_policy_iteration(model)
+        else:
+            sol = solve_fast(model, out=self._buffers)
+        self._last = (model.blocked, model.target_ij, model.terminal, sol)
+        return sol, False
 
     def settings(self) -> dict[str, Any]:
         sp = self.spec
@@ -144,17 +167,12 @@ class Planner:
         model = Model.from_spec(occ.blocked, occ.target_ij, self._terminal((int(t_last[0]), int(t_last[1]))), sp)
         t1 = time.perf_counter()
         a0 = heading_to_action(uav_heading_rad)
-        if sp.heading_in_state:   # fast solver only: policy iteration has no heading-state variant
-            hsol = solve_fast_heading(model)
-            t2 = time.perf_counter()
-            ext = extract_path(model, hsol.value, hsol.policy, (int(start[0]), int(start[1])), a0, sp.backtracking)
-            value0, policy0 = hsol.value[0, a0].copy(), hsol.policy[0, a0].copy()
+        sol, reused = self._solve(model)
+        t2 = time.perf_counter()
+        if sp.heading_in_state:
+            ext = extract_path(model, sol.value, sol.policy, (int(start[0]), int(start[1])), a0, sp.backtracking)
+            value0, policy0 = sol.value[0, a0].copy(), sol.policy[0, a0].copy()
         else:
-            if sp.solver is Solver.POLICY_ITERATION:
-                sol = solve_policy_iteration(model)
-            else:
-                sol = solve_fast(model, out=self._buffers)
-            t2 = time.perf_counter()
             ext = extract_path(model, sol.value, sol.policy, (int(start[0]), int(start[1])), a0, sp.backtracking)
             value0, policy0 = sol.value[0].copy(), sol.policy[0].copy()
         t3 = time.perf_counter()
@@ -168,7 +186,7 @@ class Planner:
             t_s=float(t_s), start_action=a0, policy0=policy0, value0=value0, static_blocked=self.static,
             blocked=occ.blocked, intruder_tracks_m=occ.intruder_xy, target_track_m=occ.target_xy,
             target_cells=occ.target_ij, expansions=ext.expansions, revisited=ext.revisited,
-            settings=self.settings())
+            settings=self.settings(), reused_solution=reused)
 
 
     def _off_grid(self, t_s: float, xy: np.ndarray, heading_rad: float, t0: float) -> PlanResult:
