@@ -3,8 +3,10 @@
 For each case, in one run (best of 5, loop and bare interleaved): the closed loop's wall time and real-time
 factor, and the wall time of bare JSBSim
 stepping of the same aircraft for the same simulated duration at the same rate (``JSBSimPlant.bare_steps``,
-no Python per step beyond the call). The ratio of the two is what the loop adds; both are measured in the same
-process minutes apart, so machine noise affects both alike. Reported as ratios, never asserted in tests.
+no Python per step beyond the call). Both exclude the setup (loading the model, initial conditions, trim),
+which the loop reports separately as ``setup``. The ratio of the two is what the loop adds; both are measured
+in the same process, interleaved, so machine noise affects both alike. Reported as ratios, never asserted in
+tests.
 """
 
 from __future__ import annotations
@@ -50,12 +52,14 @@ def run_loop_bench(out_json: str | Path, quick: bool = False, repeats: int = 5) 
         for _ in range(1 if quick else repeats):
             r = simulate(sc, plant="jsbsim", progress=False)
             results.append(r)
-            loops.append(r.summary.wall_time_s)
+            loops.append(r.summary.wall_time_s - r.summary.wall_time_breakdown_s["setup"])
             bares.append(_bare_seconds(sc, r.summary.sim_time_s))
         loop, bare = min(loops), min(bares)
         s = results[loops.index(loop)].summary
         rows.append({"case": case, "outcome": s.outcome, "sim_time_s": s.sim_time_s, "loop_wall_s": round(loop, 4),
-                     "realtime_factor": round(s.sim_time_s / loop, 1), "bare_jsbsim_wall_s": round(bare, 4),
+                     "realtime_factor": round(s.sim_time_s / loop, 1),
+                     "realtime_factor_with_setup": round(s.sim_time_s / (loop + s.wall_time_breakdown_s["setup"]), 1),
+                     "bare_jsbsim_wall_s": round(bare, 4),
                      "loop_over_bare": round(loop / bare, 2),
                      "median_loop_over_bare": round(statistics.median(loops) / statistics.median(bares), 2),
                      "repeats": len(loops), "replans": s.replans,

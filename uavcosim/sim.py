@@ -139,7 +139,7 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
     cmd_rows: list[tuple[float, ...]] = []
     plans: list[dict] = []
     replan_ms: list[float] = []
-    wall = {"planner": 0.0, "reference": 0.0, "controller": 0.0, "plant": 0.0}
+    wall = {"setup": 0.0, "planner": 0.0, "reference": 0.0, "controller": 0.0, "plant": 0.0}
     outcome, reason, t_reached = Outcome.TIMEOUT, f"target not reached within {sc.duration_s:g} s", None
     failures = 0
     bar = _Progress(n_ticks, sys.stderr.isatty() if progress is None else progress)
@@ -157,6 +157,8 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
         k_last = 0
         target_x, target_y = target_all[:, 0].tolist(), target_all[:, 1].tolist()
         capture_m = sc.target.capture_radius_m
+        t_loop0 = time.perf_counter()
+        wall["setup"] = t_loop0 - t_wall0  # building the plant, initial conditions, trim
         for k in range(n_ticks + 1):
             t = k * dt
             k_last = k
@@ -226,7 +228,7 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
             wall["plant"] += time.perf_counter() - t3
             bar.update(k)
             if realtime:
-                ahead = (t + dt) - (time.perf_counter() - t_wall0)
+                ahead = (t + dt) - (time.perf_counter() - t_loop0)
                 if ahead > 0.0:
                     time.sleep(ahead)
         aircraft = p.aircraft
