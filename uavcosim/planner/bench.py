@@ -256,12 +256,15 @@ def _bench_replan(side: int, layers: int, reps: int) -> dict[str, Any]:
     planner = Planner(sc)
     ip = np.array([[0.9 * ext, 0.5 * ext]])
     iv = np.array([[-30.0, 0.0]])
-    args = (np.array(sc.uav.position_m), 0.0, ip, iv, np.array(sc.target.position_m), np.array([0.0, 6.0]))
-    planner.plan(0.0, *args)
+    uav, tgt, tv = np.array(sc.uav.position_m), np.array(sc.target.position_m), np.array([0.0, 6.0])
+    planner.plan(0.0, uav, 0.0, ip, iv, tgt, tv)
     totals, solves = [], []
     res = None
-    for _ in range(reps):
-        res = planner.plan(0.0, *args)
+    for k in range(reps):  # a replan sequence: the intruder and target move on, so every plan re-solves
+        t = float(k + 1)
+        res = planner.plan(t, uav, 0.0, ip + t * iv, iv, tgt + t * tv, tv)
+        if res.reused_solution:
+            raise RuntimeError("replan benchmark: the planner reused a solution; the inputs must change")
         totals.append(res.total_ms)
         solves.append(res.solve_ms)
     ms = statistics.median(totals)
