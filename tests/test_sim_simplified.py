@@ -126,3 +126,24 @@ def test_realtime_pacing_never_runs_ahead_of_the_wall_clock():
     assert r.summary.sim_time_s == pytest.approx(1.0)
     assert r.summary.wall_time_s >= 0.98    # a lower bound only: a loaded machine may be slower, never faster
     assert r.summary.realtime_factor <= 1.02
+
+
+def test_plan_origin_keeps_the_plans_cell_near_its_edge():
+    from uavcosim.sim import plan_origin
+
+    path = np.array([[45.0, 735.0], [75.0, 735.0], [105.0, 735.0]])
+    # just across the edge y = 750 into the neighbouring row: the plan's cell is kept
+    np.testing.assert_array_equal(plan_origin(np.array([80.0, 751.0]), path, 30.0), [75.0, 735.0])
+    # on the edge between two of the plan's cells: the one ahead
+    np.testing.assert_array_equal(plan_origin(np.array([90.0, 740.0]), path, 30.0), [105.0, 735.0])
+    # really elsewhere: the measured position
+    np.testing.assert_array_equal(plan_origin(np.array([80.0, 770.0]), path, 30.0), [80.0, 770.0])
+    np.testing.assert_array_equal(plan_origin(np.array([1.0, 2.0]), None, 30.0), [1.0, 2.0])
+
+
+def test_case3_roll_reference_does_not_reverse_in_the_first_seconds():
+    """Case 3 starts on a cell edge (y = 750 m); with the start-cell hysteresis the first replans agree, so the
+    roll reference does not swing one way and back before the first real turn (it did: -5 deg, +13 deg, -22 deg)."""
+    r = simulate(load_scenario("scenarios/case3_cluttered.toml"), plant="simplified", progress=False)
+    early = r["roll_ref_deg"][r["t_s"] <= 8.0]
+    assert not (early.max() > 5.0 and early.min() < -5.0), (early.min(), early.max())

@@ -38,7 +38,7 @@ from uavcosim.plants.base import Command, InitialCondition, Limits, Plant, Plant
 from uavcosim.scenario import Scenario
 from uavcosim.world import World, intruder_state, rect_clearance
 
-__all__ = ["PlantKind", "make_plant", "simulate", "limits_of"]
+__all__ = ["PlantKind", "make_plant", "simulate", "limits_of", "plan_origin"]
 
 REFERENCE_HORIZON_S = 10.0
 """Length (s) of each reference built while replanning."""
@@ -70,6 +70,30 @@ def make_plant(kind: PlantKind | str, sc: Scenario, flightgear: str | None = Non
 
     return JSBSimPlant(aircraft=sc.uav.aircraft, rate_hz=sc.plant.rate_hz, origin_lat_deg=sc.plant.origin_lat_deg,
                        origin_lon_deg=sc.plant.origin_lon_deg, limits=limits_of(sc), flightgear=flightgear)
+
+
+START_CELL_HYSTERESIS = 0.6
+"""A replan starts from a cell of the current plan while the vehicle is within this many cell sizes (Chebyshev)
+of its centre, i.e. up to a tenth of a cell (3 m of 30: three standard deviations of the default position noise)
+past its edge."""
+
+
+def plan_origin(meas_xy: np.ndarray, current_path_m: np.ndarray | None, cell_m: float) -> np.ndarray:
+    """Where a replan starts from: the measured position, or the centre of the current plan's cell nearest to it
+    while the vehicle is within :data:`START_CELL_HYSTERESIS` of that centre.
+
+    Without it, a vehicle flying along a cell boundary (Case 3 flies y = 750 m, a boundary of 30 m cells) flips
+    between the two cells from one replan to the next under 1 m of position noise, and each flip may choose a
+    different way around the next obstacle: the roll reference reverses for nothing. The hysteresis keeps the
+    plan's cell while the vehicle is near it; once the vehicle has really left it, the containing cell is used.
+    """
+    if current_path_m is None or len(current_path_m) == 0:
+        return meas_xy
+    d = np.max(np.abs(np.asarray(current_path_m, dtype=float) - meas_xy), axis=1)
+    k = len(d) - 1 - int(np.argmin(d[::-1]))   # on a tie (on a cell edge) the cell ahead
+    if d[k] <= START_CELL_HYSTERESIS * cell_m:
+        return np.asarray(current_path_m[k], dtype=float).copy()
+    return meas_xy
 
 
 def _wrap(a: float) -> float:
@@ -187,7 +211,8 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                 if not replan:  # the single plan is the scenario's: the same for every plant
                     (meas_x, meas_y), meas_yaw, meas_roll = sc.uav.position_m, sc.uav.heading_rad, 0.0
                 meas_xy = np.array([meas_x, meas_y])
-                result = planner.plan(t, meas_xy, meas_yaw, intr_pos_all[k], intr_vel_all[k], target_all[k],
+                origin = plan_origin(meas_xy, plans[-1]["waypoints_m"] if plans else None, sc.grid.cell_m)
+                result = planner.plan(t, origin, meas_yaw, intr_pos_all[k], intr_vel_all[k], target_all[k],
                                       world.target_velocity())
                 t1 = time.perf_counter()
                 replan_ms.append((t1 - t0) * 1e3)

@@ -1,0 +1,84 @@
+#!/usr/bin/env python3
+"""Fly every shipped scenario on both plants (default seeds, noise on) and print the tables of
+docs/reproduction.md: the per-run summary and the seed-robustness sweep.
+
+    python tools/reproduce.py            # the summary table
+    python tools/reproduce.py --seeds 20 # also seeds 1..20 per scenario and plant
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from uavcosim import load_scenario, replace, simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+CASES = ("case1_static", "case2_tracking", "case3_cluttered", "local_minimum")
+
+
+def _f(v, fmt=".2f"):
+    return "–" if v is None else format(v, fmt)
+
+
+def summary_rows() -> list[str]:
+    rows = ["| run | outcome | collision free | min sep (m) (at t s) | min clearance (m) | t target (s) | max roll (°) "
+            "| max aileron (°) | max rudder (°) | max roll err (°) | max yaw err (°) | max alt err (m) "
+            "| max speed err (m/s) | replans | mean / max replan (ms) | × real time |",
+            "|" + "---|" * 16]
+    for plant in ("simplified", "jsbsim"):
+        for case in CASES:
+            sc = load_scenario(ROOT / "scenarios" / f"{case}.toml")
+            variants = [(case, sc)]
+            if case == "local_minimum":
+                variants.append((f"{case}, no backtracking", replace(sc, **{"planner.backtracking": False})))
+            for label, s_ in variants:
+                r = simulate(s_, plant=plant, progress=False)
+                s = r.summary
+                sep = "–"
+                if s.min_intruder_separation_m is not None:
+                    d = np.hypot(r["intruder0_x_m"] - r["x_m"], r["intruder0_y_m"] - r["y_m"])
+                    sep = f"{s.min_intruder_separation_m:.1f} ({r['t_s'][int(np.argmin(d))]:.1f})"
+                alt = _f(s.max_abs_altitude_error_m) if plant == "jsbsim" else "–"
+                spd = _f(s.max_abs_speed_error_mps) if plant == "jsbsim" else "–"
+                rows.append(
+                    f"| {plant} {label} | {s.outcome} | {'yes' if s.collision_free else 'no'} | {sep} "
+                    f"| {_f(s.min_forbidden_clearance_m, '.1f')} | {_f(s.time_to_target_s, '.1f')} "
+                    f"| {s.max_abs_roll_deg:.1f} | {s.max_abs_aileron_deg:.2f} | {s.max_abs_rudder_deg:.2f} "
+                    f"| {s.max_abs_roll_error_deg:.2f} | {s.max_abs_yaw_error_deg:.2f} | {alt} | {spd} | {s.replans} "
+                    f"| {s.mean_replan_ms:.2f} / {s.max_replan_ms:.2f} | {s.realtime_factor:.0f} |")
+    return rows
+
+
+def seed_rows(n: int) -> list[str]:
+    rows = ["| plant | scenario | runs | reached, collision-free | min clearance (m) | min separation (m) "
+            "| max roll (°) |",
+            "|---|---|---|---|---|---|---|"]
+    for plant in ("simplified", "jsbsim"):
+        for case in CASES:
+            sc = load_scenario(ROOT / "scenarios" / f"{case}.toml")
+            res = [simulate(replace(sc, seed=k), plant=plant, progress=False) for k in range(1, n + 1)]
+            ok = sum(r.success for r in res)
+            clear = min(r.summary.min_forbidden_clearance_m for r in res)
+            seps = [r.summary.min_intruder_separation_m for r in res if r.summary.min_intruder_separation_m is not None]
+            roll = max(r.summary.max_abs_roll_deg for r in res)
+            rows.append(f"| {plant} | {case} | {n} | {ok} | {clear:.1f} | {_f(min(seps) if seps else None, '.1f')} "
+                        f"| {roll:.1f} |")
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", type=int, default=0, help="also sweep seeds 1..N")
+    args = ap.parse_args()
+    print("\n".join(summary_rows()))
+    if args.seeds:
+        print()
+        print("\n".join(seed_rows(args.seeds)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
