@@ -147,3 +147,17 @@ def test_case3_roll_reference_does_not_reverse_in_the_first_seconds():
     r = simulate(load_scenario("scenarios/case3_cluttered.toml"), plant="simplified", progress=False)
     early = r["roll_ref_deg"][r["t_s"] <= 8.0]
     assert not (early.max() > 5.0 and early.min() < -5.0), (early.min(), early.max())
+
+
+def test_a_vehicle_carried_off_the_grid_heads_back_for_the_target():
+    """Starting 45 m from the grid's edge heading straight out, the turn radius (~200 m) carries the vehicle off
+    the grid; off the grid there is no plan, so it heads for the target, re-enters, and arrives."""
+    from uavcosim.scenario import parse_scenario
+
+    sc = parse_scenario({"duration_s": 200.0, "grid": {"size": [50, 20]},
+                         "uav": {"position_m": [300.0, 45.0], "heading_deg": -90.0},
+                         "target": {"position_m": [1200.0, 300.0]}, "noise": {"enabled": False}})
+    r = simulate(sc, plant="simplified", progress=False)
+    assert r["y_m"].min() < 0.0                       # it really left the grid
+    assert any(p["status"] == "off-grid" for p in r.plans)
+    assert r.summary.outcome == "reached_target", r.summary.reason

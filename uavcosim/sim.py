@@ -13,6 +13,10 @@ tick (``controller.rate_hz``):
 
 The run ends on capture (``target.capture_radius_m``), timeout (``duration_s``) or divergence; the outputs
 are complete in every case. Nothing here branches on which plant it flies.
+
+When a replan finds no path, the previous reference is kept (it was planned around what was known); when the
+vehicle is outside the planner's grid (a turn radius near an edge can carry it out), the reference heads
+straight back for the target until the planner has a grid cell to start from again.
 """
 
 from __future__ import annotations
@@ -218,10 +222,13 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                 replan_ms.append((t1 - t0) * 1e3)
                 wall["planner"] += t1 - t0
                 wp = np.asarray(result.waypoints_m, dtype=float)
+                off_grid = str(getattr(result, "status", "")) == "off-grid"
                 if len(wp) < 2:
                     failures += 1
-                if len(wp) >= 2 or reference is None:
-                    if len(wp) < 2:  # no admissible path yet: hold the heading until the next replan
+                if len(wp) >= 2 or reference is None or off_grid:
+                    if off_grid:  # outside the planner's grid nothing is known: head back for the target
+                        wp = np.array([meas_xy, target_all[k]])
+                    elif len(wp) < 2:  # no admissible path yet: hold the heading until the next replan
                         wp = np.array([meas_xy, meas_xy + 300.0 * np.array([math.cos(meas_yaw), math.sin(meas_yaw)])])
                     start = ReferenceStart(float(meas_xy[0]), float(meas_xy[1]), meas_yaw, state.yaw_rate_rps,
                                            meas_roll, state.roll_rate_rps)
