@@ -14,9 +14,10 @@ tick (``controller.rate_hz``):
 The run ends on capture (``target.capture_radius_m``), timeout (``duration_s``) or divergence; the outputs
 are complete in every case. Nothing here branches on which plant it flies.
 
-When a replan finds no path, the previous reference is kept (it was planned around what was known); when the
-vehicle is outside the planner's grid (a turn radius near an edge can carry it out), the reference heads
-straight back for the target until the planner has a grid cell to start from again.
+When a replan finds no path, its deepest admissible partial path is flown if it has one, else the previous
+reference is kept (it was planned around what was known); when the vehicle is outside
+the planner's grid (a turn radius near an edge can carry it out), the reference heads for the nearest cell free
+of forbidden regions, and the planner takes over again from there.
 """
 
 from __future__ import annotations
@@ -158,6 +159,8 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
     target_all = world.target_at(t_grid)
 
     planner = Planner(sc)
+    free_ij = np.argwhere(~planner.static)   # cells free of (inflated) forbidden regions: where to re-enter the grid
+    free_centres = (free_ij + 0.5) * sc.grid.cell_m if len(free_ij) else np.asarray([sc.target.position_m])
     lim = limits_of(sc)
     controller = PBCController(sc.controller, lim)
     noise = SensorNoise(sc.noise, rng)
@@ -226,8 +229,8 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                 if len(wp) < 2:
                     failures += 1
                 if len(wp) >= 2 or reference is None or off_grid:
-                    if off_grid:  # outside the planner's grid nothing is known: head back for the target
-                        wp = np.array([meas_xy, target_all[k]])
+                    if off_grid:  # outside the planner's grid: back to the nearest free cell, then plan again
+                        wp = np.array([meas_xy, free_centres[np.argmin(np.hypot(*(free_centres - meas_xy).T))]])
                     elif len(wp) < 2:  # no admissible path yet: hold the heading until the next replan
                         wp = np.array([meas_xy, meas_xy + 300.0 * np.array([math.cos(meas_yaw), math.sin(meas_yaw)])])
                     start = ReferenceStart(float(meas_xy[0]), float(meas_xy[1]), meas_yaw, state.yaw_rate_rps,

@@ -1,0 +1,69 @@
+#!/usr/bin/env python3
+"""Fly random cluttered scenarios and count outcomes: a quick robustness probe (not the campaign feature).
+
+Each scenario: a grid of 30-60 x 20-50 cells, start in the first 15 % of x with a heading within +-60 deg of
++x, target in the last 25 %, 0-6 random rectangles between them, 0-2 intruders at 30 m/s in random directions.
+Scenarios that fail validation (start or target in a rectangle, intruder too close) are drawn again.
+
+    python tools/random_sweep.py --n 60 --seed 5 --plant simplified
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+
+import numpy as np
+
+from uavcosim import simulate
+from uavcosim.scenario import ScenarioError, parse_scenario
+
+
+def random_document(rng: np.random.Generator) -> dict:
+    nx, ny = int(rng.integers(30, 60)), int(rng.integers(20, 50))
+    w, h = nx * 30.0, ny * 30.0
+    rects = []
+    for _ in range(int(rng.integers(0, 7))):
+        x0, y0 = float(rng.uniform(0.25 * w, 0.7 * w)), float(rng.uniform(0.0, h - 90.0))
+        rects.append({"min_m": [x0, y0], "max_m": [x0 + float(rng.uniform(60, 200)), y0 + float(rng.uniform(60, 300))]})
+    intruders = []
+    for _ in range(int(rng.integers(0, 3))):
+        ang = rng.uniform(0.0, 2.0 * np.pi)
+        intruders.append({"position_m": [float(rng.uniform(0.4 * w, w)), float(rng.uniform(0.0, h))],
+                          "velocity_mps": [30.0 * float(np.cos(ang)), 30.0 * float(np.sin(ang))]})
+    return {"duration_s": 200.0, "seed": int(rng.integers(1, 1000)), "grid": {"size": [nx, ny]},
+            "uav": {"position_m": [float(rng.uniform(30.0, 0.15 * w)), float(rng.uniform(60.0, h - 60.0))],
+                    "heading_deg": float(rng.uniform(-60.0, 60.0))},
+            "target": {"position_m": [float(rng.uniform(0.75 * w, w - 30.0)), float(rng.uniform(60.0, h - 60.0))]},
+            "forbidden": rects, "intruders": intruders}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, default=60)
+    ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--plant", choices=["simplified", "jsbsim"], default="simplified")
+    args = ap.parse_args()
+    rng = np.random.default_rng(args.seed)
+    counts: collections.Counter = collections.Counter()
+    done = 0
+    while done < args.n:
+        doc = random_document(rng)
+        try:
+            sc = parse_scenario(doc, source=f"random[{done}]")
+        except ScenarioError:
+            continue
+        done += 1
+        s = simulate(sc, plant=args.plant, progress=False).summary
+        counts[(s.outcome, s.collision_free)] += 1
+        if not (s.outcome == "reached_target" and s.collision_free):
+            print(f"#{done}: {s.outcome}, collision_free={s.collision_free}, clearance "
+                  f"{s.min_forbidden_clearance_m}, separation {s.min_intruder_separation_m}, "
+                  f"planner failures {s.planner_failures}")
+    for (outcome, free), k in sorted(counts.items()):
+        print(f"{outcome:<16} collision_free={str(free):<5} {k:>4} of {done}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
