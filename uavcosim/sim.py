@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from uavcosim.angles import wrap_pi
 from uavcosim.control.holds import HoldGains, LongitudinalHolds
 from uavcosim.control.noise import SensorNoise
 from uavcosim.control.pbc import Measurement, PBCController
@@ -101,11 +102,6 @@ def plan_origin(meas_xy: np.ndarray, current_path_m: np.ndarray | None, cell_m: 
     return meas_xy
 
 
-def _wrap(a: float) -> float:
-    """Wrap an angle to (-pi, pi]."""
-    return math.pi - (math.pi - a) % (2.0 * math.pi)
-
-
 class _Progress:
     def __init__(self, total: int, enabled: bool):
         self.total, self.enabled, self.last = total, enabled, -1
@@ -158,7 +154,9 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
         intr_pos_all = intr_vel_all = np.zeros((n_ticks + 1, 0, 2))
     target_all = world.target_at(t_grid)
 
-    planner = Planner(sc)
+    planner = Planner(sc)   # loads (or compiles) the planner's numba kernels
+    build_reference(np.array([[0.0, 0.0], [100.0, 0.0]]), 0.0, ReferenceStart(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+                    sc.uav.speed_mps, ref_roll_max, horizon_s=1.0)  # and the reference's, outside the timing
     free_ij = np.argwhere(~planner.static)   # cells free of (inflated) forbidden regions: where to re-enter the grid
     free_centres = (free_ij + 0.5) * sc.grid.cell_m if len(free_ij) else np.asarray([sc.target.position_m])
     lim = limits_of(sc)
@@ -203,7 +201,7 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
             # -- sense
             d_roll, d_yaw, d_x, d_y = noise.sample(t)
             meas_x, meas_y = state.x_m + d_x, state.y_m + d_y
-            meas_yaw = _wrap(state.yaw_rad + d_yaw)
+            meas_yaw = wrap_pi(state.yaw_rad + d_yaw)
             meas_roll = state.roll_rad + d_roll
             # -- predict and replan
             t0 = time.perf_counter()

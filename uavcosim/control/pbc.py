@@ -28,6 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from uavcosim.angles import wrap_pi
 from uavcosim.plants.base import Limits, ModelTerms
 from uavcosim.scenario import ControllerSpec
 
@@ -36,11 +37,6 @@ __all__ = ["Measurement", "ControlOutput", "PBCController", "storage_function", 
 
 class ControllerError(ValueError):
     """Bad controller input: non-positive frequencies, a singular input matrix, non-finite measurement."""
-
-
-def wrap_pi(a: float) -> float:
-    """Wrap an angle (rad) to (-pi, pi]."""
-    return math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
 class Measurement(NamedTuple):

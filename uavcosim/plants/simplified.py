@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavcosim.airframe import AEROSONDE, G_MPS2, Airframe
+from uavcosim.angles import wrap_pi
 from uavcosim.plants.base import (
     Command,
     InitialCondition,
@@ -36,18 +37,13 @@ from uavcosim.plants.base import (
 )
 from uavcosim.plants.lateral import lateral_model_terms, lateral_terms_scalar
 
-__all__ = ["SimplifiedParams", "simplified_dynamics", "SimplifiedPlant", "wrap_angle", "MAX_ROLL_RAD",
+__all__ = ["SimplifiedParams", "simplified_dynamics", "SimplifiedPlant", "MAX_ROLL_RAD",
            "STATE_NAMES"]
 
 MAX_ROLL_RAD = math.radians(80.0)
 """|roll| beyond this raises :class:`PlantDiverged` (the model's envelope)."""
 
 STATE_NAMES = ("x_m", "y_m", "course_rad", "roll_rad", "roll_rate_rps", "yaw_rad", "yaw_rate_rps")
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap an angle (rad) to (-pi, pi]."""
-    return math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,7 +64,7 @@ def _saturate(u0: float, u1: float, lim: Limits) -> tuple[float, float]:
 def _rhs(x: np.ndarray | list[float], da: float, dr: float, p: SimplifiedParams) -> list[float]:
     _, _, chi, phi, phi_dot, psi, psi_dot = (float(v) for v in x)
     af, v = p.airframe, p.speed_mps
-    beta = wrap_angle(chi - psi)
+    beta = wrap_pi(chi - psi)
     ix, iz, df0, df1, m00, m01, m10, m11 = lateral_terms_scalar(af, phi, phi_dot, psi_dot, beta, v, p.rho_kgpm3)
     phi_dd = (m00 * da + m01 * dr - df0) / ix
     psi_dd = (m10 * da + m11 * dr - df1) / iz
@@ -169,7 +165,7 @@ class SimplifiedPlant:
 
     def exact_model_terms(self, state: VehicleState) -> ModelTerms:
         """Eq. 5 terms exactly as the plant integrates them (sideslip = wrap(course - yaw))."""
-        beta = wrap_angle(state.course_rad - state.yaw_rad)
+        beta = wrap_pi(state.course_rad - state.yaw_rad)
         return lateral_model_terms(self.airframe, state.roll_rad, state.roll_rate_rps, state.yaw_rate_rps, beta,
                                    state.speed_mps, self.rho_kgpm3)
 
@@ -213,6 +209,6 @@ class SimplifiedPlant:
             raise RuntimeError("simplified plant: not reset")
         x = self._x
         return VehicleState(t_s=self._t, x_m=float(x[0]), y_m=float(x[1]), altitude_m=self._altitude,
-                            speed_mps=self._params.speed_mps, course_rad=wrap_angle(float(x[2])),
-                            roll_rad=float(x[3]), roll_rate_rps=float(x[4]), yaw_rad=wrap_angle(float(x[5])),
+                            speed_mps=self._params.speed_mps, course_rad=wrap_pi(float(x[2])),
+                            roll_rad=float(x[3]), roll_rate_rps=float(x[4]), yaw_rad=wrap_pi(float(x[5])),
                             yaw_rate_rps=float(x[6]))
