@@ -26,12 +26,17 @@ the paper's form; nothing is linearised.
 
 from __future__ import annotations
 
+import functools
 import math
+
+import numpy as np
+from numba import njit
 
 from uavcosim.airframe import Airframe
 from uavcosim.plants.base import ModelTerms
 
-__all__ = ["lateral_model_terms", "lateral_terms_scalar", "MIN_SPEED_MPS", "MAX_ROLL_FOR_TERMS_RAD"]
+__all__ = ["lateral_model_terms", "lateral_terms_scalar", "airframe_constants", "terms_core", "MIN_SPEED_MPS",
+           "MAX_ROLL_FOR_TERMS_RAD"]
 
 MIN_SPEED_MPS = 1.0
 """Below this airspeed (m/s) the aerodynamic model is meaningless; :func:`lateral_model_terms` refuses."""
@@ -40,43 +45,72 @@ MAX_ROLL_FOR_TERMS_RAD = math.radians(85.0)
 """|roll| beyond this makes the psi coordinate singular (1/cos(phi)); refused."""
 
 
-def lateral_terms_scalar(af: Airframe, roll_rad: float, roll_rate_rps: float, yaw_rate_rps: float,
-                         sideslip_rad: float, speed_mps: float, rho_kgpm3: float
-                         ) -> tuple[float, float, float, float, float, float, float, float]:
-    """The Eq. 5 terms as plain floats (fast path for the integrator).
+# indices of airframe_constants(); the compiled kernels read the airframe through this array
+_JX, _JY, _JZ, _JXZ, _S, _B = 0, 1, 2, 3, 4, 5
+_CLB, _CLP, _CLR, _CLDA, _CLDR = 6, 7, 8, 9, 10
+_CNB, _CNP, _CNR, _CNDA, _CNDR = 11, 12, 13, 14, 15
+_MASS, _CYB = 16, 17
 
-    Returns ``(Ix, Iz, dF_phi, dF_psi, M00, M01, M10, M11)``: I = diag(Ix, Iz) (kg m^2), dF (N m),
-    M (N m per rad). See the module docstring for the formulas. No validation (callers validate).
+
+@functools.lru_cache(maxsize=32)
+def airframe_constants(af: Airframe) -> np.ndarray:
+    """The airframe numbers the Eq. 5 terms use, as a float64 array for the compiled kernels (read-only)."""
+    c = np.array([af.jx, af.jy, af.jz, af.jxz, af.wing_area_m2, af.span_m,
+                  af.c_ell_beta, af.c_ell_p, af.c_ell_r, af.c_ell_delta_a, af.c_ell_delta_r,
+                  af.c_n_beta, af.c_n_p, af.c_n_r, af.c_n_delta_a, af.c_n_delta_r, af.mass_kg, af.c_y_beta],
+                 dtype=np.float64)
+    c.setflags(write=False)
+    return c
+
+
+@njit(cache=True)
+def terms_core(c, phi, p, psi_dot, beta, v, rho):
+    """The Eq. 5 terms from airframe_constants ``c``: (Ix, Iz, dF_phi, dF_psi, M00, M01, M10, M11).
+
+    The one implementation of the formulas in the module docstring; compiled, because the simplified plant
+    evaluates it four times per RK4 substep.
     """
-    phi, p, psi_dot, beta, v = roll_rad, roll_rate_rps, yaw_rate_rps, sideslip_rad, speed_mps
+    jx, jy, jz, jxz = c[_JX], c[_JY], c[_JZ], c[_JXZ]
     sphi, cphi = math.sin(phi), math.cos(phi)
     q = psi_dot * sphi
     r = psi_dot * cphi
-    qsb = 0.5 * rho_kgpm3 * v * v * af.wing_area_m2 * af.span_m
-    k = af.span_m / (2.0 * v)
+    qsb = 0.5 * rho * v * v * c[_S] * c[_B]
+    k = c[_B] / (2.0 * v)
     # aerodynamic (non-control) moments, N m
-    l_a = qsb * (af.c_ell_beta * beta + af.c_ell_p * k * p + af.c_ell_r * k * r)
-    n_a = qsb * (af.c_n_beta * beta + af.c_n_p * k * p + af.c_n_r * k * r)
+    l_a = qsb * (c[_CLB] * beta + c[_CLP] * k * p + c[_CLR] * k * r)
+    n_a = qsb * (c[_CNB] * beta + c[_CNP] * k * p + c[_CNR] * k * r)
     # gyroscopic terms of omega x (J omega), roll and yaw rows
-    g_l = (af.jz - af.jy) * q * r - af.jxz * p * q
-    g_n = (af.jy - af.jx) * p * q + af.jxz * q * r
+    g_l = (jz - jy) * q * r - jxz * p * q
+    g_n = (jy - jx) * p * q + jxz * q * r
     # D = diag(Jx, Jz) J2^-1 with J2 = [[Jx, -Jxz], [-Jxz, Jz]]
-    det = af.jx * af.jz - af.jxz * af.jxz
-    d00 = af.jx * af.jz / det
-    d01 = af.jx * af.jxz / det
-    d10 = af.jz * af.jxz / det
-    d11 = af.jz * af.jx / det
+    det = jx * jz - jxz * jxz
+    d00 = jx * jz / det
+    d01 = jx * jxz / det
+    d10 = jz * jxz / det
+    d11 = jz * jx / det
     a_l = l_a - g_l
     a_n = n_a - g_n
     inv_c = 1.0 / cphi
     df_phi = -(d00 * a_l + d01 * a_n)
-    df_psi = -(d10 * a_l + d11 * a_n + af.jz * psi_dot * p * sphi) * inv_c
-    b00, b01, b10, b11 = af.c_ell_delta_a, af.c_ell_delta_r, af.c_n_delta_a, af.c_n_delta_r
+    df_psi = -(d10 * a_l + d11 * a_n + jz * psi_dot * p * sphi) * inv_c
+    b00, b01, b10, b11 = c[_CLDA], c[_CLDR], c[_CNDA], c[_CNDR]
     m00 = qsb * (d00 * b00 + d01 * b10)
     m01 = qsb * (d00 * b01 + d01 * b11)
     m10 = qsb * (d10 * b00 + d11 * b10) * inv_c
     m11 = qsb * (d10 * b01 + d11 * b11) * inv_c
-    return af.jx, af.jz, df_phi, df_psi, m00, m01, m10, m11
+    return jx, jz, df_phi, df_psi, m00, m01, m10, m11
+
+
+def lateral_terms_scalar(af: Airframe, roll_rad: float, roll_rate_rps: float, yaw_rate_rps: float,
+                         sideslip_rad: float, speed_mps: float, rho_kgpm3: float
+                         ) -> tuple[float, float, float, float, float, float, float, float]:
+    """The Eq. 5 terms as plain floats: ``(Ix, Iz, dF_phi, dF_psi, M00, M01, M10, M11)``.
+
+    I = diag(Ix, Iz) (kg m^2), dF (N m), M (N m per rad). See the module docstring for the formulas. No
+    validation (callers validate).
+    """
+    return terms_core(airframe_constants(af), float(roll_rad), float(roll_rate_rps), float(yaw_rate_rps),
+                      float(sideslip_rad), float(speed_mps), float(rho_kgpm3))
 
 
 def lateral_model_terms(af: Airframe, roll_rad: float, roll_rate_rps: float, yaw_rate_rps: float,
