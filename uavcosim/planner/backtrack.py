@@ -147,6 +147,18 @@ def _order(blocked, target_ij, V, T, p, q, r_tgt, r_obs, r_step, gamma, n, i, j,
 
 
 @njit(cache=True)
+def _candidates(prev, continuity, acts):
+    """Fill ``acts`` with the actions check (1) admits after ``prev`` (all 8 without it); returns how many."""
+    if continuity:
+        for m in range(3):
+            acts[m] = (prev + m - 1) % 8
+        return 3
+    for m in range(8):
+        acts[m] = m
+    return 8
+
+
+@njit(cache=True)
 def _backtrack(blocked, target_ij, V, p, q, r_tgt, r_obs, r_step, gamma, i0, j0, a0, max_steps, continuity,
                path_i, path_j, path_a, best_i, best_j, best_a):
     """Depth-first search with checks (1)-(3). Returns (status code, length, best length, expansions)."""
@@ -170,14 +182,7 @@ def _backtrack(blocked, target_ij, V, p, q, r_tgt, r_obs, r_step, gamma, i0, j0,
     expansions = 0
     n = 0
     # candidates of depth 0
-    if continuity:
-        for m in range(3):
-            acts[m] = (a0 + m - 1) % 8
-        na = 3
-    else:
-        for m in range(8):
-            acts[m] = m
-        na = 8
+    na = _candidates(a0, continuity, acts)
     _order(blocked, target_ij, V, T, p, q, r_tgt, r_obs, r_step, gamma, 0, i0, j0, a0, acts, na, cand[0])
     ncand[0] = na
     nxt[0] = 0
@@ -211,14 +216,7 @@ def _backtrack(blocked, target_ij, V, p, q, r_tgt, r_obs, r_step, gamma, i0, j0,
                 return 0, n, best_len, expansions
             if n >= max_steps:
                 return 4, n, best_len, expansions
-            if continuity:
-                for m in range(3):
-                    acts[m] = (a + m - 1) % 8
-                na = 3
-            else:
-                for m in range(8):
-                    acts[m] = m
-                na = 8
+            na = _candidates(a, continuity, acts)
             _order(blocked, target_ij, V, T, p, q, r_tgt, r_obs, r_step, gamma, n, ci, cj, a, acts, na, cand[n])
             ncand[n] = na
             nxt[n] = 0
