@@ -99,7 +99,7 @@ def _plot_overlay(report: CompareReport, out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from uavcosim.io.plots import draw_world
+    from uavcosim.io.plots import draw_world, save_figure
 
     paths = []
     fig, ax = plt.subplots(figsize=(10, 6))
@@ -110,10 +110,7 @@ def _plot_overlay(report: CompareReport, out: Path) -> list[Path]:
         ax.plot(r["x_m"], r["y_m"], c, lw=1.2, label=name)
     ax.legend(fontsize=8)
     ax.set_title(f"{report.scenario.name}: max position gap {report.gap.max_position_m:.1f} m")
-    fig.tight_layout()
-    paths.append(out / "overlay_trajectory.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "overlay_trajectory.png"))
 
     fig, axs = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     for (name, r), c in zip(report.runs.items(), ("b", "r"), strict=False):
@@ -129,8 +126,5 @@ def _plot_overlay(report: CompareReport, out: Path) -> list[Path]:
     for a in axs:
         a.legend(fontsize=7)
         a.grid(True, alpha=0.3)
-    fig.tight_layout()
-    paths.append(out / "overlay_attitude.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "overlay_attitude.png"))
     return paths

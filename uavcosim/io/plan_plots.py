@@ -15,6 +15,7 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
+from uavcosim.io.plots import save_figure  # noqa: E402
 from uavcosim.planner.mdp import DI, DJ  # noqa: E402
 
 __all__ = ["plot_plan"]
@@ -73,11 +74,7 @@ def plot_plan(sc, result, out_dir: str | Path) -> list[Path]:
     ax.set_title(f"{sc.name}: optimal action per cell at layer 0 ({result.settings.get('solver', '')}, "
                  f"terminal {result.settings.get('terminal_value', '')})")
     ax.legend(loc="upper right", fontsize=7)
-    fig.tight_layout()
-    p = out / "policy.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(save_figure(fig, out / "policy.png"))
 
     # Fig. 7c: the path, with the predicted intruder tracks and their safety discs along it
     fig, ax = plt.subplots(figsize=size)
@@ -100,9 +97,5 @@ def plot_plan(sc, result, out_dir: str | Path) -> list[Path]:
     ax.set_title(f"{sc.name}: planned path, {'reached' if result.reached_target else 'not reached'} "
                  f"(solve {result.solve_ms:.2f} ms)")
     ax.legend(loc="upper right", fontsize=7)
-    fig.tight_layout()
-    p = out / "path.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(save_figure(fig, out / "path.png"))
     return paths

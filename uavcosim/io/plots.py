@@ -11,7 +11,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-__all__ = ["plot_run", "draw_world"]
+__all__ = ["plot_run", "draw_world", "save_figure"]
+
+
+def save_figure(fig, path: Path) -> Path:
+    """Lay out, write (PNG, 110 dpi) and close ``fig``; returns ``path``."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def draw_world(ax, sc, *, label: bool = True) -> None:
@@ -67,10 +75,7 @@ def plot_run(result, out_dir: str | Path) -> list[Path]:
         ins.legend(fontsize=7)
     else:
         ins.set_axis_off()
-    fig.tight_layout()
-    paths.append(out / "trajectory.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "trajectory.png"))
 
     # Fig. 11: separation to intruders and distance to target
     fig, ax = plt.subplots(figsize=(8, 4))
@@ -84,10 +89,7 @@ def plot_run(result, out_dir: str | Path) -> list[Path]:
     ax.set_yscale("log")
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    paths.append(out / "separation.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "separation.png"))
 
     # Fig. 14: roll and yaw, reference and actual
     fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
@@ -103,10 +105,7 @@ def plot_run(result, out_dir: str | Path) -> list[Path]:
     for a in axs:
         a.legend(fontsize=8)
         a.grid(True, alpha=0.3)
-    fig.tight_layout()
-    paths.append(out / "attitude.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "attitude.png"))
 
     # Fig. 15: aileron and rudder with their limits
     fig, axs = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
@@ -118,8 +117,5 @@ def plot_run(result, out_dir: str | Path) -> list[Path]:
         a.set_ylabel(f"{name} (deg)")
         a.grid(True, alpha=0.3)
     axs[1].set_xlabel("t (s)")
-    fig.tight_layout()
-    paths.append(out / "deflections.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "deflections.png"))
     return paths
