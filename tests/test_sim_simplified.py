@@ -161,3 +161,19 @@ def test_a_vehicle_carried_off_the_grid_heads_back_for_the_target():
     assert r["y_m"].min() < 0.0                       # it really left the grid
     assert any(p["status"] == "off-grid" for p in r.plans)
     assert r.summary.outcome == "reached_target", r.summary.reason
+
+
+def test_plan_check_repair_keeps_the_flown_path_out_of_a_block(monkeypatch):
+    """tests/data/turn_repair.json: the grid path turns faster than the aircraft can beside a block. Without the
+    repair the smoothed path cuts 37 m into it; with it the loop avoids the turn it cannot fly and stays clear."""
+    import json
+
+    import uavcosim.sim as sim_module
+    from uavcosim.scenario import parse_scenario
+
+    sc = parse_scenario(json.loads(open("tests/data/turn_repair.json").read()), "tests/data/turn_repair.json")
+    repaired = simulate(sc, plant="simplified", progress=False)
+    assert repaired.summary.outcome == "reached_target" and repaired.summary.collision_free
+    monkeypatch.setattr(sim_module, "REPAIR_ATTEMPTS", 0)
+    plain = simulate(sc, plant="simplified", progress=False)
+    assert plain.summary.min_forbidden_clearance_m < 0.0

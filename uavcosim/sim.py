@@ -120,6 +120,50 @@ class _Progress:
             print(file=sys.stderr)
 
 
+REPAIR_ATTEMPTS = 3
+"""Replans tried when the reference of a plan would cut into a forbidden rectangle."""
+REPAIR_CHECK_S = 10.0
+"""How far ahead (s) a new reference is checked against the forbidden rectangles."""
+REPAIR_CLEARANCE_M = 5.0
+"""Clearance (m) the reference must keep from every rectangle (the tracking allowance of the planner margin)."""
+
+
+def _violation(reference, t_s: float, sc: Scenario) -> np.ndarray | None:
+    """The first point of ``reference`` within :data:`REPAIR_CHECK_S` that comes closer than
+    :data:`REPAIR_CLEARANCE_M` to a forbidden rectangle, or None."""
+    smp = reference.sample_many(t_s + np.arange(0.0, REPAIR_CHECK_S, 0.25))
+    xy = np.column_stack([smp.x_m, smp.y_m])
+    bad = np.flatnonzero(rect_clearance(sc.forbidden, xy) < REPAIR_CLEARANCE_M)
+    return xy[bad[0]] if bad.size else None
+
+
+def _repair(reference, wp, t_s, start, sc, planner, origin, yaw, intr_pos, intr_vel, target_xy, target_vel,
+            ref_roll_max, ref_horizon_s):
+    """Plan-check-repair: the grid path may turn faster than the aircraft can, and its smoothed reference then
+    cuts into a rectangle. While it does, the path cells next to where it leaves the path (the turn it cannot
+    fly) are avoided and the planner asked again, up to :data:`REPAIR_ATTEMPTS` times; the first reference that
+    keeps clear is flown, else the original (the next replan tries again)."""
+    hit = _violation(reference, t_s, sc)
+    if hit is None:
+        return reference, wp
+    avoid = np.zeros(sc.grid.size, dtype=bool)
+    cur = wp
+    for _ in range(REPAIR_ATTEMPTS):
+        m = int(np.argmin(np.hypot(*(cur - hit).T)))
+        for w in cur[max(1, m - 1): m + 2]:   # never the start cell
+            i, j = (w // sc.grid.cell_m).astype(int)
+            avoid[i, j] = True
+        alt = planner.plan(t_s, origin, yaw, intr_pos, intr_vel, target_xy, target_vel, avoid=avoid)
+        if not alt.reached_target or len(alt.waypoints_m) < 2:
+            break
+        cur = np.asarray(alt.waypoints_m, dtype=float)
+        ref2 = build_reference(cur, t_s, start, sc.uav.speed_mps, ref_roll_max, horizon_s=ref_horizon_s)
+        hit = _violation(ref2, t_s, sc)
+        if hit is None:
+            return ref2, cur
+    return reference, wp
+
+
 def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightgear: str | None = None,
              progress: bool | None = None, plant_factory: Callable[[Scenario], Plant] | None = None,
              replan: bool = True, mavlink: Any | None = None, realtime: bool = False) -> SimResult:
@@ -235,6 +279,10 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                                            meas_roll, state.roll_rate_rps)
                     reference = build_reference(wp, t, start, sc.uav.speed_mps, ref_roll_max,
                                                 horizon_s=ref_horizon_s)
+                    if replan and len(result.waypoints_m) >= 2 and sc.forbidden:
+                        reference, wp = _repair(reference, wp, t, start, sc, planner, origin, meas_yaw,
+                                                intr_pos_all[k], intr_vel_all[k], target_all[k],
+                                                world.target_velocity(), ref_roll_max, ref_horizon_s)
                     plans.append({"t_s": t, "waypoints_m": wp, "status": str(getattr(result, "status", ""))})
                 wall["reference"] += time.perf_counter() - t1
             # -- control

@@ -146,8 +146,13 @@ class Planner:
         return tv
 
     def plan(self, t_s: float, uav_xy: np.ndarray, uav_heading_rad: float, intr_pos: np.ndarray,
-             intr_vel: np.ndarray, target_xy: np.ndarray, target_vel: np.ndarray) -> PlanResult:
-        """Plan from the current measured state at time ``t_s`` (s); positions m, velocities m/s, heading rad."""
+             intr_vel: np.ndarray, target_xy: np.ndarray, target_vel: np.ndarray,
+             avoid: np.ndarray | None = None) -> PlanResult:
+        """Plan from the current measured state at time ``t_s`` (s); positions m, velocities m/s, heading rad.
+
+        ``avoid``: optional (nx, ny) bool, cells to treat as blocked in this plan only (the caller's repair of a
+        plan its vehicle could not fly); the start cell is never blocked by it.
+        """
         t0 = time.perf_counter()
         sp = self.spec
         xy = np.asarray(uav_xy, dtype=float).reshape(2)
@@ -156,7 +161,11 @@ class Planner:
         start = cell_of(xy, self.cell_m)
         if not (0 <= start[0] < self.nx and 0 <= start[1] < self.ny):
             return self._off_grid(t_s, xy, uav_heading_rad, t0)
-        occ = build_occupancy(self.static, self.n_layers, sp.step_s, self.cell_m,
+        static = self.static
+        if avoid is not None:
+            static = self.static | np.asarray(avoid, dtype=bool).reshape(self.nx, self.ny)
+            static[start[0], start[1]] = self.static[start[0], start[1]]
+        occ = build_occupancy(static, self.n_layers, sp.step_s, self.cell_m,
                               np.asarray(intr_pos, dtype=float).reshape(-1, 2),
                               np.asarray(intr_vel, dtype=float).reshape(-1, 2), sp.safety_distance_m,
                               target_xy, target_vel)
