@@ -6,7 +6,8 @@ tick (``controller.rate_hz``):
 1. sense: the plant's true state plus band-limited noise on roll, yaw and position (Sec. 5.1);
 2. predict conflicts with every intruder from its current state (Eq. 7-10, checked at 10 Hz); replan every
    ``planner.replan_period_s`` and at once when a new conflict appears; a plan becomes a flatness
-   reference (Sec. 3.4) that starts from the vehicle's current state;
+   reference (Sec. 3.4) that starts from the vehicle's current state, checked 10 s ahead against the
+   forbidden rectangles and repaired when it would cut one (:func:`_repair`);
 3. the PBC (Eq. 42) turns the reference into aileron and rudder, saturated to Eq. 6; the longitudinal
    holds give elevator and throttle;
 4. the plant advances one control period.
