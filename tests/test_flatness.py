@@ -272,3 +272,16 @@ def test_fast_enough():
         samples.append((time.perf_counter() - t0) / 4000 * 1e6)
     sample_us = min(samples)
     assert build_ms < 5.0 and sample_us < 20.0, (build_ms, sample_us)
+
+
+def test_xy_many_equals_sample_many_positions():
+    import numpy as np
+
+    from uavcosim.planner.flatness import ReferenceStart, build_reference
+
+    wp = np.array([[15.0, 15.0], [315.0, 15.0], [615.0, 315.0]])
+    ref = build_reference(wp, 2.0, ReferenceStart(15.0, 15.0, 0.0, 0.0, 0.0, 0.0), 30.0, np.radians(25.0),
+                          horizon_s=20.0)
+    ts = np.linspace(1.0, 40.0, 333)   # before the start, inside, and past the end of the built reference
+    full = ref.sample_many(ts)
+    np.testing.assert_allclose(ref.xy_many(ts), np.column_stack([full.x_m, full.y_m]), rtol=0, atol=1e-12)

@@ -132,8 +132,7 @@ REPAIR_CLEARANCE_M = 5.0
 def _violation(reference, t_s: float, sc: Scenario) -> np.ndarray | None:
     """The first point of ``reference`` within :data:`REPAIR_CHECK_S` that comes closer than
     :data:`REPAIR_CLEARANCE_M` to a forbidden rectangle, or None."""
-    smp = reference.sample_many(t_s + np.arange(0.0, REPAIR_CHECK_S, 0.25))
-    xy = np.column_stack([smp.x_m, smp.y_m])
+    xy = reference.xy_many(t_s + np.arange(0.0, REPAIR_CHECK_S, 0.25))
     bad = np.flatnonzero(rect_clearance(sc.forbidden, xy) < REPAIR_CLEARANCE_M)
     return xy[bad[0]] if bad.size else None
 

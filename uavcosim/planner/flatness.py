@@ -148,6 +148,20 @@ class Reference:
                          a[3] + f * (b[3] - a[3]), a[4] + f * (b[4] - a[4]), a[5] + f * (b[5] - a[5]),
                          a[6] + f * (b[6] - a[6]), a[7] + f * (b[7] - a[7]))
 
+    def xy_many(self, ts: np.ndarray) -> np.ndarray:
+        """Reference positions (m) at the times ``ts`` (s), shape (n, 2): :meth:`sample_many`'s x and y only
+        (the loop checks every new reference against the forbidden rectangles with it)."""
+        ts = np.asarray(ts, dtype=float)
+        tg = self.t0_s + self.dt_s * np.arange(self._n)
+        xy = np.column_stack([np.interp(ts, tg, self._grid[:, 0]), np.interp(ts, tg, self._grid[:, 1])])
+        after = ts > self.t_end_s
+        if np.any(after):
+            last = self._grid[-1]
+            d = (ts[after] - self.t_end_s) * self.speed_mps
+            xy[after, 0] = last[0] + d * math.cos(last[2])
+            xy[after, 1] = last[1] + d * math.sin(last[2])
+        return xy
+
     def sample_many(self, ts: np.ndarray) -> RefSamples:
         """Vectorised :meth:`sample` for an array of times (s)."""
         ts = np.asarray(ts, dtype=float)
