@@ -257,9 +257,8 @@ def _bench_replan(side: int, layers: int, reps: int) -> dict[str, Any]:
     ip = np.array([[0.9 * ext, 0.5 * ext]])
     iv = np.array([[-30.0, 0.0]])
     uav, tgt, tv = np.array(sc.uav.position_m), np.array(sc.target.position_m), np.array([0.0, 6.0])
-    planner.plan(0.0, uav, 0.0, ip, iv, tgt, tv)
+    res = planner.plan(0.0, uav, 0.0, ip, iv, tgt, tv)   # warm-up
     totals, solves = [], []
-    res = None
     for k in range(reps):  # a replan sequence: the intruder and target move on, so every plan re-solves
         t = float(k + 1)
         res = planner.plan(t, uav, 0.0, ip + t * iv, iv, tgt + t * tv, tv)
@@ -268,7 +267,6 @@ def _bench_replan(side: int, layers: int, reps: int) -> dict[str, Any]:
         totals.append(res.total_ms)
         solves.append(res.solve_ms)
     ms = statistics.median(totals)
-    assert res is not None
     return _row("replan", side, layers, ms, layers * side * side * N_ACTIONS, None,
                 note="Planner.plan: occupancy + fast solve + backtracking", solve_median_ms=statistics.median(solves),
                 status=str(res.status), path_steps=len(res.grid_path) - 1)
