@@ -177,3 +177,27 @@ def test_plan_check_repair_keeps_the_flown_path_out_of_a_block(monkeypatch):
     monkeypatch.setattr(sim_module, "REPAIR_ATTEMPTS", 0)
     plain = simulate(sc, plant="simplified", progress=False)
     assert plain.summary.min_forbidden_clearance_m < 0.0
+
+
+def test_divergence_ends_the_run_with_its_reason_and_complete_outputs(tmp_path):
+    """A plant that diverges (here: a simplified plant that reports a stall after 2 s) ends the run as
+    'diverged' with the plant's reason; summary, time series and figures are still written."""
+    from uavcosim.plants.base import PlantDiverged
+    from uavcosim.plants.simplified import SimplifiedPlant
+
+    class StallsAfterTwoSeconds(SimplifiedPlant):
+        def step(self, cmd, dt_s):
+            state = super().step(cmd, dt_s)
+            if state.t_s > 2.0:
+                raise PlantDiverged(f"stall: alpha 20.0 deg > 15.0 deg at t = {state.t_s:.2f} s")
+            return state
+
+    sc = replace(load_scenario("scenarios/case1_static.toml"), duration_s=20.0)
+    r = simulate(sc, plant="simplified", progress=False, plant_factory=lambda s: StallsAfterTwoSeconds())
+    assert r.summary.outcome == "diverged" and r.summary.reason.startswith("stall")
+    assert not r.success
+    assert 1.9 <= r.summary.sim_time_s <= 2.1   # the last logged tick is the one whose step diverged
+    r.write(tmp_path)
+    assert json.loads((tmp_path / "summary.json").read_text())["outcome"] == "diverged"
+    assert len((tmp_path / "timeseries.csv").read_text().splitlines()) == len(r["t_s"]) + 1
+    assert (tmp_path / "trajectory.png").exists()
