@@ -34,6 +34,8 @@ __all__ = [
     "NoiseSpec",
     "TerminalValue",
     "Solver",
+    "PlannerModel",
+    "Fallback",
     "load_scenario",
     "parse_scenario",
     "replace",
@@ -66,6 +68,20 @@ class TerminalValue(enum.Enum):
     ZERO = "zero"              # the paper
     EUCLIDEAN = "euclidean"    # reward_target * discount ** (straight-line distance in cells)
     COST_TO_GO = "cost-to-go"  # reward_target * discount ** (shortest obstacle-free path length)
+
+
+class PlannerModel(enum.Enum):
+    """Motion model of the time-space MDP."""
+
+    PAPER = "paper"            # the paper's grid MDP: 8 moves of one cell, one layer each (Sec. 3.2, Fig. 6)
+    KINEMATIC = "kinematic"    # (cell, heading, t) with flyable motion primitives timed on the aircraft's clock
+
+
+class Fallback(enum.Enum):
+    """What the loop flies when a replan finds no free path."""
+
+    LEAST_RISK = "least-risk"  # the plan that maximises the smallest predicted separation and clearance
+    HOLD = "hold"              # the deepest partial path, else the previous reference (before least-risk existed)
 
 
 class Solver(enum.Enum):
@@ -155,6 +171,11 @@ class PlannerSpec:
     solver: Solver = Solver.FAST
     lookahead_s: float = 60.0        # conflict prediction window (t_cpa in [0, lookahead_s])
     heading_in_state: bool = False   # state (cell, heading, t): heading continuity by construction
+    model: PlannerModel = PlannerModel.PAPER
+    headings: int = 8                # kinematic model: number of discrete headings (8 or 16)
+    turning_intruders: bool = True   # also predict each intruder along an arc at its estimated turn rate
+    keep_side: bool = True           # keep the side an intruder is passed on unless the other is clearly better
+    fallback: Fallback = Fallback.LEAST_RISK
 
 
 @dataclass(frozen=True, slots=True)
@@ -309,7 +330,8 @@ _SECTION_KEYS: dict[str, dict[str, _Conv]] = {
         "reward_target": _float, "reward_obstacle": _float, "reward_step": _float,
         "safety_distance_m": _float, "backtracking": _bool, "terminal_value": _enum(TerminalValue),
         "replan_period_s": _float, "solver": _enum(Solver), "lookahead_s": _float,
-        "heading_in_state": _bool,
+        "heading_in_state": _bool, "model": _enum(PlannerModel), "headings": _int,
+        "turning_intruders": _bool, "keep_side": _bool, "fallback": _enum(Fallback),
     },
     "controller": {k: _float for k in (
         "rate_hz", "max_roll_deg", "reference_max_roll_deg", "max_aileron_deg", "max_rudder_deg",
@@ -465,7 +487,10 @@ def planner_memory_bytes(sc: Scenario) -> int:
     """Estimated bytes of the planner's tables: cells x layers (x 8 headings if in the state)."""
     nx, ny = sc.grid.size
     layers = sc.planner.horizon_steps + 1
-    mult = 8 if sc.planner.heading_in_state else 1
+    if sc.planner.model is PlannerModel.KINEMATIC:
+        mult = sc.planner.headings
+    else:
+        mult = 8 if sc.planner.heading_in_state else 1
     return nx * ny * layers * mult * BYTES_PER_STATE
 
 
@@ -493,6 +518,8 @@ def validate(sc: Scenario) -> Scenario:
         pr.add("planner.p_forward", f"must be in (0, 1], got {sc.planner.p_forward!r}")
     if not 0 < sc.planner.discount < 1:
         pr.add("planner.discount", f"must be in (0, 1), got {sc.planner.discount!r}")
+    if sc.planner.headings not in (8, 16):
+        pr.add("planner.headings", f"must be 8 or 16, got {sc.planner.headings!r}")
     if sc.planner.safety_distance_m < 0:
         pr.add("planner.safety_distance_m", f"must be >= 0, got {sc.planner.safety_distance_m!r}")
     if sc.planner.reward_target <= 0:
