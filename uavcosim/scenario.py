@@ -591,18 +591,33 @@ def validate(sc: Scenario) -> Scenario:
 
 
 def replace(sc: Scenario, **changes: Any) -> Scenario:
-    """A copy of ``sc`` with top-level fields replaced (``seed=7``, ``planner=...``), validated again.
+    """A copy of ``sc`` with fields replaced (``seed=7``, ``planner=...``), checked as the loader checks them.
 
     Nested sections can be changed with dotted names: ``replace(sc, **{"planner.backtracking": False})``.
+    A dotted value goes through the same converter as the file's key (so ``"planner.model": "kinematic"``
+    and ``PlannerModel.KINEMATIC`` are the same; an unknown key gets a did-you-mean).
+
+    Raises:
+        ScenarioError: an unknown key, a value of the wrong type, or a scenario that fails :func:`validate`.
     """
+    pr = _Problems()
     top: dict[str, Any] = {}
     nested: dict[str, dict[str, Any]] = {}
     for k, v in changes.items():
         if "." in k:
             sec, key = k.split(".", 1)
-            nested.setdefault(sec, {})[key] = v
+            spec = _SECTION_KEYS.get(sec) if sec in _TOP_SECTIONS else None
+            if spec is None or key not in spec or spec[key] is None:
+                pr.add(k, _unknown(key, list(spec) if spec else list(_TOP_SECTIONS)))
+                continue
+            raw = v.value if isinstance(v, enum.Enum) else list(v) if isinstance(v, tuple) else v
+            conv = spec[key](raw, k, pr)
+            if conv is not None:
+                nested.setdefault(sec, {})[key] = conv
         else:
             top[k] = v
+    if pr.items:
+        raise ScenarioError(sc.source, pr.items)
     for sec, vals in nested.items():
         base = top.get(sec, getattr(sc, sec))
         top[sec] = dataclasses.replace(base, **vals)

@@ -260,7 +260,8 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                 if not replan:  # the single plan is the scenario's: the same for every plant
                     (meas_x, meas_y), meas_yaw, meas_roll = sc.uav.position_m, sc.uav.heading_rad, 0.0
                 meas_xy = np.array([meas_x, meas_y])
-                origin = plan_origin(meas_xy, plans[-1]["waypoints_m"] if plans else None, sc.grid.cell_m)
+                origin = (meas_xy if planner.kinematic else
+                          plan_origin(meas_xy, plans[-1]["waypoints_m"] if plans else None, sc.grid.cell_m))
                 result = planner.plan(t, origin, meas_yaw, intr_pos_all[k], intr_vel_all[k], target_all[k],
                                       world.target_velocity())
                 t1 = time.perf_counter()
@@ -279,7 +280,7 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                                            meas_roll, state.roll_rate_rps)
                     reference = build_reference(wp, t, start, sc.uav.speed_mps, ref_roll_max,
                                                 horizon_s=ref_horizon_s)
-                    if replan and len(result.waypoints_m) >= 2 and sc.forbidden:
+                    if replan and len(result.waypoints_m) >= 2 and sc.forbidden and not planner.kinematic:
                         reference, wp = _repair(reference, wp, t, start, sc, planner, origin, meas_yaw,
                                                 intr_pos_all[k], intr_vel_all[k], target_all[k],
                                                 world.target_velocity(), ref_roll_max, ref_horizon_s)

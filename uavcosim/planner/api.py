@@ -23,8 +23,24 @@ from uavcosim.planner.mdp import (
     solve_policy_iteration,
     terminal_values,
 )
-from uavcosim.planner.occupancy import build_occupancy, cell_centre, cell_of, forbidden_margin_m, static_blocked
-from uavcosim.scenario import Scenario, Solver, TerminalValue
+from uavcosim.planner.kinematic import (
+    KinematicModel,
+    extract_kinematic,
+    kinematic_terminal_values,
+    solve_kinematic,
+    solve_kinematic_pi,
+    static_masks,
+)
+from uavcosim.planner.occupancy import (
+    TRACKING_ALLOWANCE_M,
+    build_occupancy,
+    cell_centre,
+    cell_of,
+    forbidden_margin_m,
+    static_blocked,
+)
+from uavcosim.planner.primitives import build_primitives, min_turn_radius_m
+from uavcosim.scenario import PlannerModel, Scenario, Solver, TerminalValue
 
 __all__ = ["Planner", "PlanResult", "PlanStatus", "plan_scenario", "PlannerInputError"]
 
@@ -64,6 +80,8 @@ class PlanResult:
     revisited: bool
     settings: dict[str, Any] = field(default_factory=dict)
     reused_solution: bool = False  # the MDP was the previous plan's (same blocked layers and target): not re-solved
+    headings: np.ndarray | None = None   # kinematic model: heading index (k * 45 deg) at each grid_path landing
+    primitives: np.ndarray | None = None  # kinematic model: primitive index (0 R, 1 S, 2 L) of each step
 
     @property
     def message(self) -> str:
@@ -88,8 +106,17 @@ class Planner:
         self.nx, self.ny = scenario.grid.size
         self.cell_m = scenario.grid.cell_m
         self.n_layers = sp.horizon_steps + 1
-        self.margin_m = forbidden_margin_m(scenario)
+        self.kinematic = sp.model is PlannerModel.KINEMATIC
+        if self.kinematic:
+            # primitives turn on radii >= R_min and the reference follows them: no corner to inflate for
+            self.margin_m = TRACKING_ALLOWANCE_M
+            self.r_min_m = min_turn_radius_m(scenario.uav.speed_mps,
+                                             math.radians(scenario.controller.reference_max_roll_deg))
+            self.prims = build_primitives(self.cell_m, scenario.uav.speed_mps, sp.step_s, self.r_min_m)
+        else:
+            self.margin_m = forbidden_margin_m(scenario)
         self.static = static_blocked(scenario.forbidden, self.nx, self.ny, self.cell_m, self.margin_m)
+        self._static_mask = static_masks(self.static, self.prims) if self.kinematic else None
         self._terminal_cache: dict[tuple[int, int], np.ndarray] = {}
         self._buffers = (np.empty((self.n_layers, self.nx, self.ny)),
                          np.empty((sp.horizon_steps, self.nx, self.ny), dtype=np.int8))
@@ -108,7 +135,9 @@ class Planner:
         if (last is not None and last[2] is model.terminal and np.array_equal(last[1], model.target_ij)
                 and np.array_equal(last[0], model.blocked)):
             return last[3], True
-        if sp.heading_in_state:   # fast solver only: policy iteration has no heading-state variant
+        if self.kinematic:
+            sol = solve_kinematic_pi(model) if sp.solver is Solver.POLICY_ITERATION else solve_kinematic(model)
+        elif sp.heading_in_state:   # fast solver only: policy iteration has no heading-state variant
             sol = solve_fast_heading(model)
         elif sp.solver is Solver.POLICY_ITERATION:
             sol = solve_policy_iteration(model)
@@ -128,7 +157,10 @@ class Planner:
             "cell_m": self.cell_m, "grid_size": [self.nx, self.ny], "forbidden_margin_m": self.margin_m,
             "intruder_radius_m": sp.safety_distance_m + 0.5 * math.sqrt(2.0) * self.cell_m,
             # heading_in_state has only the fast variant (policy iteration is not offered for it)
-            "solver_used": "fast-heading" if sp.heading_in_state else sp.solver.value,
+            "solver_used": ("kinematic-" + sp.solver.value if self.kinematic else
+                            "fast-heading" if sp.heading_in_state else sp.solver.value),
+            "model": sp.model.value,
+            **({"r_min_m": self.r_min_m, "headings": self.prims.n_headings} if self.kinematic else {}),
         }
 
     def _terminal(self, target_ij: tuple[int, int]) -> np.ndarray:
@@ -138,6 +170,10 @@ class Planner:
         else:
             key = (int(target_ij[0]), int(target_ij[1]))
         tv = self._terminal_cache.get(key)
+        if tv is None and self.kinematic:
+            axis_layers = self.cell_m / (self.scenario.uav.speed_mps * sp.step_s)
+            tv = kinematic_terminal_values(sp.terminal_value, self.static, target_ij, sp.reward_target,
+                                           sp.discount, axis_layers)
         if tv is None:
             tv = terminal_values(sp.terminal_value, self.static, target_ij, sp.reward_target, sp.discount)
             if len(self._terminal_cache) > 256:
@@ -173,7 +209,10 @@ class Planner:
         if t_last[0] < 0:   # the target leaves the grid within the horizon: aim the terminal value at its last cell
             on = np.flatnonzero(occ.target_ij[:, 0] >= 0)
             t_last = occ.target_ij[on[-1]] if on.size else t_last
-        model = Model.from_spec(occ.blocked, occ.target_ij, self._terminal((int(t_last[0]), int(t_last[1]))), sp)
+        terminal = self._terminal((int(t_last[0]), int(t_last[1])))
+        if self.kinematic:
+            return self._plan_kinematic(t_s, start, uav_heading_rad, static, occ, terminal, t0)
+        model = Model.from_spec(occ.blocked, occ.target_ij, terminal, sp)
         t1 = time.perf_counter()
         a0 = heading_to_action(uav_heading_rad)
         sol, reused = self._solve(model)
@@ -197,6 +236,34 @@ class Planner:
             target_cells=occ.target_ij, expansions=ext.expansions, revisited=ext.revisited,
             settings=self.settings(), reused_solution=reused)
 
+
+    def _plan_kinematic(self, t_s: float, start: np.ndarray, heading_rad: float, static: np.ndarray, occ,
+                        terminal: np.ndarray, t0: float) -> PlanResult:
+        """Solve the kinematic MDP and roll it out on the true clock (:mod:`uavcosim.planner.kinematic`)."""
+        sp = self.spec
+        smask = self._static_mask if static is self.static else static_masks(static, self.prims)
+        model = KinematicModel.from_spec(occ.blocked, static, occ.target_ij, terminal, self.prims, sp,
+                                         static_mask=smask)
+        t1 = time.perf_counter()
+        h0 = heading_to_action(heading_rad)
+        sol, reused = self._solve(model)
+        t2 = time.perf_counter()
+        path = extract_kinematic(model, sol.value, (int(start[0]), int(start[1])), h0, sp.backtracking)
+        t3 = time.perf_counter()
+        layers = np.rint(path.tau_layers).astype(int)
+        grid_path = [(int(c[0]), int(c[1]), int(k)) for c, k in zip(path.cells, layers, strict=True)]
+        # the dense curve, thinned to ~5 m: the reference follows it, the figures draw it
+        keep = np.zeros(len(path.times_s), dtype=bool)
+        keep[::5] = True
+        keep[-1] = True
+        return PlanResult(
+            grid_path=grid_path, waypoints_m=path.points_m[keep], times_s=t_s + path.times_s[keep],
+            reached_target=path.reached, status=path.status, solve_ms=(t2 - t1) * 1e3,
+            total_ms=(time.perf_counter() - t0) * 1e3, occupancy_ms=(t1 - t0) * 1e3, extract_ms=(t3 - t2) * 1e3,
+            t_s=float(t_s), start_action=h0, policy0=sol.policy[0, h0].copy(), value0=sol.value[0, h0].copy(),
+            static_blocked=self.static, blocked=occ.blocked, intruder_tracks_m=occ.intruder_xy,
+            target_track_m=occ.target_xy, target_cells=occ.target_ij, expansions=path.expansions, revisited=False,
+            settings=self.settings(), reused_solution=reused, headings=path.headings, primitives=path.prims)
 
     def _off_grid(self, t_s: float, xy: np.ndarray, heading_rad: float, t0: float) -> PlanResult:
         """The vehicle left the grid (it may, in closed loop): no plan; the caller holds its heading."""

@@ -55,6 +55,7 @@ __all__ = [
     "flatten",
     "q_values",
     "heading_to_action",
+    "policy_iteration_flat",
 ]
 
 N_ACTIONS = 8
@@ -382,11 +383,11 @@ class FlatMDP:
         return self.reward.shape[0]
 
     def transition_matrices(self) -> list[sp.csr_matrix]:
-        """One (S, S) CSR matrix per action, duplicates summed, zeros dropped (rows sum to 1)."""
-        S = self.n_states
+        """One (S, S) CSR matrix per action, duplicates summed, zeros dropped."""
+        A, S, M = self.cols.shape
         mats = []
-        for a in range(N_ACTIONS):
-            m = sp.csr_matrix((self.probs[a].ravel(), self.cols[a].ravel(), np.arange(0, 3 * S + 1, 3)),
+        for a in range(A):
+            m = sp.csr_matrix((self.probs[a].ravel(), self.cols[a].ravel(), np.arange(0, M * S + 1, M)),
                               shape=(S, S))
             m.sum_duplicates()
             m.eliminate_zeros()
@@ -431,6 +432,44 @@ def flatten(model: Model) -> FlatMDP:
                    shape=(nx, ny))
 
 
+def policy_iteration_flat(flat: FlatMDP, theta: float = 1e-300, max_iter: int = 100_000,
+                          initial_action: int = 0) -> tuple[np.ndarray, np.ndarray, int]:
+    """Appendix B on any flattened MDP: returns (V (S,), policy (S,) int64, policy-improvement rounds).
+
+    ``flat.cols``/``flat.probs`` (A, S, M): M successors per state and action (probabilities may carry extra
+    discount factors, as the kinematic model's multi-layer moves do). Ties keep the current action (an action
+    is replaced only when strictly better by more than 1e-14 relative), so the iteration cannot cycle.
+    """
+    A, S, M = flat.cols.shape
+    g = flat.discount
+    mats = flat.transition_matrices()
+    rows = np.arange(S)
+    pi = np.full(S, initial_action, dtype=np.int64)
+    V = np.zeros(S)
+    indptr = np.arange(0, M * S + 1, M)
+    it = 0
+    while True:
+        it += 1
+        P_pi = sp.csr_matrix((flat.probs[pi, rows].ravel(), flat.cols[pi, rows].ravel(), indptr), shape=(S, S))
+        R_pi = flat.reward[rows, pi]
+        while True:
+            V_new = R_pi + g * (P_pi @ V)
+            delta = float(np.max(np.abs(V_new - V)))
+            V = V_new
+            if delta < theta:
+                break
+        Q = np.empty((A, S))
+        for a in range(A):
+            Q[a] = flat.reward[:, a] + g * (mats[a] @ V)
+        best = np.argmax(Q, axis=0)
+        q_cur = Q[pi, rows]
+        better = Q[best, rows] > q_cur + 1e-14 * np.abs(q_cur)
+        if not better.any() or it >= max_iter:
+            break
+        pi = np.where(better, best, pi)
+    return V, pi, it
+
+
 def solve_policy_iteration(model: Model, theta: float = 1e-300, max_iter: int = 100_000,
                            flat: FlatMDP | None = None) -> Solution:
     """Policy iteration exactly as Appendix B, on the flattened MDP (the reference solver; slow).
@@ -446,33 +485,7 @@ def solve_policy_iteration(model: Model, theta: float = 1e-300, max_iter: int = 
     """
     t0 = time.perf_counter()
     flat = flat if flat is not None else flatten(model)
-    S = flat.n_states
-    g = flat.discount
-    mats = flat.transition_matrices()
-    rows = np.arange(S)
-    pi = np.zeros(S, dtype=np.int64)
-    V = np.zeros(S)
-    indptr = np.arange(0, 3 * S + 1, 3)
-    it = 0
-    while True:
-        it += 1
-        P_pi = sp.csr_matrix((flat.probs[pi, rows].ravel(), flat.cols[pi, rows].ravel(), indptr), shape=(S, S))
-        R_pi = flat.reward[rows, pi]
-        while True:
-            V_new = R_pi + g * (P_pi @ V)
-            delta = float(np.max(np.abs(V_new - V)))
-            V = V_new
-            if delta < theta:
-                break
-        Q = np.empty((N_ACTIONS, S))
-        for a in range(N_ACTIONS):
-            Q[a] = flat.reward[:, a] + g * (mats[a] @ V)
-        best = np.argmax(Q, axis=0)
-        q_cur = Q[pi, rows]
-        better = Q[best, rows] > q_cur + 1e-14 * np.abs(q_cur)
-        if not better.any() or it >= max_iter:
-            break
-        pi = np.where(better, best, pi)
+    V, pi, it = policy_iteration_flat(flat, theta=theta, max_iter=max_iter)
     T = model.horizon
     value = flat.unflatten(V).copy()
     policy = flat.unflatten(pi)[:T].astype(np.int8)

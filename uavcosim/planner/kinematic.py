@@ -1,0 +1,651 @@
+"""The kinematic time-space MDP: (cell, heading, layer) states, flyable primitives, solved exactly.
+
+This is the paper's time-space MDP (Sec. 3.2, Eq. 11-21) with a motion model the aircraft can fly
+(``docs/planner.md``, "The kinematic model"; the departures are listed in ``docs/design-notes.md``):
+
+* state (i, j, h, t): cell (i, j), heading h * 45 deg, layer t (t * step_s after the plan's start);
+* actions: the three primitives of heading h (:mod:`uavcosim.planner.primitives`): R (+45 deg turn),
+  S (straight), L (-45 deg turn), turning on radii >= R_min;
+* stochastic transitions as the paper's (Fig. 6): the intended primitive with probability ``p_forward``, each
+  lateral neighbour (R <-> S <-> L) with (1 - p_forward) / 2; at the ends of that order (R, L) the missing
+  neighbour's probability stays with the intended primitive;
+* time on the aircraft's clock: a primitive of d layers (d = length / (V step_s), 1.414 for a diagonal
+  step, 5.53 for a turn at 30 m/s) lands floor(d) layers later with probability 1 - frac(d) and one layer
+  more with frac(d), so its expected duration is the true one; the discount is gamma per layer elapsed;
+* rewards on the swept curve: ``reward_obstacle`` (absorbing) when any cell the primitive passes is blocked at
+  the layer it is passed (or off the grid), else ``reward_target`` (absorbing) when it passes the target's cell
+  of that layer, else ``reward_step`` per layer flown;
+* beyond the horizon layer T the value is the terminal value (layers > T repeat it).
+
+:func:`solve_kinematic` is exact backward induction over the layers (compiled); :func:`solve_kinematic_pi`
+is Appendix B's policy iteration on the same MDP flattened (the reference, for small instances).
+:func:`extract_kinematic` rolls the policy out on the true clock: the path's time is the sum of the true
+primitive durations and every lookup and occupancy check uses it (rounded to the nearest layer), so the plan
+never runs ahead of the flight.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from uavcosim.planner.backtrack import PlanStatus
+from uavcosim.planner.mdp import FlatMDP, Solution, policy_iteration_flat
+from uavcosim.planner.primitives import N_PRIMITIVES, PrimitiveSet
+from uavcosim.scenario import PlannerSpec, TerminalValue
+
+__all__ = ["KinematicModel", "KinematicPath", "solve_kinematic", "solve_kinematic_pi", "flatten_kinematic",
+           "extract_kinematic", "kinematic_terminal_values", "static_masks", "layer_masks", "q_kinematic"]
+
+
+# --------------------------------------------------------------------------- masks of blocked / capturing moves
+
+
+@njit(cache=True)
+def _static_masks(static, sweep_di, sweep_dj, sweep_start, sweep_len, out):
+    nx, ny = static.shape
+    H, B = sweep_start.shape
+    for i in range(nx):
+        for j in range(ny):
+            m = 0
+            for h in range(H):
+                for b in range(B):
+                    s0 = sweep_start[h, b]
+                    for s in range(s0, s0 + sweep_len[h, b]):
+                        a = i + sweep_di[s]
+                        c = j + sweep_dj[s]
+                        if a < 0 or a >= nx or c < 0 or c >= ny or static[a, c]:
+                            m |= 1 << (h * B + b)
+                            break
+            out[i, j] = m
+
+
+def static_masks(static: np.ndarray, ps: PrimitiveSet) -> np.ndarray:
+    """(nx, ny) uint32: bit h*3+b set when primitive (h, b) from the cell sweeps a static-blocked or off-grid cell."""
+    out = np.zeros(static.shape, dtype=np.uint32)
+    _static_masks(np.ascontiguousarray(static, dtype=np.bool_), ps.sweep_di, ps.sweep_dj, ps.sweep_start,
+                  ps.sweep_len, out)
+    return out
+
+
+@njit(cache=True)
+def _mark_layers(cells_t, cells_i, cells_j, T, sweep_di, sweep_dj, sweep_dl, sweep_start, sweep_len, max_dl,
+                 out):
+    """For each marked (layer, cell), set the bit of every (start layer, start cell, primitive) whose sweep passes
+    it. A mark at layer T also stands for the layers beyond T (occupancy is held at its last layer)."""
+    n_layers, nx, ny = out.shape
+    H, B = sweep_start.shape
+    for n in range(cells_t.shape[0]):
+        L = cells_t[n]
+        ci = cells_i[n]
+        cj = cells_j[n]
+        top = L if L < T else T + max_dl
+        for LL in range(L, top + 1):
+            for h in range(H):
+                for b in range(B):
+                    bit = np.uint32(1 << (h * B + b))
+                    s0 = sweep_start[h, b]
+                    for s in range(s0, s0 + sweep_len[h, b]):
+                        dl = sweep_dl[s]
+                        t = LL - dl
+                        if t < 0 or t >= n_layers:
+                            continue
+                        i = ci - sweep_di[s]
+                        j = cj - sweep_dj[s]
+                        if 0 <= i < nx and 0 <= j < ny:
+                            out[t, i, j] |= bit
+
+
+def layer_masks(cells_tij: np.ndarray, n_layers: int, shape: tuple[int, int], ps: PrimitiveSet) -> np.ndarray:
+    """(T, nx, ny) uint32 masks of the primitives starting at (layer, cell) whose sweep passes one of
+    ``cells_tij`` (n, 3) = (layer, i, j); T = n_layers - 1 (no decision at the last layer)."""
+    T = n_layers - 1
+    out = np.zeros((T, shape[0], shape[1]), dtype=np.uint32)
+    c = np.asarray(cells_tij, dtype=np.int64).reshape(-1, 3)
+    if len(c):
+        _mark_layers(np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1]), np.ascontiguousarray(c[:, 2]),
+                     T, ps.sweep_di, ps.sweep_dj, ps.sweep_dl, ps.sweep_start, ps.sweep_len,
+                     int(ps.sweep_dl.max()), out)
+    return out
+
+
+# --------------------------------------------------------------------------- the model
+
+
+def kinematic_terminal_values(kind: TerminalValue, static: np.ndarray, target_ij: tuple[int, int],
+                              reward_target: float, discount: float, axis_layers: float) -> np.ndarray:
+    """V beyond the horizon (nx, ny): zero; U gamma^(straight-line time); or U gamma^(shortest path time).
+
+    Times are in layers of flight: an axis cell takes ``axis_layers`` (cell_m / (V step_s)), a diagonal one
+    sqrt(2) times that (the paper model's :func:`~uavcosim.planner.mdp.terminal_values` counts both as one).
+    The shortest path is 8-connected over the free cells (Dijkstra); the heading is not part of it.
+    """
+    nx, ny = static.shape
+    ti, tj = int(target_ij[0]), int(target_ij[1])
+    if kind is TerminalValue.ZERO or ti < 0:
+        return np.zeros((nx, ny))
+    if kind is TerminalValue.EUCLIDEAN:
+        d = np.hypot(np.arange(nx)[:, None] - ti, np.arange(ny)[None, :] - tj) * axis_layers
+        return reward_target * discount**d
+    if kind is TerminalValue.COST_TO_GO:
+        d = _dijkstra(np.ascontiguousarray(~np.asarray(static, dtype=bool)), ti, tj, float(axis_layers))
+        return np.where(np.isfinite(d), reward_target * discount ** np.where(np.isfinite(d), d, 0.0), 0.0)
+    raise ValueError(f"unknown terminal value {kind!r}")
+
+
+def _dijkstra(free: np.ndarray, ti: int, tj: int, axis: float) -> np.ndarray:
+    nx, ny = free.shape
+    dist = np.full((nx, ny), np.inf)
+    dist[ti, tj] = 0.0
+    heap = [(0.0, ti, tj)]
+    diag = axis * math.sqrt(2.0)
+    steps = [(a, b, diag if a and b else axis) for a in (-1, 0, 1) for b in (-1, 0, 1) if a or b]
+    while heap:
+        d, i, j = heapq.heappop(heap)
+        if d > dist[i, j]:
+            continue
+        for a, b, w in steps:
+            u, v = i + a, j + b
+            if 0 <= u < nx and 0 <= v < ny and free[u, v] and d + w < dist[u, v]:
+                dist[u, v] = d + w
+                heapq.heappush(heap, (d + w, u, v))
+    return dist
+
+
+@dataclass(frozen=True, eq=False)
+class KinematicModel:
+    """One kinematic time-space MDP.
+
+    ``blocked`` (T+1, nx, ny) bool per layer (static and intruders); ``static`` (nx, ny) the static part;
+    ``target_ij`` (T+1, 2) int64 (-1 off the grid); ``terminal`` (nx, ny) V beyond the horizon; ``prims`` the
+    primitive set; the rewards and probabilities of the paper (Table 1). The masks (:func:`static_masks`,
+    :func:`layer_masks`) are built on demand and cached.
+    """
+
+    blocked: np.ndarray
+    static: np.ndarray
+    target_ij: np.ndarray
+    terminal: np.ndarray
+    prims: PrimitiveSet
+    p_forward: float = 0.9
+    discount: float = 0.6
+    reward_target: float = 20.0
+    reward_obstacle: float = -20.0
+    reward_step: float = -1e-10
+    static_mask: np.ndarray | None = None   # precomputed static_masks(static, prims), optional
+
+    @property
+    def horizon(self) -> int:
+        return self.blocked.shape[0] - 1
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.blocked.shape[1], self.blocked.shape[2])
+
+    @property
+    def n_headings(self) -> int:
+        return self.prims.n_headings
+
+    @property
+    def n_state_actions(self) -> int:
+        """Decision state-actions: T * nx * ny * headings * 3."""
+        return self.horizon * self.shape[0] * self.shape[1] * self.n_headings * N_PRIMITIVES
+
+    @classmethod
+    def from_spec(cls, blocked: np.ndarray, static: np.ndarray, target_ij: np.ndarray, terminal: np.ndarray,
+                  prims: PrimitiveSet, spec: PlannerSpec, static_mask: np.ndarray | None = None) -> KinematicModel:
+        return cls(blocked=blocked, static=static, target_ij=target_ij, terminal=terminal, prims=prims,
+                   p_forward=spec.p_forward, discount=spec.discount, reward_target=spec.reward_target,
+                   reward_obstacle=spec.reward_obstacle, reward_step=spec.reward_step, static_mask=static_mask)
+
+    def masks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(static (nx, ny), dynamic (T, nx, ny), target (T, nx, ny)) uint32 move masks."""
+        sm = self.static_mask if self.static_mask is not None else static_masks(self.static, self.prims)
+        dyn = self.blocked & ~self.static[None]
+        cells = np.argwhere(dyn)
+        dm = layer_masks(cells, self.horizon + 1, self.shape, self.prims)
+        tl = np.flatnonzero(self.target_ij[:, 0] >= 0)
+        tc = np.column_stack([tl, self.target_ij[tl]]) if tl.size else np.zeros((0, 3), dtype=np.int64)
+        # a target cell that is blocked at its layer is no target there (the obstacle comes first)
+        if tc.size:
+            tc = tc[~self.blocked[tc[:, 0], tc[:, 1], tc[:, 2]]]
+        tm = layer_masks(tc, self.horizon + 1, self.shape, self.prims)
+        return sm, dm, tm
+
+
+# --------------------------------------------------------------------------- backward induction (compiled)
+
+
+@njit(cache=True)
+def _backward_kin(sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, p, q, r_tgt, r_obs, r_step, gamma, V, pol):
+    """V (T+D, H, nx, ny) with V[T:] = terminal already set; fills V[:T] and pol (T, H, nx, ny)."""
+    T = pol.shape[0]
+    H = pol.shape[1]
+    nx = pol.shape[2]
+    ny = pol.shape[3]
+    B = 3
+    W = np.empty((B, nx, ny))
+    for t in range(T - 1, -1, -1):
+        dmt = dm[t]
+        tmt = tm[t]
+        for h in range(H):
+            for b in range(B):
+                di = di_t[h, b]
+                dj = dj_t[h, b]
+                h1 = h1_t[h, b]
+                f = fl_t[h, b]
+                fr = fr_t[h, b]
+                w0 = (1.0 - fr) * gamma**f
+                w1 = fr * gamma ** (f + 1)
+                rs = r_step * dur_t[h, b]
+                Va = V[t + f, h1]
+                Vb = V[t + f + 1, h1]
+                bit = np.uint32(1 << (h * B + b))
+                Wb = W[b]
+                for i in range(nx):
+                    for j in range(ny):
+                        if ((sm[i, j] | dmt[i, j]) & bit) != 0:
+                            Wb[i, j] = r_obs
+                        elif (tmt[i, j] & bit) != 0:
+                            Wb[i, j] = r_tgt
+                        else:
+                            Wb[i, j] = rs + w0 * Va[i + di, j + dj] + w1 * Vb[i + di, j + dj]
+            Vt = V[t, h]
+            Pt = pol[t, h]
+            for i in range(nx):
+                for j in range(ny):
+                    w_r = W[0, i, j]
+                    w_s = W[1, i, j]
+                    w_l = W[2, i, j]
+                    qr = (p + q) * w_r + q * w_s
+                    qs = p * w_s + q * (w_r + w_l)
+                    ql = (p + q) * w_l + q * w_s
+                    # ties: straight first, then R, then L
+                    best = qs
+                    a = 1
+                    if qr > best:
+                        best = qr
+                        a = 0
+                    if ql > best:
+                        best = ql
+                        a = 2
+                    Vt[i, j] = best
+                    Pt[i, j] = a
+
+
+def _value_array(model: KinematicModel) -> np.ndarray:
+    T = model.horizon
+    nx, ny = model.shape
+    D = model.prims.max_layers
+    V = np.empty((T + D, model.n_headings, nx, ny))
+    V[T:] = model.terminal[None, None]
+    return V
+
+
+def solve_kinematic(model: KinematicModel) -> Solution:
+    """Exact backward induction (compiled). Values (T+D, H, nx, ny): layers >= T hold the terminal value;
+    policy (T, H, nx, ny) int8 with 0 = R, 1 = S, 2 = L (ties: S, then R, then L)."""
+    t0 = time.perf_counter()
+    sm, dm, tm = model.masks()
+    ps = model.prims
+    V = _value_array(model)
+    pol = np.empty((model.horizon, model.n_headings) + model.shape, dtype=np.int8)
+    _backward_kin(sm, dm, tm, ps.di, ps.dj, ps.h1, ps.floor_layers, ps.frac, ps.duration_layers,
+                  model.p_forward, 0.5 * (1.0 - model.p_forward), model.reward_target, model.reward_obstacle,
+                  model.reward_step, model.discount, V, pol)
+    return Solution(V, pol, "kinematic", iterations=1, solve_ms=(time.perf_counter() - t0) * 1e3)
+
+
+def q_kinematic(model: KinematicModel, V: np.ndarray, t: int, h: int, i: int, j: int) -> np.ndarray:
+    """Q(cell (i, j), heading h, layer t, b) for the three primitives (3,), from V (for tests and figures)."""
+    sm, dm, tm = model.masks()
+    ps = model.prims
+    g = model.discount
+    w = np.empty(3)
+    for b in range(3):
+        bit = 1 << (h * 3 + b)
+        if (int(sm[i, j]) | int(dm[t, i, j])) & bit:
+            w[b] = model.reward_obstacle
+        elif int(tm[t, i, j]) & bit:
+            w[b] = model.reward_target
+        else:
+            f, fr = int(ps.floor_layers[h, b]), float(ps.frac[h, b])
+            a, c, h1 = i + int(ps.di[h, b]), j + int(ps.dj[h, b]), int(ps.h1[h, b])
+            w[b] = (model.reward_step * ps.duration_layers[h, b] + (1 - fr) * g**f * V[t + f, h1, a, c]
+                    + fr * g ** (f + 1) * V[t + f + 1, h1, a, c])
+    p, q = model.p_forward, 0.5 * (1.0 - model.p_forward)
+    return np.array([(p + q) * w[0] + q * w[1], p * w[1] + q * (w[0] + w[2]), (p + q) * w[2] + q * w[1]])
+
+
+# --------------------------------------------------------------------------- policy iteration (the reference)
+
+
+def flatten_kinematic(model: KinematicModel) -> FlatMDP:
+    """The kinematic MDP flattened for Appendix B's policy iteration.
+
+    States: s = ((t * H + h) * nx + i) * ny + j for t = 0..T+D-1 (layers >= T terminal: to "done" with reward
+    V_T), plus one absorbing "done" state. Actions 0..2 (R, S, L); each has up to 6 successors (3 lateral
+    outcomes x 2 landing layers).
+    """
+    T = model.horizon
+    nx, ny = model.shape
+    H = model.n_headings
+    ps = model.prims
+    D = ps.max_layers
+    L = T + D
+    N = H * nx * ny
+    S = L * N + 1
+    done = S - 1
+    sm, dm, tm = model.masks()
+    p, q = model.p_forward, 0.5 * (1.0 - model.p_forward)
+    A, M = 3, 6
+    cols = np.full((A, S, M), done, dtype=np.int64)
+    probs = np.zeros((A, S, M))
+    probs[:, T * N:, 0] = 1.0
+    reward = np.zeros((S, A))
+    reward[T * N:L * N, :] = np.tile(model.terminal.reshape(-1), (L - T) * H)[:, None]
+    tt, hh, ii, jj = np.meshgrid(np.arange(T), np.arange(H), np.arange(nx), np.arange(ny), indexing="ij")
+    tt, hh, ii, jj = tt.ravel(), hh.ravel(), ii.ravel(), jj.ravel()
+    src = ((tt * H + hh) * nx + ii) * ny + jj
+    mask_any = (sm[ii, jj].astype(np.int64) | dm[tt, ii, jj].astype(np.int64))
+    mask_tgt = tm[tt, ii, jj].astype(np.int64)
+    g = model.discount
+    for a in range(A):
+        outcomes = {0: ((0, p + q), (1, q)), 1: ((1, p), (0, q), (2, q)), 2: ((2, p + q), (1, q))}[a]
+        slot = 0
+        for b, w in outcomes:
+            bit = 1 << (hh * 3 + b)
+            obs = (mask_any & bit) != 0
+            tgt = ~obs & ((mask_tgt & bit) != 0)
+            f, fr = ps.floor_layers[hh, b], ps.frac[hh, b]
+            ni, nj, nh = ii + ps.di[hh, b], jj + ps.dj[hh, b], ps.h1[hh, b]
+            ni, nj = np.clip(ni, 0, nx - 1), np.clip(nj, 0, ny - 1)
+            absorbed = obs | tgt
+            r = np.where(obs, model.reward_obstacle, np.where(tgt, model.reward_target,
+                                                                model.reward_step * ps.duration_layers[hh, b]))
+            reward[src, a] += w * r
+            # discount per layer: the successor of a landing f layers later carries gamma^(f-1) extra
+            for k, (lay, pw) in enumerate(((f, 1.0 - fr), (f + 1, fr))):
+                dst = (((tt + lay) * H + nh) * nx + ni) * ny + nj
+                cols[a, src, slot + k] = np.where(absorbed, done, dst)
+                probs[a, src, slot + k] = np.where(absorbed, w * pw, w * pw * g ** (lay - 1))
+            slot += 2
+    return FlatMDP(cols=cols, probs=probs, reward=reward, discount=g, n_layers=L, shape=(H, nx, ny))
+
+
+def solve_kinematic_pi(model: KinematicModel, theta: float = 1e-300, max_iter: int = 100_000) -> Solution:
+    """Appendix B's policy iteration on :func:`flatten_kinematic` (slow; for small instances and tests)."""
+    t0 = time.perf_counter()
+    flat = flatten_kinematic(model)
+    V, pi, it = policy_iteration_flat(flat, theta=theta, max_iter=max_iter, initial_action=1)
+    T = model.horizon
+    H = model.n_headings
+    nx, ny = model.shape
+    value = V[:-1].reshape(flat.n_layers, H, nx, ny).copy()
+    policy = pi[:-1].reshape(flat.n_layers, H, nx, ny)[:T].astype(np.int8)
+    return Solution(value, policy, "kinematic-policy-iteration", iterations=it,
+                    solve_ms=(time.perf_counter() - t0) * 1e3)
+
+
+# --------------------------------------------------------------------------- time-true extraction (compiled)
+
+
+@njit(cache=True)
+def _w_true(blocked, target_ij, V, sx, sy, st, s0, s1, di, dj, h1, dur, i, j, tau, step, cell, r_tgt, r_obs,
+            r_step, gamma):
+    """Value of flying one primitive from cell (i, j) at true time tau (layers): -U if a sample passes a blocked
+    cell at its layer (rounded), +U if it passes the target's cell, else r_step d + gamma^(d) V(landing) with V
+    interpolated between the two layers around the landing time. Returns (value, code 0 free 1 blocked 2 target)."""
+    T = blocked.shape[0] - 1
+    nx = blocked.shape[1]
+    ny = blocked.shape[2]
+    x0 = (i + 0.5) * cell
+    y0 = (j + 0.5) * cell
+    for s in range(s0 + 1, s1):
+        ci = int(math.floor((x0 + sx[s]) / cell))
+        cj = int(math.floor((y0 + sy[s]) / cell))
+        lay = int(math.floor(tau + st[s] / step + 0.5))
+        if lay > T:
+            lay = T
+        if ci < 0 or ci >= nx or cj < 0 or cj >= ny or blocked[lay, ci, cj]:
+            return r_obs, 1
+        if ci == target_ij[lay, 0] and cj == target_ij[lay, 1]:
+            return r_tgt, 2
+    land = tau + dur
+    lo = int(math.floor(land))
+    w = land - lo
+    a = i + di
+    c = j + dj
+    nL = V.shape[0]
+    v0 = V[min(lo, nL - 1), h1, a, c]
+    v1 = V[min(lo + 1, nL - 1), h1, a, c]
+    return r_step * dur + (1.0 - w) * gamma ** (lo - tau) * v0 + w * gamma ** (lo + 1 - tau) * v1, 0
+
+
+@njit(cache=True)
+def _q_true(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, i, j, h, tau, step, cell, p, q,
+            r_tgt, r_obs, r_step, gamma, out_q, out_code):
+    w = np.empty(3)
+    for b in range(3):
+        s0 = ss[h, b]
+        w[b], out_code[b] = _w_true(blocked, target_ij, V, sx, sy, st, s0, s0 + sl[h, b], di_t[h, b], dj_t[h, b],
+                                    h1_t[h, b], dur_t[h, b], i, j, tau, step, cell, r_tgt, r_obs, r_step, gamma)
+    out_q[0] = (p + q) * w[0] + q * w[1]
+    out_q[1] = p * w[1] + q * (w[0] + w[2])
+    out_q[2] = (p + q) * w[2] + q * w[1]
+
+
+@njit(cache=True)
+def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, i0, j0, h0, step, cell, p, q,
+             r_tgt, r_obs, r_step, gamma, max_steps, backtrack, path_i, path_j, path_h, path_b, path_tau):
+    """Greedy (backtrack False) or depth-first backtracking (Remark 4's checks on the true clock: the primitive's
+    curve free at the layers it passes them, no landing cell revisited) from (i0, j0, h0) at tau = 0.
+    Returns (status code, length, expansions); status 0 reached, 1 oscillation, 2 stall, 3 no admissible path,
+    4 step limit. On failure of the search the deepest admissible partial path is returned."""
+    nx = blocked.shape[1]
+    ny = blocked.shape[2]
+    H = di_t.shape[0]
+    on_path = np.zeros((nx, ny), dtype=np.bool_)
+    tried = np.zeros((nx, ny, H), dtype=np.bool_)
+    order = np.empty((max_steps + 1, 3), dtype=np.int64)
+    codes = np.empty((max_steps + 1, 3), dtype=np.int64)
+    nxt = np.zeros(max_steps + 1, dtype=np.int64)
+    qv = np.empty(3)
+    cd = np.empty(3, dtype=np.int64)
+    best_i = np.empty(max_steps + 1, dtype=np.int64)
+    best_j = np.empty(max_steps + 1, dtype=np.int64)
+    best_h = np.empty(max_steps + 1, dtype=np.int64)
+    best_b = np.empty(max_steps + 1, dtype=np.int64)
+    best_tau = np.empty(max_steps + 1)
+    best_len = 0
+    path_i[0] = i0
+    path_j[0] = j0
+    path_h[0] = h0
+    path_tau[0] = 0.0
+    on_path[i0, j0] = True
+    n = 0
+    expansions = 0
+    fresh = True
+    while True:
+        if fresh:
+            _q_true(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, path_i[n], path_j[n],
+                    path_h[n], path_tau[n], step, cell, p, q, r_tgt, r_obs, r_step, gamma, qv, cd)
+            # order by Q descending; ties: S, R, L
+            o0, o1, o2 = 1, 0, 2
+            if qv[o1] > qv[o0]:
+                o0, o1 = o1, o0
+            if qv[o2] > qv[o1]:
+                o1, o2 = o2, o1
+                if qv[o1] > qv[o0]:
+                    o0, o1 = o1, o0
+            order[n, 0] = o0
+            order[n, 1] = o1
+            order[n, 2] = o2
+            codes[n, 0] = cd[o0]
+            codes[n, 1] = cd[o1]
+            codes[n, 2] = cd[o2]
+            nxt[n] = 0
+            fresh = False
+        if not backtrack:
+            b = order[n, 0]
+            code = codes[n, 0]
+            if code == 1:
+                return 2, n, expansions
+            h = path_h[n]
+            ci = path_i[n] + di_t[h, b]
+            cj = path_j[n] + dj_t[h, b]
+            path_b[n] = b
+            path_i[n + 1] = ci
+            path_j[n + 1] = cj
+            path_h[n + 1] = h1_t[h, b]
+            path_tau[n + 1] = path_tau[n] + dur_t[h, b]
+            n += 1
+            expansions += 1
+            if code == 2:
+                return 0, n, expansions
+            if on_path[ci, cj] and tried[ci, cj, path_h[n]]:
+                return 1, n, expansions
+            on_path[ci, cj] = True
+            tried[ci, cj, path_h[n]] = True
+            if n >= max_steps:
+                return 4, n, expansions
+            fresh = True
+            continue
+        if nxt[n] >= 3:
+            if n == 0:
+                for k in range(best_len + 1):
+                    path_i[k] = best_i[k]
+                    path_j[k] = best_j[k]
+                    path_h[k] = best_h[k]
+                    path_tau[k] = best_tau[k]
+                    if k < best_len:
+                        path_b[k] = best_b[k]
+                return 3, best_len, expansions
+            n -= 1
+            on_path[path_i[n + 1], path_j[n + 1]] = False
+            continue
+        k = nxt[n]
+        nxt[n] += 1
+        b = order[n, k]
+        code = codes[n, k]
+        if code == 1:
+            continue
+        h = path_h[n]
+        ci = path_i[n] + di_t[h, b]
+        cj = path_j[n] + dj_t[h, b]
+        hn = h1_t[h, b]
+        if code != 2:   # a capturing primitive may land off the grid: its landing cell is never looked up
+            if on_path[ci, cj] or tried[ci, cj, hn]:
+                continue
+            tried[ci, cj, hn] = True
+        expansions += 1
+        path_b[n] = b
+        path_i[n + 1] = ci
+        path_j[n + 1] = cj
+        path_h[n + 1] = hn
+        path_tau[n + 1] = path_tau[n] + dur_t[h, b]
+        n += 1
+        if code == 2:
+            return 0, n, expansions
+        on_path[ci, cj] = True
+        if n > best_len:
+            best_len = n
+            for m in range(n + 1):
+                best_i[m] = path_i[m]
+                best_j[m] = path_j[m]
+                best_h[m] = path_h[m]
+                best_tau[m] = path_tau[m]
+                if m < n:
+                    best_b[m] = path_b[m]
+        if n >= max_steps:
+            return 4, n, expansions
+        fresh = True
+
+
+_STATUS = (PlanStatus.REACHED, PlanStatus.OSCILLATION, PlanStatus.STALL, PlanStatus.NO_ADMISSIBLE_PATH,
+           PlanStatus.HORIZON)
+
+
+@dataclass(frozen=True, eq=False)
+class KinematicPath:
+    """An extracted kinematic path.
+
+    ``cells`` (n+1, 2) the landing cells (the start cell first), ``headings`` (n+1,), ``prims`` (n,) primitive
+    indices (0 R, 1 S, 2 L), ``tau_layers`` (n+1,) the true time of each landing in layers; ``points_m`` (m, 2)
+    and ``times_s`` (m,) the dense curve (about every metre) with its true times from the plan's start.
+    """
+
+    cells: np.ndarray
+    headings: np.ndarray
+    prims: np.ndarray
+    tau_layers: np.ndarray
+    points_m: np.ndarray
+    times_s: np.ndarray
+    status: PlanStatus
+    expansions: int
+
+    @property
+    def reached(self) -> bool:
+        return self.status is PlanStatus.REACHED
+
+
+def _sample_tables(ps: PrimitiveSet):
+    H = ps.n_headings
+    flat = [ps.prims[h][b] for h in range(H) for b in range(3)]
+    lens = np.array([len(p.samples_t) for p in flat], dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
+    sx = np.concatenate([p.samples_m[:, 0] for p in flat])
+    sy = np.concatenate([p.samples_m[:, 1] for p in flat])
+    st = np.concatenate([p.samples_t for p in flat])
+    return sx, sy, st, starts.reshape(H, 3), lens.reshape(H, 3)
+
+
+_TABLES: dict[int, tuple] = {}
+
+
+def extract_kinematic(model: KinematicModel, V: np.ndarray, start_ij: tuple[int, int], start_heading: int,
+                      backtracking: bool = True, max_steps: int | None = None) -> KinematicPath:
+    """Roll out the optimal primitives from ``start_ij`` with heading index ``start_heading`` at layer 0.
+
+    Each step recomputes Q on the true clock (:func:`_w_true`) instead of reading the policy table at a rounded
+    layer: both agree at integer times. With ``backtracking`` the candidates are tried in order of Q and a
+    candidate is admissible when its swept curve is free at the layers it passes (rounded true time) and its
+    landing cell is new to the path (Remark 4's checks, on primitives). ``max_steps`` bounds the primitives
+    (default: 3 horizons' worth of straight steps).
+    """
+    ps = model.prims
+    key = id(ps)
+    tabs = _TABLES.get(key)
+    if tabs is None or tabs[0] is not ps:
+        if len(_TABLES) > 16:
+            _TABLES.clear()
+        tabs = (ps,) + _sample_tables(ps)
+        _TABLES[key] = tabs
+    _, sx, sy, st, ss, sl = tabs
+    T = model.horizon
+    max_steps = int(max_steps if max_steps is not None else 3 * (T + 1))
+    pi_ = np.empty(max_steps + 1, dtype=np.int64)
+    pj = np.empty(max_steps + 1, dtype=np.int64)
+    ph = np.empty(max_steps + 1, dtype=np.int64)
+    pb = np.empty(max_steps + 1, dtype=np.int64)
+    pt = np.empty(max_steps + 1)
+    code, n, exp = _extract(model.blocked, np.ascontiguousarray(model.target_ij, dtype=np.int64), V, sx, sy, st,
+                            ss, sl, ps.di, ps.dj, ps.h1, ps.duration_layers, int(start_ij[0]), int(start_ij[1]),
+                            int(start_heading), ps.step_s, ps.cell_m, model.p_forward,
+                            0.5 * (1.0 - model.p_forward), model.reward_target, model.reward_obstacle,
+                            model.reward_step, model.discount, max_steps, bool(backtracking), pi_, pj, ph, pb, pt)
+    cells = np.column_stack([pi_[:n + 1], pj[:n + 1]])
+    heads, prims, taus = ph[:n + 1].copy(), pb[:n].copy(), pt[:n + 1].copy()
+    pts = [((cells[0] + 0.5) * ps.cell_m)[None, :]]
+    tms = [np.zeros(1)]
+    for k in range(n):
+        pr = ps.prims[heads[k]][prims[k]]
+        pts.append((cells[k] + 0.5) * ps.cell_m + pr.samples_m[1:])
+        tms.append(taus[k] * ps.step_s + pr.samples_t[1:])
+    return KinematicPath(cells=cells, headings=heads, prims=prims, tau_layers=taus, points_m=np.vstack(pts),
+                         times_s=np.concatenate(tms), status=_STATUS[code], expansions=int(exp))

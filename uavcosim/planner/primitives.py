@@ -1,0 +1,254 @@
+"""Motion primitives of the kinematic time-space MDP: moves a fixed-wing aircraft can fly, timed on its clock.
+
+The paper's grid MDP (Sec. 3.2, Fig. 6) lets a path turn 45 deg per one-second step and moves a diagonal cell
+(42 m) in the same step as an axis cell (30 m). The kinematic model keeps the grid and the time layers, adds the
+heading to the state, and replaces the eight one-cell moves by three primitives per heading:
+
+* ``S``: straight on for one lattice step, (1, 0) cells on an axis heading, (1, 1) on a diagonal;
+* ``L``, ``R``: a 45 deg turn toward -psi / +psi, made of a straight segment and a circular arc of radius
+  R >= R_min = V^2 / (g tan phi_ref) (the coordinated turn of Eq. 4 at the reference roll limit), ending on a
+  cell centre with the next heading.
+
+Headings are k * 45 deg from +x toward +y (k = 0..7), as the paper's actions. Each primitive lasts
+``length / V``; in layers of ``step_s`` that is ``duration_layers`` (not an integer in general: a diagonal step
+is 1.414 layers). Every primitive carries its dense samples (position relative to the start cell centre, time)
+so that occupancy is checked along the swept curve, and its *sweep*: the (cell offset, layer offset) pairs the
+curve passes, layer offsets rounded to the nearest layer.
+
+The turn geometry is found, not tabulated: among lattice end points within a window, the straight+arc or
+arc+straight curve with R >= R_min and the shortest length (:func:`turn_primitive`). At 30 m/s, 25 deg and
+30 m cells that is 5 m straight then an arc of 205 m radius, ending (5, 2) cells ahead: 166 m, 5.5 s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavcosim.airframe import G_MPS2
+
+__all__ = ["N_HEADINGS", "N_PRIMITIVES", "PRIM_NAMES", "Primitive", "PrimitiveSet", "turn_primitive",
+           "build_primitives", "min_turn_radius_m"]
+
+N_HEADINGS = 8
+N_PRIMITIVES = 3
+PRIM_NAMES = ("R", "S", "L")
+"""Primitive index b: 0 = R (heading k -> k + 1, +psi), 1 = S (straight), 2 = L (heading k -> k - 1, -psi).
+The order is the lateral order used by the stochastic transitions: b's neighbours are b - 1 and b + 1."""
+
+_LATTICE = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))   # lattice step of heading k
+_SAMPLE_M = 1.0   # arc-length spacing (m) of the dense samples
+
+
+def min_turn_radius_m(speed_mps: float, roll_rad: float) -> float:
+    """R_min = V^2 / (g tan phi) (m): the coordinated turn (Eq. 4 with psi_dot = g tan(phi) / V)."""
+    return speed_mps**2 / (G_MPS2 * math.tan(roll_rad))
+
+
+@dataclass(frozen=True, eq=False)
+class Primitive:
+    """One primitive from heading ``h0``: end cell offset ``(di, dj)``, end heading ``h1``, geometry and timing.
+
+    ``samples_m`` (n, 2): points along the curve relative to the start cell's centre, every ~1 m, the end point
+    last; ``samples_t`` (n,): their times (s) from the primitive's start. ``sweep`` (m, 3) int: unique
+    (di, dj, layer offset) the curve passes (the start cell at offset 0 excluded: the state itself).
+    ``radius_m`` is inf for a straight primitive.
+    """
+
+    h0: int
+    b: int
+    h1: int
+    di: int
+    dj: int
+    length_m: float
+    duration_s: float
+    radius_m: float
+    straight_m: float
+    samples_m: np.ndarray
+    samples_t: np.ndarray
+    sweep: np.ndarray
+
+
+def _heading_vec(psi: float) -> np.ndarray:
+    return np.array([math.cos(psi), math.sin(psi)])
+
+
+def _arc_unit(psi0: float, sigma: float, dpsi: float) -> np.ndarray:
+    """Displacement of an arc of unit radius from heading psi0 turning by sigma * dpsi (sigma = +-1)."""
+    psi1 = psi0 + sigma * dpsi
+    return sigma * np.array([math.sin(psi1) - math.sin(psi0), -math.cos(psi1) + math.cos(psi0)])
+
+
+def turn_primitive(h0: int, sigma: int, cell_m: float, r_min_m: float, window: int = 40
+                   ) -> tuple[int, int, float, float, bool]:
+    """The shortest 45 deg turn from heading ``h0`` by ``sigma`` (+1: +psi, -1: -psi) ending on a cell centre.
+
+    Candidates: end offsets (di, dj) within ``window`` cells; curves straight-then-arc and arc-then-straight,
+    solved exactly for the straight length s >= 0 and the radius R >= ``r_min_m``.
+
+    Returns:
+        (di, dj, straight_m, radius_m, straight_first).
+
+    Raises:
+        ValueError: no candidate within the window (a turn radius much larger than the window of cells).
+    """
+    dpsi = math.pi / 4.0
+    psi0 = h0 * dpsi
+    psi1 = psi0 + sigma * dpsi
+    u0, u1 = _heading_vec(psi0), _heading_vec(psi1)
+    a = _arc_unit(psi0, sigma, dpsi)
+    best = None
+    for di in range(-window, window + 1):
+        for dj in range(-window, window + 1):
+            d = np.array([di, dj], dtype=float) * cell_m
+            for straight_first, u in ((True, u0), (False, u1)):
+                m = np.column_stack([u, a])
+                det = np.linalg.det(m)
+                if abs(det) < 1e-12:
+                    continue
+                s, r = np.linalg.solve(m, d)
+                if s < -1e-9 or r < r_min_m - 1e-9:
+                    continue
+                s = max(float(s), 0.0)
+                length = s + float(r) * dpsi
+                key = (round(length, 9), not straight_first)
+                if best is None or key < best[0]:
+                    best = (key, (di, dj, s, float(r), straight_first))
+    if best is None:
+        raise ValueError(f"no 45 deg turn primitive with R >= {r_min_m:.0f} m ends within {window} cells of "
+                         f"{cell_m:g} m")
+    return best[1]
+
+
+def _samples(h0: int, sigma: int, straight_m: float, radius_m: float, straight_first: bool, speed_mps: float
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Dense samples (n, 2) m and times (n,) s of a straight+arc (sigma = 0: straight only) primitive."""
+    dpsi = math.pi / 4.0
+    psi0 = h0 * dpsi
+    arc_len = 0.0 if sigma == 0 else radius_m * dpsi
+    total = straight_m + arc_len
+    n = max(2, int(math.ceil(total / _SAMPLE_M)) + 1)
+    s = np.linspace(0.0, total, n)
+    pts = np.empty((n, 2))
+    u0 = _heading_vec(psi0)
+    for k, sk in enumerate(s):
+        if sigma == 0:
+            pts[k] = sk * u0
+            continue
+        if straight_first:
+            if sk <= straight_m:
+                pts[k] = sk * u0
+            else:
+                pts[k] = straight_m * u0 + radius_m * _arc_unit(psi0, sigma, (sk - straight_m) / radius_m)
+        else:
+            if sk <= arc_len:
+                pts[k] = radius_m * _arc_unit(psi0, sigma, sk / radius_m)
+            else:
+                psi1 = psi0 + sigma * dpsi
+                pts[k] = radius_m * _arc_unit(psi0, sigma, dpsi) + (sk - arc_len) * _heading_vec(psi1)
+    return pts, s / speed_mps
+
+
+def _sweep(samples_m: np.ndarray, samples_t: np.ndarray, cell_m: float, step_s: float) -> np.ndarray:
+    """Unique (di, dj, layer offset) of the samples; the start cell at layer offset 0 is the state itself."""
+    cells = np.floor(samples_m / cell_m + 0.5).astype(np.int64)   # offsets from the start cell (its centre at 0)
+    layers = np.rint(samples_t / step_s).astype(np.int64)
+    trip = np.unique(np.column_stack([cells, layers]), axis=0)
+    keep = ~((trip[:, 0] == 0) & (trip[:, 1] == 0) & (trip[:, 2] == 0))
+    return np.ascontiguousarray(trip[keep])
+
+
+@dataclass(frozen=True, eq=False)
+class PrimitiveSet:
+    """All primitives of a scenario: ``prims[h][b]`` and the same data as arrays for the compiled solver.
+
+    Arrays (indexed [h, b]): ``di``, ``dj``, ``h1`` int64; ``duration_layers`` float64; ``floor_layers`` int64
+    and ``frac`` float64 (the duration's integer part and fraction: a primitive lands ``floor`` layers later with
+    probability ``1 - frac`` and one layer more with ``frac``, so the expected landing time is the true one).
+    ``sweep_*``: all sweeps concatenated, ``sweep_start[h, b]`` .. ``sweep_start[h, b] + sweep_len[h, b]``.
+    ``max_layers`` the most layers a primitive can span (floor + 1).
+    """
+
+    prims: tuple[tuple[Primitive, ...], ...]
+    cell_m: float
+    step_s: float
+    speed_mps: float
+    r_min_m: float
+    di: np.ndarray
+    dj: np.ndarray
+    h1: np.ndarray
+    duration_layers: np.ndarray
+    floor_layers: np.ndarray
+    frac: np.ndarray
+    sweep_di: np.ndarray
+    sweep_dj: np.ndarray
+    sweep_dl: np.ndarray
+    sweep_start: np.ndarray
+    sweep_len: np.ndarray
+    max_layers: int
+
+    @property
+    def n_headings(self) -> int:
+        return len(self.prims)
+
+    def max_cross_layer_error(self) -> float:
+        """Largest |layer offset - true time| (layers) over all samples: the sweep's time rounding (<= 0.5)."""
+        worst = 0.0
+        for row in self.prims:
+            for p in row:
+                worst = max(worst, float(np.max(np.abs(np.rint(p.samples_t / self.step_s) - p.samples_t
+                                                         / self.step_s))))
+        return worst
+
+
+def build_primitives(cell_m: float, speed_mps: float, step_s: float, r_min_m: float) -> PrimitiveSet:
+    """The primitive set for a grid of ``cell_m`` (m), flown at ``speed_mps`` (m/s), layers of ``step_s`` (s),
+    turning on radii of at least ``r_min_m`` (m).
+
+    Raises:
+        ValueError: a non-positive or non-finite argument, or no turn primitive fits (see :func:`turn_primitive`).
+    """
+    for name, v in (("cell_m", cell_m), ("speed_mps", speed_mps), ("step_s", step_s), ("r_min_m", r_min_m)):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"build_primitives: {name} must be finite and > 0, got {v!r}")
+    rows = []
+    for h0 in range(N_HEADINGS):
+        row = []
+        for b, sigma in enumerate((+1, 0, -1)):
+            if sigma == 0:
+                di, dj = _LATTICE[h0]
+                s_m = math.hypot(di, dj) * cell_m
+                r_m, sf = math.inf, True
+                h1 = h0
+            else:
+                di, dj, s_m, r_m, sf = turn_primitive(h0, sigma, cell_m, r_min_m)
+                h1 = (h0 + sigma) % N_HEADINGS
+            pts, ts = _samples(h0, sigma, s_m, r_m, sf, speed_mps)
+            end = pts[-1] / cell_m
+            if np.max(np.abs(end - (di, dj))) > 1e-6:   # pragma: no cover - a geometry bug, not an input error
+                raise AssertionError(f"primitive h{h0} {PRIM_NAMES[b]} ends at {end}, not ({di}, {dj})")
+            length = s_m + (0.0 if sigma == 0 else r_m * math.pi / 4.0)
+            row.append(Primitive(h0=h0, b=b, h1=h1, di=di, dj=dj, length_m=length, duration_s=length / speed_mps,
+                                 radius_m=r_m, straight_m=s_m, samples_m=pts, samples_t=ts,
+                                 sweep=_sweep(pts, ts, cell_m, step_s)))
+        rows.append(tuple(row))
+    H, B = N_HEADINGS, N_PRIMITIVES
+    di = np.array([[p.di for p in r] for r in rows], dtype=np.int64)
+    dj = np.array([[p.dj for p in r] for r in rows], dtype=np.int64)
+    h1 = np.array([[p.h1 for p in r] for r in rows], dtype=np.int64)
+    dur = np.array([[p.duration_s / step_s for p in r] for r in rows], dtype=np.float64)
+    fl = np.floor(dur + 1e-9).astype(np.int64)
+    fl = np.maximum(fl, 1)   # a primitive always advances at least one layer
+    frac = np.clip(dur - fl, 0.0, 1.0)
+    frac[frac < 1e-9] = 0.0
+    sweeps = [rows[h][b].sweep for h in range(H) for b in range(B)]
+    lens = np.array([len(s) for s in sweeps], dtype=np.int64).reshape(H, B)
+    starts = np.concatenate([[0], np.cumsum(lens.ravel())[:-1]]).astype(np.int64).reshape(H, B)
+    cat = np.concatenate(sweeps, axis=0)
+    return PrimitiveSet(prims=tuple(rows), cell_m=float(cell_m), step_s=float(step_s), speed_mps=float(speed_mps),
+                        r_min_m=float(r_min_m), di=di, dj=dj, h1=h1, duration_layers=dur, floor_layers=fl,
+                        frac=frac, sweep_di=np.ascontiguousarray(cat[:, 0]),
+                        sweep_dj=np.ascontiguousarray(cat[:, 1]), sweep_dl=np.ascontiguousarray(cat[:, 2]),
+                        sweep_start=starts, sweep_len=lens, max_layers=int(np.max(fl + (frac > 0))))
