@@ -38,7 +38,7 @@ from uavcosim.control.noise import SensorNoise
 from uavcosim.control.pbc import Measurement, PBCController
 from uavcosim.io.results import Outcome, SimResult, Summary
 from uavcosim.mavlink.shim import Setpoint
-from uavcosim.planner.api import Planner
+from uavcosim.planner.api import Planner, PlanStatus
 from uavcosim.planner.flatness import ReferenceStart, build_reference
 from uavcosim.planner.predict import predict_conflicts
 from uavcosim.plants.base import Command, InitialCondition, Limits, Plant, PlantDiverged
@@ -164,6 +164,57 @@ def _repair(reference, wp, t_s, start, sc, planner, origin, yaw, intr_pos, intr_
     return reference, wp
 
 
+COMMIT_TOLERANCE_M = 30.0
+"""A kinematic replan continues the plan being flown (from the landing of the primitive in flight) while the vehicle
+is within this distance of where that plan has it now; farther off, it plans from the measured state."""
+COMMIT_HEADING_TOLERANCE_RAD = math.radians(30.0)
+
+
+def _plan_kinematic(planner, last, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe, cell_m):
+    """A kinematic replan at ``t``: (PlanResult, prefix (n, 2) m or None).
+
+    A lattice plan is a chain of primitives; restarting it from the vehicle's cell every second would restart the
+    turn in flight each time (a 5.5 s turn never completes, and the path through a gap moves 30 m a second). So
+    while the vehicle flies the previous plan (within :data:`COMMIT_TOLERANCE_M` and 30 deg of it), the new plan
+    starts where the primitive in flight lands, at its landing time, with the intruders and the target predicted
+    to that time; the rest of that primitive is the ``prefix`` of the new reference. The prefix is kept only if it
+    stays clear of every predicted intruder disc; otherwise, or when the plan from the landing finds no path, the
+    planner starts from the measured state (the nearest cell and heading).
+    """
+    if last is not None and last.landing_times_s is not None and len(last.landing_times_s) >= 2:
+        lt = last.landing_times_s
+        ahead = np.flatnonzero(lt > t + 1e-9)
+        if ahead.size:
+            kk = int(ahead[0])
+            tw = last.times_s
+            px = float(np.interp(t, tw, last.waypoints_m[:, 0]))
+            py = float(np.interp(t, tw, last.waypoints_m[:, 1]))
+            seg = (tw >= t) & (tw <= lt[kk] + 1e-9)
+            prefix = last.waypoints_m[seg]
+            yaw_plan = None
+            if np.count_nonzero(seg) >= 2:
+                d = prefix[1] - prefix[0]
+                yaw_plan = math.atan2(d[1], d[0])
+            near = (math.hypot(px - meas_xy[0], py - meas_xy[1]) <= COMMIT_TOLERANCE_M and yaw_plan is not None
+                    and abs(wrap_pi(yaw_plan - meas_yaw)) <= COMMIT_HEADING_TOLERANCE_RAD)
+            if near and len(intr_pos):
+                dt_p = tw[seg] - t
+                pred = intr_pos[None, :, :] + dt_p[:, None, None] * intr_vel[None, :, :]
+                sep = np.hypot(*(pred - prefix[:, None, :]).transpose(2, 0, 1))
+                near = bool(np.min(sep) > r_safe)
+            if near:
+                lead = float(lt[kk] - t)
+                cell = np.asarray(last.grid_path[kk][:2], dtype=float)
+                start_xy = (cell + 0.5) * cell_m
+                heading = float(last.headings[kk]) * math.pi / 4.0
+                res = planner.plan(float(lt[kk]), start_xy, heading, intr_pos + lead * intr_vel, intr_vel,
+                                   target_xy + lead * target_vel, target_vel)
+                if res.reached_target or res.status is PlanStatus.HORIZON:
+                    return res, prefix
+    res = planner.plan(t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel)
+    return res, None
+
+
 def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightgear: str | None = None,
              progress: bool | None = None, plant_factory: Callable[[Scenario], Plant] | None = None,
              replan: bool = True, mavlink: Any | None = None, realtime: bool = False) -> SimResult:
@@ -226,6 +277,7 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
         gains = HoldGains.for_airframe(p.airframe, sc.uav.speed_mps) if p.airframe is not None else None
         holds = LongitudinalHolds(sc.uav.altitude_m, sc.uav.speed_mps, p.trim_command, dt, gains=gains)
         reference = None
+        last_kin = None   # the kinematic plan being flown (its primitive in flight is kept: _plan_kinematic)
         in_conflict = np.zeros(n_intr, dtype=bool)
         k_last = 0
         target_x, target_y = target_all[:, 0].tolist(), target_all[:, 1].tolist()
@@ -260,10 +312,17 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                 if not replan:  # the single plan is the scenario's: the same for every plant
                     (meas_x, meas_y), meas_yaw, meas_roll = sc.uav.position_m, sc.uav.heading_rad, 0.0
                 meas_xy = np.array([meas_x, meas_y])
-                origin = (meas_xy if planner.kinematic else
-                          plan_origin(meas_xy, plans[-1]["waypoints_m"] if plans else None, sc.grid.cell_m))
-                result = planner.plan(t, origin, meas_yaw, intr_pos_all[k], intr_vel_all[k], target_all[k],
-                                      world.target_velocity())
+                if planner.kinematic:
+                    result, prefix = _plan_kinematic(planner, last_kin, t, meas_xy, meas_yaw, intr_pos_all[k],
+                                                     intr_vel_all[k], target_all[k], world.target_velocity(),
+                                                     r_safe, sc.grid.cell_m)
+                    if len(result.waypoints_m) >= 2:
+                        last_kin = result
+                else:
+                    origin = plan_origin(meas_xy, plans[-1]["waypoints_m"] if plans else None, sc.grid.cell_m)
+                    result = planner.plan(t, origin, meas_yaw, intr_pos_all[k], intr_vel_all[k], target_all[k],
+                                          world.target_velocity())
+                    prefix = None
                 t1 = time.perf_counter()
                 replan_ms.append((t1 - t0) * 1e3)
                 wall["planner"] += t1 - t0
@@ -276,6 +335,8 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                         wp = np.array([meas_xy, free_centres[np.argmin(np.hypot(*(free_centres - meas_xy).T))]])
                     elif len(wp) < 2:  # no admissible path yet: hold the heading until the next replan
                         wp = np.array([meas_xy, meas_xy + 300.0 * np.array([math.cos(meas_yaw), math.sin(meas_yaw)])])
+                    if prefix is not None and len(prefix):
+                        wp = np.vstack([prefix, wp])
                     start = ReferenceStart(float(meas_xy[0]), float(meas_xy[1]), meas_yaw, state.yaw_rate_rps,
                                            meas_roll, state.roll_rate_rps)
                     reference = build_reference(wp, t, start, sc.uav.speed_mps, ref_roll_max,

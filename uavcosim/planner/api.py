@@ -82,6 +82,7 @@ class PlanResult:
     reused_solution: bool = False  # the MDP was the previous plan's (same blocked layers and target): not re-solved
     headings: np.ndarray | None = None   # kinematic model: heading index (k * 45 deg) at each grid_path landing
     primitives: np.ndarray | None = None  # kinematic model: primitive index (0 R, 1 S, 2 L) of each step
+    landing_times_s: np.ndarray | None = None  # kinematic model: true absolute time (s) of each grid_path landing
 
     @property
     def message(self) -> str:
@@ -263,7 +264,8 @@ class Planner:
             t_s=float(t_s), start_action=h0, policy0=sol.policy[0, h0].copy(), value0=sol.value[0, h0].copy(),
             static_blocked=self.static, blocked=occ.blocked, intruder_tracks_m=occ.intruder_xy,
             target_track_m=occ.target_xy, target_cells=occ.target_ij, expansions=path.expansions, revisited=False,
-            settings=self.settings(), reused_solution=reused, headings=path.headings, primitives=path.prims)
+            settings=self.settings(), reused_solution=reused, headings=path.headings, primitives=path.prims,
+            landing_times_s=t_s + path.tau_layers * sp.step_s)
 
     def _off_grid(self, t_s: float, xy: np.ndarray, heading_rad: float, t0: float) -> PlanResult:
         """The vehicle left the grid (it may, in closed loop): no plan; the caller holds its heading."""

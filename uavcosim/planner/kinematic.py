@@ -6,9 +6,11 @@ This is the paper's time-space MDP (Sec. 3.2, Eq. 11-21) with a motion model the
 * state (i, j, h, t): cell (i, j), heading h * 45 deg, layer t (t * step_s after the plan's start);
 * actions: the three primitives of heading h (:mod:`uavcosim.planner.primitives`): R (+45 deg turn),
   S (straight), L (-45 deg turn), turning on radii >= R_min;
-* stochastic transitions as the paper's (Fig. 6): the intended primitive with probability ``p_forward``, each
-  lateral neighbour (R <-> S <-> L) with (1 - p_forward) / 2; at the ends of that order (R, L) the missing
-  neighbour's probability stays with the intended primitive;
+* stochastic transitions as the paper's (Fig. 6: "the UAV moves toward the front grid with 0.9 probability ...
+  the movement may lead to the UAV stepping into both sideward grids"): the primitive lands in its end cell with
+  probability ``p_forward`` and in each of that cell's two sideward neighbours (perpendicular to the end heading:
+  (0, +-1) on an axis heading, (-+1, +-1) on a diagonal) with (1 - p_forward) / 2, with the same heading; a
+  sideward landing in a blocked or off-grid cell is an obstacle;
 * time on the aircraft's clock: a primitive of d layers (d = length / (V step_s), 1.414 for a diagonal
   step, 5.53 for a turn at 30 m/s) lands floor(d) layers later with probability 1 - frac(d) and one layer
   more with frac(d), so its expected duration is the true one; the discount is gamma per layer elapsed;
@@ -29,7 +31,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
@@ -178,6 +180,7 @@ class KinematicModel:
     reward_obstacle: float = -20.0
     reward_step: float = -1e-10
     static_mask: np.ndarray | None = None   # precomputed static_masks(static, prims), optional
+    _masks: list = field(default_factory=list, repr=False)   # cache of masks()
 
     @property
     def horizon(self) -> int:
@@ -204,7 +207,9 @@ class KinematicModel:
                    reward_obstacle=spec.reward_obstacle, reward_step=spec.reward_step, static_mask=static_mask)
 
     def masks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(static (nx, ny), dynamic (T, nx, ny), target (T, nx, ny)) uint32 move masks."""
+        """(static (nx, ny), dynamic (T, nx, ny), target (T, nx, ny)) uint32 move masks (computed once)."""
+        if self._masks:
+            return self._masks[0]
         sm = self.static_mask if self.static_mask is not None else static_masks(self.static, self.prims)
         dyn = self.blocked & ~self.static[None]
         cells = np.argwhere(dyn)
@@ -215,6 +220,7 @@ class KinematicModel:
         if tc.size:
             tc = tc[~self.blocked[tc[:, 0], tc[:, 1], tc[:, 2]]]
         tm = layer_masks(tc, self.horizon + 1, self.shape, self.prims)
+        self._masks.append((sm, dm, tm))
         return sm, dm, tm
 
 
@@ -222,14 +228,35 @@ class KinematicModel:
 
 
 @njit(cache=True)
-def _backward_kin(sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, p, q, r_tgt, r_obs, r_step, gamma, V, pol):
-    """V (T+D, H, nx, ny) with V[T:] = terminal already set; fills V[:T] and pol (T, H, nx, ny)."""
+def _side(blocked, V, a, c, lay0, h1, g0, g1, fr, rs, r_obs):
+    """Value of a sideward landing in (a, c) at layer lay0 (prob 1 - fr, discount g0) or lay0 + 1 (prob fr,
+    discount g1); a blocked or off-grid cell is the obstacle."""
+    T = blocked.shape[0] - 1
+    nx = blocked.shape[1]
+    ny = blocked.shape[2]
+    if a < 0 or a >= nx or c < 0 or c >= ny:
+        return r_obs
+    v0 = r_obs if blocked[min(lay0, T), a, c] else rs + g0 * V[lay0, h1, a, c]
+    if fr == 0.0:
+        return v0
+    v1 = r_obs if blocked[min(lay0 + 1, T), a, c] else rs + g1 * V[lay0 + 1, h1, a, c]
+    return (1.0 - fr) * v0 + fr * v1
+
+
+@njit(cache=True)
+def _backward_kin(blocked, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, lat_j, p, q, r_tgt, r_obs,
+                  r_step, gamma, V, pol):
+    """V (T+D, H, nx, ny) with V[T:] = terminal already set; fills V[:T] and pol (T, H, nx, ny).
+
+    Q[b](i, j) = p W + q (W_side1 + W_side2): W the outcome of flying primitive b of heading h from (i, j) at
+    layer t into its end cell (obstacle, target, or the step reward plus the discounted landing value), W_side the
+    same flight landing in a sideward neighbour of the end cell (an obstacle when that cell is blocked)."""
     T = pol.shape[0]
     H = pol.shape[1]
     nx = pol.shape[2]
     ny = pol.shape[3]
     B = 3
-    W = np.empty((B, nx, ny))
+    Q = np.empty((B, nx, ny))
     for t in range(T - 1, -1, -1):
         dmt = dm[t]
         tmt = tm[t]
@@ -245,34 +272,39 @@ def _backward_kin(sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, p, q, r_tgt, 
                 rs = r_step * dur_t[h, b]
                 Va = V[t + f, h1]
                 Vb = V[t + f + 1, h1]
+                la_i = lat_i[h1, 0]
+                la_j = lat_j[h1, 0]
+                lc_i = lat_i[h1, 1]
+                lc_j = lat_j[h1, 1]
+                g0 = gamma**f
+                g1 = gamma ** (f + 1)
                 bit = np.uint32(1 << (h * B + b))
-                Wb = W[b]
+                Qb = Q[b]
                 for i in range(nx):
                     for j in range(ny):
                         if ((sm[i, j] | dmt[i, j]) & bit) != 0:
-                            Wb[i, j] = r_obs
+                            Qb[i, j] = r_obs
                         elif (tmt[i, j] & bit) != 0:
-                            Wb[i, j] = r_tgt
+                            Qb[i, j] = r_tgt
                         else:
-                            Wb[i, j] = rs + w0 * Va[i + di, j + dj] + w1 * Vb[i + di, j + dj]
+                            a = i + di
+                            c = j + dj
+                            w = rs + w0 * Va[a, c] + w1 * Vb[a, c]
+                            sa = _side(blocked, V, a + la_i, c + la_j, t + f, h1, g0, g1, fr, rs, r_obs)
+                            sc = _side(blocked, V, a + lc_i, c + lc_j, t + f, h1, g0, g1, fr, rs, r_obs)
+                            Qb[i, j] = p * w + q * (sa + sc)
             Vt = V[t, h]
             Pt = pol[t, h]
             for i in range(nx):
                 for j in range(ny):
-                    w_r = W[0, i, j]
-                    w_s = W[1, i, j]
-                    w_l = W[2, i, j]
-                    qr = (p + q) * w_r + q * w_s
-                    qs = p * w_s + q * (w_r + w_l)
-                    ql = (p + q) * w_l + q * w_s
                     # ties: straight first, then R, then L
-                    best = qs
+                    best = Q[1, i, j]
                     a = 1
-                    if qr > best:
-                        best = qr
+                    if Q[0, i, j] > best:
+                        best = Q[0, i, j]
                         a = 0
-                    if ql > best:
-                        best = ql
+                    if Q[2, i, j] > best:
+                        best = Q[2, i, j]
                         a = 2
                     Vt[i, j] = best
                     Pt[i, j] = a
@@ -295,31 +327,48 @@ def solve_kinematic(model: KinematicModel) -> Solution:
     ps = model.prims
     V = _value_array(model)
     pol = np.empty((model.horizon, model.n_headings) + model.shape, dtype=np.int8)
-    _backward_kin(sm, dm, tm, ps.di, ps.dj, ps.h1, ps.floor_layers, ps.frac, ps.duration_layers,
-                  model.p_forward, 0.5 * (1.0 - model.p_forward), model.reward_target, model.reward_obstacle,
+    _backward_kin(model.blocked, sm, dm, tm, ps.di, ps.dj, ps.h1, ps.floor_layers, ps.frac, ps.duration_layers, ps.lat_i,
+                  ps.lat_j, model.p_forward, 0.5 * (1.0 - model.p_forward), model.reward_target, model.reward_obstacle,
                   model.reward_step, model.discount, V, pol)
     return Solution(V, pol, "kinematic", iterations=1, solve_ms=(time.perf_counter() - t0) * 1e3)
 
 
 def q_kinematic(model: KinematicModel, V: np.ndarray, t: int, h: int, i: int, j: int) -> np.ndarray:
-    """Q(cell (i, j), heading h, layer t, b) for the three primitives (3,), from V (for tests and figures)."""
+    """Q(cell (i, j), heading h, layer t, b) for the three primitives (3,), from V (plain Python, for tests)."""
     sm, dm, tm = model.masks()
     ps = model.prims
     g = model.discount
-    w = np.empty(3)
+    nx, ny = model.shape
+    T = model.horizon
+    p, q = model.p_forward, 0.5 * (1.0 - model.p_forward)
+    out = np.empty(3)
     for b in range(3):
         bit = 1 << (h * 3 + b)
         if (int(sm[i, j]) | int(dm[t, i, j])) & bit:
-            w[b] = model.reward_obstacle
-        elif int(tm[t, i, j]) & bit:
-            w[b] = model.reward_target
-        else:
-            f, fr = int(ps.floor_layers[h, b]), float(ps.frac[h, b])
-            a, c, h1 = i + int(ps.di[h, b]), j + int(ps.dj[h, b]), int(ps.h1[h, b])
-            w[b] = (model.reward_step * ps.duration_layers[h, b] + (1 - fr) * g**f * V[t + f, h1, a, c]
-                    + fr * g ** (f + 1) * V[t + f + 1, h1, a, c])
-    p, q = model.p_forward, 0.5 * (1.0 - model.p_forward)
-    return np.array([(p + q) * w[0] + q * w[1], p * w[1] + q * (w[0] + w[2]), (p + q) * w[2] + q * w[1]])
+            out[b] = model.reward_obstacle
+            continue
+        if int(tm[t, i, j]) & bit:
+            out[b] = model.reward_target
+            continue
+        f, fr = int(ps.floor_layers[h, b]), float(ps.frac[h, b])
+        h1 = int(ps.h1[h, b])
+        rs = model.reward_step * ps.duration_layers[h, b]
+        a, c = i + int(ps.di[h, b]), j + int(ps.dj[h, b])
+
+        def land(u: int, v: int, side: bool) -> float:
+            val = 0.0
+            for lay, pw in ((t + f, 1.0 - fr), (t + f + 1, fr)):
+                if pw == 0.0:
+                    continue
+                if side and (not (0 <= u < nx and 0 <= v < ny) or model.blocked[min(lay, T), u, v]):
+                    val += pw * model.reward_obstacle
+                else:
+                    val += pw * (rs + g ** (lay - t) * V[lay, h1, u, v])
+            return val
+
+        sides = [land(a + int(ps.lat_i[h1, k]), c + int(ps.lat_j[h1, k]), True) for k in range(2)]
+        out[b] = p * land(a, c, False) + q * sum(sides)
+    return out
 
 
 # --------------------------------------------------------------------------- policy iteration (the reference)
@@ -356,24 +405,30 @@ def flatten_kinematic(model: KinematicModel) -> FlatMDP:
     mask_tgt = tm[tt, ii, jj].astype(np.int64)
     g = model.discount
     for a in range(A):
-        outcomes = {0: ((0, p + q), (1, q)), 1: ((1, p), (0, q), (2, q)), 2: ((2, p + q), (1, q))}[a]
+        bit = 1 << (hh * 3 + a)
+        swept_obs = ((sm[ii, jj].astype(np.int64) | dm[tt, ii, jj].astype(np.int64)) & bit) != 0
+        swept_tgt = ~swept_obs & ((tm[tt, ii, jj].astype(np.int64) & bit) != 0)
+        f, fr = ps.floor_layers[hh, a], ps.frac[hh, a]
+        nh = ps.h1[hh, a]
+        rs = model.reward_step * ps.duration_layers[hh, a]
+        ei, ej = ii + ps.di[hh, a], jj + ps.dj[hh, a]
         slot = 0
-        for b, w in outcomes:
-            bit = 1 << (hh * 3 + b)
-            obs = (mask_any & bit) != 0
-            tgt = ~obs & ((mask_tgt & bit) != 0)
-            f, fr = ps.floor_layers[hh, b], ps.frac[hh, b]
-            ni, nj, nh = ii + ps.di[hh, b], jj + ps.dj[hh, b], ps.h1[hh, b]
-            ni, nj = np.clip(ni, 0, nx - 1), np.clip(nj, 0, ny - 1)
-            absorbed = obs | tgt
-            r = np.where(obs, model.reward_obstacle, np.where(tgt, model.reward_target,
-                                                                model.reward_step * ps.duration_layers[hh, b]))
-            reward[src, a] += w * r
-            # discount per layer: the successor of a landing f layers later carries gamma^(f-1) extra
-            for k, (lay, pw) in enumerate(((f, 1.0 - fr), (f + 1, fr))):
-                dst = (((tt + lay) * H + nh) * nx + ni) * ny + nj
-                cols[a, src, slot + k] = np.where(absorbed, done, dst)
-                probs[a, src, slot + k] = np.where(absorbed, w * pw, w * pw * g ** (lay - 1))
+        for k, w in enumerate((p, q, q)):
+            ni = ei + (0 if k == 0 else ps.lat_i[nh, k - 1])
+            nj = ej + (0 if k == 0 else ps.lat_j[nh, k - 1])
+            on = (ni >= 0) & (ni < nx) & (nj >= 0) & (nj < ny)
+            nic, njc = np.clip(ni, 0, nx - 1), np.clip(nj, 0, ny - 1)
+            for m, (lay, pw) in enumerate(((f, 1.0 - fr), (f + 1, fr))):
+                land_obs = (k > 0) & (~on | model.blocked[np.minimum(tt + lay, T), nic, njc])
+                tgt = swept_tgt                      # the target is passed before the landing
+                obs = swept_obs | (land_obs & ~tgt)
+                absorbed = obs | tgt
+                r = np.where(obs, model.reward_obstacle, np.where(tgt, model.reward_target, rs))
+                reward[src, a] += w * pw * r
+                dst = (((tt + lay) * H + nh) * nx + nic) * ny + njc
+                cols[a, src, slot + m] = np.where(absorbed, done, dst)
+                # discount per layer: a landing `lay` layers later carries gamma^(lay - 1) beyond the solver's
+                probs[a, src, slot + m] = np.where(absorbed, w * pw, w * pw * g ** (lay - 1))
             slot += 2
     return FlatMDP(cols=cols, probs=probs, reward=reward, discount=g, n_layers=L, shape=(H, nx, ny))
 
@@ -396,11 +451,9 @@ def solve_kinematic_pi(model: KinematicModel, theta: float = 1e-300, max_iter: i
 
 
 @njit(cache=True)
-def _w_true(blocked, target_ij, V, sx, sy, st, s0, s1, di, dj, h1, dur, i, j, tau, step, cell, r_tgt, r_obs,
-            r_step, gamma):
-    """Value of flying one primitive from cell (i, j) at true time tau (layers): -U if a sample passes a blocked
-    cell at its layer (rounded), +U if it passes the target's cell, else r_step d + gamma^(d) V(landing) with V
-    interpolated between the two layers around the landing time. Returns (value, code 0 free 1 blocked 2 target)."""
+def _sweep_true(blocked, target_ij, sx, sy, st, s0, s1, i, j, tau, step, cell):
+    """The primitive's dense samples from cell (i, j) at true time tau (layers): 1 if one passes a blocked (or
+    off-grid) cell at its layer (rounded), 2 if one passes the target's cell, else 0."""
     T = blocked.shape[0] - 1
     nx = blocked.shape[1]
     ny = blocked.shape[2]
@@ -413,35 +466,67 @@ def _w_true(blocked, target_ij, V, sx, sy, st, s0, s1, di, dj, h1, dur, i, j, ta
         if lay > T:
             lay = T
         if ci < 0 or ci >= nx or cj < 0 or cj >= ny or blocked[lay, ci, cj]:
-            return r_obs, 1
+            return 1
         if ci == target_ij[lay, 0] and cj == target_ij[lay, 1]:
-            return r_tgt, 2
+            return 2
+    return 0
+
+
+@njit(cache=True)
+def _land_true(blocked, V, a, c, h1, tau, dur, rs, gamma, r_obs, side):
+    """r_step d + gamma^d V at a landing in (a, c) at true time tau + dur, V interpolated between the two layers
+    around it (a sideward landing in a blocked or off-grid cell: the obstacle)."""
+    T = blocked.shape[0] - 1
+    nx = blocked.shape[1]
+    ny = blocked.shape[2]
+    nL = V.shape[0]
     land = tau + dur
     lo = int(math.floor(land))
     w = land - lo
-    a = i + di
-    c = j + dj
-    nL = V.shape[0]
-    v0 = V[min(lo, nL - 1), h1, a, c]
-    v1 = V[min(lo + 1, nL - 1), h1, a, c]
-    return r_step * dur + (1.0 - w) * gamma ** (lo - tau) * v0 + w * gamma ** (lo + 1 - tau) * v1, 0
+    if side and (a < 0 or a >= nx or c < 0 or c >= ny):
+        return r_obs
+    val = 0.0
+    for k in range(2):
+        lay = lo + k
+        pw = 1.0 - w if k == 0 else w
+        if pw == 0.0:
+            continue
+        if side and blocked[min(lay, T), a, c]:
+            val += pw * r_obs
+        else:
+            val += pw * (rs + gamma ** (lay - tau) * V[min(lay, nL - 1), h1, a, c])
+    return val
 
 
 @njit(cache=True)
-def _q_true(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, i, j, h, tau, step, cell, p, q,
-            r_tgt, r_obs, r_step, gamma, out_q, out_code):
-    w = np.empty(3)
+def _q_true(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, lat_i, lat_j, i, j, h, tau, step,
+            cell, p, q, r_tgt, r_obs, r_step, gamma, out_q, out_code):
+    """Q of the three primitives from (i, j, h) at true time tau (layers), as the solver's but on the true clock."""
     for b in range(3):
         s0 = ss[h, b]
-        w[b], out_code[b] = _w_true(blocked, target_ij, V, sx, sy, st, s0, s0 + sl[h, b], di_t[h, b], dj_t[h, b],
-                                    h1_t[h, b], dur_t[h, b], i, j, tau, step, cell, r_tgt, r_obs, r_step, gamma)
-    out_q[0] = (p + q) * w[0] + q * w[1]
-    out_q[1] = p * w[1] + q * (w[0] + w[2])
-    out_q[2] = (p + q) * w[2] + q * w[1]
+        code = _sweep_true(blocked, target_ij, sx, sy, st, s0, s0 + sl[h, b], i, j, tau, step, cell)
+        out_code[b] = code
+        if code == 1:
+            out_q[b] = r_obs
+            continue
+        if code == 2:
+            out_q[b] = r_tgt
+            continue
+        h1 = h1_t[h, b]
+        a = i + di_t[h, b]
+        c = j + dj_t[h, b]
+        rs = r_step * dur_t[h, b]
+        w = _land_true(blocked, V, a, c, h1, tau, dur_t[h, b], rs, gamma, r_obs, False)
+        side = 0.0
+        for k in range(2):
+            side += _land_true(blocked, V, a + lat_i[h1, k], c + lat_j[h1, k], h1, tau, dur_t[h, b], rs, gamma,
+                               r_obs, True)
+        out_q[b] = p * w + q * side
 
 
 @njit(cache=True)
-def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, i0, j0, h0, step, cell, p, q,
+def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, lat_i, lat_j, i0, j0, h0, step,
+             cell, p, q,
              r_tgt, r_obs, r_step, gamma, max_steps, backtrack, path_i, path_j, path_h, path_b, path_tau):
     """Greedy (backtrack False) or depth-first backtracking (Remark 4's checks on the true clock: the primitive's
     curve free at the layers it passes them, no landing cell revisited) from (i0, j0, h0) at tau = 0.
@@ -463,6 +548,10 @@ def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t,
     best_b = np.empty(max_steps + 1, dtype=np.int64)
     best_tau = np.empty(max_steps + 1)
     best_len = 0
+    best_i[0] = i0
+    best_j[0] = j0
+    best_h[0] = h0
+    best_tau[0] = 0.0
     path_i[0] = i0
     path_j[0] = j0
     path_h[0] = h0
@@ -473,8 +562,8 @@ def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t,
     fresh = True
     while True:
         if fresh:
-            _q_true(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, path_i[n], path_j[n],
-                    path_h[n], path_tau[n], step, cell, p, q, r_tgt, r_obs, r_step, gamma, qv, cd)
+            _q_true(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, lat_i, lat_j, path_i[n],
+                    path_j[n], path_h[n], path_tau[n], step, cell, p, q, r_tgt, r_obs, r_step, gamma, qv, cd)
             # order by Q descending; ties: S, R, L
             o0, o1, o2 = 1, 0, 2
             if qv[o1] > qv[o0]:
@@ -612,7 +701,7 @@ def extract_kinematic(model: KinematicModel, V: np.ndarray, start_ij: tuple[int,
                       backtracking: bool = True, max_steps: int | None = None) -> KinematicPath:
     """Roll out the optimal primitives from ``start_ij`` with heading index ``start_heading`` at layer 0.
 
-    Each step recomputes Q on the true clock (:func:`_w_true`) instead of reading the policy table at a rounded
+    Each step recomputes Q on the true clock (:func:`_q_true`) instead of reading the policy table at a rounded
     layer: both agree at integer times. With ``backtracking`` the candidates are tried in order of Q and a
     candidate is admissible when its swept curve is free at the layers it passes (rounded true time) and its
     landing cell is new to the path (Remark 4's checks, on primitives). ``max_steps`` bounds the primitives
@@ -635,7 +724,8 @@ def extract_kinematic(model: KinematicModel, V: np.ndarray, start_ij: tuple[int,
     pb = np.empty(max_steps + 1, dtype=np.int64)
     pt = np.empty(max_steps + 1)
     code, n, exp = _extract(model.blocked, np.ascontiguousarray(model.target_ij, dtype=np.int64), V, sx, sy, st,
-                            ss, sl, ps.di, ps.dj, ps.h1, ps.duration_layers, int(start_ij[0]), int(start_ij[1]),
+                            ss, sl, ps.di, ps.dj, ps.h1, ps.duration_layers, ps.lat_i, ps.lat_j, int(start_ij[0]),
+                            int(start_ij[1]),
                             int(start_heading), ps.step_s, ps.cell_m, model.p_forward,
                             0.5 * (1.0 - model.p_forward), model.reward_target, model.reward_obstacle,
                             model.reward_step, model.discount, max_steps, bool(backtracking), pi_, pj, ph, pb, pt)

@@ -168,7 +168,8 @@ class PrimitiveSet:
     and ``frac`` float64 (the duration's integer part and fraction: a primitive lands ``floor`` layers later with
     probability ``1 - frac`` and one layer more with ``frac``, so the expected landing time is the true one).
     ``sweep_*``: all sweeps concatenated, ``sweep_start[h, b]`` .. ``sweep_start[h, b] + sweep_len[h, b]``.
-    ``max_layers`` the most layers a primitive can span (floor + 1).
+    ``max_layers`` the most layers a primitive can span (floor + 1). ``lat_i``, ``lat_j`` (H, 2): the two lateral
+    cell offsets of heading h (the lattice step turned by +90 and -90 deg), where the paper's sideward slip lands.
     """
 
     prims: tuple[tuple[Primitive, ...], ...]
@@ -188,6 +189,8 @@ class PrimitiveSet:
     sweep_start: np.ndarray
     sweep_len: np.ndarray
     max_layers: int
+    lat_i: np.ndarray
+    lat_j: np.ndarray
 
     @property
     def n_headings(self) -> int:
@@ -251,4 +254,6 @@ def build_primitives(cell_m: float, speed_mps: float, step_s: float, r_min_m: fl
                         r_min_m=float(r_min_m), di=di, dj=dj, h1=h1, duration_layers=dur, floor_layers=fl,
                         frac=frac, sweep_di=np.ascontiguousarray(cat[:, 0]),
                         sweep_dj=np.ascontiguousarray(cat[:, 1]), sweep_dl=np.ascontiguousarray(cat[:, 2]),
-                        sweep_start=starts, sweep_len=lens, max_layers=int(np.max(fl + (frac > 0))))
+                        sweep_start=starts, sweep_len=lens, max_layers=int(np.max(fl + (frac > 0))),
+                        lat_i=np.array([[-_LATTICE[h][1], _LATTICE[h][1]] for h in range(H)], dtype=np.int64),
+                        lat_j=np.array([[_LATTICE[h][0], -_LATTICE[h][0]] for h in range(H)], dtype=np.int64))

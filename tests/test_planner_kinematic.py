@@ -1,0 +1,145 @@
+"""The kinematic time-space MDP (planner.model = "kinematic"): primitives, exact solver, extraction invariants."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from uavcosim.planner.kinematic import (
+    KinematicModel,
+    extract_kinematic,
+    kinematic_terminal_values,
+    q_kinematic,
+    solve_kinematic,
+    solve_kinematic_pi,
+)
+from uavcosim.planner.primitives import build_primitives, min_turn_radius_m
+from uavcosim.scenario import TerminalValue
+
+
+@pytest.mark.parametrize("speed_mps, roll_deg, cell_m", [(30.0, 25.0, 30.0), (20.0, 30.0, 25.0), (40.0, 20.0, 50.0)])
+def test_primitives_fly_at_or_above_the_minimum_radius(speed_mps, roll_deg, cell_m):
+    r_min = min_turn_radius_m(speed_mps, math.radians(roll_deg))
+    ps = build_primitives(cell_m, speed_mps, 1.0, r_min)
+    for row in ps.prims:
+        for p in row:
+            # the dense curve: spacing V dt, curvature <= 1 / R_min everywhere (discrete heading change per metre)
+            seg = np.diff(p.samples_m, axis=0)
+            step = np.hypot(*seg.T)
+            # (times are arc length / V; a 1 m chord of an arc is shorter by ds^2 / (24 R^2) < 1e-4)
+            assert np.allclose(np.diff(p.samples_t) * speed_mps, step, rtol=1e-4, atol=1e-9)
+            hd = np.unwrap(np.arctan2(seg[:, 1], seg[:, 0]))
+            curvature = np.abs(np.diff(hd)) / step[1:]
+            assert np.max(curvature) <= 1.0 / r_min * (1 + 1e-6) + 1e-9
+            # ends on the lattice cell centre it claims, with the heading it claims, after length / V
+            assert np.allclose(p.samples_m[-1], np.array([p.di, p.dj]) * cell_m, atol=1e-6)
+            # the last chord's heading lags the end heading by half a sample's turn (1 m / R)
+            err = (hd[-1] - p.h1 * math.pi / 4 + math.pi) % (2 * math.pi) - math.pi
+            assert abs(err) <= 1.0 / r_min + 1e-9
+            assert math.isclose(p.duration_s, p.length_m / speed_mps)
+            if p.b != 1:
+                assert p.radius_m >= r_min - 1e-6
+                assert (p.h1 - p.h0) % 8 == (1 if p.b == 0 else 7)
+
+
+def test_diagonal_steps_take_their_true_time():
+    ps = build_primitives(30.0, 30.0, 1.0, min_turn_radius_m(30.0, math.radians(25.0)))
+    assert ps.duration_layers[0, 1] == pytest.approx(1.0)               # axis step: 30 m in 1 s
+    assert ps.duration_layers[1, 1] == pytest.approx(math.sqrt(2.0))    # diagonal: 42.4 m in 1.414 s, not 1 s
+    # expected landing time of the two-layer lottery equals the true duration
+    exp = ps.floor_layers + ps.frac
+    assert np.allclose(exp, ps.duration_layers)
+
+
+def _random_model(rng, nx=14, ny=12, T=14, moving=False):
+    ps = build_primitives(30.0, 30.0, 1.0, min_turn_radius_m(30.0, math.radians(25.0)))
+    static = rng.random((nx, ny)) < 0.08
+    tgt = (int(rng.integers(nx // 2, nx)), int(rng.integers(0, ny)))
+    static[tgt] = False
+    blocked = np.repeat(static[None], T + 1, axis=0)
+    ci, cj = int(rng.integers(2, nx - 2)), int(rng.integers(2, ny - 2))
+    blocked[3:8, ci - 1:ci + 2, cj - 1:cj + 2] = True   # an "intruder" occupying a few layers
+    tij = np.tile(np.array(tgt), (T + 1, 1))
+    if moving:
+        tij[:, 1] = np.clip(tgt[1] - np.arange(T + 1) // 4, 0, ny - 1)
+    term = kinematic_terminal_values(TerminalValue.COST_TO_GO, static, tgt, 20.0, 0.6, 1.0)
+    return KinematicModel(blocked, static, tij.astype(np.int64), term, ps)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_fast_solver_equals_policy_iteration(seed):
+    m = _random_model(np.random.default_rng(seed), moving=seed % 2 == 1)
+    a, b = solve_kinematic(m), solve_kinematic_pi(m)
+    assert np.max(np.abs(a.value - b.value)) < 1e-9
+    # policies agree wherever the best action is not tied (ties resolve differently by design)
+    for t in range(m.horizon):
+        for h in range(8):
+            for i in range(m.shape[0]):
+                for j in range(m.shape[1]):
+                    if a.policy[t, h, i, j] != b.policy[t, h, i, j]:
+                        q = q_kinematic(m, a.value, t, h, i, j)
+                        assert abs(q[a.policy[t, h, i, j]] - q[b.policy[t, h, i, j]]) <= 1e-12 * max(1, abs(q).max())
+
+
+def test_value_is_the_bellman_fixed_point():
+    m = _random_model(np.random.default_rng(11))
+    sol = solve_kinematic(m)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        t, h = int(rng.integers(0, m.horizon)), int(rng.integers(0, 8))
+        i, j = int(rng.integers(0, m.shape[0])), int(rng.integers(0, m.shape[1]))
+        q = q_kinematic(m, sol.value, t, h, i, j)
+        assert sol.value[t, h, i, j] == pytest.approx(q.max(), rel=1e-12, abs=1e-300)
+        assert q[sol.policy[t, h, i, j]] == pytest.approx(q.max(), rel=1e-12, abs=1e-300)
+
+
+def _free_along(path, model):
+    """True positions of the dense plan never enter a cell blocked at the layer (rounded true time) they are in."""
+    T = model.horizon
+    nx, ny = model.shape
+    cells = np.floor(path.points_m / model.prims.cell_m).astype(int)
+    layers = np.minimum(np.rint(path.times_s / model.prims.step_s).astype(int), T)
+    on = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) & (cells[:, 1] < ny)
+    if path.reached:   # past the capture point the last primitive may run on: check up to the target
+        tgt = (cells[:, 0] == model.target_ij[layers, 0]) & (cells[:, 1] == model.target_ij[layers, 1])
+        first = int(np.argmax(tgt)) if tgt.any() else len(cells)
+        cells, layers, on = cells[:first], layers[:first], on[:first]
+    assert on.all()
+    return not model.blocked[layers, cells[:, 0], cells[:, 1]][1:].any()
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_backtracking_plans_never_pass_an_occupied_cell_at_the_time_they_pass_it(seed):
+    rng = np.random.default_rng(100 + seed)
+    m = _random_model(rng, nx=30, ny=24, T=40)
+    sol = solve_kinematic(m)
+    start = (int(rng.integers(0, 5)), int(rng.integers(3, 21)))
+    if m.blocked[0][start]:
+        pytest.skip("start drawn in a blocked cell")
+    path = extract_kinematic(m, sol.value, start, int(rng.integers(0, 8)), backtracking=True)
+    assert len(path.prims) >= 1 or path.status.value == "no-admissible-path"
+    assert _free_along(path, m)
+    # time-true: dense times are arc length / V, so the plan's clock is the aircraft's
+    seg = np.hypot(*np.diff(path.points_m, axis=0).T)
+    assert np.allclose(np.diff(path.times_s) * m.prims.speed_mps, seg, rtol=1e-4, atol=1e-6)
+
+
+def test_a_blocked_gap_is_avoided_and_an_open_one_used():
+    """A wall with one gap: the plan goes through the gap, and never through the wall."""
+    ps = build_primitives(30.0, 30.0, 1.0, min_turn_radius_m(30.0, math.radians(25.0)))
+    nx, ny, T = 40, 30, 60
+    static = np.zeros((nx, ny), dtype=bool)
+    static[20, :] = True
+    static[20, 20:24] = False           # the gap, off the direct line (y = 15)
+    blocked = np.repeat(static[None], T + 1, axis=0)
+    tgt = (35, 15)
+    term = kinematic_terminal_values(TerminalValue.COST_TO_GO, static, tgt, 20.0, 0.6, 1.0)
+    m = KinematicModel(blocked, static, np.tile(np.array(tgt), (T + 1, 1)), term, ps, discount=0.9)
+    sol = solve_kinematic(m)
+    path = extract_kinematic(m, sol.value, (3, 15), 0, backtracking=True)
+    assert path.reached
+    assert _free_along(path, m)
+    x_cross = np.flatnonzero(np.floor(path.points_m[:, 0] / 30.0).astype(int) == 20)
+    assert x_cross.size and np.all((path.points_m[x_cross, 1] >= 600.0) & (path.points_m[x_cross, 1] < 720.0))
