@@ -23,7 +23,8 @@ Geometry (``docs/encounter-sweep.md``). Angles are headings from +x toward +y, a
 4. The draw is verified numerically and drawn again (same generator, so still deterministic) unless:
    the unavoided minimum separation (straight UAV against the true intruder track, until the UAV reaches
    the target) is below the safety distance; the constant-velocity prediction (Eq. 7-10) made just
-   before the manoeuvre shows *no* conflict within the look-ahead (``surprise=True``); the intruder starts
+   before the manoeuvre shows *no* conflict within the look-ahead and the separation stays above the safety
+   distance until the manoeuvre (``surprise=True``); the intruder starts
    at least ``min_start_separation_m`` away and within the limits; and, with ``require_avoidable=True``,
    a hard constant-bank turn of the UAV started ``reaction_s`` after the manoeuvre (best of left or right,
    best turn duration) would keep the safety distance: encounters no aircraft could resolve are excluded.
@@ -58,6 +59,8 @@ __all__ = [
     "straight_uav_track",
     "cv_prediction",
     "min_unavoided_separation",
+    "flight_metrics",
+    "rect_clearance_m",
     "TURN_RATE_KEY",
     "G_MPS2",
 ]
@@ -444,8 +447,13 @@ def generate(params: EncounterParams, seed: int, k: int) -> Encounter:
         v_before = np.asarray(intr["velocity_mps"], dtype=float)   # the course flown until the manoeuvre
         pre_miss, pre_t = cv_prediction(start + t_m * own_v, own_v, p_m, v_before)
         pre_conflict = pre_miss <= r_safe and 0.0 <= pre_t <= p.lookahead_s
-        if p.surprise and pre_conflict:
-            continue
+        if p.surprise:
+            if pre_conflict:
+                continue
+            tp = np.arange(0.0, t_m, 0.05)
+            ip, _ = intruder_track(intr["position_m"], intr["velocity_mps"], intr.get("maneuvers", []), tp)
+            if tp.size and float(np.min(np.hypot(*(ip - (start + tp[:, None] * own_v)).T))) <= r_safe:
+                continue
         best = math.nan
         if p.require_avoidable:
             best = _hard_turn_best_sep(p, start, own_v, {**intr, "position_m": intr["position_m"]},
@@ -479,3 +487,74 @@ def make_encounter(params: EncounterParams, seed: int, k: int) -> dict[str, Any]
 def make_encounters(params: EncounterParams, seed: int, n: int, start: int = 0) -> list[Encounter]:
     """Encounters ``start`` .. ``start + n - 1`` of ``seed``."""
     return [generate(params, seed, k) for k in range(start, start + n)]
+
+
+# --------------------------------------------------------------------------- metrics of a flown encounter
+
+
+def rect_clearance_m(rects: list[dict[str, Any]], xy: np.ndarray) -> np.ndarray:
+    """Signed distance (m) from points (N, 2) to the nearest rectangle of a document's ``forbidden`` list;
+    negative inside (independent of :func:`uavcosim.world.rect_clearance`)."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    out = np.full(len(xy), np.inf)
+    for r in rects:
+        lo, hi = np.asarray(r["min_m"], dtype=float), np.asarray(r["max_m"], dtype=float)
+        d = np.maximum(np.maximum(lo - xy, xy - hi), 0.0)
+        outside = np.hypot(d[:, 0], d[:, 1])
+        inside = np.minimum(xy - lo, hi - xy).min(axis=1)
+        out = np.minimum(out, np.where(outside > 0, outside, -inside))
+    return out
+
+
+def flight_metrics(doc: dict[str, Any], channels: dict[str, np.ndarray], nmac_m: float = 30.0,
+                   roll_deadband_deg: float = 1.0) -> dict[str, Any]:
+    """Safety metrics of a flown encounter, recomputed from the logged channels.
+
+    ``min_sep_m``: the flown UAV (``x_m``, ``y_m``) against the intruders' true tracks computed here from the
+    document (:func:`intruder_track`); ``min_sep_logged_m``: against the logged ``intruder{k}_*`` channels;
+    ``intruder_track_error_m``: the largest distance between the two intruder tracks (non-zero means that the
+    simulator moves intruders differently from the document's meaning). ``roll_reversals_est``: sign changes of
+    ``roll_ref_deg`` (ignoring |roll_ref| <= ``roll_deadband_deg``) at the ticks where the constant-velocity
+    prediction from the true states shows a conflict (Eq. 7-10, ``planner.lookahead_s``).
+    """
+    planner = doc.get("planner", {})
+    r_safe = float(planner.get("safety_distance_m", 50.0))
+    lookahead = float(planner.get("lookahead_s", 60.0))
+    t = np.asarray(channels["t_s"], dtype=float)
+    own = np.column_stack([channels["x_m"], channels["y_m"]])
+    yaw = np.radians(np.asarray(channels["yaw_deg"], dtype=float))
+    spd = np.asarray(channels["speed_mps"], dtype=float)
+    own_v = np.column_stack([spd * np.cos(yaw), spd * np.sin(yaw)])
+    sep_truth, sep_logged, track_err = math.inf, math.inf, 0.0
+    conflict = np.zeros(len(t), dtype=bool)
+    for j, it in enumerate(doc.get("intruders", [])):
+        ipos, ivel = intruder_track(it["position_m"], it["velocity_mps"], it.get("maneuvers", []), t)
+        sep_truth = min(sep_truth, float(np.min(np.hypot(*(ipos - own).T))))
+        kx, ky = f"intruder{j}_x_m", f"intruder{j}_y_m"
+        if kx in channels:
+            logged = np.column_stack([channels[kx], channels[ky]])
+            sep_logged = min(sep_logged, float(np.min(np.hypot(*(logged - own).T))))
+            track_err = max(track_err, float(np.max(np.hypot(*(logged - ipos).T))))
+        d, vr = ipos - own, ivel - own_v
+        vr2 = np.einsum("ij,ij->i", vr, vr)
+        tc = np.where(vr2 > 1e-18, -np.einsum("ij,ij->i", d, vr) / np.where(vr2 > 1e-18, vr2, 1.0), 0.0)
+        miss = np.hypot(*(d + tc[:, None] * vr).T)
+        conflict |= (miss <= r_safe) & (tc >= 0.0) & (tc <= lookahead)
+    rr = np.asarray(channels["roll_ref_deg"], dtype=float)
+    sgn = np.where(rr > roll_deadband_deg, 1, np.where(rr < -roll_deadband_deg, -1, 0))[conflict & np.isfinite(rr)]
+    sgn = sgn[sgn != 0]
+    reversals = int(np.count_nonzero(np.diff(sgn))) if sgn.size > 1 else 0
+    rects = doc.get("forbidden", [])
+    clear = float(np.min(rect_clearance_m(rects, own))) if rects else None
+    has_intr = bool(doc.get("intruders"))
+    return {
+        "min_sep_m": sep_truth if has_intr else None,
+        "min_sep_logged_m": sep_logged if has_intr and math.isfinite(sep_logged) else None,
+        "intruder_track_error_m": track_err if has_intr else None,
+        "lost_separation": bool(has_intr and sep_truth < r_safe),
+        "nmac": bool(has_intr and sep_truth < nmac_m),
+        "min_clearance_m": clear,
+        "incursion": bool(clear is not None and clear < 0.0),
+        "conflict_s": float(np.count_nonzero(conflict) * (t[1] - t[0])) if len(t) > 1 else 0.0,
+        "roll_reversals_est": reversals,
+    }
