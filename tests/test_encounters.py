@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 
+from tests.conftest import ROOT
 from uavcosim.encounters import (
     TURN_RATE_KEY,
     EncounterParams,
@@ -22,8 +23,6 @@ from uavcosim.encounters import (
 from uavcosim.planner.predict import predict_conflicts
 from uavcosim.scenario import parse_scenario
 from uavcosim.world import intruder_state
-
-from tests.conftest import ROOT
 
 PARAMS = EncounterParams()
 BATCH = 50
@@ -53,7 +52,7 @@ def test_same_arguments_same_document_and_k_changes_it():
     # no shared state: drawing others in between changes nothing
     for k in range(5):
         make_encounter(PARAMS, 9, k)
-    np.random.seed(123)
+    np.random.seed(123)  # noqa: NPY002 - global state must not matter
     assert json.dumps(make_encounter(PARAMS, 1, 4), sort_keys=True) == json.dumps(a, sort_keys=True)
     others = {json.dumps(make_encounter(PARAMS, 1, k), sort_keys=True) for k in range(6)}
     assert len(others) == 6

@@ -6,17 +6,26 @@ Each scenario: a grid of 30-60 x 20-50 cells, start in the first 15 % of x with 
 Scenarios that fail validation (start or target in a rectangle, intruder too close) are drawn again.
 
     python tools/random_sweep.py --n 60 --seed 5 --plant simplified
+    python tools/random_sweep.py --n 60 --seed 5 --model kinematic --out runs/sweep_s5.json
+
+``--model`` sets ``planner.model`` of every scenario (default: the scenario schema's default); ``--out`` writes the
+command, the counts and one row per scenario as JSON.
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
+import datetime
+import json
+import math
+import sys
+import time
 
 import numpy as np
 
-from uavcosim import simulate
-from uavcosim.scenario import ScenarioError, parse_scenario
+from uavcosim import replace, simulate
+from uavcosim.scenario import PlannerModel, ScenarioError, parse_scenario
 
 
 def random_document(rng: np.random.Generator) -> dict:
@@ -43,9 +52,14 @@ def main() -> int:
     ap.add_argument("--n", type=int, default=60)
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--plant", choices=["simplified", "jsbsim"], default="simplified")
+    ap.add_argument("--model", choices=[m.value for m in PlannerModel], default=None,
+                    help="planner.model of every scenario (default: the schema's default)")
+    ap.add_argument("--out", help="write the counts and one row per scenario as JSON")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     counts: collections.Counter = collections.Counter()
+    rows: list[dict] = []
+    t_start = time.perf_counter()
     done = 0
     while done < args.n:
         doc = random_document(rng)
@@ -53,15 +67,36 @@ def main() -> int:
             sc = parse_scenario(doc, source=f"random[{done}]")
         except ScenarioError:
             continue
+        if args.model is not None:
+            sc = replace(sc, **{"planner.model": PlannerModel(args.model)})
         done += 1
+        t0 = time.perf_counter()
         s = simulate(sc, plant=args.plant, progress=False).summary
         counts[(s.outcome, s.collision_free)] += 1
+        rows.append({"index": done, "outcome": s.outcome, "collision_free": s.collision_free,
+                     "min_forbidden_clearance_m": s.min_forbidden_clearance_m,
+                     "min_intruder_separation_m": s.min_intruder_separation_m,
+                     "planner_failures": s.planner_failures, "replans": s.replans,
+                     "time_to_target_s": s.time_to_target_s, "wall_s": time.perf_counter() - t0,
+                     "document": doc})
         if not (s.outcome == "reached_target" and s.collision_free):
             print(f"#{done}: {s.outcome}, collision_free={s.collision_free}, clearance "
                   f"{s.min_forbidden_clearance_m}, separation {s.min_intruder_separation_m}, "
                   f"planner failures {s.planner_failures}")
     for (outcome, free), k in sorted(counts.items()):
         print(f"{outcome:<16} collision_free={str(free):<5} {k:>4} of {done}")
+    if args.out:
+        def clean(v):
+            return None if isinstance(v, float) and not math.isfinite(v) else v
+        out = {"command": "python tools/random_sweep.py " + " ".join(sys.argv[1:]),
+               "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+               "n": args.n, "seed": args.seed, "plant": args.plant, "model": args.model,
+               "wall_s": time.perf_counter() - t_start,
+               "counts": [{"outcome": o, "collision_free": f, "count": k} for (o, f), k in sorted(counts.items())],
+               "rows": [{k: clean(v) for k, v in r.items()} for r in rows]}
+        with open(args.out, "w", encoding="utf-8") as fh:
+            json.dump(out, fh, indent=1)
+        print(f"wrote {args.out}")
     return 0
 
 
