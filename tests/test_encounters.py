@@ -46,6 +46,7 @@ def _world_track(doc, t):
 
 
 def test_same_arguments_same_document_and_k_changes_it():
+    hash(PARAMS)   # frozen and hashable: a key of a cache or a campaign
     a = make_encounter(PARAMS, 1, 4)
     b = make_encounter(PARAMS, 1, 4)
     assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
@@ -224,3 +225,34 @@ def test_sweep_notes_configs_without_effect():
     rows = [dict(base, config="paper"), dict(base, config="kinematic"), dict(base, config="kin-hold", replans=51)]
     notes = tool.no_effect_notes(rows, ["paper", "kinematic", "kin-hold"])
     assert len(notes) == 1 and "'kinematic'" in notes[0] and "'paper'" in notes[0]
+
+
+def test_sweep_flags_a_summary_that_disagrees_with_the_channels(monkeypatch):
+    import dataclasses
+
+    tool = _load_tool()
+    real = tool.simulate
+
+    def lying(sc, **kw):
+        res = real(sc, **kw)
+        s = dataclasses.replace(res.summary, min_intruder_separation_m=res.summary.min_intruder_separation_m + 5.0)
+        return dataclasses.replace(res, summary=s)
+
+    monkeypatch.setattr(tool, "simulate", lying)
+    row = tool.fly(make_encounter(PARAMS, 1, 1), "paper", "simplified")
+    assert row["sep_check"] == "mismatch"
+    assert tool.aggregate([dict(row, k=1)], ["paper"])[0]["sep_mismatches"] == 1
+
+
+def test_turns_are_reported_when_the_schema_lacks_them(monkeypatch):
+    tool = _load_tool()
+    doc = make_encounter(EncounterParams(turns=True), 1, 0)
+    try:
+        parse_scenario(copy.deepcopy(doc), source="turns")
+    except Exception as e:   # the schema has no turns yet: the tool says so
+        assert TURN_RATE_KEY in str(e)
+        with pytest.raises(tool.TurnSchemaMissing):
+            tool.fly(doc, "paper", "simplified")
+    else:   # the schema has turns: the simulator must move the intruder as the generator means it
+        row = tool.fly(doc, "paper", "simplified")
+        assert row["intruder_track_error_m"] < 0.5

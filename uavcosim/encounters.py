@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -113,7 +113,7 @@ class EncounterParams:
     duration_factor: float = 1.5             # duration_s = factor x straight-line time + duration_extra_s
     duration_extra_s: float = 60.0
     noise: bool = True                       # the scenario's noise.enabled (its seed is drawn per encounter)
-    planner: dict[str, Any] = field(default_factory=dict)   # extra [planner] keys of every encounter
+    planner: tuple[tuple[str, Any], ...] = ()   # extra [planner] keys of every encounter, as (key, value) pairs
     max_draws: int = 2000
 
     def replace(self, **changes: Any) -> EncounterParams:
@@ -147,6 +147,7 @@ class EncounterInfo:
     best_hard_turn_sep_m: float    # the avoidability check's best separation
     start_separation_m: float
     has_block: bool
+    rejections: tuple[tuple[str, int], ...] = ()   # draws refused before this one, by check
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -402,20 +403,27 @@ def generate(params: EncounterParams, seed: int, k: int) -> Encounter:
                              f"{p.safety_distance_m:g}")
     rng = np.random.default_rng([int(seed), int(k)])
     r_safe = p.safety_distance_m
+    rejected: dict[str, int] = {}
+
+    def reject(why: str) -> None:
+        rejected[why] = rejected.get(why, 0) + 1
+
     for draw in range(1, p.max_draws + 1):
         cand = _draw(p, rng)
         if cand is None:
+            reject("geometry")
             continue
         intr_local, geo = cand
         off = _place(p, rng, geo)
         if off is None:
+            reject("limits")
             continue
         own_v = geo["own_v"]
         start = off.copy()
         target = start + p.uav_speed_mps * (geo["t_cpa"] + geo["after"]) * own_v / p.uav_speed_mps
         intr = _round_doc_vectors(intr_local, off)
         t_straight = float(np.hypot(*(target - start))) / p.uav_speed_mps
-        planner = {"safety_distance_m": r_safe, "lookahead_s": p.lookahead_s, **p.planner}
+        planner = {"safety_distance_m": r_safe, "lookahead_s": p.lookahead_s, **dict(p.planner)}
         doc: dict[str, Any] = {
             "name": f"encounter_s{seed}_k{k}",
             "duration_s": float(math.ceil(p.duration_factor * t_straight + p.duration_extra_s)),
@@ -433,14 +441,17 @@ def generate(params: EncounterParams, seed: int, k: int) -> Encounter:
         if p.clutter:
             block = _block(p, rng, start, target, start + geo["t_cpa"] * own_v)
             if block is None:
+                reject("block")
                 continue
             doc["forbidden"] = [block]
         # verification, on the document itself
         sep, t_min = min_unavoided_separation(doc)
         if not sep < r_safe:
+            reject("no-conflict")
             continue
         start_sep = math.dist(intr["position_m"], start)
         if start_sep < max(p.min_start_separation_m, r_safe):
+            reject("start-separation")
             continue
         t_m = geo["t_m"]
         p_m, _ = intruder_track(intr["position_m"], intr["velocity_mps"], intr.get("maneuvers", []), t_m)
@@ -449,16 +460,19 @@ def generate(params: EncounterParams, seed: int, k: int) -> Encounter:
         pre_conflict = pre_miss <= r_safe and 0.0 <= pre_t <= p.lookahead_s
         if p.surprise:
             if pre_conflict:
+                reject("surprise")
                 continue
             tp = np.arange(0.0, t_m, 0.05)
             ip, _ = intruder_track(intr["position_m"], intr["velocity_mps"], intr.get("maneuvers", []), tp)
             if tp.size and float(np.min(np.hypot(*(ip - (start + tp[:, None] * own_v)).T))) <= r_safe:
+                reject("surprise")
                 continue
         best = math.nan
         if p.require_avoidable:
             best = _hard_turn_best_sep(p, start, own_v, {**intr, "position_m": intr["position_m"]},
                                        t_m + p.reaction_s, min(t_straight, geo["t_cpa"] + 20.0))
             if best < r_safe:
+                reject("unavoidable")
                 continue
         doc["description"] = (
             f"Generated encounter k={k} of seed {seed}: the intruder "
@@ -473,7 +487,7 @@ def generate(params: EncounterParams, seed: int, k: int) -> Encounter:
             intruder_speed_mps=geo["si"], closing_speed_mps=geo["closing"], unavoided_min_sep_m=sep,
             unavoided_t_min_s=t_min, pre_maneuver_miss_m=pre_miss, pre_maneuver_t_cpa_s=pre_t,
             pre_maneuver_conflict=bool(pre_conflict), best_hard_turn_sep_m=best, start_separation_m=start_sep,
-            has_block=block is not None)
+            has_block=block is not None, rejections=tuple(sorted(rejected.items())))
         return Encounter(document=doc, info=info)
     raise EncounterError(f"no admissible encounter for seed {seed}, k {k} in {p.max_draws} draws; "
                          f"widen the ranges or the grid")
