@@ -119,6 +119,16 @@ def test_the_maneuver_is_5_to_20_s_before_the_cpa_and_changes_the_prediction(bat
     assert all(c > 1.0 for c in changes)   # the course really changes
 
 
+def test_params_round_trip_through_a_plain_dict():
+    p = EncounterParams(turns=True, lead_s=(6.0, 12.0), planner=(("backtracking", False),))
+    d = json.loads(json.dumps(p.to_dict()))   # as a campaign file would give it: lists, not tuples
+    assert EncounterParams.from_dict(d) == p
+    assert make_encounter(EncounterParams.from_dict(d), 1, 0) == make_encounter(p, 1, 0)
+    assert make_encounter(p, 1, 0)["planner"]["backtracking"] is False
+    with pytest.raises(ValueError, match="lead_time"):
+        EncounterParams.from_dict({"lead_time": (5, 20)})
+
+
 def test_geometry_is_varied(batch):
     cross = np.abs([e.info.crossing_angle_deg for e in batch])
     assert cross.min() < 45.0 and cross.max() > 135.0   # overtaking-like and head-on-like encounters

@@ -122,6 +122,20 @@ class EncounterParams:
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> EncounterParams:
+        """The inverse of :meth:`to_dict` (lists become tuples), e.g. from a campaign file's table; unknown keys
+        raise ``ValueError``."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"unknown encounter parameter(s): {', '.join(unknown)}")
+
+        def tup(v: Any) -> Any:
+            return tuple(tup(x) for x in v) if isinstance(v, list | tuple) else v
+
+        return cls(**{k: tup(v) for k, v in d.items()})
+
 
 @dataclass(frozen=True)
 class EncounterInfo:
