@@ -27,6 +27,7 @@ __all__ = [
     "TargetSpec",
     "Rect",
     "Maneuver",
+    "MAX_INTRUDER_TURN_RATE_DEG_S",
     "IntruderSpec",
     "PlannerSpec",
     "ControllerSpec",
@@ -138,15 +139,28 @@ class Rect:
         return self.min_m[0] <= x <= self.max_m[0] and self.min_m[1] <= y <= self.max_m[1]
 
 
+MAX_INTRUDER_TURN_RATE_DEG_S = 30.0
+"""Largest |turn_rate_deg_s| of an intruder maneuver (deg/s); a small fixed wing at 30 m/s and 60 deg of bank
+turns at about 33 deg/s."""
+
+
 @dataclass(frozen=True, slots=True)
 class Maneuver:
+    """From ``at_s`` on: velocity ``velocity_mps`` (None: keep the current one), then a coordinated turn at
+    constant speed at ``turn_rate_deg_s`` (deg/s, positive from +x toward +y; 0: straight) until the next one."""
+
     at_s: float
-    velocity_mps: tuple[float, float]
+    velocity_mps: tuple[float, float] | None = None
+    turn_rate_deg_s: float = 0.0
+
+    @property
+    def turn_rate_rps(self) -> float:
+        return math.radians(self.turn_rate_deg_s)
 
 
 @dataclass(frozen=True, slots=True)
 class IntruderSpec:
-    """An intruder flying at constant velocity, changing velocity at the given times."""
+    """An intruder flying at constant velocity, changing velocity and turn rate at its maneuver times."""
 
     position_m: tuple[float, float]
     velocity_mps: tuple[float, float]
@@ -324,7 +338,7 @@ _SECTION_KEYS: dict[str, dict[str, _Conv]] = {
     "target": {"position_m": _vec2, "velocity_mps": _vec2, "capture_radius_m": _float},
     "forbidden": {"min_m": _vec2, "max_m": _vec2},
     "intruders": {"position_m": _vec2, "velocity_mps": _vec2, "maneuvers": None},  # type: ignore[dict-item]
-    "maneuvers": {"at_s": _float, "velocity_mps": _vec2},
+    "maneuvers": {"at_s": _float, "velocity_mps": _vec2, "turn_rate_deg_s": _float},
     "planner": {
         "step_s": _float, "horizon_steps": _int, "discount": _float, "p_forward": _float,
         "reward_target": _float, "reward_obstacle": _float, "reward_step": _float,
@@ -342,7 +356,7 @@ _SECTION_KEYS: dict[str, dict[str, _Conv]] = {
 }
 _REQUIRED: dict[str, tuple[str, ...]] = {
     "uav": ("position_m",), "target": ("position_m",), "forbidden": ("min_m", "max_m"),
-    "intruders": ("position_m", "velocity_mps"), "maneuvers": ("at_s", "velocity_mps"),
+    "intruders": ("position_m", "velocity_mps"), "maneuvers": ("at_s",),
 }
 _TOP_KEYS: dict[str, _Conv] = {"name": _str, "description": _str, "duration_s": _float, "seed": _int}
 _TOP_SECTIONS = ("grid", "uav", "target", "forbidden", "intruders", "planner", "controller", "plant",
@@ -439,10 +453,19 @@ def parse_scenario(doc: Mapping[str, Any], source: str = "<scenario>") -> Scenar
                 continue
             mans = []
             if "maneuvers" in vals:
-                for m in _array(vals.pop("maneuvers"), f"intruders[{n}].maneuvers", "maneuvers", pr):
-                    if m is not None and {"at_s", "velocity_mps"} <= m.keys():
+                raw_mans = vals.pop("maneuvers")
+                for m_n, m in enumerate(_array(raw_mans, f"intruders[{n}].maneuvers", "maneuvers", pr)):
+                    if m is None:
+                        complete = False
+                        continue
+                    raw = raw_mans[m_n]
+                    if not {"velocity_mps", "turn_rate_deg_s"} & raw.keys():
+                        pr.add(f"intruders[{n}].maneuvers[{m_n}]",
+                               "give velocity_mps, turn_rate_deg_s or both (a maneuver must change something)")
+                        complete = False
+                    elif "at_s" in m and {"velocity_mps", "turn_rate_deg_s"} & raw.keys() <= m.keys():
                         mans.append(Maneuver(**m))
-                    else:
+                    else:  # a key missing or invalid: already reported
                         complete = False
             if {"position_m", "velocity_mps"} <= vals.keys():
                 intr.append(IntruderSpec(maneuvers=tuple(mans), **vals))
@@ -578,6 +601,12 @@ def validate(sc: Scenario) -> Scenario:
                 pr.add(f"intruders[{n}].maneuvers[{m}].at_s",
                        f"must be >= 0 and increasing, got {man.at_s:g}")
             last = man.at_s
+            w = man.turn_rate_deg_s
+            if not math.isfinite(w) or abs(w) > MAX_INTRUDER_TURN_RATE_DEG_S:
+                pr.add(f"intruders[{n}].maneuvers[{m}].turn_rate_deg_s",
+                       f"must be finite with magnitude <= {MAX_INTRUDER_TURN_RATE_DEG_S:g} deg/s, got {w!r}")
+            if man.velocity_mps is not None and not all(math.isfinite(v) for v in man.velocity_mps):
+                pr.add(f"intruders[{n}].maneuvers[{m}].velocity_mps", f"must be finite, got {man.velocity_mps!r}")
 
     mem = planner_memory_bytes(sc)
     if mem > MEMORY_LIMIT_BYTES:
@@ -630,4 +659,7 @@ def to_document(sc: Scenario) -> dict[str, Any]:
     for it in doc.get("intruders", []):
         if not it["maneuvers"]:
             it.pop("maneuvers")
+        for man in it.get("maneuvers", []):
+            if "velocity_mps" in man and man["turn_rate_deg_s"] == 0.0:
+                man.pop("turn_rate_deg_s")   # a pure velocity change, written as before turns existed
     return doc

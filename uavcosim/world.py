@@ -1,7 +1,8 @@
 """The world of a scenario as functions of time: intruder and target motion, forbidden clearance.
 
-Intruders fly at constant velocity and change velocity at their maneuver times (piecewise-linear
-position); the target moves at constant velocity. Everything is vectorised over time with numpy.
+Intruders fly straight or along circular arcs (coordinated turns at constant speed) and change velocity
+and turn rate at their maneuver times; positions are exact (closed-form arcs, no integration). The target moves
+at constant velocity. Everything is vectorised over time with numpy.
 The planner never calls these with future times: it only sees the current measured state (Sec. 3.1).
 """
 
@@ -17,8 +18,61 @@ __all__ = ["World", "intruder_state", "rect_clearance"]
 
 
 def intruder_state(spec: IntruderSpec, t_s: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Position (m) and velocity (m/s) of an intruder at time(s) ``t_s``; shapes (..., 2)."""
+    """Position (m) and velocity (m/s) of an intruder at time(s) ``t_s``.
+
+    The intruder starts at ``spec.position_m`` with ``spec.velocity_mps`` at t = 0 and flies straight (also
+    before t = 0). At each maneuver time its velocity becomes the maneuver's ``velocity_mps`` (if given; else
+    it keeps the velocity it has there) and it then turns at the maneuver's constant turn rate ω at constant
+    speed until the next maneuver. Along a segment that starts at time t_k with p_k, v_k (τ = t - t_k, J the
+    rotation by +90°, i.e. J (vx, vy) = (-vy, vx)):
+
+        v(t) = R(ωτ) v_k,    p(t) = p_k + sin(ωτ)/ω · v_k + (1 - cos ωτ)/ω · J v_k,
+
+    written with sinc so that ω → 0 is the straight line p_k + τ v_k. Position is continuous everywhere;
+    velocity is continuous across a maneuver that only changes the turn rate.
+
+    Args:
+        spec: the intruder.
+        t_s: time or array of times (s), any shape.
+
+    Returns:
+        ``(position_m, velocity_mps)``, each of shape ``t_s.shape + (2,)``.
+    """
     t = np.asarray(t_s, dtype=float)
+    if all(m.turn_rate_deg_s == 0.0 and m.velocity_mps is not None for m in spec.maneuvers):
+        return _piecewise_linear_state(spec, t)
+    # segment start states (scalars, in order), then every time evaluated on its segment at once
+    starts = [0.0]
+    p_k = [np.asarray(spec.position_m, dtype=float)]
+    v_k = [np.asarray(spec.velocity_mps, dtype=float)]
+    w_k = [0.0]
+    for m in spec.maneuvers:
+        p_end, v_end = _arc(p_k[-1], v_k[-1], w_k[-1], np.asarray(m.at_s - starts[-1]))
+        starts.append(m.at_s)
+        p_k.append(p_end)
+        v_k.append(v_end if m.velocity_mps is None else np.asarray(m.velocity_mps, dtype=float))
+        w_k.append(m.turn_rate_rps)
+    seg = np.searchsorted(np.asarray(starts[1:]), t, side="right")   # 0 before the first maneuver
+    tau = t - np.asarray(starts)[seg]
+    return _arc(np.stack(p_k)[seg], np.stack(v_k)[seg], np.asarray(w_k)[seg], tau)
+
+
+def _arc(p0: np.ndarray, v0: np.ndarray, w_rps: float | np.ndarray, tau_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact constant-speed, constant-turn-rate motion: state ``tau_s`` after (p0, v0) at turn rate ``w_rps``."""
+    tau = np.asarray(tau_s, dtype=float)
+    th = np.asarray(w_rps, dtype=float) * tau
+    a = tau * np.sinc(th / np.pi)                       # sin(th)/w
+    b = tau * 0.5 * th * np.sinc(th / (2 * np.pi))**2   # (1 - cos th)/w = 2 sin^2(th/2)/w
+    c, s = np.cos(th), np.sin(th)
+    vx, vy = v0[..., 0], v0[..., 1]
+    pos = np.stack([p0[..., 0] + a * vx - b * vy, p0[..., 1] + a * vy + b * vx], axis=-1)
+    vel = np.stack([c * vx - s * vy, s * vx + c * vy], axis=-1)
+    return pos, vel
+
+
+def _piecewise_linear_state(spec: IntruderSpec, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Straight segments only (every maneuver a velocity change without turn): the original formula, kept
+    operation for operation so that existing scenarios and golden traces are reproduced bit for bit."""
     pos = np.asarray(spec.position_m, dtype=float) + t[..., None] * np.asarray(spec.velocity_mps, dtype=float)
     vel = np.broadcast_to(np.asarray(spec.velocity_mps, dtype=float), pos.shape).copy()
     v_prev = np.asarray(spec.velocity_mps, dtype=float)
