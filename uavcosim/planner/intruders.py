@@ -1,0 +1,339 @@
+"""The planner's belief about intruders: a turn-rate estimate from the observed track, and arc prediction.
+
+The paper predicts every intruder along its constant-velocity line (Sec. 3.1, Eq. 7-10; ``predict.py``), which
+stays the conflict test. An intruder that is turning leaves that line within seconds, so the planner also keeps
+clear of the arc it would fly if it kept its current turn rate:
+
+- :class:`IntruderTracker` is fed the loop's measured intruder states (10 Hz) and estimates each intruder's
+  turn rate ω as the least-squares slope of its unwrapped course ψ = atan2(v_y, v_x) against time over the last
+  ``window_s`` seconds. A course jump (an instantaneous velocity change) restarts that intruder's window, so a
+  jump is never read as a turn.
+- :func:`predict_tracks` propagates positions along arcs of constant speed and turn rate (straight where ω = 0).
+- :func:`hypotheses` gives the tracks the planner must keep clear of: every intruder's line, and the arc of each
+  intruder whose |ω| is above a threshold, each tagged with its intruder.
+
+Conventions: x north, y east (m); ψ from +x toward +y, so ω > 0 turns from +x toward +y. Pure numpy; the model
+and its limits are in ``docs/intruder-prediction.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "IntruderTracker",
+    "Hypotheses",
+    "predict_tracks",
+    "hypotheses",
+    "MAX_TURN_RATE_RPS",
+    "MIN_SPEED_MPS",
+    "MIN_TURN_RATE_RPS",
+]
+
+MAX_TURN_RATE_RPS = math.radians(30.0)
+"""Physical bound on an intruder's turn rate (rad/s): estimates are clipped to it (the scenario bound)."""
+
+MIN_SPEED_MPS = 1.0
+"""Below this speed (m/s) the course is not defined well enough to estimate a turn: the estimate is 0."""
+
+MIN_TURN_RATE_RPS = math.radians(0.25)
+"""Default |ω| (rad/s) above which :func:`hypotheses` adds an intruder's arc to its line (about 4 standard
+deviations of the estimate after a 1.5 s window, 20 after a 4 s one, with 0.1° of course noise)."""
+
+
+class IntruderTracker:
+    """Turn-rate estimates of K intruders from their recent measured tracks.
+
+    Each :meth:`observe` appends one sample per intruder: time, and the unwrapped course ψ of the measured
+    velocity. :meth:`turn_rates_rps` is the least-squares slope dψ/dt over the samples of the last ``window_s``
+    seconds (the samples since the intruder's last course jump, if later). A sample is a course jump when its
+    course step differs from the step the current fit predicts (ω̂ Δt) by more than ``jump_rad``: the window
+    then restarts at that sample. The onset of a turn faster than ``jump_rad`` per sample interval (20°/s at
+    10 Hz with the default 2°) is also taken for a jump; that only restarts the window at samples that are all
+    in the turn, where the next samples agree with each other and with the fit.
+
+    Args:
+        n_intruders: K, the number of intruders (fixed; the loop passes all of them at each call).
+        window_s: length of the fit window (s), > 0.
+        min_speed_mps: intruders slower than this (m/s) have no course: estimate 0, window restarted.
+        max_turn_rate_rps: estimates are clipped to ± this (rad/s).
+        jump_rad: a course step this far (rad) from the fit's prediction is a jump and restarts the window.
+        min_samples: fewer samples than this in the window: estimate 0.
+        min_span_s: samples spanning less time than this (s): estimate 0 (the slope's noise grows as
+            span^-1.5; see ``docs/intruder-prediction.md``).
+
+    Raises:
+        ValueError: for a negative intruder count or non-positive window or thresholds.
+    """
+
+    def __init__(self, n_intruders: int, window_s: float = 4.0, *, min_speed_mps: float = MIN_SPEED_MPS,
+                 max_turn_rate_rps: float = MAX_TURN_RATE_RPS, jump_rad: float = math.radians(2.0),
+                 min_samples: int = 5, min_span_s: float = 1.0, jump_sigmas: float = 6.0,
+                 switch_sigmas: float = 4.0):
+        if n_intruders < 0:
+            raise ValueError(f"n_intruders must be >= 0, got {n_intruders}")
+        for name, v in (("window_s", window_s), ("max_turn_rate_rps", max_turn_rate_rps), ("jump_rad", jump_rad)):
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        if min_samples < 2:
+            raise ValueError(f"min_samples must be >= 2 (a slope needs two points), got {min_samples}")
+        if not 0 <= min_span_s <= window_s:
+            raise ValueError(f"min_span_s must be in [0, window_s], got {min_span_s!r}")
+        self.n_intruders = int(n_intruders)
+        self.window_s = float(window_s)
+        self.min_speed_mps = float(min_speed_mps)
+        self.max_turn_rate_rps = float(max_turn_rate_rps)
+        self.jump_rad = float(jump_rad)
+        self.min_samples = int(min_samples)
+        self.min_span_s = float(min_span_s)
+        self.jump_sigmas = float(jump_sigmas)
+        self.switch_sigmas = float(switch_sigmas)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every sample: all estimates 0 until the windows fill again."""
+        self._tracks = [_Track() for _ in range(self.n_intruders)]
+        self._t_last = -math.inf
+
+    @property
+    def jumps(self) -> np.ndarray:
+        """(K,) number of course jumps detected per intruder since the last :meth:`reset` (including the
+        onsets of turns sharp enough to be taken for one, see the class notes)."""
+        return np.array([tr.jumps for tr in self._tracks], dtype=int)
+
+    @property
+    def window_start_s(self) -> np.ndarray:
+        """(K,) time (s) of the first sample each intruder's fit may use (inf: no valid sample yet)."""
+        return np.array([tr.start_s for tr in self._tracks], dtype=float)
+
+    def observe(self, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray) -> None:
+        """Add the measured states of all K intruders at time ``t_s``.
+
+        Args:
+            t_s: time of the measurement (s), later than the previous call's.
+            pos_m: (K, 2) measured positions (m). Not used by the course fit; checked for shape so that a
+                caller mixing up intruders fails here.
+            vel_mps: (K, 2) measured velocities (m/s).
+
+        Raises:
+            ValueError: for arrays that are not (K, 2), or a time not after the previous one.
+        """
+        k = self.n_intruders
+        pos = np.asarray(pos_m, dtype=float)
+        vel = np.asarray(vel_mps, dtype=float)
+        if pos.shape != (k, 2) or vel.shape != (k, 2):
+            raise ValueError(f"pos_m {pos.shape} and vel_mps {vel.shape} must both be ({k}, 2)")
+        t = float(t_s)
+        if not t > self._t_last:
+            raise ValueError(f"t_s must increase: got {t!r} after {self._t_last!r}")
+        self._t_last = t
+        min_v2 = self.min_speed_mps**2
+        for tr, (vx, vy) in zip(self._tracks, vel.tolist(), strict=True):
+            if vx * vx + vy * vy < min_v2:
+                tr.clear()   # no course: the window restarts at the next sample that has one
+            else:
+                tr.add(t, math.atan2(vy, vx), self)
+
+    def turn_rates_rps(self) -> np.ndarray:
+        """Estimated turn rate of each intruder (rad/s), positive from +x toward +y.
+
+        Returns:
+            (K,) the fitted slope dψ/dt clipped to ± ``max_turn_rate_rps``; 0 for an intruder slower than
+            ``min_speed_mps`` at the last sample, or whose window holds fewer than ``min_samples`` samples or
+            spans less than ``min_span_s`` (just after a course jump, or at the start).
+        """
+        lim = self.max_turn_rate_rps
+        return np.array([min(lim, max(-lim, tr.slope)) if tr.usable else 0.0 for tr in self._tracks],
+                        dtype=float)
+
+
+class _Window:
+    """Running least-squares sums of (t, ψ) relative to a reference (t_ref, ψ_ref) over a sliding window."""
+
+    __slots__ = ("samples", "n", "st", "sp", "stt", "stp", "spp")
+
+    def __init__(self) -> None:
+        self.samples: deque[tuple[float, float]] = deque()
+        self.n = 0
+        self.st = self.sp = self.stt = self.stp = self.spp = 0.0
+
+    def _acc(self, t: float, p: float, sign: float) -> None:
+        self.n += int(sign)
+        self.st += sign * t
+        self.sp += sign * p
+        self.stt += sign * t * t
+        self.stp += sign * t * p
+        self.spp += sign * p * p
+
+    def push(self, t: float, p: float) -> None:
+        self.samples.append((t, p))
+        self._acc(t, p, 1.0)
+
+    def drop_before(self, t_min: float) -> None:
+        s = self.samples
+        while s and s[0][0] < t_min:
+            t, p = s.popleft()
+            self._acc(t, p, -1.0)
+
+    def rebuild(self, dt: float, dp: float) -> None:
+        """Shift the stored samples by (-dt, -dp) (a new reference) and recompute the sums exactly."""
+        old = list(self.samples)
+        self.__init__()  # type: ignore[misc]
+        for t, p in old:
+            self.push(t - dt, p - dp)
+
+    def fit(self) -> tuple[float, float, float, float, float]:
+        """``(slope, intercept at t = 0, slope std, residual std, span_s)`` of the least-squares line."""
+        n = self.n
+        if n < 2:
+            p0 = self.samples[-1][1] if n else 0.0
+            return 0.0, p0, math.inf, 0.0, 0.0
+        tm, pm = self.st / n, self.sp / n
+        stt = self.stt - n * tm * tm
+        stp = self.stp - n * tm * pm
+        spp = self.spp - n * pm * pm
+        if stt <= 1e-12:
+            return 0.0, pm, math.inf, 0.0, 0.0
+        slope = stp / stt
+        resid = math.sqrt(max(spp - slope * stp, 0.0) / max(n - 2, 1))
+        span = self.samples[-1][0] - self.samples[0][0]
+        return slope, pm - slope * tm, resid / math.sqrt(stt), resid, span
+
+
+class _Track:
+    """One intruder's window (since its last course jump): the whole window and its recent half."""
+
+    REBASE_S = 30.0       # move the reference when the times or courses drift this far from it, so the
+    REBASE_RAD = 8.0      # running sums never lose precision to large offsets
+
+    __slots__ = ("long", "short", "t_ref", "psi_ref", "psi_last", "start_s", "jumps", "slope",
+                 "psi0", "sigma", "usable", "n")
+
+    def __init__(self) -> None:
+        self.psi_last = 0.0      # unwrapped course of the last sample (rad)
+        self.jumps = 0
+        self.clear()
+
+    def clear(self) -> None:
+        self.long, self.short = _Window(), _Window()
+        self.t_ref = self.psi_ref = 0.0
+        self.start_s = math.inf
+        self.slope = self.psi0 = self.sigma = 0.0
+        self.usable = False
+        self.n = 0
+
+    def add(self, t: float, course: float, cfg: IntruderTracker) -> None:
+        psi = self.psi_last + (course - self.psi_last + math.pi) % (2.0 * math.pi) - math.pi   # unwrapped
+        self.psi_last = psi
+        if self.n >= 2:   # jump test against the current fit's prediction
+            predicted = self.psi_ref + self.psi0 + self.slope * (t - self.t_ref)
+            tol = max(cfg.jump_rad, cfg.jump_sigmas * self.sigma) if self.n >= cfg.min_samples else cfg.jump_rad
+            if abs(psi - predicted) > tol:
+                self.jumps += 1
+                jumps = self.jumps
+                self.clear()
+                self.jumps = jumps
+        if self.n == 0:
+            self.start_s = t
+            self.t_ref, self.psi_ref = t, psi
+        elif abs(t - self.t_ref) > self.REBASE_S or abs(psi - self.psi_ref) > self.REBASE_RAD:
+            dt, dp = t - self.t_ref, psi - self.psi_ref
+            self.long.rebuild(dt, dp)
+            self.short.rebuild(dt, dp)
+            self.t_ref, self.psi_ref = t, psi
+        tr, pr = t - self.t_ref, psi - self.psi_ref
+        for win, length in ((self.long, cfg.window_s), (self.short, 0.5 * cfg.window_s)):
+            win.push(tr, pr)
+            win.drop_before(tr - length - 1e-9)
+        # the whole window, unless the recent half disagrees with it beyond its own noise (the turn rate
+        # changed inside the window: the half is the less lagging estimate)
+        fl, fs = self.long.fit(), self.short.fit()
+        ok_l = self.long.n >= cfg.min_samples and fl[4] >= cfg.min_span_s - 1e-9
+        ok_s = self.short.n >= cfg.min_samples and fs[4] >= cfg.min_span_s - 1e-9
+        use_short = ok_l and ok_s and abs(fs[0] - fl[0]) > cfg.switch_sigmas * fs[2]
+        f, self.n, self.usable = (fs, self.short.n, True) if use_short else (fl, self.long.n, ok_l)
+        self.slope, self.psi0, self.sigma = f[0], f[1], f[3]
+
+
+
+def predict_tracks(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.ndarray,
+                   times_s: np.ndarray) -> np.ndarray:
+    """Positions along arcs of constant speed and turn rate.
+
+    For intruder k at p, v with turn rate ω, after τ seconds (J rotates by +90°: J (vx, vy) = (-vy, vx)):
+
+        p(τ) = p + sin(ωτ)/ω · v + (1 - cos ωτ)/ω · J v,
+
+    evaluated as τ sinc(ωτ) v + τ (ωτ/2) sinc²(ωτ/2) J v, which is exact and smooth through ω = 0 (the
+    constant-velocity line p + τ v of Eq. 7-10).
+
+    Args:
+        pos_m: (K, 2) current positions (m).
+        vel_mps: (K, 2) current velocities (m/s).
+        turn_rate_rps: (K,) turn rates (rad/s); 0 for a straight line.
+        times_s: (L,) times from now (s).
+
+    Returns:
+        (L, K, 2) positions (m).
+
+    Raises:
+        ValueError: for inconsistent shapes.
+    """
+    p = np.asarray(pos_m, dtype=float).reshape(-1, 2)
+    v = np.asarray(vel_mps, dtype=float).reshape(-1, 2)
+    w = np.asarray(turn_rate_rps, dtype=float).reshape(-1)
+    tau = np.asarray(times_s, dtype=float).reshape(-1, 1)            # (L, 1)
+    if not (p.shape == v.shape and w.shape == (len(p),)):
+        raise ValueError(f"pos_m {p.shape}, vel_mps {v.shape} must be (K, 2) and turn_rate_rps {w.shape} (K,)")
+    th = tau * w[None, :]                                            # (L, K) heading change
+    a = tau * np.sinc(th / np.pi)                                    # sin(ωτ)/ω
+    b = tau * 0.5 * th * np.sinc(th / (2.0 * np.pi)) ** 2            # (1 - cos ωτ)/ω
+    x = p[None, :, 0] + a * v[None, :, 0] - b * v[None, :, 1]
+    y = p[None, :, 1] + a * v[None, :, 1] + b * v[None, :, 0]
+    return np.stack([x, y], axis=-1)
+
+
+class Hypotheses(NamedTuple):
+    """Predicted tracks the planner keeps clear of, and whose they are."""
+
+    tracks_m: np.ndarray   # (L, M, 2) positions (m) at the requested times
+    intruder: np.ndarray   # (M,) index of the intruder each hypothesis belongs to
+    turning: np.ndarray    # (M,) bool: the arc (True) or the constant-velocity line (False)
+
+
+def hypotheses(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.ndarray, times_s: np.ndarray,
+               min_turn_rps: float = MIN_TURN_RATE_RPS) -> Hypotheses:
+    """Every intruder's constant-velocity line (Eq. 7-10's assumption), and the arc of each turning intruder.
+
+    Args:
+        pos_m: (K, 2) current positions (m).
+        vel_mps: (K, 2) current velocities (m/s).
+        turn_rate_rps: (K,) estimated turn rates (rad/s), e.g. :meth:`IntruderTracker.turn_rates_rps`.
+        times_s: (L,) times from now (s), e.g. the planner's layer times.
+        min_turn_rps: an intruder gets an arc hypothesis when |ω| > this (rad/s); below it the arc is
+            within the line's occupancy over the horizon and within the estimate's noise.
+
+    Returns:
+        :class:`Hypotheses` (unpacks as ``tracks_m, intruder, turning``): M = K lines (hypothesis k is intruder
+        k's line) followed by the arcs of the turning intruders in intruder order; ``tracks_m`` is (L, M, 2).
+
+    Raises:
+        ValueError: for inconsistent shapes or a negative ``min_turn_rps``.
+    """
+    if not min_turn_rps >= 0:
+        raise ValueError(f"min_turn_rps must be >= 0, got {min_turn_rps!r}")
+    p = np.asarray(pos_m, dtype=float).reshape(-1, 2)
+    v = np.asarray(vel_mps, dtype=float).reshape(-1, 2)
+    w = np.asarray(turn_rate_rps, dtype=float).reshape(-1)
+    k = len(p)
+    if not (v.shape == p.shape and w.shape == (k,)):
+        raise ValueError(f"pos_m {p.shape}, vel_mps {v.shape} must be (K, 2) and turn_rate_rps {w.shape} (K,)")
+    turning = np.flatnonzero(np.abs(w) > min_turn_rps)
+    owner = np.concatenate([np.arange(k), turning]).astype(int)
+    rates = np.concatenate([np.zeros(k), w[turning]])
+    tracks = predict_tracks(p[owner], v[owner], rates, times_s)
+    return Hypotheses(tracks_m=tracks, intruder=owner, turning=np.arange(len(owner)) >= k)
