@@ -24,6 +24,7 @@ DT = 1.0 / RATE_HZ
 TOL_NOISY_DEG_S = 0.1         # estimate error bound with 0.1 deg course and 1 m position noise, steady turn
 STRAIGHT_BOUND_DEG_S = 0.1    # |estimate| bound for a straight intruder with that noise
 CONVERGE_S = 2.5              # after a turn starts the estimate is within 10 % of the truth by then (measured <= 1.7)
+SETTLE_S = 4.5                # ... and within TOL_NOISY_DEG_S once the window holds only the turn (4 s window)
 
 
 def fly(spec: IntruderSpec, t_end_s: float, *, course_noise_deg: float = 0.0, pos_noise_m: float = 0.0,
@@ -103,11 +104,12 @@ def test_estimator_recovers_a_steady_turn_exactly_without_noise(w_deg):
 @pytest.mark.parametrize("w_deg", [3.0, -6.0, 20.0])
 def test_estimator_recovers_a_turn_with_course_and_position_noise(w_deg):
     spec = IntruderSpec((0.0, 0.0), (30.0, 0.0), (Maneuver(10.0, None, w_deg),))
-    ts, est, _ = fly(spec, 60.0, course_noise_deg=0.1, pos_noise_m=1.0, seed=3)
-    err = np.abs(est[ts >= 10.0 + CONVERGE_S] - w_deg)
-    assert err.max() <= TOL_NOISY_DEG_S, err.max()
-    # and it got there quickly: within 10 % from CONVERGE_S after the turn started
-    assert np.all(err <= 0.1 * abs(w_deg))
+    for seed in range(5):
+        ts, est, _ = fly(spec, 60.0, course_noise_deg=0.1, pos_noise_m=1.0, seed=seed)
+        err = np.abs(est - w_deg)
+        # quickly within 10 % (the recent half of the window), then within the noise bound
+        assert err[ts >= 10.0 + CONVERGE_S].max() <= 0.1 * abs(w_deg), (seed, err[ts >= 10.0 + CONVERGE_S].max())
+        assert err[ts >= 10.0 + SETTLE_S].max() <= TOL_NOISY_DEG_S, (seed, err[ts >= 10.0 + SETTLE_S].max())
 
 
 def test_estimator_tracks_a_turn_through_the_course_wrap():
@@ -139,7 +141,7 @@ def test_a_jump_into_a_turn_is_read_as_the_new_turn():
     ts, est, tracker = fly(spec, 30.0, course_noise_deg=0.1, seed=4)
     assert tracker.jumps[0] == 1
     assert np.max(np.abs(est[ts < 10.0])) <= STRAIGHT_BOUND_DEG_S
-    assert np.all(np.abs(est[ts >= 10.0 + CONVERGE_S] + 8.0) <= TOL_NOISY_DEG_S)
+    assert np.all(np.abs(est[ts >= 10.0 + CONVERGE_S] + 8.0) <= TOL_NOISY_DEG_S)   # a fresh window: no lag
 
 
 def test_slow_or_new_intruders_estimate_zero_and_clip_and_reset():
@@ -202,3 +204,15 @@ def test_hypotheses_are_every_line_and_the_arcs_of_turning_intruders():
     assert hypotheses(p, v, np.zeros(3), ts).tracks_m.shape == (61, 3, 2)
     np.testing.assert_array_equal(hypotheses(p, v, w, ts, min_turn_rps=0.0).intruder, [0, 1, 2, 1, 2])
     assert hypotheses(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), ts).tracks_m.shape == (61, 0, 2)
+
+
+def test_moving_the_running_sums_reference_does_not_change_the_estimate(monkeypatch):
+    """The running sums are kept relative to a reference that moves every 30 s or 8 rad (precision over long
+    runs); moving it every sample must give the same estimates and jumps."""
+    spec = IntruderSpec((0.0, 0.0), (30.0, 0.0), (Maneuver(10.0, None, 12.0), Maneuver(30.0, (0.0, 30.0), 0.0)))
+    ts, est, tr = fly(spec, 60.0, course_noise_deg=0.1, seed=8)
+    monkeypatch.setattr("uavcosim.planner.intruders._Track.REBASE_S", 0.05)
+    monkeypatch.setattr("uavcosim.planner.intruders._Track.REBASE_RAD", 0.01)
+    _, est_moved, tr_moved = fly(spec, 60.0, course_noise_deg=0.1, seed=8)
+    np.testing.assert_allclose(est_moved, est, atol=1e-7)
+    np.testing.assert_array_equal(tr_moved.jumps, tr.jumps)
