@@ -199,7 +199,9 @@ def test_hypotheses_are_every_line_and_the_arcs_of_turning_intruders():
     np.testing.assert_array_equal(owner, [0, 1, 2, 1])
     np.testing.assert_array_equal(turning, [False, False, False, True])
     np.testing.assert_array_equal(tracks[:, :3], p[None] + ts[:, None, None] * v[None])   # Eq. 7-10's lines
-    np.testing.assert_array_equal(tracks[:, 3], predict_tracks(p[1:2], v[1:2], w[1:2], ts)[:, 0])
+    np.testing.assert_array_equal(tracks[:, 3], predict_tracks(p[1:2], v[1:2], w[1:2], ts, math.pi)[:, 0])
+    free = hypotheses(p, v, w, ts, max_turn_rad=None).tracks_m[:, 3]
+    np.testing.assert_array_equal(free, predict_tracks(p[1:2], v[1:2], w[1:2], ts)[:, 0])
     # with no turning intruder: the lines only; a zero threshold adds an arc for every non-zero rate
     assert hypotheses(p, v, np.zeros(3), ts).tracks_m.shape == (61, 3, 2)
     np.testing.assert_array_equal(hypotheses(p, v, w, ts, min_turn_rps=0.0).intruder, [0, 1, 2, 1, 2])
@@ -216,3 +218,27 @@ def test_moving_the_running_sums_reference_does_not_change_the_estimate(monkeypa
     _, est_moved, tr_moved = fly(spec, 60.0, course_noise_deg=0.1, seed=8)
     np.testing.assert_allclose(est_moved, est, atol=1e-7)
     np.testing.assert_array_equal(tr_moved.jumps, tr.jumps)
+
+
+def test_an_arc_that_rolls_out_continues_on_its_tangent():
+    v, w = 30.0, math.radians(5.0)
+    r = v / w
+    ts = np.arange(0.0, 121.0)
+    p0, v0 = np.array([[0.0, 0.0]]), np.array([[v, 0.0]])
+    free = predict_tracks(p0, v0, np.array([w]), ts)
+    capped = predict_tracks(p0, v0, np.array([w]), ts, max_turn_rad=math.pi / 2)
+    t_roll = (math.pi / 2) / w                                        # 18 s
+    before = ts <= t_roll
+    np.testing.assert_array_equal(capped[before], free[before])
+    # after a quarter turn from heading +x: at (r, r), heading +y, then straight along +y
+    after = ts > t_roll
+    np.testing.assert_allclose(capped[after, 0, 0], r, atol=1e-9)
+    np.testing.assert_allclose(capped[after, 0, 1], r + v * (ts[after] - t_roll), atol=1e-9)
+    # straight intruders are unaffected; the default hypotheses stop turning after a half turn
+    np.testing.assert_array_equal(predict_tracks(p0, v0, np.zeros(1), ts, max_turn_rad=0.1),
+                                  predict_tracks(p0, v0, np.zeros(1), ts))
+    arc = hypotheses(p0, v0, np.array([w]), ts).tracks_m[:, 1]
+    np.testing.assert_allclose(arc, predict_tracks(p0, v0, np.array([w]), ts, max_turn_rad=math.pi)[:, 0])
+    assert np.max(np.abs(arc - free[:, 0])) > r    # the free arc circles back, the capped one flies away
+    with pytest.raises(ValueError, match="max_turn_rad"):
+        predict_tracks(p0, v0, np.array([w]), ts, max_turn_rad=-1.0)
