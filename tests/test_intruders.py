@@ -234,6 +234,14 @@ def test_an_arc_that_rolls_out_continues_on_its_tangent():
     after = ts > t_roll
     np.testing.assert_allclose(capped[after, 0, 0], r, atol=1e-9)
     np.testing.assert_allclose(capped[after, 0, 1], r + v * (ts[after] - t_roll), atol=1e-9)
+    # the same from heading 30 deg turning left by 60 deg: then straight at heading -30 deg
+    c30, s30 = math.cos(math.radians(30.0)), math.sin(math.radians(30.0))
+    p1, v1 = np.array([[10.0, 20.0]]), np.array([[v * c30, v * s30]])
+    t60 = math.radians(60.0) / w
+    out = predict_tracks(p1, v1, np.array([-w]), ts, max_turn_rad=math.radians(60.0))[:, 0]
+    at_roll = predict_tracks(p1, v1, np.array([-w]), np.array([t60]))[0, 0]
+    late = ts > t60
+    np.testing.assert_allclose(out[late], at_roll + (ts[late] - t60)[:, None] * v * np.array([c30, -s30]), atol=1e-9)
     # straight intruders are unaffected; the default hypotheses stop turning after a half turn
     np.testing.assert_array_equal(predict_tracks(p0, v0, np.zeros(1), ts, max_turn_rad=0.1),
                                   predict_tracks(p0, v0, np.zeros(1), ts))

@@ -261,7 +261,7 @@ class _Track:
 
 
 def predict_tracks(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.ndarray,
-                   times_s: np.ndarray) -> np.ndarray:
+                   times_s: np.ndarray, max_turn_rad: float | None = None) -> np.ndarray:
     """Positions along arcs of constant speed and turn rate.
 
     For intruder k at p, v with turn rate ω, after τ seconds (J rotates by +90°: J (vx, vy) = (-vy, vx)):
@@ -276,12 +276,14 @@ def predict_tracks(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.nda
         vel_mps: (K, 2) current velocities (m/s).
         turn_rate_rps: (K,) turn rates (rad/s); 0 for a straight line.
         times_s: (L,) times from now (s).
+        max_turn_rad: None: the turn goes on for ever (circles). Else the intruder rolls out once it has
+            turned this far (rad) and flies on along the tangent.
 
     Returns:
         (L, K, 2) positions (m).
 
     Raises:
-        ValueError: for inconsistent shapes.
+        ValueError: for inconsistent shapes or a negative ``max_turn_rad``.
     """
     p = np.asarray(pos_m, dtype=float).reshape(-1, 2)
     v = np.asarray(vel_mps, dtype=float).reshape(-1, 2)
@@ -289,11 +291,25 @@ def predict_tracks(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.nda
     tau = np.asarray(times_s, dtype=float).reshape(-1, 1)            # (L, 1)
     if not (p.shape == v.shape and w.shape == (len(p),)):
         raise ValueError(f"pos_m {p.shape}, vel_mps {v.shape} must be (K, 2) and turn_rate_rps {w.shape} (K,)")
-    th = tau * w[None, :]                                            # (L, K) heading change
-    a = tau * np.sinc(th / np.pi)                                    # sin(ωτ)/ω
-    b = tau * 0.5 * th * np.sinc(th / (2.0 * np.pi)) ** 2            # (1 - cos ωτ)/ω
-    x = p[None, :, 0] + a * v[None, :, 0] - b * v[None, :, 1]
-    y = p[None, :, 1] + a * v[None, :, 1] + b * v[None, :, 0]
+    if max_turn_rad is None:
+        t_arc = tau
+    else:
+        if not max_turn_rad >= 0:
+            raise ValueError(f"max_turn_rad must be >= 0, got {max_turn_rad!r}")
+        aw = np.abs(w)
+        t_roll = np.divide(max_turn_rad, aw, out=np.full_like(aw, np.inf), where=aw > 0)   # (K,)
+        t_arc = np.minimum(tau, t_roll[None, :])                     # (L, K) time spent turning
+    th = t_arc * w[None, :]                                          # (L, K) heading change
+    a = t_arc * np.sinc(th / np.pi)                                  # sin(ωτ)/ω
+    b = t_arc * 0.5 * th * np.sinc(th / (2.0 * np.pi)) ** 2          # (1 - cos ωτ)/ω
+    vx, vy = v[None, :, 0], v[None, :, 1]
+    x = p[None, :, 0] + a * vx - b * vy
+    y = p[None, :, 1] + a * vy + b * vx
+    if max_turn_rad is not None:                                     # then straight along the tangent
+        rest = tau - t_arc
+        c, s = np.cos(th), np.sin(th)
+        x = x + rest * (c * vx - s * vy)
+        y = y + rest * (s * vx + c * vy)
     return np.stack([x, y], axis=-1)
 
 
@@ -306,7 +322,7 @@ class Hypotheses(NamedTuple):
 
 
 def hypotheses(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.ndarray, times_s: np.ndarray,
-               min_turn_rps: float = MIN_TURN_RATE_RPS) -> Hypotheses:
+               min_turn_rps: float = MIN_TURN_RATE_RPS, max_turn_rad: float | None = math.pi) -> Hypotheses:
     """Every intruder's constant-velocity line (Eq. 7-10's assumption), and the arc of each turning intruder.
 
     Args:
@@ -316,6 +332,8 @@ def hypotheses(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.ndarray
         times_s: (L,) times from now (s), e.g. the planner's layer times.
         min_turn_rps: an intruder gets an arc hypothesis when |ω| > this (rad/s); below it the arc is
             within the line's occupancy over the horizon and within the estimate's noise.
+        max_turn_rad: the arc rolls out after this much turn (rad) and continues straight (default π: a
+            reversal at most, not circles over a long horizon); None: constant turn rate over the whole horizon.
 
     Returns:
         :class:`Hypotheses` (unpacks as ``tracks_m, intruder, turning``): M = K lines (hypothesis k is intruder
@@ -335,5 +353,5 @@ def hypotheses(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.ndarray
     turning = np.flatnonzero(np.abs(w) > min_turn_rps)
     owner = np.concatenate([np.arange(k), turning]).astype(int)
     rates = np.concatenate([np.zeros(k), w[turning]])
-    tracks = predict_tracks(p[owner], v[owner], rates, times_s)
+    tracks = predict_tracks(p[owner], v[owner], rates, times_s, max_turn_rad)
     return Hypotheses(tracks_m=tracks, intruder=owner, turning=np.arange(len(owner)) >= k)
