@@ -41,8 +41,9 @@ MIN_SPEED_MPS = 1.0
 """Below this speed (m/s) the course is not defined well enough to estimate a turn: the estimate is 0."""
 
 MIN_TURN_RATE_RPS = math.radians(0.25)
-"""Default |ω| (rad/s) above which :func:`hypotheses` adds an intruder's arc to its line (about 4 standard
-deviations of the estimate after a 1.5 s window, 20 after a 4 s one, with 0.1° of course noise)."""
+"""Default |ω| (rad/s) above which :func:`hypotheses` adds an intruder's arc to its line: with 0.1° of course
+noise, 19 standard deviations of the estimate over a full 4 s window, 2.6 over the 1 s just after a window
+restart. Over 20 s an arc at this rate leaves the line by about 0.5 ω V t² = 26 m at 30 m/s."""
 
 
 class IntruderTracker:
@@ -52,9 +53,12 @@ class IntruderTracker:
     velocity. :meth:`turn_rates_rps` is the least-squares slope dψ/dt over the samples of the last ``window_s``
     seconds (the samples since the intruder's last course jump, if later). A sample is a course jump when its
     course step differs from the step the current fit predicts (ω̂ Δt) by more than ``jump_rad``: the window
-    then restarts at that sample. The onset of a turn faster than ``jump_rad`` per sample interval (20°/s at
-    10 Hz with the default 2°) is also taken for a jump; that only restarts the window at samples that are all
-    in the turn, where the next samples agree with each other and with the fit.
+    then restarts at that sample. A turn that starts while the window holds straight flight bends the course
+    away from the straight fit; once it is ``jump_rad`` off (0.4 s after the start of a 5°/s turn, one sample at
+    20°/s or more) it is also taken for a jump, which only restarts the window at samples that are all in the
+    turn. Slower onsets are caught by a second fit over the recent half of the window: where it differs from
+    the whole window's fit by more than ``switch_sigmas`` of its own standard deviation, the turn rate changed
+    inside the window and the half, less lagging, is the estimate.
 
     Args:
         n_intruders: K, the number of intruders (fixed; the loop passes all of them at each call).
@@ -65,6 +69,10 @@ class IntruderTracker:
         min_samples: fewer samples than this in the window: estimate 0.
         min_span_s: samples spanning less time than this (s): estimate 0 (the slope's noise grows as
             span^-1.5; see ``docs/intruder-prediction.md``).
+        jump_sigmas: with a full window the jump threshold is at least this many residual standard
+            deviations of the fit (noisy measurements raise it above ``jump_rad``).
+        switch_sigmas: the recent half replaces the whole window when they differ by more than this many of
+            the half's slope standard deviations.
 
     Raises:
         ValueError: for a negative intruder count or non-positive window or thresholds.
@@ -73,7 +81,7 @@ class IntruderTracker:
     def __init__(self, n_intruders: int, window_s: float = 4.0, *, min_speed_mps: float = MIN_SPEED_MPS,
                  max_turn_rate_rps: float = MAX_TURN_RATE_RPS, jump_rad: float = math.radians(2.0),
                  min_samples: int = 5, min_span_s: float = 1.0, jump_sigmas: float = 6.0,
-                 switch_sigmas: float = 4.0):
+                 switch_sigmas: float = 5.0):
         if n_intruders < 0:
             raise ValueError(f"n_intruders must be >= 0, got {n_intruders}")
         for name, v in (("window_s", window_s), ("max_turn_rate_rps", max_turn_rate_rps), ("jump_rad", jump_rad)):
