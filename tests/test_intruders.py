@@ -250,3 +250,25 @@ def test_an_arc_that_rolls_out_continues_on_its_tangent():
     assert np.max(np.abs(arc - free[:, 0])) > r    # the free arc circles back, the capped one flies away
     with pytest.raises(ValueError, match="max_turn_rad"):
         predict_tracks(p0, v0, np.array([w]), ts, max_turn_rad=-1.0)
+
+
+def test_turning_intruder_scenario_loses_separation_unavoided_and_only_the_arc_sees_it_early():
+    sc = load_scenario("scenarios/turning_intruder.toml")
+    spec, t_turn = sc.intruders[0], sc.intruders[0].maneuvers[0].at_s
+    u0 = np.asarray(sc.uav.position_m)
+    u_vel = sc.uav.speed_mps * np.array([math.cos(sc.uav.heading_rad), math.sin(sc.uav.heading_rad)])
+    ts = np.arange(0.0, 80.0, 0.01)
+    intr, _ = intruder_state(spec, ts)
+    sep = np.hypot(*(intr - (u0 + ts[:, None] * u_vel)).T)
+    assert sep.min() < 10.0 < sc.planner.safety_distance_m          # 3.5 m at t = 32.7 s
+    t_cpa = ts[sep.argmin()]
+    assert 12.0 <= t_cpa - t_turn <= 16.0                            # the turn starts ~14 s before
+    # just after the turn starts: the line (Eq. 7-10) misses by far, the arc at the true rate does not
+    lead = np.arange(0.0, 40.0, 0.1)
+    p, v = intruder_state(spec, t_turn + 0.5)
+    u_now = u0 + (t_turn + 0.5) * u_vel
+    own = u_now + lead[:, None] * u_vel
+    line = predict_tracks(p[None], v[None], np.zeros(1), lead)[:, 0]
+    arc = predict_tracks(p[None], v[None], np.array([spec.maneuvers[0].turn_rate_rps]), lead)[:, 0]
+    assert np.hypot(*(line - own).T).min() > 4 * sc.planner.safety_distance_m
+    assert np.hypot(*(arc - own).T).min() < 10.0
