@@ -461,7 +461,7 @@ def parse_scenario(doc: Mapping[str, Any], source: str = "<scenario>") -> Scenar
                     raw = raw_mans[m_n]
                     if not {"velocity_mps", "turn_rate_deg_s"} & raw.keys():
                         pr.add(f"intruders[{n}].maneuvers[{m_n}]",
-                               "give velocity_mps, turn_rate_deg_s or both (a maneuver must change something)")
+                               "give velocity_mps, turn_rate_deg_s or both")
                         complete = False
                     elif "at_s" in m and {"velocity_mps", "turn_rate_deg_s"} & raw.keys() <= m.keys():
                         mans.append(Maneuver(**m))
