@@ -166,6 +166,9 @@ class _Window:
 
     def __init__(self) -> None:
         self.samples: deque[tuple[float, float]] = deque()
+        self._zero()
+
+    def _zero(self) -> None:
         self.n = 0
         self.st = self.sp = self.stt = self.stp = self.spp = 0.0
 
@@ -190,7 +193,8 @@ class _Window:
     def rebuild(self, dt: float, dp: float) -> None:
         """Shift the stored samples by (-dt, -dp) (a new reference) and recompute the sums exactly."""
         old = list(self.samples)
-        self.__init__()  # type: ignore[misc]
+        self.samples.clear()
+        self._zero()
         for t, p in old:
             self.push(t - dt, p - dp)
 
