@@ -39,15 +39,19 @@ def test_primitives_fly_at_or_above_the_minimum_radius(speed_mps, roll_deg, cell
             err = (hd[-1] - p.h1 * math.pi / 4 + math.pi) % (2 * math.pi) - math.pi
             assert abs(err) <= 1.0 / r_min + 1e-9
             assert math.isclose(p.duration_s, p.length_m / speed_mps)
-            if p.b != 1:
+            if p.b != 2:
                 assert p.radius_m >= r_min - 1e-6
-                assert (p.h1 - p.h0) % 8 == (1 if p.b == 0 else 7)
+            assert (p.h1 - p.h0) % 8 == {0: 1, 4: 7}.get(p.b, 0)
+            if p.b in (1, 3):   # a sidestep ends one cell to the side of its lattice line
+                step = np.array([[1, 0], [1, 1], [0, 1], [-1, 1], [-1, 0], [-1, -1], [0, -1], [1, -1]][p.h0])
+                side = np.array([p.di, p.dj]) - step * (np.dot([p.di, p.dj], step) // np.dot(step, step))
+                assert np.array_equal(side, np.array([-step[1], step[0]]) * (1 if p.b == 1 else -1))
 
 
 def test_diagonal_steps_take_their_true_time():
     ps = build_primitives(30.0, 30.0, 1.0, min_turn_radius_m(30.0, math.radians(25.0)))
-    assert ps.duration_layers[0, 1] == pytest.approx(1.0)               # axis step: 30 m in 1 s
-    assert ps.duration_layers[1, 1] == pytest.approx(math.sqrt(2.0))    # diagonal: 42.4 m in 1.414 s, not 1 s
+    assert ps.duration_layers[0, 2] == pytest.approx(1.0)               # axis step: 30 m in 1 s
+    assert ps.duration_layers[1, 2] == pytest.approx(math.sqrt(2.0))    # diagonal: 42.4 m in 1.414 s, not 1 s
     # expected landing time of the two-layer lottery equals the true duration
     exp = ps.floor_layers + ps.frac
     assert np.allclose(exp, ps.duration_layers)
@@ -76,6 +80,8 @@ def test_fast_solver_equals_policy_iteration(seed):
     # policies agree wherever the best action is not tied (ties resolve differently by design)
     for t in range(m.horizon):
         for h in range(8):
+            if np.array_equal(a.policy[t, h], b.policy[t, h]):
+                continue
             for i in range(m.shape[0]):
                 for j in range(m.shape[1]):
                     if a.policy[t, h, i, j] != b.policy[t, h, i, j]:

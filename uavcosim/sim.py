@@ -28,6 +28,7 @@ import math
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -170,8 +171,26 @@ is within this distance of where that plan has it now; farther off, it plans fro
 COMMIT_HEADING_TOLERANCE_RAD = math.radians(30.0)
 
 
-def _plan_kinematic(planner, last, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe, cell_m):
-    """A kinematic replan at ``t``: (PlanResult, prefix (n, 2) m or None).
+@dataclass(frozen=True, eq=False)
+class _Flown:
+    """The kinematic plan being flown: its dense curve with true times (the prefix of the primitive that was in
+    flight when it was planned, then the plan), and its landings (time, cell, heading)."""
+
+    times_s: np.ndarray
+    points_m: np.ndarray
+    landing_times_s: np.ndarray
+    cells: np.ndarray
+    headings: np.ndarray
+
+
+def _flown(result, prefix_t, prefix_xy) -> _Flown:
+    cells = np.array([g[:2] for g in result.grid_path], dtype=np.int64).reshape(-1, 2)
+    return _Flown(np.concatenate([prefix_t, result.times_s]), np.vstack([prefix_xy, result.waypoints_m]),
+                  np.asarray(result.landing_times_s), cells, np.asarray(result.headings))
+
+
+def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe):
+    """A kinematic replan at ``t``: (PlanResult, prefix (n, 2) m or None, the new :class:`_Flown` or None).
 
     A lattice plan is a chain of primitives; restarting it from the vehicle's cell every second would restart the
     turn in flight each time (a 5.5 s turn never completes, and the path through a gap moves 30 m a second). So
@@ -179,40 +198,48 @@ def _plan_kinematic(planner, last, t, meas_xy, meas_yaw, intr_pos, intr_vel, tar
     starts where the primitive in flight lands, at its landing time, with the intruders and the target predicted
     to that time; the rest of that primitive is the ``prefix`` of the new reference. The prefix is kept only if it
     stays clear of every predicted intruder disc; otherwise, or when the plan from the landing finds no path, the
-    planner starts from the measured state (the nearest cell and heading).
+    planner starts from the measured state: its cell, with the nearer of the two lattice headings around the
+    measured one (the farther one when only that one finds a path).
     """
-    if last is not None and last.landing_times_s is not None and len(last.landing_times_s) >= 2:
-        lt = last.landing_times_s
+    if flown is not None and len(flown.landing_times_s) >= 1:
+        lt = flown.landing_times_s
         ahead = np.flatnonzero(lt > t + 1e-9)
-        if ahead.size:
+        tw = flown.times_s
+        if ahead.size and tw[0] <= t:
             kk = int(ahead[0])
-            tw = last.times_s
-            px = float(np.interp(t, tw, last.waypoints_m[:, 0]))
-            py = float(np.interp(t, tw, last.waypoints_m[:, 1]))
-            seg = (tw >= t) & (tw <= lt[kk] + 1e-9)
-            prefix = last.waypoints_m[seg]
-            yaw_plan = None
-            if np.count_nonzero(seg) >= 2:
+            seg = (tw >= t - 1e-9) & (tw <= lt[kk] + 1e-9)
+            px = float(np.interp(t, tw, flown.points_m[:, 0]))
+            py = float(np.interp(t, tw, flown.points_m[:, 1]))
+            prefix, prefix_t = flown.points_m[seg], tw[seg]
+            near = np.count_nonzero(seg) >= 2 and math.hypot(px - meas_xy[0], py - meas_xy[1]) <= COMMIT_TOLERANCE_M
+            if near:
                 d = prefix[1] - prefix[0]
-                yaw_plan = math.atan2(d[1], d[0])
-            near = (math.hypot(px - meas_xy[0], py - meas_xy[1]) <= COMMIT_TOLERANCE_M and yaw_plan is not None
-                    and abs(wrap_pi(yaw_plan - meas_yaw)) <= COMMIT_HEADING_TOLERANCE_RAD)
+                near = abs(wrap_pi(math.atan2(d[1], d[0]) - meas_yaw)) <= COMMIT_HEADING_TOLERANCE_RAD
             if near and len(intr_pos):
-                dt_p = tw[seg] - t
+                dt_p = prefix_t - t
                 pred = intr_pos[None, :, :] + dt_p[:, None, None] * intr_vel[None, :, :]
                 sep = np.hypot(*(pred - prefix[:, None, :]).transpose(2, 0, 1))
                 near = bool(np.min(sep) > r_safe)
             if near:
                 lead = float(lt[kk] - t)
-                cell = np.asarray(last.grid_path[kk][:2], dtype=float)
-                start_xy = (cell + 0.5) * cell_m
-                heading = float(last.headings[kk]) * math.pi / 4.0
+                start_xy = (flown.cells[kk].astype(float) + 0.5) * planner.cell_m
+                heading = float(flown.headings[kk]) * math.pi / 4.0
                 res = planner.plan(float(lt[kk]), start_xy, heading, intr_pos + lead * intr_vel, intr_vel,
                                    target_xy + lead * target_vel, target_vel)
                 if res.reached_target or res.status is PlanStatus.HORIZON:
-                    return res, prefix
-    res = planner.plan(t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel)
-    return res, None
+                    return res, prefix, _flown(res, prefix_t[:-1], prefix[:-1])
+    step = math.pi / 4.0
+    lo = math.floor(meas_yaw / step) * step
+    near_first = (lo, lo + step) if meas_yaw - lo <= 0.5 * step else (lo + step, lo)
+    res = None
+    for heading in near_first:
+        r = planner.plan(t, meas_xy, heading, intr_pos, intr_vel, target_xy, target_vel)
+        if res is None or (r.reached_target and not res.reached_target):
+            res = r
+        if res.reached_target:
+            break
+    ok = len(res.waypoints_m) >= 2 and res.landing_times_s is not None
+    return res, None, (_flown(res, np.zeros(0), np.zeros((0, 2))) if ok else None)
 
 
 def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightgear: str | None = None,
@@ -277,7 +304,7 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
         gains = HoldGains.for_airframe(p.airframe, sc.uav.speed_mps) if p.airframe is not None else None
         holds = LongitudinalHolds(sc.uav.altitude_m, sc.uav.speed_mps, p.trim_command, dt, gains=gains)
         reference = None
-        last_kin = None   # the kinematic plan being flown (its primitive in flight is kept: _plan_kinematic)
+        flown = None   # the kinematic plan being flown (its primitive in flight is kept: _plan_kinematic)
         in_conflict = np.zeros(n_intr, dtype=bool)
         k_last = 0
         target_x, target_y = target_all[:, 0].tolist(), target_all[:, 1].tolist()
@@ -313,11 +340,11 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                     (meas_x, meas_y), meas_yaw, meas_roll = sc.uav.position_m, sc.uav.heading_rad, 0.0
                 meas_xy = np.array([meas_x, meas_y])
                 if planner.kinematic:
-                    result, prefix = _plan_kinematic(planner, last_kin, t, meas_xy, meas_yaw, intr_pos_all[k],
-                                                     intr_vel_all[k], target_all[k], world.target_velocity(),
-                                                     r_safe, sc.grid.cell_m)
-                    if len(result.waypoints_m) >= 2:
-                        last_kin = result
+                    result, prefix, new_flown = _plan_kinematic(planner, flown, t, meas_xy, meas_yaw,
+                                                                intr_pos_all[k], intr_vel_all[k], target_all[k],
+                                                                world.target_velocity(), r_safe)
+                    if new_flown is not None:
+                        flown = new_flown
                 else:
                     origin = plan_origin(meas_xy, plans[-1]["waypoints_m"] if plans else None, sc.grid.cell_m)
                     result = planner.plan(t, origin, meas_yaw, intr_pos_all[k], intr_vel_all[k], target_all[k],

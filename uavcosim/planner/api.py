@@ -81,7 +81,7 @@ class PlanResult:
     settings: dict[str, Any] = field(default_factory=dict)
     reused_solution: bool = False  # the MDP was the previous plan's (same blocked layers and target): not re-solved
     headings: np.ndarray | None = None   # kinematic model: heading index (k * 45 deg) at each grid_path landing
-    primitives: np.ndarray | None = None  # kinematic model: primitive index (0 R, 1 S, 2 L) of each step
+    primitives: np.ndarray | None = None  # kinematic model: primitive index (primitives.PRIM_NAMES) of each step
     landing_times_s: np.ndarray | None = None  # kinematic model: true absolute time (s) of each grid_path landing
 
     @property

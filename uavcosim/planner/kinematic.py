@@ -4,8 +4,8 @@ This is the paper's time-space MDP (Sec. 3.2, Eq. 11-21) with a motion model the
 (``docs/planner.md``, "The kinematic model"; the departures are listed in ``docs/design-notes.md``):
 
 * state (i, j, h, t): cell (i, j), heading h * 45 deg, layer t (t * step_s after the plan's start);
-* actions: the three primitives of heading h (:mod:`uavcosim.planner.primitives`): R (+45 deg turn),
-  S (straight), L (-45 deg turn), turning on radii >= R_min;
+* actions: the five primitives of heading h (:mod:`uavcosim.planner.primitives`): R (+45 deg turn), SR
+  (sidestep one cell toward +psi), S (straight), SL, L (-45 deg turn), all on radii >= R_min;
 * stochastic transitions as the paper's (Fig. 6: "the UAV moves toward the front grid with 0.9 probability ...
   the movement may lead to the UAV stepping into both sideward grids"): the primitive lands in its end cell with
   probability ``p_forward`` and in each of that cell's two sideward neighbours (perpendicular to the end heading:
@@ -38,7 +38,7 @@ from numba import njit
 
 from uavcosim.planner.backtrack import PlanStatus
 from uavcosim.planner.mdp import FlatMDP, Solution, policy_iteration_flat
-from uavcosim.planner.primitives import N_PRIMITIVES, PrimitiveSet
+from uavcosim.planner.primitives import N_PRIMITIVES, TIE_ORDER, PrimitiveSet
 from uavcosim.scenario import PlannerSpec, TerminalValue
 
 __all__ = ["KinematicModel", "KinematicPath", "solve_kinematic", "solve_kinematic_pi", "flatten_kinematic",
@@ -54,7 +54,7 @@ def _static_masks(static, sweep_di, sweep_dj, sweep_start, sweep_len, out):
     H, B = sweep_start.shape
     for i in range(nx):
         for j in range(ny):
-            m = 0
+            m = np.uint64(0)
             for h in range(H):
                 for b in range(B):
                     s0 = sweep_start[h, b]
@@ -62,14 +62,15 @@ def _static_masks(static, sweep_di, sweep_dj, sweep_start, sweep_len, out):
                         a = i + sweep_di[s]
                         c = j + sweep_dj[s]
                         if a < 0 or a >= nx or c < 0 or c >= ny or static[a, c]:
-                            m |= 1 << (h * B + b)
+                            m |= np.uint64(1) << np.uint64(h * B + b)
                             break
             out[i, j] = m
 
 
 def static_masks(static: np.ndarray, ps: PrimitiveSet) -> np.ndarray:
-    """(nx, ny) uint32: bit h*3+b set when primitive (h, b) from the cell sweeps a static-blocked or off-grid cell."""
-    out = np.zeros(static.shape, dtype=np.uint32)
+    """(nx, ny) uint64: bit h*B+b set when primitive (h, b) from the cell sweeps a static-blocked or off-grid cell
+    (B = 5 primitives, 8 headings: 40 bits)."""
+    out = np.zeros(static.shape, dtype=np.uint64)
     _static_masks(np.ascontiguousarray(static, dtype=np.bool_), ps.sweep_di, ps.sweep_dj, ps.sweep_start,
                   ps.sweep_len, out)
     return out
@@ -90,7 +91,7 @@ def _mark_layers(cells_t, cells_i, cells_j, T, sweep_di, sweep_dj, sweep_dl, swe
         for LL in range(L, top + 1):
             for h in range(H):
                 for b in range(B):
-                    bit = np.uint32(1 << (h * B + b))
+                    bit = np.uint64(1) << np.uint64(h * B + b)
                     s0 = sweep_start[h, b]
                     for s in range(s0, s0 + sweep_len[h, b]):
                         dl = sweep_dl[s]
@@ -104,10 +105,10 @@ def _mark_layers(cells_t, cells_i, cells_j, T, sweep_di, sweep_dj, sweep_dl, swe
 
 
 def layer_masks(cells_tij: np.ndarray, n_layers: int, shape: tuple[int, int], ps: PrimitiveSet) -> np.ndarray:
-    """(T, nx, ny) uint32 masks of the primitives starting at (layer, cell) whose sweep passes one of
+    """(T, nx, ny) uint64 masks of the primitives starting at (layer, cell) whose sweep passes one of
     ``cells_tij`` (n, 3) = (layer, i, j); T = n_layers - 1 (no decision at the last layer)."""
     T = n_layers - 1
-    out = np.zeros((T, shape[0], shape[1]), dtype=np.uint32)
+    out = np.zeros((T, shape[0], shape[1]), dtype=np.uint64)
     c = np.asarray(cells_tij, dtype=np.int64).reshape(-1, 3)
     if len(c):
         _mark_layers(np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1]), np.ascontiguousarray(c[:, 2]),
@@ -196,7 +197,7 @@ class KinematicModel:
 
     @property
     def n_state_actions(self) -> int:
-        """Decision state-actions: T * nx * ny * headings * 3."""
+        """Decision state-actions: T * nx * ny * headings * primitives."""
         return self.horizon * self.shape[0] * self.shape[1] * self.n_headings * N_PRIMITIVES
 
     @classmethod
@@ -207,7 +208,7 @@ class KinematicModel:
                    reward_obstacle=spec.reward_obstacle, reward_step=spec.reward_step, static_mask=static_mask)
 
     def masks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(static (nx, ny), dynamic (T, nx, ny), target (T, nx, ny)) uint32 move masks (computed once)."""
+        """(static (nx, ny), dynamic (T, nx, ny), target (T, nx, ny)) uint64 move masks (computed once)."""
         if self._masks:
             return self._masks[0]
         sm = self.static_mask if self.static_mask is not None else static_masks(self.static, self.prims)
@@ -244,8 +245,8 @@ def _side(blocked, V, a, c, lay0, h1, g0, g1, fr, rs, r_obs):
 
 
 @njit(cache=True)
-def _backward_kin(blocked, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, lat_j, p, q, r_tgt, r_obs,
-                  r_step, gamma, V, pol):
+def _backward_kin(blocked, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, lat_j, tie, p, q, r_tgt,
+                  r_obs, r_step, gamma, V, pol):
     """V (T+D, H, nx, ny) with V[T:] = terminal already set; fills V[:T] and pol (T, H, nx, ny).
 
     Q[b](i, j) = p W + q (W_side1 + W_side2): W the outcome of flying primitive b of heading h from (i, j) at
@@ -255,7 +256,7 @@ def _backward_kin(blocked, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_
     H = pol.shape[1]
     nx = pol.shape[2]
     ny = pol.shape[3]
-    B = 3
+    B = di_t.shape[1]
     Q = np.empty((B, nx, ny))
     for t in range(T - 1, -1, -1):
         dmt = dm[t]
@@ -278,7 +279,7 @@ def _backward_kin(blocked, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_
                 lc_j = lat_j[h1, 1]
                 g0 = gamma**f
                 g1 = gamma ** (f + 1)
-                bit = np.uint32(1 << (h * B + b))
+                bit = np.uint64(1) << np.uint64(h * B + b)
                 Qb = Q[b]
                 for i in range(nx):
                     for j in range(ny):
@@ -297,15 +298,13 @@ def _backward_kin(blocked, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_
             Pt = pol[t, h]
             for i in range(nx):
                 for j in range(ny):
-                    # ties: straight first, then R, then L
-                    best = Q[1, i, j]
-                    a = 1
-                    if Q[0, i, j] > best:
-                        best = Q[0, i, j]
-                        a = 0
-                    if Q[2, i, j] > best:
-                        best = Q[2, i, j]
-                        a = 2
+                    a = tie[0]   # ties go to the earliest of tie_order (straight, sidesteps, turns)
+                    best = Q[a, i, j]
+                    for k in range(1, B):
+                        b = tie[k]
+                        if Q[b, i, j] > best:
+                            best = Q[b, i, j]
+                            a = b
                     Vt[i, j] = best
                     Pt[i, j] = a
 
@@ -321,29 +320,30 @@ def _value_array(model: KinematicModel) -> np.ndarray:
 
 def solve_kinematic(model: KinematicModel) -> Solution:
     """Exact backward induction (compiled). Values (T+D, H, nx, ny): layers >= T hold the terminal value;
-    policy (T, H, nx, ny) int8 with 0 = R, 1 = S, 2 = L (ties: S, then R, then L)."""
+    policy (T, H, nx, ny) int8, the primitive index (:data:`~uavcosim.planner.primitives.PRIM_NAMES`)."""
     t0 = time.perf_counter()
     sm, dm, tm = model.masks()
     ps = model.prims
     V = _value_array(model)
     pol = np.empty((model.horizon, model.n_headings) + model.shape, dtype=np.int8)
     _backward_kin(model.blocked, sm, dm, tm, ps.di, ps.dj, ps.h1, ps.floor_layers, ps.frac, ps.duration_layers, ps.lat_i,
-                  ps.lat_j, model.p_forward, 0.5 * (1.0 - model.p_forward), model.reward_target, model.reward_obstacle,
+                  ps.lat_j, ps.tie_order, model.p_forward, 0.5 * (1.0 - model.p_forward), model.reward_target, model.reward_obstacle,
                   model.reward_step, model.discount, V, pol)
     return Solution(V, pol, "kinematic", iterations=1, solve_ms=(time.perf_counter() - t0) * 1e3)
 
 
 def q_kinematic(model: KinematicModel, V: np.ndarray, t: int, h: int, i: int, j: int) -> np.ndarray:
-    """Q(cell (i, j), heading h, layer t, b) for the three primitives (3,), from V (plain Python, for tests)."""
+    """Q(cell (i, j), heading h, layer t, b) for the primitives (B,), from V (plain Python, for tests)."""
     sm, dm, tm = model.masks()
     ps = model.prims
     g = model.discount
     nx, ny = model.shape
     T = model.horizon
     p, q = model.p_forward, 0.5 * (1.0 - model.p_forward)
-    out = np.empty(3)
-    for b in range(3):
-        bit = 1 << (h * 3 + b)
+    B = N_PRIMITIVES
+    out = np.empty(B)
+    for b in range(B):
+        bit = 1 << (h * B + b)
         if (int(sm[i, j]) | int(dm[t, i, j])) & bit:
             out[b] = model.reward_obstacle
             continue
@@ -378,13 +378,14 @@ def flatten_kinematic(model: KinematicModel) -> FlatMDP:
     """The kinematic MDP flattened for Appendix B's policy iteration.
 
     States: s = ((t * H + h) * nx + i) * ny + j for t = 0..T+D-1 (layers >= T terminal: to "done" with reward
-    V_T), plus one absorbing "done" state. Actions 0..2 (R, S, L); each has up to 6 successors (3 lateral
+    V_T), plus one absorbing "done" state. Actions: the primitives; each has up to 6 successors (3 lateral
     outcomes x 2 landing layers).
     """
     T = model.horizon
     nx, ny = model.shape
     H = model.n_headings
     ps = model.prims
+    B = N_PRIMITIVES
     D = ps.max_layers
     L = T + D
     N = H * nx * ny
@@ -392,7 +393,7 @@ def flatten_kinematic(model: KinematicModel) -> FlatMDP:
     done = S - 1
     sm, dm, tm = model.masks()
     p, q = model.p_forward, 0.5 * (1.0 - model.p_forward)
-    A, M = 3, 6
+    A, M = B, 6
     cols = np.full((A, S, M), done, dtype=np.int64)
     probs = np.zeros((A, S, M))
     probs[:, T * N:, 0] = 1.0
@@ -405,7 +406,7 @@ def flatten_kinematic(model: KinematicModel) -> FlatMDP:
     mask_tgt = tm[tt, ii, jj].astype(np.int64)
     g = model.discount
     for a in range(A):
-        bit = 1 << (hh * 3 + a)
+        bit = np.left_shift(1, hh * B + a)
         swept_obs = ((sm[ii, jj].astype(np.int64) | dm[tt, ii, jj].astype(np.int64)) & bit) != 0
         swept_tgt = ~swept_obs & ((tm[tt, ii, jj].astype(np.int64) & bit) != 0)
         f, fr = ps.floor_layers[hh, a], ps.frac[hh, a]
@@ -437,7 +438,7 @@ def solve_kinematic_pi(model: KinematicModel, theta: float = 1e-300, max_iter: i
     """Appendix B's policy iteration on :func:`flatten_kinematic` (slow; for small instances and tests)."""
     t0 = time.perf_counter()
     flat = flatten_kinematic(model)
-    V, pi, it = policy_iteration_flat(flat, theta=theta, max_iter=max_iter, initial_action=1)
+    V, pi, it = policy_iteration_flat(flat, theta=theta, max_iter=max_iter, initial_action=TIE_ORDER[0])
     T = model.horizon
     H = model.n_headings
     nx, ny = model.shape
@@ -501,8 +502,8 @@ def _land_true(blocked, V, a, c, h1, tau, dur, rs, gamma, r_obs, side):
 @njit(cache=True)
 def _q_true(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, lat_i, lat_j, i, j, h, tau, step,
             cell, p, q, r_tgt, r_obs, r_step, gamma, out_q, out_code):
-    """Q of the three primitives from (i, j, h) at true time tau (layers), as the solver's but on the true clock."""
-    for b in range(3):
+    """Q of the primitives from (i, j, h) at true time tau (layers), as the solver's but on the true clock."""
+    for b in range(di_t.shape[1]):
         s0 = ss[h, b]
         code = _sweep_true(blocked, target_ij, sx, sy, st, s0, s0 + sl[h, b], i, j, tau, step, cell)
         out_code[b] = code
@@ -525,8 +526,8 @@ def _q_true(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, 
 
 
 @njit(cache=True)
-def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, lat_i, lat_j, i0, j0, h0, step,
-             cell, p, q,
+def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, lat_i, lat_j, tie, i0, j0, h0,
+             step, cell, p, q,
              r_tgt, r_obs, r_step, gamma, max_steps, backtrack, path_i, path_j, path_h, path_b, path_tau):
     """Greedy (backtrack False) or depth-first backtracking (Remark 4's checks on the true clock: the primitive's
     curve free at the layers it passes them, no landing cell revisited) from (i0, j0, h0) at tau = 0.
@@ -537,11 +538,12 @@ def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t,
     H = di_t.shape[0]
     on_path = np.zeros((nx, ny), dtype=np.bool_)
     tried = np.zeros((nx, ny, H), dtype=np.bool_)
-    order = np.empty((max_steps + 1, 3), dtype=np.int64)
-    codes = np.empty((max_steps + 1, 3), dtype=np.int64)
+    B = di_t.shape[1]
+    order = np.empty((max_steps + 1, B), dtype=np.int64)
+    codes = np.empty((max_steps + 1, B), dtype=np.int64)
     nxt = np.zeros(max_steps + 1, dtype=np.int64)
-    qv = np.empty(3)
-    cd = np.empty(3, dtype=np.int64)
+    qv = np.empty(B)
+    cd = np.empty(B, dtype=np.int64)
     best_i = np.empty(max_steps + 1, dtype=np.int64)
     best_j = np.empty(max_steps + 1, dtype=np.int64)
     best_h = np.empty(max_steps + 1, dtype=np.int64)
@@ -564,20 +566,16 @@ def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t,
         if fresh:
             _q_true(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, lat_i, lat_j, path_i[n],
                     path_j[n], path_h[n], path_tau[n], step, cell, p, q, r_tgt, r_obs, r_step, gamma, qv, cd)
-            # order by Q descending; ties: S, R, L
-            o0, o1, o2 = 1, 0, 2
-            if qv[o1] > qv[o0]:
-                o0, o1 = o1, o0
-            if qv[o2] > qv[o1]:
-                o1, o2 = o2, o1
-                if qv[o1] > qv[o0]:
-                    o0, o1 = o1, o0
-            order[n, 0] = o0
-            order[n, 1] = o1
-            order[n, 2] = o2
-            codes[n, 0] = cd[o0]
-            codes[n, 1] = cd[o1]
-            codes[n, 2] = cd[o2]
+            # order by Q descending; ties in tie_order (insertion sort, stable)
+            for k in range(B):
+                order[n, k] = tie[k]
+            for k in range(1, B):
+                m = k
+                while m > 0 and qv[order[n, m]] > qv[order[n, m - 1]]:
+                    order[n, m], order[n, m - 1] = order[n, m - 1], order[n, m]
+                    m -= 1
+            for k in range(B):
+                codes[n, k] = cd[order[n, k]]
             nxt[n] = 0
             fresh = False
         if not backtrack:
@@ -605,7 +603,7 @@ def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t,
                 return 4, n, expansions
             fresh = True
             continue
-        if nxt[n] >= 3:
+        if nxt[n] >= B:
             if n == 0:
                 for k in range(best_len + 1):
                     path_i[k] = best_i[k]
@@ -665,7 +663,7 @@ class KinematicPath:
     """An extracted kinematic path.
 
     ``cells`` (n+1, 2) the landing cells (the start cell first), ``headings`` (n+1,), ``prims`` (n,) primitive
-    indices (0 R, 1 S, 2 L), ``tau_layers`` (n+1,) the true time of each landing in layers; ``points_m`` (m, 2)
+    indices (:data:`~uavcosim.planner.primitives.PRIM_NAMES`), ``tau_layers`` (n+1,) the true time of each landing in layers; ``points_m`` (m, 2)
     and ``times_s`` (m,) the dense curve (about every metre) with its true times from the plan's start.
     """
 
@@ -685,13 +683,14 @@ class KinematicPath:
 
 def _sample_tables(ps: PrimitiveSet):
     H = ps.n_headings
-    flat = [ps.prims[h][b] for h in range(H) for b in range(3)]
+    B = N_PRIMITIVES
+    flat = [ps.prims[h][b] for h in range(H) for b in range(B)]
     lens = np.array([len(p.samples_t) for p in flat], dtype=np.int64)
     starts = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
     sx = np.concatenate([p.samples_m[:, 0] for p in flat])
     sy = np.concatenate([p.samples_m[:, 1] for p in flat])
     st = np.concatenate([p.samples_t for p in flat])
-    return sx, sy, st, starts.reshape(H, 3), lens.reshape(H, 3)
+    return sx, sy, st, starts.reshape(H, B), lens.reshape(H, B)
 
 
 _TABLES: dict[int, tuple] = {}
@@ -724,7 +723,8 @@ def extract_kinematic(model: KinematicModel, V: np.ndarray, start_ij: tuple[int,
     pb = np.empty(max_steps + 1, dtype=np.int64)
     pt = np.empty(max_steps + 1)
     code, n, exp = _extract(model.blocked, np.ascontiguousarray(model.target_ij, dtype=np.int64), V, sx, sy, st,
-                            ss, sl, ps.di, ps.dj, ps.h1, ps.duration_layers, ps.lat_i, ps.lat_j, int(start_ij[0]),
+                            ss, sl, ps.di, ps.dj, ps.h1, ps.duration_layers, ps.lat_i, ps.lat_j, ps.tie_order,
+                            int(start_ij[0]),
                             int(start_ij[1]),
                             int(start_heading), ps.step_s, ps.cell_m, model.p_forward,
                             0.5 * (1.0 - model.p_forward), model.reward_target, model.reward_obstacle,

@@ -2,12 +2,15 @@
 
 The paper's grid MDP (Sec. 3.2, Fig. 6) lets a path turn 45 deg per one-second step and moves a diagonal cell
 (42 m) in the same step as an axis cell (30 m). The kinematic model keeps the grid and the time layers, adds the
-heading to the state, and replaces the eight one-cell moves by three primitives per heading:
+heading to the state, and replaces the eight one-cell moves by five primitives per heading:
 
 * ``S``: straight on for one lattice step, (1, 0) cells on an axis heading, (1, 1) on a diagonal;
 * ``L``, ``R``: a 45 deg turn toward -psi / +psi, made of a straight segment and a circular arc of radius
   R >= R_min = V^2 / (g tan phi_ref) (the coordinated turn of Eq. 4 at the reference roll limit), ending on a
-  cell centre with the next heading.
+  cell centre with the next heading;
+* ``SL``, ``SR``: a sidestep of one cell toward -psi / +psi at the same heading, an S-curve of two equal arcs of
+  radius >= R_min (a 45 deg turn moves the path two rows sideways; without the sidestep a one-row offset, such as
+  the paper's sideward slip, could never be corrected).
 
 Headings are k * 45 deg from +x toward +y (k = 0..7), as the paper's actions. Each primitive lasts
 ``length / V``; in layers of ``step_s`` that is ``duration_layers`` (not an integer in general: a diagonal step
@@ -29,14 +32,17 @@ import numpy as np
 
 from uavcosim.airframe import G_MPS2
 
-__all__ = ["N_HEADINGS", "N_PRIMITIVES", "PRIM_NAMES", "Primitive", "PrimitiveSet", "turn_primitive",
-           "build_primitives", "min_turn_radius_m"]
+__all__ = ["N_HEADINGS", "N_PRIMITIVES", "PRIM_NAMES", "STRAIGHT", "TIE_ORDER", "Primitive", "PrimitiveSet",
+           "turn_primitive", "sidestep_primitive", "build_primitives", "min_turn_radius_m"]
 
 N_HEADINGS = 8
-N_PRIMITIVES = 3
-PRIM_NAMES = ("R", "S", "L")
-"""Primitive index b: 0 = R (heading k -> k + 1, +psi), 1 = S (straight), 2 = L (heading k -> k - 1, -psi).
-The order is the lateral order used by the stochastic transitions: b's neighbours are b - 1 and b + 1."""
+N_PRIMITIVES = 5
+PRIM_NAMES = ("R", "SR", "S", "SL", "L")
+"""Primitive index b: 0 = R (heading k -> k + 1, +psi), 1 = SR (one cell toward +psi), 2 = S (straight),
+3 = SL (one cell toward -psi), 4 = L (heading k -> k - 1, -psi)."""
+STRAIGHT = 2
+TIE_ORDER = (2, 1, 3, 0, 4)
+"""Preference among primitives of equal value: straight, the sidesteps, then the turns."""
 
 _LATTICE = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))   # lattice step of heading k
 _SAMPLE_M = 1.0   # arc-length spacing (m) of the dense samples
@@ -122,6 +128,44 @@ def turn_primitive(h0: int, sigma: int, cell_m: float, r_min_m: float, window: i
     return best[1]
 
 
+def sidestep_primitive(h0: int, cell_m: float, r_min_m: float, max_steps: int = 60) -> tuple[int, float, float]:
+    """The shortest S-curve from heading ``h0`` that ends one cell sideways, n lattice steps ahead, same heading.
+
+    Two equal arcs of radius R turning by +theta then -theta: lateral 2 R (1 - cos theta), forward 2 R sin theta,
+    so tan(theta / 2) = lateral / forward and R = forward / (2 sin theta); n is the least with R >= ``r_min_m``.
+
+    Returns:
+        (n, theta_rad, radius_m).
+
+    Raises:
+        ValueError: no n up to ``max_steps`` gives R >= ``r_min_m``.
+    """
+    step = math.hypot(*_LATTICE[h0]) * cell_m
+    for n in range(1, max_steps + 1):
+        fwd = n * step
+        theta = 2.0 * math.atan(step / fwd)   # the lateral offset is one lattice step turned by 90 deg
+        r = fwd / (2.0 * math.sin(theta))
+        if r >= r_min_m - 1e-9:
+            return n, theta, r
+    raise ValueError(f"no sidestep with R >= {r_min_m:.0f} m within {max_steps} steps of {step:g} m")
+
+
+def _sidestep_samples(h0: int, sigma: int, theta: float, radius_m: float, speed_mps: float
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    psi0 = h0 * math.pi / 4.0
+    arc = radius_m * theta
+    n = max(3, int(math.ceil(2.0 * arc / _SAMPLE_M)) + 1)
+    s = np.linspace(0.0, 2.0 * arc, n)
+    pts = np.empty((n, 2))
+    mid = radius_m * _arc_unit(psi0, sigma, theta)
+    for k, sk in enumerate(s):
+        if sk <= arc:
+            pts[k] = radius_m * _arc_unit(psi0, sigma, sk / radius_m)
+        else:
+            pts[k] = mid + radius_m * _arc_unit(psi0 + sigma * theta, -sigma, (sk - arc) / radius_m)
+    return pts, s / speed_mps
+
+
 def _samples(h0: int, sigma: int, straight_m: float, radius_m: float, straight_first: bool, speed_mps: float
              ) -> tuple[np.ndarray, np.ndarray]:
     """Dense samples (n, 2) m and times (n,) s of a straight+arc (sigma = 0: straight only) primitive."""
@@ -191,6 +235,7 @@ class PrimitiveSet:
     max_layers: int
     lat_i: np.ndarray
     lat_j: np.ndarray
+    tie_order: np.ndarray
 
     @property
     def n_headings(self) -> int:
@@ -219,20 +264,30 @@ def build_primitives(cell_m: float, speed_mps: float, step_s: float, r_min_m: fl
     rows = []
     for h0 in range(N_HEADINGS):
         row = []
-        for b, sigma in enumerate((+1, 0, -1)):
-            if sigma == 0:
+        lat = (-_LATTICE[h0][1], _LATTICE[h0][0])   # the lattice step turned by +90 deg: the +psi side
+        for b, (kind, sigma) in enumerate((("turn", +1), ("side", +1), ("straight", 0), ("side", -1),
+                                           ("turn", -1))):
+            if kind == "straight":
                 di, dj = _LATTICE[h0]
                 s_m = math.hypot(di, dj) * cell_m
-                r_m, sf = math.inf, True
-                h1 = h0
-            else:
+                r_m, h1 = math.inf, h0
+                pts, ts = _samples(h0, 0, s_m, r_m, True, speed_mps)
+                length = s_m
+            elif kind == "turn":
                 di, dj, s_m, r_m, sf = turn_primitive(h0, sigma, cell_m, r_min_m)
                 h1 = (h0 + sigma) % N_HEADINGS
-            pts, ts = _samples(h0, sigma, s_m, r_m, sf, speed_mps)
+                pts, ts = _samples(h0, sigma, s_m, r_m, sf, speed_mps)
+                length = s_m + r_m * math.pi / 4.0
+            else:
+                n, theta, r_m = sidestep_primitive(h0, cell_m, r_min_m)
+                di = n * _LATTICE[h0][0] + sigma * lat[0]
+                dj = n * _LATTICE[h0][1] + sigma * lat[1]
+                s_m, h1 = 0.0, h0
+                pts, ts = _sidestep_samples(h0, sigma, theta, r_m, speed_mps)
+                length = 2.0 * r_m * theta
             end = pts[-1] / cell_m
             if np.max(np.abs(end - (di, dj))) > 1e-6:   # pragma: no cover - a geometry bug, not an input error
                 raise AssertionError(f"primitive h{h0} {PRIM_NAMES[b]} ends at {end}, not ({di}, {dj})")
-            length = s_m + (0.0 if sigma == 0 else r_m * math.pi / 4.0)
             row.append(Primitive(h0=h0, b=b, h1=h1, di=di, dj=dj, length_m=length, duration_s=length / speed_mps,
                                  radius_m=r_m, straight_m=s_m, samples_m=pts, samples_t=ts,
                                  sweep=_sweep(pts, ts, cell_m, step_s)))
@@ -256,4 +311,5 @@ def build_primitives(cell_m: float, speed_mps: float, step_s: float, r_min_m: fl
                         sweep_dj=np.ascontiguousarray(cat[:, 1]), sweep_dl=np.ascontiguousarray(cat[:, 2]),
                         sweep_start=starts, sweep_len=lens, max_layers=int(np.max(fl + (frac > 0))),
                         lat_i=np.array([[-_LATTICE[h][1], _LATTICE[h][1]] for h in range(H)], dtype=np.int64),
-                        lat_j=np.array([[_LATTICE[h][0], -_LATTICE[h][0]] for h in range(H)], dtype=np.int64))
+                        lat_j=np.array([[_LATTICE[h][0], -_LATTICE[h][0]] for h in range(H)], dtype=np.int64),
+                        tie_order=np.array(TIE_ORDER, dtype=np.int64))
