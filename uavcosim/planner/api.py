@@ -45,6 +45,15 @@ from uavcosim.scenario import PlannerModel, Scenario, Solver, TerminalValue
 __all__ = ["Planner", "PlanResult", "PlanStatus", "plan_scenario", "PlannerInputError"]
 
 
+REUSE_MAX_S = 20.0
+"""Kinematic model: the longest (s) a solution serves later plans before it is solved again (its horizon shrinks
+by the offset: 120 s becomes 100 s at worst)."""
+REUSE_POSITION_TOL_M = 1.0
+"""Kinematic model: how far (m) an intruder or the target may be from where the solved MDP predicted it."""
+REUSE_VELOCITY_TOL_MPS = 0.1
+"""Kinematic model: how far (m/s) an intruder's or the target's velocity may differ from the solved MDP's."""
+
+
 class PlannerInputError(ValueError):
     """The planner was called with an invalid state (a non-finite position)."""
 
@@ -118,6 +127,7 @@ class Planner:
             self.margin_m = forbidden_margin_m(scenario)
         self.static = static_blocked(scenario.forbidden, self.nx, self.ny, self.cell_m, self.margin_m)
         self._static_mask = static_masks(self.static, self.prims) if self.kinematic else None
+        self._kin_last: dict[str, Any] | None = None   # the last kinematic solve and the world it predicted
         self._terminal_cache: dict[tuple[int, int], np.ndarray] = {}
         self._buffers = (np.empty((self.n_layers, self.nx, self.ny)),
                          np.empty((sp.horizon_steps, self.nx, self.ny), dtype=np.int8))
@@ -202,6 +212,10 @@ class Planner:
         if avoid is not None:
             static = self.static | np.asarray(avoid, dtype=bool).reshape(self.nx, self.ny)
             static[start[0], start[1]] = self.static[start[0], start[1]]
+        if self.kinematic:
+            return self._plan_kinematic(t_s, start, uav_heading_rad, static, np.asarray(intr_pos, dtype=float),
+                                        np.asarray(intr_vel, dtype=float), np.asarray(target_xy, dtype=float),
+                                        np.asarray(target_vel, dtype=float), t0)
         occ = build_occupancy(static, self.n_layers, sp.step_s, self.cell_m,
                               np.asarray(intr_pos, dtype=float).reshape(-1, 2),
                               np.asarray(intr_vel, dtype=float).reshape(-1, 2), sp.safety_distance_m,
@@ -211,8 +225,6 @@ class Planner:
             on = np.flatnonzero(occ.target_ij[:, 0] >= 0)
             t_last = occ.target_ij[on[-1]] if on.size else t_last
         terminal = self._terminal((int(t_last[0]), int(t_last[1])))
-        if self.kinematic:
-            return self._plan_kinematic(t_s, start, uav_heading_rad, static, occ, terminal, t0)
         model = Model.from_spec(occ.blocked, occ.target_ij, terminal, sp)
         t1 = time.perf_counter()
         a0 = heading_to_action(uav_heading_rad)
@@ -238,18 +250,68 @@ class Planner:
             settings=self.settings(), reused_solution=reused)
 
 
-    def _plan_kinematic(self, t_s: float, start: np.ndarray, heading_rad: float, static: np.ndarray, occ,
-                        terminal: np.ndarray, t0: float) -> PlanResult:
-        """Solve the kinematic MDP and roll it out on the true clock (:mod:`uavcosim.planner.kinematic`)."""
+    def _kinematic_world(self, t_s: float, static: np.ndarray, intr_pos: np.ndarray, intr_vel: np.ndarray,
+                         target_xy: np.ndarray, target_vel: np.ndarray) -> tuple:
+        """(occupancy, model) of the kinematic MDP for a plan starting at ``t_s``."""
         sp = self.spec
+        occ = build_occupancy(static, self.n_layers, sp.step_s, self.cell_m, intr_pos.reshape(-1, 2),
+                              intr_vel.reshape(-1, 2), sp.safety_distance_m, target_xy, target_vel)
+        t_last = occ.target_ij[-1]
+        if t_last[0] < 0:
+            on = np.flatnonzero(occ.target_ij[:, 0] >= 0)
+            t_last = occ.target_ij[on[-1]] if on.size else t_last
+        terminal = self._terminal((int(t_last[0]), int(t_last[1])))
         smask = self._static_mask if static is self.static else static_masks(static, self.prims)
-        model = KinematicModel.from_spec(occ.blocked, static, occ.target_ij, terminal, self.prims, sp,
-                                         static_mask=smask)
-        t1 = time.perf_counter()
-        h0 = heading_to_action(heading_rad)
-        sol, reused = self._solve(model)
+        return occ, KinematicModel.from_spec(occ.blocked, static, occ.target_ij, terminal, self.prims, sp,
+                                             static_mask=smask)
+
+    def _still_valid(self, t_s: float, static: np.ndarray, intr_pos: np.ndarray, intr_vel: np.ndarray,
+                     target_xy: np.ndarray, target_vel: np.ndarray) -> float | None:
+        """The layer offset at which the last kinematic solution can serve a plan starting at ``t_s``, or None.
+
+        A solution is the value of the time-expanded MDP from its solve time on; a plan that starts later is a
+        sub-problem of the same DAG as long as the world evolves as that MDP predicted: the same static cells,
+        every intruder and the target where their constant-velocity prediction put them (within
+        :data:`REUSE_POSITION_TOL_M` and :data:`REUSE_VELOCITY_TOL_MPS`), and no more than
+        :data:`REUSE_MAX_S` later (the horizon shrinks by the offset). Then only the path is extracted again."""
+        k = self._kin_last
+        if k is None or k["static"] is not static:
+            return None
+        dt = t_s - k["t_s"]
+        if not (0.0 <= dt <= REUSE_MAX_S) or intr_pos.shape != k["intr_pos"].shape:
+            return None
+        pred = k["intr_pos"] + dt * k["intr_vel"]
+        tpred = k["target_xy"] + dt * k["target_vel"]
+        if (np.any(np.abs(pred - intr_pos) > REUSE_POSITION_TOL_M)
+                or np.any(np.abs(k["intr_vel"] - intr_vel) > REUSE_VELOCITY_TOL_MPS)
+                or np.any(np.abs(tpred - target_xy) > REUSE_POSITION_TOL_M)
+                or np.any(np.abs(k["target_vel"] - target_vel) > REUSE_VELOCITY_TOL_MPS)):
+            return None
+        return dt / self.spec.step_s
+
+    def _plan_kinematic(self, t_s: float, start: np.ndarray, heading_rad: float, static: np.ndarray,
+                        intr_pos: np.ndarray, intr_vel: np.ndarray, target_xy: np.ndarray, target_vel: np.ndarray,
+                        t0: float) -> PlanResult:
+        """Solve the kinematic MDP (or reuse the last solution, :meth:`_still_valid`) and roll it out on the true
+        clock (:mod:`uavcosim.planner.kinematic`)."""
+        sp = self.spec
+        intr_pos, intr_vel = intr_pos.reshape(-1, 2), intr_vel.reshape(-1, 2)
+        tau0 = self._still_valid(t_s, static, intr_pos, intr_vel, target_xy, target_vel)
+        if tau0 is None:
+            occ, model = self._kinematic_world(t_s, static, intr_pos, intr_vel, target_xy, target_vel)
+            t1 = time.perf_counter()
+            sol, reused = self._solve(model)
+            self._kin_last = {"t_s": float(t_s), "static": static, "intr_pos": intr_pos.copy(),
+                              "intr_vel": intr_vel.copy(), "target_xy": target_xy.copy(),
+                              "target_vel": target_vel.copy(), "occ": occ, "model": model, "sol": sol}
+            tau0 = 0.0
+        else:
+            k = self._kin_last
+            occ, model, sol, reused = k["occ"], k["model"], k["sol"], True
+            t1 = time.perf_counter()
         t2 = time.perf_counter()
-        path = extract_kinematic(model, sol.value, (int(start[0]), int(start[1])), h0, sp.backtracking)
+        h0 = heading_to_action(heading_rad)
+        path = extract_kinematic(model, sol.value, (int(start[0]), int(start[1])), h0, sp.backtracking, tau0=tau0)
         t3 = time.perf_counter()
         layers = np.rint(path.tau_layers).astype(int)
         grid_path = [(int(c[0]), int(c[1]), int(k)) for c, k in zip(path.cells, layers, strict=True)]
@@ -257,11 +319,12 @@ class Planner:
         keep = np.zeros(len(path.times_s), dtype=bool)
         keep[::5] = True
         keep[-1] = True
+        l0 = min(int(round(tau0)), sol.policy.shape[0] - 1)
         return PlanResult(
             grid_path=grid_path, waypoints_m=path.points_m[keep], times_s=t_s + path.times_s[keep],
             reached_target=path.reached, status=path.status, solve_ms=(t2 - t1) * 1e3,
             total_ms=(time.perf_counter() - t0) * 1e3, occupancy_ms=(t1 - t0) * 1e3, extract_ms=(t3 - t2) * 1e3,
-            t_s=float(t_s), start_action=h0, policy0=sol.policy[0, h0].copy(), value0=sol.value[0, h0].copy(),
+            t_s=float(t_s), start_action=h0, policy0=sol.policy[l0, h0].copy(), value0=sol.value[l0, h0].copy(),
             static_blocked=self.static, blocked=occ.blocked, intruder_tracks_m=occ.intruder_xy,
             target_track_m=occ.target_xy, target_cells=occ.target_ij, expansions=path.expansions, revisited=False,
             settings=self.settings(), reused_solution=reused, headings=path.headings, primitives=path.prims,

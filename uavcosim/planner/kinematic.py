@@ -228,72 +228,66 @@ class KinematicModel:
 # --------------------------------------------------------------------------- backward induction (compiled)
 
 
-@njit(cache=True)
-def _side(blocked, V, a, c, lay0, h1, g0, g1, fr, rs, r_obs):
-    """Value of a sideward landing in (a, c) at layer lay0 (prob 1 - fr, discount g0) or lay0 + 1 (prob fr,
-    discount g1); a blocked or off-grid cell is the obstacle."""
-    T = blocked.shape[0] - 1
-    nx = blocked.shape[1]
-    ny = blocked.shape[2]
-    if a < 0 or a >= nx or c < 0 or c >= ny:
-        return r_obs
-    v0 = r_obs if blocked[min(lay0, T), a, c] else rs + g0 * V[lay0, h1, a, c]
-    if fr == 0.0:
-        return v0
-    v1 = r_obs if blocked[min(lay0 + 1, T), a, c] else rs + g1 * V[lay0 + 1, h1, a, c]
-    return (1.0 - fr) * v0 + fr * v1
+PAD = 8
+"""Cells of padding around the grid in the solver's value and occupancy arrays (>= the largest landing offset plus
+one sideward cell), so that the compiled sweep needs no bounds tests: the padding is blocked."""
 
 
 @njit(cache=True)
-def _backward_kin(blocked, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, lat_j, tie, p, q, r_tgt,
-                  r_obs, r_step, gamma, V, pol):
-    """V (T+D, H, nx, ny) with V[T:] = terminal already set; fills V[:T] and pol (T, H, nx, ny).
+def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, lat_j, tie, p, q, r_tgt, r_obs,
+                  r_step, gamma, V, pol, pad):
+    """Backward induction on padded arrays: V (T+D, H, nx+2P, ny+2P) with V[T:] = terminal (interior) already
+    set, bp (T+1, nx+2P, ny+2P) blocked with the padding blocked; fills V[:T] and pol (T, H, nx, ny).
 
     Q[b](i, j) = p W + q (W_side1 + W_side2): W the outcome of flying primitive b of heading h from (i, j) at
     layer t into its end cell (obstacle, target, or the step reward plus the discounted landing value), W_side the
-    same flight landing in a sideward neighbour of the end cell (an obstacle when that cell is blocked)."""
+    same flight landing in a sideward neighbour of the end cell (an obstacle when that cell is blocked). The
+    landing lasts floor(d) layers with probability 1 - frac(d), one more with frac(d). Written without branches
+    in the inner loop (selects), so that it vectorises."""
     T = pol.shape[0]
     H = pol.shape[1]
     nx = pol.shape[2]
     ny = pol.shape[3]
     B = di_t.shape[1]
+    last = bp.shape[0] - 1
     Q = np.empty((B, nx, ny))
     for t in range(T - 1, -1, -1):
         dmt = dm[t]
         tmt = tm[t]
         for h in range(H):
             for b in range(B):
-                di = di_t[h, b]
-                dj = dj_t[h, b]
+                di = di_t[h, b] + pad
+                dj = dj_t[h, b] + pad
                 h1 = h1_t[h, b]
                 f = fl_t[h, b]
                 fr = fr_t[h, b]
-                w0 = (1.0 - fr) * gamma**f
-                w1 = fr * gamma ** (f + 1)
+                g0 = gamma**f
+                g1 = gamma ** (f + 1)
+                w0 = (1.0 - fr) * g0
+                w1 = fr * g1
                 rs = r_step * dur_t[h, b]
                 Va = V[t + f, h1]
                 Vb = V[t + f + 1, h1]
-                la_i = lat_i[h1, 0]
-                la_j = lat_j[h1, 0]
-                lc_i = lat_i[h1, 1]
-                lc_j = lat_j[h1, 1]
-                g0 = gamma**f
-                g1 = gamma ** (f + 1)
+                B0 = bp[min(t + f, last)]
+                B1 = bp[min(t + f + 1, last)]
+                ai = lat_i[h1, 0]
+                aj = lat_j[h1, 0]
+                ci = lat_i[h1, 1]
+                cj = lat_j[h1, 1]
                 bit = np.uint64(1) << np.uint64(h * B + b)
                 Qb = Q[b]
                 for i in range(nx):
+                    a = i + di
                     for j in range(ny):
-                        if ((sm[i, j] | dmt[i, j]) & bit) != 0:
-                            Qb[i, j] = r_obs
-                        elif (tmt[i, j] & bit) != 0:
-                            Qb[i, j] = r_tgt
-                        else:
-                            a = i + di
-                            c = j + dj
-                            w = rs + w0 * Va[a, c] + w1 * Vb[a, c]
-                            sa = _side(blocked, V, a + la_i, c + la_j, t + f, h1, g0, g1, fr, rs, r_obs)
-                            sc = _side(blocked, V, a + lc_i, c + lc_j, t + f, h1, g0, g1, fr, rs, r_obs)
-                            Qb[i, j] = p * w + q * (sa + sc)
+                        c = j + dj
+                        w = rs + w0 * Va[a, c] + w1 * Vb[a, c]
+                        s0 = ((r_obs if B0[a + ai, c + aj] else rs + g0 * Va[a + ai, c + aj])
+                              + (r_obs if B0[a + ci, c + cj] else rs + g0 * Va[a + ci, c + cj]))
+                        s1 = ((r_obs if B1[a + ai, c + aj] else rs + g1 * Vb[a + ai, c + aj])
+                              + (r_obs if B1[a + ci, c + cj] else rs + g1 * Vb[a + ci, c + cj]))
+                        v = p * w + q * ((1.0 - fr) * s0 + fr * s1)
+                        v = r_tgt if (tmt[i, j] & bit) != 0 else v
+                        Qb[i, j] = r_obs if ((sm[i, j] | dmt[i, j]) & bit) != 0 else v
             Vt = V[t, h]
             Pt = pol[t, h]
             for i in range(nx):
@@ -305,31 +299,30 @@ def _backward_kin(blocked, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_
                         if Q[b, i, j] > best:
                             best = Q[b, i, j]
                             a = b
-                    Vt[i, j] = best
+                    Vt[i + pad, j + pad] = best
                     Pt[i, j] = a
 
 
-def _value_array(model: KinematicModel) -> np.ndarray:
-    T = model.horizon
-    nx, ny = model.shape
-    D = model.prims.max_layers
-    V = np.empty((T + D, model.n_headings, nx, ny))
-    V[T:] = model.terminal[None, None]
-    return V
-
-
 def solve_kinematic(model: KinematicModel) -> Solution:
-    """Exact backward induction (compiled). Values (T+D, H, nx, ny): layers >= T hold the terminal value;
-    policy (T, H, nx, ny) int8, the primitive index (:data:`~uavcosim.planner.primitives.PRIM_NAMES`)."""
+    """Exact backward induction (compiled). Values (T+D, H, nx, ny): layers >= T hold the terminal value (a view
+    into the solver's padded array); policy (T, H, nx, ny) int8, the primitive index
+    (:data:`~uavcosim.planner.primitives.PRIM_NAMES`)."""
     t0 = time.perf_counter()
     sm, dm, tm = model.masks()
     ps = model.prims
-    V = _value_array(model)
-    pol = np.empty((model.horizon, model.n_headings) + model.shape, dtype=np.int8)
-    _backward_kin(model.blocked, sm, dm, tm, ps.di, ps.dj, ps.h1, ps.floor_layers, ps.frac, ps.duration_layers, ps.lat_i,
-                  ps.lat_j, ps.tie_order, model.p_forward, 0.5 * (1.0 - model.p_forward), model.reward_target, model.reward_obstacle,
-                  model.reward_step, model.discount, V, pol)
-    return Solution(V, pol, "kinematic", iterations=1, solve_ms=(time.perf_counter() - t0) * 1e3)
+    T = model.horizon
+    nx, ny = model.shape
+    P = PAD
+    Vp = np.zeros((T + ps.max_layers, model.n_headings, nx + 2 * P, ny + 2 * P))
+    Vp[T:, :, P:P + nx, P:P + ny] = model.terminal[None, None]
+    bp = np.ones((T + 1, nx + 2 * P, ny + 2 * P), dtype=np.bool_)
+    bp[:, P:P + nx, P:P + ny] = model.blocked
+    pol = np.empty((T, model.n_headings, nx, ny), dtype=np.int8)
+    _backward_kin(bp, sm, dm, tm, ps.di, ps.dj, ps.h1, ps.floor_layers, ps.frac, ps.duration_layers, ps.lat_i,
+                  ps.lat_j, ps.tie_order, model.p_forward, 0.5 * (1.0 - model.p_forward), model.reward_target,
+                  model.reward_obstacle, model.reward_step, model.discount, Vp, pol, P)
+    return Solution(Vp[:, :, P:P + nx, P:P + ny], pol, "kinematic", iterations=1,
+                    solve_ms=(time.perf_counter() - t0) * 1e3)
 
 
 def q_kinematic(model: KinematicModel, V: np.ndarray, t: int, h: int, i: int, j: int) -> np.ndarray:
@@ -527,7 +520,7 @@ def _q_true(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, 
 
 @njit(cache=True)
 def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, lat_i, lat_j, tie, i0, j0, h0,
-             step, cell, p, q,
+             tau0, step, cell, p, q,
              r_tgt, r_obs, r_step, gamma, max_steps, backtrack, path_i, path_j, path_h, path_b, path_tau):
     """Greedy (backtrack False) or depth-first backtracking (Remark 4's checks on the true clock: the primitive's
     curve free at the layers it passes them, no landing cell revisited) from (i0, j0, h0) at tau = 0.
@@ -553,11 +546,11 @@ def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t,
     best_i[0] = i0
     best_j[0] = j0
     best_h[0] = h0
-    best_tau[0] = 0.0
+    best_tau[0] = tau0
     path_i[0] = i0
     path_j[0] = j0
     path_h[0] = h0
-    path_tau[0] = 0.0
+    path_tau[0] = tau0
     on_path[i0, j0] = True
     n = 0
     expansions = 0
@@ -697,8 +690,10 @@ _TABLES: dict[int, tuple] = {}
 
 
 def extract_kinematic(model: KinematicModel, V: np.ndarray, start_ij: tuple[int, int], start_heading: int,
-                      backtracking: bool = True, max_steps: int | None = None) -> KinematicPath:
-    """Roll out the optimal primitives from ``start_ij`` with heading index ``start_heading`` at layer 0.
+                      backtracking: bool = True, max_steps: int | None = None, tau0: float = 0.0) -> KinematicPath:
+    """Roll out the optimal primitives from ``start_ij`` with heading index ``start_heading`` at layer ``tau0``
+    (a true time in layers: a later start on the same MDP, see :class:`~uavcosim.planner.api.Planner`).
+    ``tau_layers`` and ``times_s`` of the result count from the start (tau0 subtracted).
 
     Each step recomputes Q on the true clock (:func:`_q_true`) instead of reading the policy table at a rounded
     layer: both agree at integer times. With ``backtracking`` the candidates are tried in order of Q and a
@@ -726,11 +721,11 @@ def extract_kinematic(model: KinematicModel, V: np.ndarray, start_ij: tuple[int,
                             ss, sl, ps.di, ps.dj, ps.h1, ps.duration_layers, ps.lat_i, ps.lat_j, ps.tie_order,
                             int(start_ij[0]),
                             int(start_ij[1]),
-                            int(start_heading), ps.step_s, ps.cell_m, model.p_forward,
+                            int(start_heading), float(tau0), ps.step_s, ps.cell_m, model.p_forward,
                             0.5 * (1.0 - model.p_forward), model.reward_target, model.reward_obstacle,
                             model.reward_step, model.discount, max_steps, bool(backtracking), pi_, pj, ph, pb, pt)
     cells = np.column_stack([pi_[:n + 1], pj[:n + 1]])
-    heads, prims, taus = ph[:n + 1].copy(), pb[:n].copy(), pt[:n + 1].copy()
+    heads, prims, taus = ph[:n + 1].copy(), pb[:n].copy(), pt[:n + 1].copy() - float(tau0)
     pts = [((cells[0] + 0.5) * ps.cell_m)[None, :]]
     tms = [np.zeros(1)]
     for k in range(n):
