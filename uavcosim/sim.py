@@ -23,6 +23,7 @@ of forbidden regions, and the planner takes over again from there.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 import sys
@@ -40,14 +41,18 @@ from uavcosim.control.pbc import Measurement, PBCController
 from uavcosim.io.results import Outcome, SimResult, Summary
 from uavcosim.mavlink.shim import Setpoint
 from uavcosim.planner.api import Planner, PlanStatus
+from uavcosim.planner.fallback import least_risk_path
+from uavcosim.planner.intruders import IntruderTracker, predict_tracks
 from uavcosim.planner.flatness import ReferenceStart, build_reference
 from uavcosim.planner.predict import predict_conflicts
 from uavcosim.plants.base import Command, InitialCondition, Limits, Plant, PlantDiverged
-from uavcosim.scenario import Scenario
+from uavcosim.scenario import Fallback, Scenario
 from uavcosim.world import World, intruder_state, rect_clearance
 
 __all__ = ["PlantKind", "make_plant", "simulate", "limits_of", "plan_origin"]
 
+ROLL_REVERSAL_DEADBAND_DEG = 2.0
+"""A roll-reference reversal counts only between signs beyond this magnitude (deg): noise around 0 is not one."""
 REFERENCE_HORIZON_S = 10.0
 """Length (s) of each reference built while replanning."""
 CONFLICT_CHECK_HZ = 10.0
@@ -189,7 +194,8 @@ def _flown(result, prefix_t, prefix_xy) -> _Flown:
                   np.asarray(result.landing_times_s), cells, np.asarray(result.headings))
 
 
-def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe):
+def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe,
+                    omega=None):
     """A kinematic replan at ``t``: (PlanResult, prefix (n, 2) m or None, the new :class:`_Flown` or None).
 
     A lattice plan is a chain of primitives; restarting it from the vehicle's cell every second would restart the
@@ -217,15 +223,24 @@ def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, ta
                 near = abs(wrap_pi(math.atan2(d[1], d[0]) - meas_yaw)) <= COMMIT_HEADING_TOLERANCE_RAD
             if near and len(intr_pos):
                 dt_p = prefix_t - t
-                pred = intr_pos[None, :, :] + dt_p[:, None, None] * intr_vel[None, :, :]
-                sep = np.hypot(*(pred - prefix[:, None, :]).transpose(2, 0, 1))
-                near = bool(np.min(sep) > r_safe)
+                preds = [intr_pos[None, :, :] + dt_p[:, None, None] * intr_vel[None, :, :]]
+                if omega is not None and np.any(omega != 0.0):
+                    preds.append(predict_tracks(intr_pos, intr_vel, omega, dt_p, max_turn_rad=math.pi))
+                near = all(bool(np.min(np.hypot(*(pr - prefix[:, None, :]).transpose(2, 0, 1))) > r_safe)
+                           for pr in preds)
             if near:
                 lead = float(lt[kk] - t)
                 start_xy = (flown.cells[kk].astype(float) + 0.5) * planner.cell_m
                 heading = float(flown.headings[kk]) * math.pi / 4.0
-                res = planner.plan(float(lt[kk]), start_xy, heading, intr_pos + lead * intr_vel, intr_vel,
-                                   target_xy + lead * target_vel, target_vel)
+                if omega is not None and np.any(omega != 0.0):   # the intruders where they will be at the landing
+                    ip = predict_tracks(intr_pos, intr_vel, omega, np.array([lead]))[0]
+                    ang = omega * lead
+                    c, s_ = np.cos(ang), np.sin(ang)
+                    iv = np.column_stack([c * intr_vel[:, 0] - s_ * intr_vel[:, 1], s_ * intr_vel[:, 0] + c * intr_vel[:, 1]])
+                else:
+                    ip, iv = intr_pos + lead * intr_vel, intr_vel
+                res = planner.plan(float(lt[kk]), start_xy, heading, ip, iv, target_xy + lead * target_vel, target_vel,
+                                   intr_turn_rps=omega)
                 if res.reached_target or res.status is PlanStatus.HORIZON:
                     return res, prefix, _flown(res, prefix_t[:-1], prefix[:-1])
     step = math.pi / 4.0
@@ -233,7 +248,7 @@ def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, ta
     near_first = (lo, lo + step) if meas_yaw - lo <= 0.5 * step else (lo + step, lo)
     res = None
     for heading in near_first:
-        r = planner.plan(t, meas_xy, heading, intr_pos, intr_vel, target_xy, target_vel)
+        r = planner.plan(t, meas_xy, heading, intr_pos, intr_vel, target_xy, target_vel, intr_turn_rps=omega)
         if res is None or (r.reached_target and not res.reached_target):
             res = r
         if res.reached_target:
@@ -288,6 +303,7 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
     # per tick: the true state, then (when a command was computed) the reference and the commands
     state_rows: list[tuple[float, ...]] = []
     cmd_rows: list[tuple[float, ...]] = []
+    flag_rows: list[tuple[bool, bool]] = []   # per commanded tick: an intruder in conflict (Eq. 10), on fallback
     plans: list[dict] = []
     replan_ms: list[float] = []
     wall = {"setup": 0.0, "planner": 0.0, "reference": 0.0, "controller": 0.0, "plant": 0.0}
@@ -305,6 +321,9 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
         holds = LongitudinalHolds(sc.uav.altitude_m, sc.uav.speed_mps, p.trim_command, dt, gains=gains)
         reference = None
         flown = None   # the kinematic plan being flown (its primitive in flight is kept: _plan_kinematic)
+        on_fallback = False   # the reference flown is the least-risk fallback (or a held one): no free path
+        tracker = (IntruderTracker(n_intr) if planner.kinematic and sc.planner.turning_intruders and n_intr
+                   else None)
         in_conflict = np.zeros(n_intr, dtype=bool)
         k_last = 0
         target_x, target_y = target_all[:, 0].tolist(), target_all[:, 1].tolist()
@@ -331,6 +350,8 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
             new_conflict = False
             if n_intr and k % check_every == 0:
                 intr_pos, intr_vel = intr_pos_all[k], intr_vel_all[k]
+                if tracker is not None:
+                    tracker.observe(t, intr_pos, intr_vel)
                 pred = predict_conflicts(np.array([meas_x, meas_y]), state.velocity_mps, intr_pos, intr_vel, r_safe,
                                          sc.planner.lookahead_s)
                 new_conflict = bool(np.any(pred.conflict & ~in_conflict))
@@ -340,11 +361,20 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                     (meas_x, meas_y), meas_yaw, meas_roll = sc.uav.position_m, sc.uav.heading_rad, 0.0
                 meas_xy = np.array([meas_x, meas_y])
                 if planner.kinematic:
+                    omega = tracker.turn_rates_rps() if tracker is not None else None
                     result, prefix, new_flown = _plan_kinematic(planner, flown, t, meas_xy, meas_yaw,
                                                                 intr_pos_all[k], intr_vel_all[k], target_all[k],
-                                                                world.target_velocity(), r_safe)
-                    if new_flown is not None:
-                        flown = new_flown
+                                                                world.target_velocity(), r_safe, omega)
+                    if result.reached_target or result.status is PlanStatus.HORIZON:
+                        flown, on_fallback = new_flown, False
+                    else:
+                        failures += 1
+                        on_fallback = True
+                        if sc.planner.fallback is Fallback.LEAST_RISK:
+                            fb, _ = least_risk_path(planner.prims, meas_xy, meas_yaw, intr_pos_all[k],
+                                                    intr_vel_all[k], omega, sc.forbidden, r_safe, planner.margin_m)
+                            result = dataclasses.replace(result, waypoints_m=fb)
+                            flown = None
                 else:
                     origin = plan_origin(meas_xy, plans[-1]["waypoints_m"] if plans else None, sc.grid.cell_m)
                     result = planner.plan(t, origin, meas_yaw, intr_pos_all[k], intr_vel_all[k], target_all[k],
@@ -355,7 +385,7 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                 wall["planner"] += t1 - t0
                 wp = np.asarray(result.waypoints_m, dtype=float)
                 off_grid = str(getattr(result, "status", "")) == "off-grid"
-                if len(wp) < 2:
+                if len(wp) < 2 and not planner.kinematic:
                     failures += 1
                 if len(wp) >= 2 or reference is None or off_grid:
                     if off_grid:  # outside the planner's grid: back to the nearest free cell, then plan again
@@ -384,6 +414,7 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
             cmd = Command(out.aileron_rad, out.rudder_rad, elevator, throttle)
             cmd_rows.append((ref.roll_rad, ref.yaw_rad, ref.x_m, ref.y_m, out.aileron_rad, out.rudder_rad, elevator,
                              throttle))
+            flag_rows.append((bool(in_conflict.any()), on_fallback))
             if mavlink is not None:
                 mavlink.send(Setpoint(t, out.aileron_rad, out.rudder_rad, elevator, throttle, lim.max_aileron_rad,
                                       lim.max_rudder_rad, _MAX_ELEVATOR_RAD, ref.roll_rad, ref.yaw_rad))
@@ -420,13 +451,31 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
     for j in range(n_intr):
         ch[f"intruder{j}_x_m"] = intr_pos_all[:n, j, 0]
         ch[f"intruder{j}_y_m"] = intr_pos_all[:n, j, 1]
+    flags = np.array(flag_rows, dtype=bool).reshape(-1, 2)
     summary = _summarise(sc, ch, outcome, reason, t_reached, plant_name, aircraft, replan_ms, wall, wall_s,
-                         failures, n_intr)
+                         failures, n_intr, flags)
     return SimResult(summary=summary, channels=ch, scenario=sc, plans=tuple(plans))
 
 
+def roll_reversals(roll_ref_deg: np.ndarray, active: np.ndarray, deadband_deg: float = ROLL_REVERSAL_DEADBAND_DEG
+                   ) -> int:
+    """Sign reversals of the roll reference while ``active`` (per-sample bool): a reversal is a change of sign
+    between two samples beyond +-``deadband_deg``, counted only within one stretch of active samples."""
+    count, last = 0, 0
+    for r, a in zip(roll_ref_deg, active, strict=True):
+        if not a:
+            last = 0
+            continue
+        sgn = 1 if r > deadband_deg else -1 if r < -deadband_deg else 0
+        if sgn and last and sgn != last:
+            count += 1
+        if sgn:
+            last = sgn
+    return count
+
+
 def _summarise(sc, ch, outcome, reason, t_reached, plant_name, aircraft, replan_ms, wall, wall_s, failures,
-               n_intr) -> Summary:
+               n_intr, flags) -> Summary:
     xy = np.column_stack([ch["x_m"], ch["y_m"]])
     min_sep = None
     if n_intr:
@@ -455,6 +504,8 @@ def _summarise(sc, ch, outcome, reason, t_reached, plant_name, aircraft, replan_
         max_abs_altitude_error_m=amax(ch["altitude_m"] - sc.uav.altitude_m),
         max_abs_speed_error_mps=amax(ch["speed_mps"] - sc.uav.speed_mps), planner_failures=failures,
         wall_time_breakdown_s={k: round(v, 4) for k, v in wall.items()},
+        roll_reversals_in_conflict=roll_reversals(ch["roll_ref_deg"][:len(flags)], flags[:, 0]),
+        fallback_s=float(np.count_nonzero(flags[:, 1])) / sc.controller.rate_hz,
     )
 
 

@@ -59,6 +59,8 @@ class Summary:
     max_abs_altitude_error_m: float = 0.0
     max_abs_speed_error_mps: float = 0.0
     planner_failures: int = 0
+    roll_reversals_in_conflict: int = 0   # sign reversals of the roll reference while an intruder is in conflict
+    fallback_s: float = 0.0               # seconds flown on a fallback reference (no free path was found)
     wall_time_breakdown_s: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:

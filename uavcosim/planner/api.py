@@ -23,6 +23,7 @@ from uavcosim.planner.mdp import (
     solve_policy_iteration,
     terminal_values,
 )
+from uavcosim.planner.intruders import MIN_TURN_RATE_RPS
 from uavcosim.planner.kinematic import (
     KinematicModel,
     extract_kinematic,
@@ -194,11 +195,20 @@ class Planner:
 
     def plan(self, t_s: float, uav_xy: np.ndarray, uav_heading_rad: float, intr_pos: np.ndarray,
              intr_vel: np.ndarray, target_xy: np.ndarray, target_vel: np.ndarray,
-             avoid: np.ndarray | None = None) -> PlanResult:
+             avoid: np.ndarray | None = None, intr_turn_rps: np.ndarray | None = None) -> PlanResult:
         """Plan from the current measured state at time ``t_s`` (s); positions m, velocities m/s, heading rad.
 
-        ``avoid``: optional (nx, ny) bool, cells to treat as blocked in this plan only (the caller's repair of a
-        plan its vehicle could not fly); the start cell is never blocked by it.
+        Args:
+            avoid: optional (nx, ny) bool, cells to treat as blocked in this plan only (the caller's repair of a
+                plan its vehicle could not fly); the start cell is never blocked by it.
+            intr_turn_rps: optional (K,) estimated intruder turn rates (rad/s); the kinematic model then also
+                keeps clear of each turning intruder's arc (the paper model predicts straight lines only).
+
+        Returns:
+            The :class:`PlanResult`.
+
+        Raises:
+            PlannerInputError: a non-finite UAV position.
         """
         t0 = time.perf_counter()
         sp = self.spec
@@ -213,9 +223,11 @@ class Planner:
             static = self.static | np.asarray(avoid, dtype=bool).reshape(self.nx, self.ny)
             static[start[0], start[1]] = self.static[start[0], start[1]]
         if self.kinematic:
+            omega = (np.zeros(len(np.asarray(intr_pos).reshape(-1, 2))) if intr_turn_rps is None
+                     else np.asarray(intr_turn_rps, dtype=float).reshape(-1))
             return self._plan_kinematic(t_s, start, uav_heading_rad, static, np.asarray(intr_pos, dtype=float),
                                         np.asarray(intr_vel, dtype=float), np.asarray(target_xy, dtype=float),
-                                        np.asarray(target_vel, dtype=float), t0)
+                                        np.asarray(target_vel, dtype=float), t0, omega)
         occ = build_occupancy(static, self.n_layers, sp.step_s, self.cell_m,
                               np.asarray(intr_pos, dtype=float).reshape(-1, 2),
                               np.asarray(intr_vel, dtype=float).reshape(-1, 2), sp.safety_distance_m,
@@ -251,11 +263,12 @@ class Planner:
 
 
     def _kinematic_world(self, t_s: float, static: np.ndarray, intr_pos: np.ndarray, intr_vel: np.ndarray,
-                         target_xy: np.ndarray, target_vel: np.ndarray) -> tuple:
+                         target_xy: np.ndarray, target_vel: np.ndarray, omega: np.ndarray) -> tuple:
         """(occupancy, model) of the kinematic MDP for a plan starting at ``t_s``."""
         sp = self.spec
         occ = build_occupancy(static, self.n_layers, sp.step_s, self.cell_m, intr_pos.reshape(-1, 2),
-                              intr_vel.reshape(-1, 2), sp.safety_distance_m, target_xy, target_vel)
+                              intr_vel.reshape(-1, 2), sp.safety_distance_m, target_xy, target_vel,
+                              intr_turn_rps=omega)
         t_last = occ.target_ij[-1]
         if t_last[0] < 0:
             on = np.flatnonzero(occ.target_ij[:, 0] >= 0)
@@ -266,16 +279,17 @@ class Planner:
                                              static_mask=smask)
 
     def _still_valid(self, t_s: float, static: np.ndarray, intr_pos: np.ndarray, intr_vel: np.ndarray,
-                     target_xy: np.ndarray, target_vel: np.ndarray) -> float | None:
+                     target_xy: np.ndarray, target_vel: np.ndarray, omega: np.ndarray) -> float | None:
         """The layer offset at which the last kinematic solution can serve a plan starting at ``t_s``, or None.
 
         A solution is the value of the time-expanded MDP from its solve time on; a plan that starts later is a
         sub-problem of the same DAG as long as the world evolves as that MDP predicted: the same static cells,
         every intruder and the target where their constant-velocity prediction put them (within
         :data:`REUSE_POSITION_TOL_M` and :data:`REUSE_VELOCITY_TOL_MPS`), and no more than
-        :data:`REUSE_MAX_S` later (the horizon shrinks by the offset). Then only the path is extracted again."""
+        :data:`REUSE_MAX_S` later (the horizon shrinks by the offset); never while an intruder turns (its arc moves
+        with every new estimate). Then only the path is extracted again."""
         k = self._kin_last
-        if k is None or k["static"] is not static:
+        if k is None or k["static"] is not static or np.any(np.abs(omega) > MIN_TURN_RATE_RPS):
             return None
         dt = t_s - k["t_s"]
         if not (0.0 <= dt <= REUSE_MAX_S) or intr_pos.shape != k["intr_pos"].shape:
@@ -291,14 +305,14 @@ class Planner:
 
     def _plan_kinematic(self, t_s: float, start: np.ndarray, heading_rad: float, static: np.ndarray,
                         intr_pos: np.ndarray, intr_vel: np.ndarray, target_xy: np.ndarray, target_vel: np.ndarray,
-                        t0: float) -> PlanResult:
+                        t0: float, omega: np.ndarray) -> PlanResult:
         """Solve the kinematic MDP (or reuse the last solution, :meth:`_still_valid`) and roll it out on the true
         clock (:mod:`uavcosim.planner.kinematic`)."""
         sp = self.spec
         intr_pos, intr_vel = intr_pos.reshape(-1, 2), intr_vel.reshape(-1, 2)
-        tau0 = self._still_valid(t_s, static, intr_pos, intr_vel, target_xy, target_vel)
+        tau0 = self._still_valid(t_s, static, intr_pos, intr_vel, target_xy, target_vel, omega)
         if tau0 is None:
-            occ, model = self._kinematic_world(t_s, static, intr_pos, intr_vel, target_xy, target_vel)
+            occ, model = self._kinematic_world(t_s, static, intr_pos, intr_vel, target_xy, target_vel, omega)
             t1 = time.perf_counter()
             sol, reused = self._solve(model)
             self._kin_last = {"t_s": float(t_s), "static": static, "intr_pos": intr_pos.copy(),

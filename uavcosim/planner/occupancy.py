@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from uavcosim.airframe import G_MPS2
+from uavcosim.planner.intruders import MIN_TURN_RATE_RPS, hypotheses
 from uavcosim.scenario import Rect, Scenario
 
 __all__ = [
@@ -125,13 +126,22 @@ class Occupancy:
 
 def build_occupancy(static: np.ndarray, n_layers: int, step_s: float, cell_m: float,
                     intr_pos: np.ndarray, intr_vel: np.ndarray, safety_m: float,
-                    target_xy: np.ndarray, target_vel: np.ndarray) -> Occupancy:
-    """Occupancy for ``n_layers`` (= T + 1) layers, from the current measured intruder and target states."""
+                    target_xy: np.ndarray, target_vel: np.ndarray,
+                    intr_turn_rps: np.ndarray | None = None) -> Occupancy:
+    """Occupancy for ``n_layers`` (= T + 1) layers, from the current measured intruder and target states.
+
+    ``intr_turn_rps`` (K,), optional: estimated turn rates; an intruder turning faster than
+    :data:`~uavcosim.planner.intruders.MIN_TURN_RATE_RPS` occupies its arc as well as its constant-velocity line
+    (:func:`~uavcosim.planner.intruders.hypotheses`); ``intruder_xy`` then holds every hypothesis (T+1, M, 2).
+    """
     nx, ny = static.shape
     times = np.arange(n_layers, dtype=float) * step_s
     p = np.asarray(intr_pos, dtype=float).reshape(-1, 2)
     v = np.asarray(intr_vel, dtype=float).reshape(-1, 2)
-    tracks = p[None, :, :] + times[:, None, None] * v[None, :, :]        # (T+1, K, 2)
+    if intr_turn_rps is not None and p.shape[0] and np.any(np.abs(intr_turn_rps) > MIN_TURN_RATE_RPS):
+        tracks = hypotheses(p, v, np.asarray(intr_turn_rps, dtype=float), times).tracks_m
+    else:
+        tracks = p[None, :, :] + times[:, None, None] * v[None, :, :]        # (T+1, K, 2)
     blocked = np.empty((n_layers, nx, ny), dtype=bool)
     blocked[:] = static[None, :, :]
     radius = safety_m + 0.5 * math.sqrt(2.0) * cell_m
