@@ -60,6 +60,8 @@ def _load_with_overrides(args: argparse.Namespace):
         changes["planner.solver"] = Solver(args.solver)
     if getattr(args, "terminal", None):
         changes["planner.terminal_value"] = TerminalValue(args.terminal)
+    if getattr(args, "model", None):
+        changes["planner.model"] = args.model
     if getattr(args, "seed", None) is not None:
         changes["seed"] = args.seed
     return replace(sc, **changes) if changes else sc
@@ -149,6 +151,8 @@ def _add_planner_flags(s: argparse.ArgumentParser) -> None:
     s.add_argument("--solver", choices=["policy-iteration", "fast"], help="override planner.solver")
     s.add_argument("--terminal", choices=["zero", "euclidean", "cost-to-go"],
                    help="override planner.terminal_value")
+    s.add_argument("--model", choices=["kinematic", "paper"],
+                   help="override planner.model: the kinematic MDP (default) or the paper's grid MDP")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -185,7 +185,7 @@ class PlannerSpec:
     solver: Solver = Solver.FAST
     lookahead_s: float = 60.0        # conflict prediction window (t_cpa in [0, lookahead_s])
     heading_in_state: bool = False   # state (cell, heading, t): heading continuity by construction
-    model: PlannerModel = PlannerModel.PAPER
+    model: PlannerModel = PlannerModel.KINEMATIC
     headings: int = 8                # kinematic model: number of discrete headings (8 or 16)
     turning_intruders: bool = True   # also predict each intruder along an arc at its estimated turn rate
     keep_side: bool = True           # keep the side an intruder is passed on unless the other is clearly better
@@ -506,15 +506,22 @@ def _is_integer_ratio(a: float, b: float) -> bool:
     return abs(r - round(r)) <= 1e-9 * max(1.0, abs(r)) and round(r) >= 1
 
 
+BYTES_PER_STATE_PI = 700
+"""Policy iteration's bytes per state of the flattened MDP: successors and probabilities per action (int64 and
+float64), rewards, and the sparse matrices built from them (measured about 600 on the paper model)."""
+
+
 def planner_memory_bytes(sc: Scenario) -> int:
-    """Estimated bytes of the planner's tables: cells x layers (x 8 headings if in the state)."""
+    """Estimated bytes of the planner's tables: cells x layers (x headings when the heading is in the state),
+    times the bytes per state of the solver (policy iteration flattens the MDP: :data:`BYTES_PER_STATE_PI`)."""
     nx, ny = sc.grid.size
     layers = sc.planner.horizon_steps + 1
+    per_state = BYTES_PER_STATE_PI if sc.planner.solver is Solver.POLICY_ITERATION else BYTES_PER_STATE
     if sc.planner.model is PlannerModel.KINEMATIC:
         mult = sc.planner.headings
     else:
         mult = 8 if sc.planner.heading_in_state else 1
-    return nx * ny * layers * mult * BYTES_PER_STATE
+    return nx * ny * layers * mult * per_state
 
 
 def validate(sc: Scenario) -> Scenario:
