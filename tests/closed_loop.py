@@ -1,0 +1,90 @@
+"""Checks shared by the closed-loop tests, written independently of the code under test.
+
+Everything here is recomputed from a run's logged channels (true, not noisy, positions and attitudes) and the
+scenario's geometry, with plain Python / numpy; nothing calls ``uavcosim.world`` or ``uavcosim.sim`` helpers.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from uavcosim.io.results import BASE_CHANNELS
+
+TRACKING_BOUND_DEG = 3.0   # the paper's +-3 deg roll and yaw tracking
+LIMIT_SLACK_DEG = 1e-9     # the saturation is exact up to rounding
+
+
+def tracking_errors_deg(result) -> tuple[float, float]:
+    """(max |roll - roll_ref|, max |wrapped yaw - yaw_ref|) over the run (deg)."""
+    roll = np.asarray(result["roll_deg"]) - np.asarray(result["roll_ref_deg"])
+    yaw = np.asarray(result["yaw_deg"]) - np.asarray(result["yaw_ref_deg"])
+    yaw = np.array([math.remainder(float(v), 360.0) for v in yaw])
+    return float(np.max(np.abs(roll))), float(np.max(np.abs(yaw)))
+
+
+def tracks_within(result, bound_deg: float = TRACKING_BOUND_DEG) -> bool:
+    """The tracking predicate of every closed-loop acceptance test."""
+    roll, yaw = tracking_errors_deg(result)
+    return roll <= bound_deg and yaw <= bound_deg
+
+
+def deflections_within_limits(result) -> bool:
+    """Aileron and rudder within the scenario's Eq. 6 limits at every tick."""
+    c = result.scenario.controller
+    return bool(np.all(np.abs(result["aileron_deg"]) <= c.max_aileron_deg + LIMIT_SLACK_DEG)
+                and np.all(np.abs(result["rudder_deg"]) <= c.max_rudder_deg + LIMIT_SLACK_DEG))
+
+
+def assert_closed_loop_bounds(result, bound_deg: float = TRACKING_BOUND_DEG) -> None:
+    """Finite channels, deflections within limits, roll and yaw tracked within ``bound_deg``."""
+    for name in BASE_CHANNELS:
+        assert np.all(np.isfinite(result[name])), name
+    c = result.scenario.controller
+    assert deflections_within_limits(result), (np.max(np.abs(result["aileron_deg"])), c.max_aileron_deg,
+                                               np.max(np.abs(result["rudder_deg"])), c.max_rudder_deg)
+    roll, yaw = tracking_errors_deg(result)
+    assert roll <= bound_deg and yaw <= bound_deg, (roll, yaw)
+
+
+# ----------------------------------------------------------------------------- independent verdict
+
+
+def signed_clearance_m(rect, x: float, y: float) -> float:
+    """Distance from (x, y) to an axis-aligned rectangle; inside, minus the depth to its nearest edge."""
+    (x0, y0), (x1, y1) = rect.min_m, rect.max_m
+    if x0 <= x <= x1 and y0 <= y <= y1:
+        return -min(x - x0, x1 - x, y - y0, y1 - y)
+    dx = max(x0 - x, 0.0, x - x1)
+    dy = max(y0 - y, 0.0, y - y1)
+    return math.hypot(dx, dy)
+
+
+def intruder_xy(spec, t_s: float) -> tuple[float, float]:
+    """Position of an intruder at ``t_s``: straight legs, the velocity changing at each maneuver."""
+    x, y = spec.position_m
+    vx, vy = spec.velocity_mps
+    t_prev = 0.0
+    for m in spec.maneuvers:
+        if m.at_s >= t_s:
+            break
+        x, y = x + vx * (m.at_s - t_prev), y + vy * (m.at_s - t_prev)
+        t_prev = m.at_s
+        vx, vy = m.velocity_mps
+    return x + vx * (t_s - t_prev), y + vy * (t_s - t_prev)
+
+
+def expected_verdict(sc, t_s, x_m, y_m) -> tuple[float | None, float | None, bool]:
+    """(min clearance to the forbidden rectangles, min separation to the intruders, collision_free) from the
+    logged true positions and the scenario geometry."""
+    clear = None
+    if sc.forbidden:
+        clear = min(signed_clearance_m(r, float(x), float(y)) for r in sc.forbidden for x, y in zip(x_m, y_m,
+                                                                                                   strict=True))
+    sep = None
+    if sc.intruders:
+        sep = min(math.dist(intruder_xy(it, float(t)), (float(x), float(y)))
+                  for it in sc.intruders for t, x, y in zip(t_s, x_m, y_m, strict=True))
+    free = (clear is None or clear >= 0.0) and (sep is None or sep >= sc.planner.safety_distance_m)
+    return clear, sep, free
