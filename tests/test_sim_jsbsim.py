@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.closed_loop import expected_verdict
 from tests.conftest import SCENARIOS
 from tests.test_sim_simplified import assert_invariants
 from uavcosim import load_scenario, replace, simulate
@@ -27,6 +28,8 @@ def test_every_scenario_flies_on_jsbsim(runs, path):
     assert_invariants(r)
     assert s.outcome == "reached_target", (s.outcome, s.reason)
     assert s.collision_free, (s.min_forbidden_clearance_m, s.min_intruder_separation_m)
+    clear, sep, free = expected_verdict(r.scenario, r["t_s"], r["x_m"], r["y_m"])
+    assert free, (clear, sep)
     assert s.max_abs_roll_deg <= r.scenario.controller.max_roll_deg
     assert np.max(np.abs(r["altitude_m"] - r.scenario.uav.altitude_m)) <= ALTITUDE_BOUND_M
     assert np.max(np.abs(r["speed_mps"] - r.scenario.uav.speed_mps)) <= SPEED_BOUND_MPS
@@ -38,8 +41,11 @@ def test_local_minimum_without_backtracking_fails_on_jsbsim():
     sc = replace(load_scenario("scenarios/local_minimum.toml"), **{"planner.backtracking": False})
     r = simulate(sc, plant="jsbsim", progress=False)
     assert_invariants(r)
+    # as on the simplified plant: carried into the U, circling in it until the time runs out (measured: -30 m)
     assert not r.success
-    assert r.summary.outcome == "timeout" or not r.summary.collision_free
+    assert r.summary.outcome == "timeout" and not r.summary.collision_free
+    clear, _, free = expected_verdict(sc, r["t_s"], r["x_m"], r["y_m"])
+    assert not free and clear < -10.0 and r.summary.min_forbidden_clearance_m == pytest.approx(clear, abs=1e-6)
 
 
 def test_c172x_flies_case1_by_name():
@@ -55,9 +61,13 @@ def test_c172x_flies_case1_by_name():
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
 @pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
 def test_outcome_is_robust_to_the_noise_seed(path, plant):
-    """Five other noise seeds: the same outcome (reached, collision-free). 20 seeds each were checked by hand:
+    """Five other noise seeds: the same outcome (reached, collision-free by the recomputed verdict, tracked within
+    3 deg). 20 seeds each were checked by hand:
     all 160 runs reached collision-free (docs/reproduction.md)."""
     sc = load_scenario(path)
     for seed in (101, 202, 303, 404, 505):
         r = simulate(replace(sc, seed=seed), plant=plant, progress=False)
         assert r.success, (seed, r.summary.outcome, r.summary.reason, r.summary.min_forbidden_clearance_m)
+        clear, sep, free = expected_verdict(r.scenario, r["t_s"], r["x_m"], r["y_m"])
+        assert free, (seed, clear, sep)
+        assert_invariants(r)   # roll and yaw within 3 deg (measured <= 0.6), deflections within limits

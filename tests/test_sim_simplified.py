@@ -10,9 +10,9 @@ import sys
 import numpy as np
 import pytest
 
+from tests.closed_loop import assert_closed_loop_bounds, expected_verdict, intruder_xy, tracks_within
 from tests.conftest import SCENARIOS
 from uavcosim import load_scenario, replace, simulate
-from uavcosim.io.results import BASE_CHANNELS
 
 SUMMARY_KEYS = {"scenario", "plant", "aircraft", "seed", "outcome", "reason", "collision_free",
                 "min_intruder_separation_m", "min_forbidden_clearance_m", "time_to_target_s", "max_abs_roll_deg",
@@ -23,12 +23,9 @@ CSV_KEYS = {"t_s", "x_m", "y_m", "altitude_m", "speed_mps", "roll_deg", "roll_re
 
 
 def assert_invariants(result):
-    """Checked on every run: deflections within Eq. 6 limits, finite channels."""
-    sc = result.scenario
-    assert np.all(np.abs(result["aileron_deg"]) <= sc.controller.max_aileron_deg + 1e-9)
-    assert np.all(np.abs(result["rudder_deg"]) <= sc.controller.max_rudder_deg + 1e-9)
-    for name in BASE_CHANNELS:
-        assert np.all(np.isfinite(result[name])), name
+    """Checked on every closed-loop acceptance run: finite channels, deflections within the Eq. 6 limits, roll
+    and yaw tracked within the paper's 3 deg (recomputed from the channels: ``tests/closed_loop.py``)."""
+    assert_closed_loop_bounds(result)
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +40,8 @@ def test_every_scenario_flies_on_the_simplified_plant(runs, path):
     assert_invariants(r)
     assert s.outcome == "reached_target", (s.outcome, s.reason)
     assert s.collision_free, (s.min_forbidden_clearance_m, s.min_intruder_separation_m)
+    clear, sep, free = expected_verdict(r.scenario, r["t_s"], r["x_m"], r["y_m"])
+    assert free, (clear, sep)
     assert s.max_abs_roll_deg <= r.scenario.controller.max_roll_deg
     assert s.time_to_target_s is not None and s.time_to_target_s <= r.scenario.duration_s
     # the run really ended at the target
@@ -54,7 +53,12 @@ def test_local_minimum_needs_backtracking_in_closed_loop():
     sc = load_scenario("scenarios/local_minimum.toml")
     plain = simulate(replace(sc, **{"planner.backtracking": False}), plant="simplified", progress=False)
     assert_invariants(plain)
-    assert plain.summary.outcome != "reached_target" or not plain.summary.collision_free
+    # without backtracking the plain MDP leads into the U and the vehicle is carried into it, then circles
+    # inside it until the time runs out (measured: clearance -30 m, timeout at 150 s)
+    s = plain.summary
+    assert s.outcome == "timeout" and not s.collision_free and not plain.success
+    clear, _, free = expected_verdict(sc, plain["t_s"], plain["x_m"], plain["y_m"])
+    assert not free and s.min_forbidden_clearance_m == pytest.approx(clear, abs=1e-6) and clear < -10.0
 
 
 def test_outputs_as_design_fixes_them(tmp_path, runs):
@@ -67,10 +71,16 @@ def test_outputs_as_design_fixes_them(tmp_path, runs):
     assert {"intruder0_x_m", "intruder0_y_m"} <= set(header)
     for fig in ("trajectory.png", "separation.png", "attitude.png", "deflections.png"):
         assert (tmp_path / fig).stat().st_size > 10_000
-    # the true positions: the separation in the CSV is the summary's
+    # the CSV holds the run's channels (9 significant digits), and the true positions in it give the summary's
+    # separation when the intruder is placed from the scenario itself, not from the CSV
     data = np.genfromtxt(tmp_path / "timeseries.csv", delimiter=",", names=True)
-    sep = np.hypot(data["intruder0_x_m"] - data["x_m"], data["intruder0_y_m"] - data["y_m"]).min()
+    for name in ("t_s", "x_m", "y_m", "roll_deg", "aileron_deg", "intruder0_x_m"):
+        np.testing.assert_allclose(data[name], r[name], rtol=1e-8, atol=1e-6)
+    it = r.scenario.intruders[0]
+    sep = min(math.dist(intruder_xy(it, t), (x, y)) for t, x, y in zip(data["t_s"], data["x_m"], data["y_m"],
+                                                                       strict=True))
     assert sep == pytest.approx(summary["min_intruder_separation_m"], abs=1e-3)
+    assert summary["collision_free"] is (sep >= r.scenario.planner.safety_distance_m)
 
 
 def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path):
@@ -118,14 +128,45 @@ def test_new_conflict_from_a_maneuver_triggers_an_immediate_replan():
     assert r["intruder0_x_m"][k] == pytest.approx(1600.0 - 29.75 * 3.5)
     assert r["intruder0_y_m"][k] == pytest.approx(900.0 + 10.0 * 11.5 - 20.75 * 3.5)
     assert r.summary.collision_free
+    assert_invariants(r)
 
 
-def test_realtime_pacing_never_runs_ahead_of_the_wall_clock():
+class _FakeClock:
+    """Stands in for the ``time`` module in ``uavcosim.sim``: the wall clock advances by ``cost_s`` per reading
+    (the loop's own work) and by exactly what is slept."""
+
+    def __init__(self, cost_s: float):
+        self.now, self.cost_s, self.slept = 0.0, cost_s, []
+
+    def perf_counter(self) -> float:
+        self.now += self.cost_s
+        return self.now
+
+    def sleep(self, s: float) -> None:
+        assert s > 0.0
+        self.slept.append(s)
+        self.now += s
+
+
+@pytest.mark.parametrize(("cost_s", "keeps_up"), [(1e-3, True), (5e-3, False)])
+def test_realtime_pacing_never_runs_ahead_of_the_wall_clock(monkeypatch, cost_s, keeps_up):
+    """A deterministic clock instead of the machine's (each clock reading costs ``cost_s``; the loop reads it
+    5-7 times per 20 ms tick): the loop sleeps just enough that simulated time never runs ahead of the wall
+    clock, and not at all when it is slower than real time. (Wall-clock timings live in ``uavcosim bench``.)"""
+    import uavcosim.sim as sim_module
+
     sc = replace(load_scenario("scenarios/case1_static.toml"), duration_s=1.0)
+    clock = _FakeClock(cost_s)
+    monkeypatch.setattr(sim_module, "time", clock)
     r = simulate(sc, plant="simplified", progress=False, realtime=True)
     assert r.summary.sim_time_s == pytest.approx(1.0)
-    assert r.summary.wall_time_s >= 0.98    # a lower bound only: a loaded machine may be slower, never faster
-    assert r.summary.realtime_factor <= 1.02
+    assert r.summary.wall_time_s >= 1.0                  # never ahead of the wall clock
+    if keeps_up:
+        assert len(clock.slept) == 50                    # it waited on every one of the 50 ticks
+        assert r.summary.wall_time_s <= 1.0 + 10 * cost_s  # and only until the tick was due
+    else:
+        assert not clock.slept
+        assert r.summary.wall_time_s >= 50 * 5 * cost_s
 
 
 def test_plan_origin_keeps_the_plans_cell_near_its_edge():
@@ -161,6 +202,8 @@ def test_a_vehicle_carried_off_the_grid_heads_back_for_the_target():
     assert r["y_m"].min() < 0.0                       # it really left the grid
     assert any(p["status"] == "off-grid" for p in r.plans)
     assert r.summary.outcome == "reached_target", r.summary.reason
+    assert r.success
+    assert_invariants(r)
 
 
 def test_plan_check_repair_keeps_the_flown_path_out_of_a_block(monkeypatch):
@@ -174,9 +217,15 @@ def test_plan_check_repair_keeps_the_flown_path_out_of_a_block(monkeypatch):
     sc = parse_scenario(json.loads(open("tests/data/turn_repair.json").read()), "tests/data/turn_repair.json")
     repaired = simulate(sc, plant="simplified", progress=False)
     assert repaired.summary.outcome == "reached_target" and repaired.summary.collision_free
+    assert_invariants(repaired)
     monkeypatch.setattr(sim_module, "REPAIR_ATTEMPTS", 0)
     plain = simulate(sc, plant="simplified", progress=False)
-    assert plain.summary.min_forbidden_clearance_m < 0.0
+    s = plain.summary
+    # it still arrives, but through the block: a failure, and the verdict says so
+    assert s.outcome == "reached_target" and not s.collision_free and not plain.success
+    clear, _, free = expected_verdict(sc, plain["t_s"], plain["x_m"], plain["y_m"])
+    assert not free and clear < -30.0                     # measured -37.3 m
+    assert s.min_forbidden_clearance_m == pytest.approx(clear, abs=1e-6)
 
 
 def test_divergence_ends_the_run_with_its_reason_and_complete_outputs(tmp_path):
@@ -201,3 +250,41 @@ def test_divergence_ends_the_run_with_its_reason_and_complete_outputs(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text())["outcome"] == "diverged"
     assert len((tmp_path / "timeseries.csv").read_text().splitlines()) == len(r["t_s"]) + 1
     assert (tmp_path / "trajectory.png").exists()
+
+
+@pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
+def test_saturation_scenario_drives_both_surfaces_to_their_limits(plant):
+    """tests/data/saturation.toml (Case 2 with 1.4 deg aileron and 2 deg rudder limits): both surfaces sit on
+    their limits for dozens of ticks (measured: ~76 aileron and 26-38 rudder ticks), so the limit check can
+    fail; the saturation holds them there exactly and the aircraft still tracks within 3 deg (measured
+    <= 1.2 deg) and arrives collision-free."""
+    r = simulate(load_scenario("tests/data/saturation.toml"), plant=plant, progress=False)
+    c = r.scenario.controller
+    at_aileron_limit = np.abs(r["aileron_deg"]) >= c.max_aileron_deg - 1e-9
+    at_rudder_limit = np.abs(r["rudder_deg"]) >= c.max_rudder_deg - 1e-9
+    assert at_aileron_limit.sum() >= 20 and at_rudder_limit.sum() >= 10, (at_aileron_limit.sum(),
+                                                                         at_rudder_limit.sum())
+    assert_invariants(r)
+    assert r.success, (r.summary.outcome, r.summary.reason)
+
+
+@pytest.mark.parametrize("surface", ["aileron", "rudder"])
+def test_a_flipped_surface_sign_fails_the_tracking_bound(monkeypatch, surface):
+    """The tracking predicate of the acceptance tests is not vacuous: with the controller's aileron (or rudder)
+    sign flipped, Case 1 no longer tracks within 3 deg, although the run may still reach the target."""
+    from uavcosim.control import pbc
+
+    sc = load_scenario("scenarios/case1_static.toml")
+    good = simulate(sc, plant="simplified", progress=False)
+    assert tracks_within(good)
+    original = pbc.PBCController.command
+
+    def flipped(self, meas, ref, terms):
+        out = original(self, meas, ref, terms)
+        if surface == "aileron":
+            return out._replace(aileron_rad=-out.aileron_rad)
+        return out._replace(rudder_rad=-out.rudder_rad)
+
+    monkeypatch.setattr(pbc.PBCController, "command", flipped)
+    bad = simulate(sc, plant="simplified", progress=False)
+    assert not tracks_within(bad)
