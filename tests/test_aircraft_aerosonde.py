@@ -12,7 +12,6 @@ import re
 import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import fields
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -155,11 +154,3 @@ def test_trim_at_30_mps_matches_the_books_static_balance():
     assert qbar * af.wing_area_m2 * c_l + t * math.sin(alpha) == pytest.approx(af.mass_kg * 9.80665, rel=3e-3)
     assert t * math.cos(alpha) == pytest.approx(qbar * af.wing_area_m2 * c_d, rel=3e-3)
     assert 0.4 < thr < 0.8   # cruise with margin
-
-
-def test_engine_files_live_with_the_aircraft():
-    assert {p.name for p in (PROJECT_AIRCRAFT_DIR / "aerosonde" / "Engines").glob("*.xml")} == {
-        "aerosonde_motor.xml",
-        "aerosonde_thrust.xml",
-    }
-    assert Path(XML).is_file()

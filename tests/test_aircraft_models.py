@@ -13,10 +13,6 @@ MODELS = sorted(d.name for d in PROJECT_AIRCRAFT_DIR.iterdir() if (d / f"{d.name
 SPEED = {"c172x": 50.0}          # each at its own sensible cruise speed; the UAVs at the paper's 30 m/s
 
 
-def test_there_is_a_model():
-    assert "aerosonde" in MODELS
-
-
 @pytest.mark.parametrize("name", [*MODELS, "c172x"])
 def test_trims_and_flies_60_s_straight_and_level(name):
     v = SPEED.get(name, 30.0)

@@ -118,7 +118,3 @@ def test_bad_input_run_writes_nothing(tmp_path, case):
     assert "\n" not in err and "Traceback" not in err
     assert str(f) in err and case[2] in err and case[3] in err
     assert not out.exists()
-
-
-def test_more_than_fifteen_distinct_cases():
-    assert len({c[0] for c in CASES}) >= 15

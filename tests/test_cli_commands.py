@@ -46,7 +46,10 @@ def test_compare_writes_table_and_overlays(tmp_path):
     r = _run("compare", "scenarios/local_minimum.toml", "--out", str(out))
     assert r.returncode == 0, r.stderr
     doc = json.loads((out / "compare.json").read_text())
-    assert doc["gap"]["max_position_m"] <= 30.0
+    # measured 1.07 m, 0.63 deg, 0.06 deg over 32.6 s of common flight: about 2x margin on each
+    gap = doc["gap"]
+    assert gap["max_position_m"] <= 2.2 and gap["max_heading_deg"] <= 1.3 and gap["max_roll_deg"] <= 0.15, gap
+    assert gap["common_s"] >= 30.0
     assert set(doc["runs"]) == {"simplified", "jsbsim"}
     assert "max position gap" in (out / "compare.md").read_text()
     for f in ("overlay_trajectory.png", "overlay_attitude.png", "timeseries_jsbsim.csv", "timeseries_simplified.csv"):
@@ -58,10 +61,17 @@ def test_bench_loop_quick(tmp_path):
     r = _run("bench", "loop", "--quick", "--out", str(out))
     assert r.returncode == 0, r.stderr
     rows = json.loads(out.read_text())
-    assert {row["case"] for row in rows} >= {"case1_static", "case3_cluttered"}
+    assert [row["case"] for row in rows] == ["case1_static", "case2_tracking", "case3_cluttered", "local_minimum"]
     for row in rows:
-        assert row["loop_wall_s"] > 0 and row["bare_jsbsim_wall_s"] > 0 and row["loop_over_bare"] > 0
-    assert "loop/bare" in r.stdout
+        # --quick flies 5 s of each case once: a timeout with a replan every second
+        assert row["outcome"] == "timeout" and row["sim_time_s"] == 5.0 and row["repeats"] == 1
+        assert row["replans"] >= 5
+        # the reported ratios are of the reported times (no timing is asserted: that is the bench's job)
+        assert row["loop_over_bare"] == pytest.approx(row["loop_wall_s"] / row["bare_jsbsim_wall_s"], abs=0.01,
+                                                      rel=0.01)
+        assert row["realtime_factor"] == pytest.approx(row["sim_time_s"] / row["loop_wall_s"], abs=0.1, rel=0.01)
+        assert sum(row["wall_time_breakdown_s"].values()) >= row["loop_wall_s"] * 0.5
+    assert "loop/bare" in r.stdout and "reference build" in r.stdout
 
 
 @pytest.mark.parametrize("flag", [["--flightgear", "localhost:99999"], ["--flightgear", "nohost"]])

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -250,28 +249,6 @@ def test_cross_track_bounded_on_45_deg_paths(h0, legs):
     """Paths with 45-deg turns and legs of >= 5 cells: within two cells of the polyline."""
     w = grid_path(h0, legs)
     assert path_ct(build_reference(w, 0.0, on_path_start(w), V, PHI_MAX), w).max() <= 2 * CELL
-
-
-def test_fast_enough():
-    """Build well under 5 ms for 100 waypoints; sample() a few microseconds (it is called at 50 Hz)."""
-    w = grid_path(0, [(20, 1), (20, -1), (20, 1), (20, -1), (19, 0)])
-    assert len(w) == 100
-    start = on_path_start(w)
-    build_reference(w, 0.0, start, V, PHI_MAX)   # compile / load the numba cache
-    builds = []
-    for _ in range(20):   # best of 20: robust to a loaded machine
-        t0 = time.perf_counter()
-        ref = build_reference(w, 0.0, start, V, PHI_MAX)
-        builds.append(time.perf_counter() - t0)
-    build_ms = min(builds) * 1e3
-    samples = []
-    for rep in range(5):
-        t0 = time.perf_counter()
-        for k in range(4000):
-            ref.sample(rep + k * 0.005)
-        samples.append((time.perf_counter() - t0) / 4000 * 1e6)
-    sample_us = min(samples)
-    assert build_ms < 5.0 and sample_us < 20.0, (build_ms, sample_us)
 
 
 def test_xy_many_equals_sample_many_positions():

@@ -57,9 +57,31 @@ def test_rc_override_pwm():
     assert pwm(5.0) == 1900 and pwm(-5.0) == 1100
 
 
-def test_quaternion_is_unit():
-    q = euler_to_quaternion(0.3, -0.2, 2.0)
+def _rot(q):
+    w, x, y, z = q
+    return [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+
+
+def _zyx(roll, pitch, yaw):
+    """Body-to-NED rotation R = Rz(yaw) Ry(pitch) Rx(roll), written out element by element."""
+    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw),
+                              math.sin(yaw))
+    return [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr]]
+
+
+@pytest.mark.parametrize("angles", [(0.3, -0.2, 2.0), (-1.2, 0.7, -2.9), (0.0, 0.0, math.pi / 2)])
+def test_quaternion_is_the_zyx_rotation(angles):
+    q = euler_to_quaternion(*angles)
     assert sum(v * v for v in q) == pytest.approx(1.0)
+    for row_q, row_e in zip(_rot(q), _zyx(*angles), strict=True):
+        assert row_q == pytest.approx(row_e, abs=1e-12)
+    # a pure 90-deg yaw: (cos 45, 0, 0, sin 45); a pure 90-deg roll: (cos 45, sin 45, 0, 0)
+    assert euler_to_quaternion(0.0, 0.0, math.pi / 2) == pytest.approx((math.sqrt(0.5), 0, 0, math.sqrt(0.5)))
+    assert euler_to_quaternion(math.pi / 2, 0.0, 0.0) == pytest.approx((math.sqrt(0.5), math.sqrt(0.5), 0, 0))
 
 
 def test_bad_url_is_value_error():

@@ -217,6 +217,9 @@ def test_robust_to_model_mismatch(path):
     (roll_err, yaw_err, roll_max), (ail, rud) = fly_reference(w, True, heading=h, replan_every_s=1.0,
                                                               plant_airframe=PERTURBED)
     assert roll_err <= 3.0 and yaw_err <= 3.0 and roll_max <= 30.0
+    # and the deflections stay small against the limits (measured: aileron <= 1.7 deg, rudder <= 3.5 deg, about
+    # as nominal): the mismatch is absorbed without leaning on the saturation
+    assert ail <= 3.0 and rud <= 5.0, (ail, rud)
 
 
 def test_saturation_recovers_without_windup():

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from uavcosim.planner.api import Planner, PlannerInputError
@@ -86,8 +86,7 @@ def make_scenario(rects, intruders, heading_deg, terminal, horizon=30) -> Scenar
        terminal=st.sampled_from(list(TerminalValue)), heading_state=st.booleans())
 def test_backtracking_paths_are_admissible(rects, intruders, heading, terminal, heading_state):
     sc = make_scenario(rects, intruders, heading, terminal)
-    if sc is None:
-        return
+    assume(sc is not None)   # rectangles over the start or target, an intruder inside the safety distance
     if heading_state:
         from uavcosim.scenario import replace
 

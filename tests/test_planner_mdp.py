@@ -128,10 +128,9 @@ def test_terminal_values():
     euc = terminal_values(TerminalValue.EUCLIDEAN, static, (8, 2), 20.0, 0.6)
     assert euc[2, 2] == pytest.approx(20.0 * 0.6**6)
     assert np.all(terminal_values(TerminalValue.ZERO, static, (8, 2), 20.0, 0.6) == 0.0)
-    # float64 keeps 20 * 0.6**d distinguishable far beyond the grid sizes used here
-    d = np.arange(0, 1000)
-    v = 20.0 * 0.6**d
-    assert np.all(np.diff(v) < 0)
+    # the cost-to-go value falls with every step farther from the target, on the free cells
+    free = ~static & (steps > 0)
+    assert np.all(ctg[free] == pytest.approx(20.0 * 0.6 ** steps[free]))
 
 
 def _toolbox_matrices(model):

@@ -6,7 +6,7 @@ import math
 import tomllib
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from tests.conftest import SCENARIOS
@@ -20,6 +20,7 @@ from uavcosim.scenario import (
     planner_memory_bytes,
     replace,
     to_document,
+    validate,
 )
 
 MINIMAL = {"uav": {"position_m": [60.0, 300.0]}, "target": {"position_m": [2340.0, 300.0]}}
@@ -146,19 +147,52 @@ def _mutate(doc, path, value, delete):
     return d
 
 
+# a problem reported under the first section may be caused by a change in the second (cross-checks of validate)
+_COUPLED = {("uav", "grid"), ("target", "grid"), ("grid", "planner"), ("plant", "controller"),
+            ("planner", "controller"), ("forbidden", "uav"), ("forbidden", "target"), ("intruders", "uav"),
+            ("intruders", "planner")}
+
+
+def _top(key) -> str:
+    return str(key).split(".")[0].split("[")[0]
+
+
+def _doc_within(doc, full) -> bool:
+    """Every value of ``doc`` is in ``full`` (the loaded scenario's document): values read are values written."""
+    if isinstance(doc, dict):
+        return isinstance(full, dict) and all(k in full and _doc_within(v, full[k]) for k, v in doc.items())
+    if isinstance(doc, list):
+        return isinstance(full, list) and len(doc) == len(full) and all(map(_doc_within, doc, full))
+    return doc == full
+
+
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(mutations=st.lists(st.tuples(st.sampled_from(ALL_PATHS), _values, st.booleans()), min_size=1, max_size=3))
 def test_random_mutations_load_or_raise_scenario_error(mutations):
-    doc = VALID
+    """Any mutation of a valid document either loads into a valid scenario holding the values written, or raises
+    a ScenarioError whose every problem names a key the mutations touched (or one that a touched key is
+    cross-checked with)."""
+    doc, touched = VALID, set()
     for path, value, delete in mutations:
         try:
             doc = _mutate(doc, path, value, delete)
         except (KeyError, IndexError, TypeError):
             continue
+        touched |= {str(path[0]), f"{path[0]}_typo"}   # _mutate's typo at the top level adds "<key>_typo"
+    assume(doc != VALID)   # a mutation that changed nothing tests nothing
     try:
         sc = parse_scenario(doc, source="mutated.toml")
     except ScenarioError as e:
         assert str(e).startswith("mutated.toml: ")
         assert e.problems
+        for key, msg in e.problems:
+            assert msg and "\n" not in msg
+            assert not key or _top(key) in touched or any((_top(key), t) in _COUPLED for t in touched), (
+                key, msg, touched)
     else:
-        assert sc.uav.speed_mps > 0
+        assert validate(sc) is sc
+        assert parse_scenario(to_document(sc), source="mutated.toml") == sc
+        assert _doc_within({k: v for k, v in doc.items()}, to_document(sc))
+        w, h = sc.grid.extent_m
+        assert sc.uav.speed_mps > 0 and 0 <= sc.uav.position_m[0] < w and 0 <= sc.target.position_m[1] < h
+        assert 0 < sc.planner.discount < 1 and 0 < sc.planner.p_forward <= 1

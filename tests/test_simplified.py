@@ -122,10 +122,17 @@ def test_protocol_and_reset():
     s = p.reset(InitialCondition(5.0, 6.0, 1.0, 25.0, 150.0))
     assert (s.x_m, s.y_m, s.yaw_rad, s.course_rad, s.speed_mps, s.altitude_m) == (5.0, 6.0, 1.0, 1.0, 25.0, 150.0)
     assert s.roll_rad == 0.0 and s.roll_rate_rps == 0.0 and s.yaw_rate_rps == 0.0 and s.t_s == 0.0
-    s = p.step(Command(0.1, 0.1), 0.1)
+    # wings level, no rates, no sideslip: no dissipative moment; the inertia is the airframe's; a right
+    # aileron rolls right and a positive (book) rudder yaws left
+    t0 = p.model_terms(s)
+    np.testing.assert_array_equal(t0.dissipation, [0.0, 0.0])
+    np.testing.assert_array_equal(t0.inertia, np.diag([AEROSONDE.jx, AEROSONDE.jz]))
+    assert t0.input_matrix[0, 0] > 0 and t0.input_matrix[1, 1] < 0
+    s = p.step(Command(0.1, 0.0), 0.1)
     assert s.altitude_m == 150.0 and s.speed_mps == 25.0 and s.t_s == pytest.approx(0.1)
-    t = p.model_terms(s)
-    assert t.inertia.shape == (2, 2) and t.dissipation.shape == (2,) and t.input_matrix.shape == (2, 2)
+    assert s.roll_rad > 0 and s.roll_rate_rps > 0
+    # rolling right: roll damping (C_ell_p < 0) opposes it, so the roll row of dF/dUpsilon_dot is positive
+    assert p.model_terms(s).dissipation[0] > 0
 
 
 def test_non_integer_substeps_rejected():

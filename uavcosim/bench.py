@@ -19,7 +19,7 @@ from pathlib import Path
 from uavcosim.plants.base import InitialCondition
 from uavcosim.scenario import load_scenario, replace
 
-__all__ = ["run_loop_bench", "LOOP_CASES"]
+__all__ = ["run_loop_bench", "reference_timing", "LOOP_CASES"]
 
 ROOT = Path(__file__).resolve().parents[1]
 LOOP_CASES = ("case1_static", "case2_tracking", "case3_cluttered", "local_minimum")
@@ -35,6 +35,44 @@ def _bare_seconds(sc, sim_time_s: float) -> float:
         t0 = time.perf_counter()
         p.bare_steps(n)
         return time.perf_counter() - t0
+
+
+REFERENCE_BUDGET = {"build_ms": 5.0, "sample_us": 20.0}
+"""Budgets of the flatness reference (built at every replan, sampled at 50 Hz): reported against, not asserted."""
+
+
+def reference_timing(repeats: int = 20) -> dict[str, float]:
+    """Best-of-``repeats`` wall time to build a flatness reference along a 100-waypoint zigzag of 45-deg turns
+    (ms), and of one ``sample()`` (us, best of 5 x 4000). Moved here from the suite: a loaded machine is slow."""
+    import math
+
+    import numpy as np
+
+    from uavcosim.planner.flatness import ReferenceStart, build_reference
+
+    cell, pts, h, p = 30.0, [np.zeros(2)], 0, np.zeros(2)
+    dirs = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)]
+    for n, turn in ((20, 1), (20, -1), (20, 1), (20, -1), (19, 0)):
+        for _ in range(n):
+            p = p + cell * np.array(dirs[h % 8], dtype=float)
+            pts.append(p.copy())
+        h += turn
+    w = np.array(pts)
+    start = ReferenceStart(0.0, 0.0, math.atan2(w[1, 1] - w[0, 1], w[1, 0] - w[0, 0]), 0.0, 0.0, 0.0)
+    phi_max = math.radians(25.0)
+    build_reference(w, 0.0, start, 30.0, phi_max)   # compile / load the numba cache
+    builds = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        ref = build_reference(w, 0.0, start, 30.0, phi_max)
+        builds.append(time.perf_counter() - t0)
+    samples = []
+    for rep in range(5):
+        t0 = time.perf_counter()
+        for k in range(4000):
+            ref.sample(rep + k * 0.005)
+        samples.append((time.perf_counter() - t0) / 4000 * 1e6)
+    return {"waypoints": len(w), "build_ms": min(builds) * 1e3, "sample_us": min(samples)}
 
 
 def run_loop_bench(out_json: str | Path, quick: bool = False, repeats: int = 5) -> list[dict]:
@@ -72,4 +110,8 @@ def run_loop_bench(out_json: str | Path, quick: bool = False, repeats: int = 5) 
         b = ", ".join(f"{k} {v:.3f}" for k, v in r["wall_time_breakdown_s"].items())
         print(f"{r['case']:<18}{r['sim_time_s']:>8.1f}{r['loop_wall_s']:>9.3f}{r['realtime_factor']:>13.0f}"
               f"{r['bare_jsbsim_wall_s']:>9.3f}{r['loop_over_bare']:>11.2f}{r['median_loop_over_bare']:>10.2f}  {b}")
+    ref = reference_timing(5 if quick else 20)
+    print(f"flatness reference build {ref['build_ms']:.2f} ms ({ref['waypoints']} waypoints; budget "
+          f"{REFERENCE_BUDGET['build_ms']:g} ms), sample {ref['sample_us']:.2f} us (budget "
+          f"{REFERENCE_BUDGET['sample_us']:g} us)")
     return rows

@@ -494,9 +494,32 @@ def planner_memory_bytes(sc: Scenario) -> int:
     return nx * ny * layers * mult * BYTES_PER_STATE
 
 
+def _non_finite(obj: Any, path: str, pr: _Problems) -> None:
+    """Every float of a built scenario (sections, rectangles, intruders and their maneuvers) must be finite:
+    a scenario built in code or by :func:`replace` has not been through the file parser's checks."""
+    if isinstance(obj, float):
+        if not math.isfinite(obj):
+            pr.add(path, f"must be finite, got {obj!r}")
+    elif isinstance(obj, tuple):
+        for n, v in enumerate(obj):
+            _non_finite(v, f"{path}[{n}]" if dataclasses.is_dataclass(v) else path, pr)
+    elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        for f in dataclasses.fields(obj):
+            _non_finite(getattr(obj, f.name), f"{path}.{f.name}" if path else f.name, pr)
+
+
 def validate(sc: Scenario) -> Scenario:
     """Check ranges, geometry and rates of a built :class:`Scenario`; raises :class:`ScenarioError`."""
     pr = _Problems()
+    _non_finite(sc, "", pr)
+    if pr.items:  # the range checks below would misreport NaN and infinity
+        raise ScenarioError(sc.source, pr.items)
+    if isinstance(sc.seed, bool) or not isinstance(sc.seed, int) or sc.seed < 0:
+        pr.add("seed", f"must be an integer >= 0 (numpy's seed), got {sc.seed!r}")
+    size = sc.grid.size
+    if len(size) != 2 or any(isinstance(n, bool) or not isinstance(n, int) or n < 2 for n in size):
+        pr.add("grid.size", f"grid needs at least 2 cells along each axis, got {list(size)!r}")
+        raise ScenarioError(sc.source, pr.items)
     pos = [("duration_s", sc.duration_s), ("grid.cell_m", sc.grid.cell_m), ("uav.speed_mps", sc.uav.speed_mps),
            ("planner.step_s", sc.planner.step_s), ("planner.replan_period_s", sc.planner.replan_period_s),
            ("planner.lookahead_s", sc.planner.lookahead_s), ("controller.rate_hz", sc.controller.rate_hz),
@@ -537,6 +560,10 @@ def validate(sc: Scenario) -> Scenario:
                f"must not exceed controller.max_roll_deg ({c.max_roll_deg}), got {c.reference_max_roll_deg}")
     if sc.uav.altitude_m <= 0:
         pr.add("uav.altitude_m", f"must be > 0 (above ground), got {sc.uav.altitude_m!r}")
+    if not -90.0 < sc.plant.origin_lat_deg < 90.0:
+        pr.add("plant.origin_lat_deg", f"must be in (-90, 90), got {sc.plant.origin_lat_deg!r}")
+    if not -180.0 <= sc.plant.origin_lon_deg <= 180.0:
+        pr.add("plant.origin_lon_deg", f"must be in [-180, 180], got {sc.plant.origin_lon_deg!r}")
 
     # rates: integer ratios (DESIGN.md), never rounded
     if sc.plant.rate_hz > 0 and c.rate_hz > 0 and not _is_integer_ratio(sc.plant.rate_hz, c.rate_hz):

@@ -1,0 +1,266 @@
+"""Boundary values of every key that ``uavcosim.scenario.validate`` checks: below, at and above each bound
+(negative, zero, the bound itself, just inside and just outside), NaN and infinity.
+
+Each case is tried twice: on a built scenario through :func:`uavcosim.replace` (the Python API, which only
+``validate`` guards) and through a document (:func:`parse_scenario`, the file path). A rejection must name the
+key; an acceptance must keep the value.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+
+import pytest
+
+from uavcosim.scenario import (
+    MEMORY_LIMIT_BYTES,
+    IntruderSpec,
+    Maneuver,
+    Rect,
+    Scenario,
+    ScenarioError,
+    parse_scenario,
+    planner_memory_bytes,
+    replace,
+    to_document,
+)
+
+# grid 600 x 300 m; the start, the target, one block and one intruder 455 m from the start
+BASE_DOC = {
+    "duration_s": 100.0, "seed": 1,
+    "grid": {"cell_m": 30.0, "size": [20, 10]},
+    "uav": {"position_m": [45.0, 45.0]},
+    "target": {"position_m": [555.0, 255.0]},
+    "forbidden": [{"min_m": [200.0, 100.0], "max_m": [300.0, 200.0]}],
+    "intruders": [{"position_m": [500.0, 45.0], "velocity_mps": [-10.0, 0.0],
+                   "maneuvers": [{"at_s": 5.0, "velocity_mps": [0.0, 10.0]}]}],
+}
+BASE = parse_scenario(BASE_DOC)
+W, H = BASE.grid.extent_m
+up, down = (lambda v: math.nextafter(v, math.inf)), (lambda v: math.nextafter(v, -math.inf))
+EPS = 1e-9
+
+# "just inside/outside" are one ulp or 1e-9 from the bound.
+STRICTLY_POSITIVE = {   # key: the smallest value that is valid in BASE's context (0 < it)
+    "duration_s": EPS, "uav.speed_mps": EPS, "planner.lookahead_s": EPS, "target.capture_radius_m": EPS,
+    "controller.max_aileron_deg": EPS, "controller.max_rudder_deg": EPS,
+    "controller.reference_max_roll_deg": EPS, "controller.roll_natural_freq_rps": EPS,
+    "controller.yaw_natural_freq_rps": EPS, "controller.damping_ratio": EPS, "noise.sample_time_s": EPS,
+    "uav.altitude_m": EPS,
+}
+# key: [(value, True if accepted, False if rejected naming the key, or the key the rejection names)]
+CASES: dict[str, list[tuple[object, bool | str]]] = {
+    key: [(-1.0, False), (-EPS, False), (-0.0, False), (0.0, False), (small, True)]
+    for key, small in STRICTLY_POSITIVE.items()
+}
+CASES.update({
+    # the integer number of control periods (50 Hz: 0.02 s) of step and replan period
+    "planner.step_s": [(-0.02, False), (0.0, False), (0.01, False), (0.02, True), (0.03, False), (1.0, True)],
+    "planner.replan_period_s": [(-1.0, False), (0.0, False), (0.01, False), (0.02, True), (0.021, False),
+                                (5.0, True)],
+    # controller rate: divides the 200 Hz plant rate, and the 1 s step is a whole number of its periods
+    "controller.rate_hz": [(-50.0, False), (0.0, False), (0.5, "planner.step_s"), (1.0, True), (50.0, True),
+                           (200.0, True), (400.0, "plant.rate_hz"), (49.99, "plant.rate_hz")],
+    "plant.rate_hz": [(-200.0, False), (0.0, False), (25.0, False), (49.99, False), (50.0, True), (75.0, False),
+                      (100.0, True),
+                      (up(200.0), True),                       # ratios are integers to 1e-9, never rounded
+                      (200.001, False)],
+    "controller.max_roll_deg": [(-30.0, False), (0.0, False), (down(25.0), "controller.reference_max_roll_deg"),
+                                (25.0, True), (60.0, True),
+                                (down(90.0), True), (90.0, False), (up(90.0), False), (180.0, False)],
+    "planner.horizon_steps": [(-1, False), (0, False), (1, True), (120, True)],
+    "planner.p_forward": [(-0.5, False), (0.0, False), (EPS, True), (0.9, True), (1.0, True), (up(1.0), False),
+                          (2.0, False)],
+    "planner.discount": [(-0.5, False), (0.0, False), (EPS, True), (down(1.0), True), (1.0, False),
+                         (up(1.0), False)],
+    "planner.headings": [(-8, False), (0, False), (7, False), (8, True), (9, False), (15, False), (16, True),
+                         (17, False), (32, False)],
+    "planner.reward_target": [(-20.0, False), (-EPS, False), (0.0, False), (EPS, True), (20.0, True)],
+    "planner.reward_obstacle": [(20.0, False), (EPS, False), (0.0, False), (-0.0, False), (-EPS, True),
+                                (-20.0, True)],
+    "noise.roll_std_deg": [(-1.0, False), (-EPS, False), (0.0, True), (EPS, True), (5.0, True)],
+    "noise.yaw_std_deg": [(-1.0, False), (-EPS, False), (0.0, True), (EPS, True), (5.0, True)],
+    "noise.position_std_m": [(-1.0, False), (-EPS, False), (0.0, True), (EPS, True), (30.0, True)],
+    "plant.origin_lat_deg": [(-100.0, False), (-90.0, False), (up(-90.0), True), (0.0, True), (down(90.0), True),
+                             (90.0, False), (100.0, False)],
+    "plant.origin_lon_deg": [(-200.0, False), (down(-180.0), False), (-180.0, True), (0.0, True), (180.0, True),
+                             (up(180.0), False), (360.0, False)],
+    "seed": [(-(2**40), False), (-1, False), (0, True), (1, True), (2**63, True)],
+    # the grid must hold the target (555, 255) in [0, 20 cell) x [0, 10 cell): cell > 27.75 m
+    "grid.cell_m": [(-30.0, False), (0.0, False), (EPS, "target.position_m"), (27.75, "target.position_m"),
+                    (up(27.75), True), (30.0, True)],
+    # ... and at least 2 cells a side; 18 x 30 m and 8 x 30 m no longer hold the target
+    "grid.size": [((-20, 10), False), ((0, 10), False), ((1, 10), False), ((18, 10), "target.position_m"),
+                  ((19, 10), True), ((20, 8), "target.position_m"), ((20, 9), True), ((1000, 1000), True)],
+    # on the grid: [0, W) x [0, H), and outside the block [200, 300] x [100, 200] (closed)
+    "uav.position_m": [((-EPS, 45.0), False), ((0.0, 0.0), True), ((45.0, -EPS), False), ((down(W), 45.0), True),
+                       ((W, 45.0), False), ((45.0, down(H)), True), ((45.0, H), False),
+                       ((200.0, 150.0), "forbidden[0]"), ((down(200.0), 150.0), True),
+                       ((250.0, 200.0), "forbidden[0]"), ((250.0, up(200.0)), True)],
+    "target.position_m": [((-1.0, 255.0), False), ((0.0, 0.0), True), ((down(W), down(H)), True),
+                          ((W, 255.0), False), ((555.0, H), False), ((300.0, 100.0), "forbidden[0]"),
+                          ((up(300.0), 100.0), True)],
+})
+# the reference roll limit may equal the roll limit (30 deg), not exceed it
+CASES["controller.reference_max_roll_deg"] += [(30.0, True), (up(30.0), False), (40.0, False)]
+
+
+def _set_doc(doc: dict, key: str, value) -> None:
+    node = doc
+    *head, last = key.split(".")
+    for k in head:
+        node = node.setdefault(k, {})
+    node[last] = list(value) if isinstance(value, tuple) else value
+
+
+def _api(key: str, value) -> Scenario:
+    return replace(BASE, **{key: value})
+
+
+def _file(key: str, value) -> Scenario:
+    doc = copy.deepcopy(BASE_DOC)
+    _set_doc(doc, key, value)
+    return parse_scenario(doc, source="bounds.toml")
+
+
+def _keys(e: ScenarioError) -> list[str]:
+    return [k for k, _ in e.problems]
+
+
+def _value(sc: Scenario, key: str):
+    sec, _, name = key.rpartition(".")
+    return getattr(getattr(sc, sec) if sec else sc, name)
+
+
+ALL = [(k, v, ok) for k, cases in CASES.items() for v, ok in cases]
+
+
+@pytest.mark.parametrize("build", [_api, _file], ids=["api", "file"])
+@pytest.mark.parametrize(("key", "value", "ok"), ALL, ids=[f"{k}={v!r}" for k, v, _ in ALL])
+def test_bound(build, key, value, ok):
+    if ok is True:
+        sc = build(key, value)
+        got = _value(sc, key)
+        assert got == value or (isinstance(value, tuple) and tuple(got) == value)
+    else:
+        with pytest.raises(ScenarioError) as info:
+            build(key, value)
+        assert (key if ok is False else ok) in _keys(info.value), info.value
+
+
+FLOAT_KEYS = sorted({f"{sec}.{f.name}" for sec in ("grid", "uav", "target", "planner", "controller", "plant", "noise")
+                     for f in dataclasses.fields(getattr(BASE, sec))
+                     if isinstance(getattr(getattr(BASE, sec), f.name), float)} | {"duration_s"})
+VEC_KEYS = ["uav.position_m", "target.position_m", "target.velocity_mps"]
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf], ids=["nan", "inf", "-inf"])
+@pytest.mark.parametrize("key", FLOAT_KEYS + VEC_KEYS)
+def test_nan_and_infinity_are_rejected_everywhere(key, bad):
+    """Every number of a scenario, including those with no range (heading, reward_step, the rewards, the
+    origin): a NaN or an infinity is an error that names the key, through the API and through a file."""
+    value = (bad, 1.0) if key in VEC_KEYS else bad
+    for build in (_api, _file):
+        with pytest.raises(ScenarioError) as info:
+            build(key, value)
+        assert key in _keys(info.value), (build.__name__, info.value)
+
+
+def test_float_keys_cover_the_checked_sections():
+    assert {"uav.heading_deg", "uav.speed_mps", "planner.reward_step", "plant.origin_lat_deg",
+            "noise.sample_time_s", "controller.damping_ratio"} <= set(FLOAT_KEYS)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf], ids=["nan", "inf", "-inf"])
+def test_nan_and_infinity_in_rectangles_intruders_and_maneuvers(bad):
+    it = BASE.intruders[0]
+    for changes, key in (
+        ({"forbidden": (Rect((200.0, bad), (300.0, 200.0)),)}, "forbidden[0].min_m"),
+        ({"forbidden": (Rect((200.0, 100.0), (bad, 200.0)),)}, "forbidden[0].max_m"),
+        ({"intruders": (dataclasses.replace(it, position_m=(bad, 45.0)),)}, "intruders[0].position_m"),
+        ({"intruders": (dataclasses.replace(it, velocity_mps=(0.0, bad)),)}, "intruders[0].velocity_mps"),
+        ({"intruders": (dataclasses.replace(it, maneuvers=(Maneuver(at_s=bad, velocity_mps=(0.0, 1.0)),)),)},
+         "intruders[0].maneuvers[0].at_s"),
+        ({"intruders": (dataclasses.replace(it, maneuvers=(Maneuver(at_s=1.0, velocity_mps=(bad, 1.0)),)),)},
+         "intruders[0].maneuvers[0].velocity_mps"),
+    ):
+        with pytest.raises(ScenarioError) as info:
+            replace(BASE, **changes)
+        assert key in _keys(info.value), info.value
+        doc = to_document(dataclasses.replace(BASE, **changes))   # the same values through a file
+        with pytest.raises(ScenarioError) as info:
+            parse_scenario(doc)
+        assert key in _keys(info.value), info.value
+
+
+@pytest.mark.parametrize(("min_m", "max_m", "ok"), [
+    ((200.0, 100.0), (200.0, 200.0), False),            # zero width
+    ((200.0, 100.0), (300.0, 100.0), False),            # zero height
+    ((300.0, 100.0), (200.0, 200.0), False),            # inverted
+    ((200.0, 100.0), (up(200.0), up(100.0)), True),     # just wider than zero
+])
+def test_rectangle_extent_bounds(min_m, max_m, ok):
+    changes = {"forbidden": (Rect(min_m, max_m),)}
+    if ok:
+        assert replace(BASE, **changes).forbidden[0].max_m == max_m
+    else:
+        with pytest.raises(ScenarioError) as info:
+            replace(BASE, **changes)
+        assert "forbidden[0].max_m" in _keys(info.value)
+
+
+D_INTRUDER_M = math.dist(BASE.intruders[0].position_m, BASE.uav.position_m)   # 455 m
+
+
+@pytest.mark.parametrize(("safety", "ok"), [(D_INTRUDER_M + 100.0, False), (up(D_INTRUDER_M), False),
+                                            (D_INTRUDER_M, False), (down(D_INTRUDER_M), True)])
+def test_intruder_start_distance_bound(safety, ok):
+    """An intruder must start outside the safety distance: at it is rejected, just beyond it accepted."""
+    assert D_INTRUDER_M == pytest.approx(455.0)
+    for build in (_api, _file):
+        if ok:
+            assert build("planner.safety_distance_m", safety).planner.safety_distance_m == safety
+        else:
+            with pytest.raises(ScenarioError) as info:
+                build("planner.safety_distance_m", safety)
+            assert "intruders[0].position_m" in _keys(info.value)
+
+
+@pytest.mark.parametrize(("safety", "ok"), [(-1.0, False), (-EPS, False), (-0.0, True), (0.0, True), (EPS, True),
+                                            (50.0, True)])
+def test_safety_distance_lower_bound(safety, ok):
+    for build in (_api, _file):
+        if ok:
+            assert build("planner.safety_distance_m", safety).planner.safety_distance_m == safety
+        else:
+            with pytest.raises(ScenarioError) as info:
+                build("planner.safety_distance_m", safety)
+            assert "planner.safety_distance_m" in _keys(info.value)
+
+
+@pytest.mark.parametrize(("times", "ok"), [((-EPS,), False), ((0.0,), True), ((5.0, 5.0), False),
+                                           ((5.0, up(5.0)), True), ((5.0, 4.0), False), ((0.0, 1.0, 2.0), True)])
+def test_maneuver_times_bounds(times, ok):
+    """Maneuver times are >= 0 and strictly increasing."""
+    mans = tuple(Maneuver(at_s=t, velocity_mps=(0.0, 10.0)) for t in times)
+    changes = {"intruders": (IntruderSpec(BASE.intruders[0].position_m, BASE.intruders[0].velocity_mps,
+                                          maneuvers=mans),)}
+    if ok:
+        assert tuple(m.at_s for m in replace(BASE, **changes).intruders[0].maneuvers) == times
+    else:
+        with pytest.raises(ScenarioError) as info:
+            replace(BASE, **changes)
+        assert any(k.startswith("intruders[0].maneuvers[") and k.endswith("].at_s") for k in _keys(info.value))
+
+
+def test_memory_limit_bound():
+    """The planner tables' estimate may reach the limit, not exceed it (no tables are built to check)."""
+    per_layer = planner_memory_bytes(BASE) // (BASE.planner.horizon_steps + 1)
+    layers_at_limit = MEMORY_LIMIT_BYTES // per_layer
+    at = replace(BASE, **{"planner.horizon_steps": layers_at_limit - 1})
+    assert planner_memory_bytes(at) <= MEMORY_LIMIT_BYTES
+    with pytest.raises(ScenarioError) as info:
+        replace(BASE, **{"planner.horizon_steps": layers_at_limit})
+    assert "grid.size" in _keys(info.value)
