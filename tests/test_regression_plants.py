@@ -15,7 +15,14 @@ import pytest
 
 from uavcosim import load_scenario
 from uavcosim.compare import plant_gap
-from uavcosim.golden import GOLDEN_CASES, diff_table, golden_run, read_trace
+from uavcosim.golden import (
+    CLOSED_LOOP_CASES,
+    GOLDEN_CASES,
+    closed_loop_golden_run,
+    diff_table,
+    golden_run,
+    read_trace,
+)
 
 DATA = Path(__file__).parent / "data"
 
@@ -62,6 +69,22 @@ def test_simplified_matches_jsbsim_within_stated_gap(traces, case):
     assert g.max_position_m <= pos, g
     assert g.max_heading_deg <= hdg, g
     assert g.max_roll_deg <= roll, g
+
+
+@pytest.mark.parametrize("case", list(CLOSED_LOOP_CASES))
+@pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
+def test_closed_loop_golden_trace(case, plant):
+    """The whole loop pinned, replanning and noise on, the paper's planner model: the intruder's turn at 11.5 s
+    makes a new conflict that is replanned at once (between the 5 s replan periods)."""
+    sc = load_scenario(CLOSED_LOOP_CASES[case])
+    new, r = closed_loop_golden_run(sc, plant)
+    assert r.scenario.planner.model.value == "paper" and r.scenario.noise.enabled
+    off_period = [p["t_s"] for p in r.plans if abs(p["t_s"] / 5.0 - round(p["t_s"] / 5.0)) > 1e-9]
+    assert off_period and 11.5 <= off_period[0] <= 11.6 + 1e-9, off_period
+    assert r.success, (r.summary.outcome, r.summary.reason)
+    golden = read_trace(DATA / f"golden_{case}_{plant}.csv")
+    ok, table = diff_table(golden, new)
+    assert ok, f"\n{case} on {plant} differs from tests/data/golden_{case}_{plant}.csv:\n{table}"
 
 
 def test_diff_table_reports_the_failing_channel():
