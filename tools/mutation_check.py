@@ -1,0 +1,280 @@
+#!/usr/bin/env python3
+"""Mutation check: plant known bugs, one at a time, in a temporary copy of the repository, and require that the
+tests catch every one.
+
+    python tools/mutation_check.py                 # every bug in MUTATIONS
+    python tools/mutation_check.py --no-baseline   # what .ci/run runs, right after the suite passed
+    python tools/mutation_check.py --only pbc-aileron-sign summary-collision-free-always-true
+    python tools/mutation_check.py --list          # the list, without running anything
+    python tools/mutation_check.py --all-failures  # list every failing test of each bug (slower: no -x)
+
+For each bug the repository tree (without ``.git`` and run outputs) is copied once into a temporary directory; the
+bug's exact source-text replacement is applied to the copy, the bug's test files are run there
+(``python -m pytest`` with the copy as working directory and first on ``PYTHONPATH``; the tool first checks that
+``import uavcosim`` resolves into the copy, so an editable install of the original cannot shadow it), and the
+file is restored (with its ``__pycache__``, so that numba's on-disk caches stay valid for the next bug). The
+working tree is never written. A bug is *caught* when pytest fails; it *survives* when the tests pass.
+
+The tool prints a table (bug id, file, description, the tests that caught it, seconds) and exits non-zero if a
+bug survives, if a mutation is *broken* (its ``old`` text does not occur exactly once in the file: the code
+changed and the list must be updated), or if the unmutated copy does not pass the tests in the first place
+(skip that baseline with ``--no-baseline`` when the suite has just passed on the same tree, as in CI).
+
+How to add a bug: append a :class:`Mutation` to ``MUTATIONS`` with
+
+- ``id``: a short unique kebab-case name;
+- ``file``: the path of the source file, relative to the repository root;
+- ``description``: what the bug does, in a few words;
+- ``old`` / ``new``: the exact source text to replace and its replacement. ``old`` must occur exactly once in
+  ``file`` (copy it from the source, with its indentation; include enough context to make it unique);
+- ``tests``: the test files (or ``file::test`` node ids) that must catch it, most specific (fastest) first.
+
+Then run ``python tools/mutation_check.py --only <id>`` and check that it is caught, and by the test you meant.
+Prefer code that is not about to be rewritten, so that the list stays maintained.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+IGNORE = shutil.ignore_patterns(".git", "runs", ".pytest_cache", ".hypothesis", ".ruff_cache", "*.egg-info",
+                                "build", "dist")
+TIMEOUT_S = 900
+
+
+@dataclass(frozen=True)
+class Mutation:
+    id: str
+    file: str
+    description: str
+    old: str
+    new: str
+    tests: tuple[str, ...]
+
+
+MUTATIONS: tuple[Mutation, ...] = (
+    # --- the three bugs of issue 8
+    Mutation("summary-collision-free-always-true", "uavcosim/sim.py",
+             "the summary reports collision_free = true whatever the run did",
+             "collision_free=bool(collision_free),", "collision_free=True,",
+             ("tests/test_verdict.py",)),
+    Mutation("validate-negative-speed", "uavcosim/scenario.py",
+             "validation rejects a zero speed but accepts a negative one",
+             '("uav.speed_mps", sc.uav.speed_mps)', '("uav.speed_mps", abs(sc.uav.speed_mps))',
+             ("tests/test_scenario_bounds.py",)),
+    Mutation("pbc-aileron-sign", "uavcosim/control/pbc.py",
+             "the PBC's aileron command has the wrong sign (caught by the closed-loop tests alone)",
+             "return ControlOutput(u0, u1, np.array([u0, u1]), False)",
+             "return ControlOutput(-u0, u1, np.array([u0, u1]), False)",
+             ("tests/test_sim_simplified.py", "tests/test_sim_jsbsim.py")),
+    # --- one in each component
+    Mutation("predict-past-cpa-conflict", "uavcosim/planner/predict.py",
+             "a closest approach in the past counts as a conflict (few-intruder path)",
+             "conf.append(m <= r_safe_m and 0.0 <= t <= lookahead_s)",
+             "conf.append(m <= r_safe_m and t <= lookahead_s)",
+             ("tests/test_predict.py",)),
+    Mutation("occupancy-no-cell-margin", "uavcosim/planner/occupancy.py",
+             "intruder discs lose the half-diagonal cell margin (radius = safety distance only)",
+             "radius = safety_m + 0.5 * math.sqrt(2.0) * cell_m", "radius = safety_m",
+             ("tests/test_planner_occupancy.py",)),
+    Mutation("mdp-fast-wrong-side-slip", "uavcosim/planner/mdp.py",
+             "the fast solver's action 4 (west) slips twice to the same side instead of one each way",
+             "v = p * r4 + q * (r3 + r5)", "v = p * r4 + q * (r3 + r3)",
+             ("tests/test_planner_mdp.py",)),
+    Mutation("backtrack-revisits-cells", "uavcosim/planner/backtrack.py",
+             "backtracking may revisit a cell already on the path (Remark 4 check dropped)",
+             "if blocked[tn, ci, cj] or (on_path[ci, cj] and not is_target) or tried[ci, cj, a]:",
+             "if blocked[tn, ci, cj] or tried[ci, cj, a]:",
+             ("tests/test_planner_backtrack.py",)),
+    Mutation("flatness-roll-limit-doubled", "uavcosim/planner/flatness.py",
+             "the flatness reference clamps the commanded roll at twice the limit",
+             "phic = min(max(phic, -phi_max), phi_max)", "phic = min(max(phic, -2.0 * phi_max), 2.0 * phi_max)",
+             ("tests/test_flatness.py",)),
+    Mutation("pbc-no-saturation", "uavcosim/control/pbc.py",
+             "the PBC never saturates (demands beyond Eq. 6 are sent as they are)",
+             "if ratio > 1.0:", "if ratio > 1e9:",
+             ("tests/test_sim_simplified.py::test_saturation_scenario_drives_both_surfaces_to_their_limits",
+              "tests/test_pbc.py")),
+    Mutation("simplified-roll-damping-sign", "uavcosim/plants/simplified.py",
+             "the simplified plant adds the dissipative roll moment instead of subtracting it",
+             "phi_dd = (m00 * da + m01 * dr - df0) / ix", "phi_dd = (m00 * da + m01 * dr + df0) / ix",
+             ("tests/test_simplified.py", "tests/test_sim_simplified.py")),
+    Mutation("jsbsim-rudder-sign", "uavcosim/plants/jsbsim.py",
+             "the JSBSim plant sends the rudder to JSBSim with the wrong sign",
+             "        RUDDER_SIGN * dr / scale.rudder_rad,", "        -RUDDER_SIGN * dr / scale.rudder_rad,",
+             ("tests/test_jsbsim_signs.py", "tests/test_sim_jsbsim.py")),
+    Mutation("validate-infinity-accepted", "uavcosim/scenario.py",
+             "validation lets infinity through (only NaN is refused)",
+             "        if not math.isfinite(obj):", "        if math.isnan(obj):",
+             ("tests/test_scenario_bounds.py",)),
+    Mutation("validate-intruder-at-safety-distance", "uavcosim/scenario.py",
+             "an intruder starting exactly at the safety distance is accepted",
+             "if d <= sc.planner.safety_distance_m:", "if d < sc.planner.safety_distance_m:",
+             ("tests/test_scenario_bounds.py",)),
+    Mutation("summary-separation-vs-zero", "uavcosim/sim.py",
+             "the summary counts only a zero separation as a loss of separation (not the safety distance)",
+             "min_sep >= sc.planner.safety_distance_m", "min_sep > 0.0",
+             ("tests/test_verdict.py",)),
+    Mutation("clearance-inside-positive", "uavcosim/world.py",
+             "the clearance to a rectangle is positive inside it (a run through a block looks clear)",
+             "signed = np.where(outside > 0, outside, -inside)", "signed = np.where(outside > 0, outside, inside)",
+             ("tests/test_verdict.py",)),
+    Mutation("noise-no-y-position", "uavcosim/control/noise.py",
+             "no position noise on y (the golden traces with noise must see it)",
+             "spec.position_std_m, spec.position_std_m])", "spec.position_std_m, 0.0])",
+             ("tests/test_regression_plants.py::test_closed_loop_golden_trace",)),
+)
+
+@dataclass
+class Outcome:
+    mutation: Mutation
+    status: str              # caught | SURVIVED | BROKEN | ERROR
+    caught_by: list[str]
+    seconds: float
+    detail: str = ""
+
+
+def _env(copy: Path) -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(copy) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env.setdefault("MPLBACKEND", "Agg")
+    env["PYTHONDONTWRITEBYTECODE"] = "1"   # the copy's own .pyc files stay those of the original sources
+    return env
+
+
+def _check_import(copy: Path) -> None:
+    """The copy's package, not the working tree's (an editable install would resolve there), is imported."""
+    r = subprocess.run([sys.executable, "-c", "import uavcosim; print(uavcosim.__file__)"], cwd=copy, env=_env(copy),
+                       capture_output=True, text=True, timeout=120)
+    where = Path(r.stdout.strip() or "?").resolve()
+    if r.returncode != 0 or copy.resolve() not in where.parents:
+        raise SystemExit(f"mutation_check: the copy's package is not the one imported ({where}; {r.stderr.strip()})")
+
+
+def _pytest(copy: Path, tests: tuple[str, ...], first_failure: bool = True) -> tuple[int, str]:
+    cmd = [sys.executable, "-m", "pytest", "-q", *(["-x"] if first_failure else []), "-p", "no:cacheprovider",
+           "-rf", *tests]
+    try:
+        r = subprocess.run(cmd, cwd=copy, env=_env(copy), capture_output=True, text=True, timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        return -1, "timeout"
+    return r.returncode, r.stdout + r.stderr
+
+
+def _failed_tests(output: str) -> list[str]:
+    return sorted({m.group(1) for m in re.finditer(r"^(?:FAILED|ERROR) (\S+)", output, re.MULTILINE)})
+
+
+def run_one(copy: Path, m: Mutation, first_failure: bool = True) -> Outcome:
+    t0 = time.perf_counter()
+    path = copy / m.file
+    if not path.is_file():
+        return Outcome(m, "BROKEN", [], 0.0, f"{m.file} does not exist")
+    original = path.read_text()
+    n = original.count(m.old)
+    if n != 1:
+        return Outcome(m, "BROKEN", [], 0.0, f"the text to replace occurs {n} times in {m.file}, not once")
+    cache = path.parent / "__pycache__"
+    saved = Path(tempfile.mkdtemp(prefix="pycache-")) if cache.is_dir() else None
+    if saved is not None:
+        shutil.copytree(cache, saved / "c")
+    stat = path.stat()
+    try:
+        path.write_text(original.replace(m.old, m.new))
+        rc, out = _pytest(copy, m.tests, first_failure)
+    finally:
+        path.write_text(original)
+        os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+        if saved is not None:
+            shutil.rmtree(cache, ignore_errors=True)
+            shutil.copytree(saved / "c", cache)
+            shutil.rmtree(saved, ignore_errors=True)
+    dt = time.perf_counter() - t0
+    if rc == 0:
+        return Outcome(m, "SURVIVED", [], dt)
+    if rc == 1:
+        return Outcome(m, "caught", _failed_tests(out), dt)
+    # 2 interrupted/collection error, 3 internal, 4 usage, 5 nothing collected, -1 timeout: not a test verdict
+    tail = " | ".join(out.strip().splitlines()[-3:])
+    return Outcome(m, "ERROR", _failed_tests(out), dt, f"pytest exit {rc}: {tail}")
+
+
+def _table(results: list[Outcome]) -> str:
+    rows = [("bug", "file", "description", "status", "caught by", "s")]
+    for r in results:
+        by = ", ".join(t.removeprefix("tests/") for t in r.caught_by) or r.detail or "-"
+        rows.append((r.mutation.id, r.mutation.file, r.mutation.description, r.status, by, f"{r.seconds:.1f}"))
+    widths = [max(len(row[k]) for row in rows) for k in range(5)]
+    lines = []
+    for n, row in enumerate(rows):
+        lines.append(" | ".join(c.ljust(w) for c, w in zip(row[:5], widths, strict=True)) + " | " + row[5])
+        if n == 0:
+            lines.append("-+-".join("-" * w for w in widths) + "-+----")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--only", nargs="+", metavar="ID", help="run only these bugs")
+    ap.add_argument("--list", action="store_true", help="list the bugs and exit")
+    ap.add_argument("--no-baseline", action="store_true", help="do not first run the tests on the unmutated copy")
+    ap.add_argument("--all-failures", action="store_true",
+                    help="run each bug's tests to the end and list every failing test (default: stop at the first)")
+    args = ap.parse_args(argv)
+
+    ids = [m.id for m in MUTATIONS]
+    dup = {i for i in ids if ids.count(i) > 1}
+    if dup:
+        raise SystemExit(f"mutation_check: duplicate ids {sorted(dup)}")
+    chosen = list(MUTATIONS)
+    wanted = args.only
+    if wanted:
+        unknown = sorted(set(wanted) - set(ids))
+        if unknown:
+            raise SystemExit(f"mutation_check: unknown bug ids {unknown}; known: {', '.join(ids)}")
+        chosen = [m for m in MUTATIONS if m.id in wanted]
+    if args.list:
+        for m in chosen:
+            print(f"{m.id:<40} {m.file:<32} {m.description}")
+        return 0
+
+    t_start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="uavcosim-mutation-") as tmp:
+        copy = Path(tmp) / "repo"
+        shutil.copytree(ROOT, copy, ignore=IGNORE)
+        _check_import(copy)
+        print(f"mutation_check: {len(chosen)} bugs in a copy at {copy}", flush=True)
+        if not args.no_baseline:
+            tests = tuple(dict.fromkeys(t for m in chosen for t in m.tests))
+            rc, out = _pytest(copy, tests)
+            if rc != 0:
+                print(out[-3000:])
+                print("mutation_check: the unmutated copy fails its tests; fix that first")
+                return 1
+            print(f"baseline: the unmutated copy passes ({len(tests)} test targets)", flush=True)
+        results = []
+        for m in chosen:
+            r = run_one(copy, m, first_failure=not args.all_failures)
+            results.append(r)
+            print(f"  {r.status:<8} {m.id} ({r.seconds:.1f} s)", flush=True)
+    print()
+    print(_table(results))
+    bad = [r for r in results if r.status != "caught"]
+    print(f"\n{len(results) - len(bad)} of {len(results)} bugs caught in {time.perf_counter() - t_start:.0f} s")
+    for r in bad:
+        print(f"  {r.status}: {r.mutation.id} ({r.mutation.file}) {r.detail}")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
