@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.closed_loop import assert_closed_loop_bounds
 from uavcosim import load_scenario
 from uavcosim.compare import plant_gap
 from uavcosim.golden import (
@@ -82,6 +83,7 @@ def test_closed_loop_golden_trace(case, plant):
     off_period = [p["t_s"] for p in r.plans if abs(p["t_s"] / 5.0 - round(p["t_s"] / 5.0)) > 1e-9]
     assert off_period and 11.5 <= off_period[0] <= 11.6 + 1e-9, off_period
     assert r.success, (r.summary.outcome, r.summary.reason)
+    assert_closed_loop_bounds(r)   # roll and yaw within 3 deg (measured <= 1.1 deg), deflections within limits
     golden = read_trace(DATA / f"golden_{case}_{plant}.csv")
     ok, table = diff_table(golden, new)
     assert ok, f"\n{case} on {plant} differs from tests/data/golden_{case}_{plant}.csv:\n{table}"

@@ -128,6 +128,7 @@ def test_new_conflict_from_a_maneuver_triggers_an_immediate_replan():
     assert r["intruder0_x_m"][k] == pytest.approx(1600.0 - 29.75 * 3.5)
     assert r["intruder0_y_m"][k] == pytest.approx(900.0 + 10.0 * 11.5 - 20.75 * 3.5)
     assert r.summary.collision_free
+    assert expected_verdict(sc, r["t_s"], r["x_m"], r["y_m"])[2]
     assert_invariants(r)
 
 
@@ -188,6 +189,7 @@ def test_case3_roll_reference_does_not_reverse_in_the_first_seconds():
     r = simulate(load_scenario("scenarios/case3_cluttered.toml"), plant="simplified", progress=False)
     early = r["roll_ref_deg"][r["t_s"] <= 8.0]
     assert not (early.max() > 5.0 and early.min() < -5.0), (early.min(), early.max())
+    assert_invariants(r)
 
 
 def test_a_vehicle_carried_off_the_grid_heads_back_for_the_target():
@@ -217,6 +219,8 @@ def test_plan_check_repair_keeps_the_flown_path_out_of_a_block(monkeypatch):
     sc = parse_scenario(json.loads(open("tests/data/turn_repair.json").read()), "tests/data/turn_repair.json")
     repaired = simulate(sc, plant="simplified", progress=False)
     assert repaired.summary.outcome == "reached_target" and repaired.summary.collision_free
+    clear, _, free = expected_verdict(sc, repaired["t_s"], repaired["x_m"], repaired["y_m"])
+    assert free and clear >= 0.0 and repaired.summary.min_forbidden_clearance_m == pytest.approx(clear, abs=1e-6)
     assert_invariants(repaired)
     monkeypatch.setattr(sim_module, "REPAIR_ATTEMPTS", 0)
     plain = simulate(sc, plant="simplified", progress=False)

@@ -213,8 +213,8 @@ def _table(results: list[Outcome]) -> str:
     rows = [("bug", "file", "description", "status", "caught by", "s")]
     for r in results:
         shown = [t.removeprefix("tests/") for t in r.caught_by[:3]]
-    more = f" (+{len(r.caught_by) - 3} more)" if len(r.caught_by) > 3 else ""
-    by = ", ".join(shown) + more if shown else r.detail or "-"
+        more = f" (+{len(r.caught_by) - 3} more)" if len(r.caught_by) > 3 else ""
+        by = ", ".join(shown) + more if shown else r.detail or "-"
         rows.append((r.mutation.id, r.mutation.file, r.mutation.description, r.status, by, f"{r.seconds:.1f}"))
     widths = [max(len(row[k]) for row in rows) for k in range(5)]
     lines = []
