@@ -10,7 +10,13 @@ import sys
 import numpy as np
 import pytest
 
-from tests.closed_loop import assert_closed_loop_bounds, expected_verdict, intruder_xy, tracks_within
+from tests.closed_loop import (
+    assert_closed_loop_bounds,
+    expected_verdict,
+    intruder_xy,
+    tracking_errors_deg,
+    tracks_within,
+)
 from tests.conftest import SCENARIOS
 from uavcosim import load_scenario, replace, simulate
 
@@ -272,14 +278,15 @@ def test_saturation_scenario_drives_both_surfaces_to_their_limits(plant):
     assert r.success, (r.summary.outcome, r.summary.reason)
 
 
+@pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
 @pytest.mark.parametrize("surface", ["aileron", "rudder"])
-def test_a_flipped_surface_sign_fails_the_tracking_bound(monkeypatch, surface):
+def test_a_flipped_surface_sign_fails_the_tracking_bound(monkeypatch, surface, plant):
     """The tracking predicate of the acceptance tests is not vacuous: with the controller's aileron (or rudder)
     sign flipped, Case 1 no longer tracks within 3 deg, although the run may still reach the target."""
     from uavcosim.control import pbc
 
     sc = load_scenario("scenarios/case1_static.toml")
-    good = simulate(sc, plant="simplified", progress=False)
+    good = simulate(sc, plant=plant, progress=False)
     assert tracks_within(good)
     original = pbc.PBCController.command
 
@@ -290,5 +297,5 @@ def test_a_flipped_surface_sign_fails_the_tracking_bound(monkeypatch, surface):
         return out._replace(rudder_rad=-out.rudder_rad)
 
     monkeypatch.setattr(pbc.PBCController, "command", flipped)
-    bad = simulate(sc, plant="simplified", progress=False)
-    assert not tracks_within(bad)
+    bad = simulate(sc, plant=plant, progress=False)
+    assert not tracks_within(bad), tracking_errors_deg(bad)

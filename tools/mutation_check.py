@@ -77,6 +77,11 @@ MUTATIONS: tuple[Mutation, ...] = (
              "return ControlOutput(u0, u1, np.array([u0, u1]), False)",
              "return ControlOutput(-u0, u1, np.array([u0, u1]), False)",
              ("tests/test_sim_simplified.py", "tests/test_sim_jsbsim.py")),
+    Mutation("pbc-rudder-sign", "uavcosim/control/pbc.py",
+             "the PBC's rudder command has the wrong sign (caught by the closed-loop tests alone)",
+             "return ControlOutput(u0, u1, np.array([u0, u1]), False)",
+             "return ControlOutput(u0, -u1, np.array([u0, u1]), False)",
+             ("tests/test_sim_simplified.py", "tests/test_sim_jsbsim.py")),
     # --- one in each component
     Mutation("predict-past-cpa-conflict", "uavcosim/planner/predict.py",
              "a closest approach in the past counts as a conflict (few-intruder path)",
