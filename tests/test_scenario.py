@@ -6,7 +6,7 @@ import math
 import tomllib
 
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from tests.conftest import SCENARIOS
@@ -160,7 +160,9 @@ def _top(key) -> str:
 def _doc_within(doc, full) -> bool:
     """Every value of ``doc`` is in ``full`` (the loaded scenario's document): values read are values written."""
     if isinstance(doc, dict):
-        return isinstance(full, dict) and all(k in full and _doc_within(v, full[k]) for k, v in doc.items())
+        # (an empty array of tables is left out of the document: no intruders, no maneuvers)
+        return isinstance(full, dict) and all((k in full and _doc_within(v, full[k])) or (v == [] and k not in full)
+                                              for k, v in doc.items())
     if isinstance(doc, list):
         return isinstance(full, list) and len(doc) == len(full) and all(map(_doc_within, doc, full))
     return doc == full
@@ -183,6 +185,7 @@ def test_random_mutations_load_or_raise_scenario_error(mutations):
     try:
         sc = parse_scenario(doc, source="mutated.toml")
     except ScenarioError as e:
+        event("rejected")
         assert str(e).startswith("mutated.toml: ")
         assert e.problems
         for key, msg in e.problems:
@@ -190,6 +193,7 @@ def test_random_mutations_load_or_raise_scenario_error(mutations):
             assert not key or _top(key) in touched or any((_top(key), t) in _COUPLED for t in touched), (
                 key, msg, touched)
     else:
+        event("loaded")
         assert validate(sc) is sc
         assert parse_scenario(to_document(sc), source="mutated.toml") == sc
         assert _doc_within({k: v for k, v in doc.items()}, to_document(sc))
