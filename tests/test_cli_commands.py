@@ -66,10 +66,13 @@ def test_bench_loop_quick(tmp_path):
         # --quick flies 5 s of each case once: a timeout with a replan every second
         assert row["outcome"] == "timeout" and row["sim_time_s"] == 5.0 and row["repeats"] == 1
         assert row["replans"] >= 5
-        # the reported ratios are of the reported times (no timing is asserted: that is the bench's job)
-        assert row["loop_over_bare"] == pytest.approx(row["loop_wall_s"] / row["bare_jsbsim_wall_s"], abs=0.01,
-                                                      rel=0.01)
-        assert row["realtime_factor"] == pytest.approx(row["sim_time_s"] / row["loop_wall_s"], abs=0.1, rel=0.01)
+        # the reported ratios are of the reported times (no timing is asserted: that is the bench's job), to
+        # the rounding of the report: times to 1e-4 s, loop/bare to 0.01, the real-time factor to 0.1
+        loop, bare = row["loop_wall_s"], row["bare_jsbsim_wall_s"]
+        ratio = loop / bare
+        assert abs(row["loop_over_bare"] - ratio) <= 0.005 + ratio * (5e-5 / loop + 5e-5 / bare) + 1e-9, row
+        rt = row["sim_time_s"] / loop
+        assert abs(row["realtime_factor"] - rt) <= 0.05 + rt * 5e-5 / loop + 1e-9, row
         assert sum(row["wall_time_breakdown_s"].values()) >= row["loop_wall_s"] * 0.5
     assert "loop/bare" in r.stdout and "reference build" in r.stdout
 
