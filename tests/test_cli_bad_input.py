@@ -56,6 +56,9 @@ CASES = [
     ("safety-negative", ("safety_distance_m = 50.0", "safety_distance_m = -1.0"), "planner.safety_distance_m",
      ">= 0"),
     ("duration-zero", ("duration_s = 60.0", "duration_s = 0.0"), "duration_s", "> 0"),
+    ("speed-negative", ("speed_mps = 30.0", "speed_mps = -30.0"), "uav.speed_mps", "> 0"),
+    # numpy refuses a negative seed: `run` used to end in its traceback
+    ("seed-negative", ('name = "t"', 'name = "t"\nseed = -1'), "seed", ">= 0"),
     ("start-outside", ("position_m = [60.0, 300.0]", "position_m = [60.0, 900.0]"), "uav.position_m",
      "outside the grid"),
     ("target-outside", ("position_m = [1000.0, 300.0]", "position_m = [1300.0, 300.0]"), "target.position_m",
