@@ -43,7 +43,9 @@ def test_plan_flags_override_the_scenario(tmp_path):
 
 def test_compare_writes_table_and_overlays(tmp_path):
     out = tmp_path / "cmp"
-    r = _run("compare", "scenarios/local_minimum.toml", "--out", str(out))
+    # the paper model: its one plan from the start reaches (the kinematic model's, at this scenario's pinned 20-layer
+    # horizon and zero terminal value, does not: it needs the replans; docs/planner.md)
+    r = _run("compare", "scenarios/local_minimum.toml", "--out", str(out), "--model", "paper")
     assert r.returncode == 0, r.stderr
     doc = json.loads((out / "compare.json").read_text())
     # measured 1.07 m, 0.63 deg, 0.06 deg over 32.6 s of common flight: about 2x margin on each

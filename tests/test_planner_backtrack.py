@@ -15,6 +15,7 @@ from uavcosim.planner.mdp import DI, DJ, Model, solve_fast, solve_fast_heading
 from uavcosim.scenario import (
     GridSpec,
     IntruderSpec,
+    PlannerModel,
     PlannerSpec,
     Rect,
     Scenario,
@@ -72,7 +73,8 @@ def make_scenario(rects, intruders, heading_deg, terminal, horizon=30) -> Scenar
         grid=GridSpec(cell_m=CELL, size=(NX, NY)),
         forbidden=tuple(Rect((x, y), (min(x + w, NX * CELL), min(y + h, NY * CELL))) for x, y, w, h in rects),
         intruders=tuple(IntruderSpec((x, y), (vx, vy)) for x, y, vx, vy in intruders),
-        planner=PlannerSpec(horizon_steps=horizon, terminal_value=terminal, backtracking=True),
+        planner=PlannerSpec(horizon_steps=horizon, terminal_value=terminal, backtracking=True,
+                            model=PlannerModel.PAPER),   # the paper model's backtracking (Remark 4)
     )
     try:
         return validate(sc)

@@ -18,10 +18,12 @@ SCEN = Path(__file__).resolve().parents[1] / "scenarios"
 
 
 def load(name: str):
+    """The shipped scenario, planned by the paper's grid MDP: this file tests the paper model (Sec. 3, Fig. 13);
+    the kinematic model has tests/test_planner_kinematic.py."""
     p = SCEN / f"{name}.toml"
     if not p.exists():
         pytest.skip(f"{p.name} is not in this checkout (written by the scenario owner)")
-    return load_scenario(p)
+    return replace(load_scenario(p), **{"planner.model": "paper"})
 
 
 def in_forbidden(sc, xy) -> bool:

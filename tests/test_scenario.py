@@ -99,8 +99,11 @@ def test_replace_revalidates_and_supports_dotted_keys():
 
 
 def test_memory_estimate_is_cells_times_layers():
-    sc = parse_scenario({**MINIMAL, "grid": {"size": [100, 50]}, "planner": {"horizon_steps": 99}})
+    sc = parse_scenario({**MINIMAL, "grid": {"size": [100, 50]}, "planner": {"horizon_steps": 99, "model": "paper"}})
     assert planner_memory_bytes(sc) == 100 * 50 * 100 * 10
+    # the kinematic model has the heading in the state: 8 times the states
+    kin = parse_scenario({**MINIMAL, "grid": {"size": [100, 50]}, "planner": {"horizon_steps": 99}})
+    assert planner_memory_bytes(kin) == 100 * 50 * 100 * 10 * 8
 
 
 def test_missing_file_is_a_scenario_error(tmp_path):

@@ -38,7 +38,8 @@ def test_every_scenario_flies_on_jsbsim(runs, path):
 
 
 def test_local_minimum_without_backtracking_fails_on_jsbsim():
-    sc = replace(load_scenario("scenarios/local_minimum.toml"), **{"planner.backtracking": False})
+    sc = replace(load_scenario("scenarios/local_minimum.toml"),
+                 **{"planner.backtracking": False, "planner.model": "paper"})   # Fig. 13, the paper model
     r = simulate(sc, plant="jsbsim", progress=False)
     assert_invariants(r)
     # as on the simplified plant: carried into the U, circling in it until the time runs out (measured: -30 m)

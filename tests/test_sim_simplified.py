@@ -56,7 +56,7 @@ def test_every_scenario_flies_on_the_simplified_plant(runs, path):
 
 
 def test_local_minimum_needs_backtracking_in_closed_loop():
-    sc = load_scenario("scenarios/local_minimum.toml")
+    sc = replace(load_scenario("scenarios/local_minimum.toml"), **{"planner.model": "paper"})   # Fig. 13
     plain = simulate(replace(sc, **{"planner.backtracking": False}), plant="simplified", progress=False)
     assert_invariants(plain)
     # without backtracking the plain MDP leads into the U and the vehicle is carried into it, then circles
@@ -223,6 +223,7 @@ def test_plan_check_repair_keeps_the_flown_path_out_of_a_block(monkeypatch):
     from uavcosim.scenario import parse_scenario
 
     sc = parse_scenario(json.loads(open("tests/data/turn_repair.json").read()), "tests/data/turn_repair.json")
+    sc = replace(sc, **{"planner.model": "paper"})   # the repair is the paper model's patch
     repaired = simulate(sc, plant="simplified", progress=False)
     assert repaired.summary.outcome == "reached_target" and repaired.summary.collision_free
     clear, _, free = expected_verdict(sc, repaired["t_s"], repaired["x_m"], repaired["y_m"])

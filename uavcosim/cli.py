@@ -197,6 +197,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("scenario", type=Path)
     c.add_argument("--out", type=Path, required=True)
     c.add_argument("--no-plots", action="store_true")
+    c.add_argument("--model", choices=["kinematic", "paper"],
+                   help="override planner.model: the kinematic MDP (default) or the paper's grid MDP")
     c.set_defaults(func=cmd_compare)
 
     b = sub.add_parser("bench", help="benchmarks: planner solvers, or the closed loop against bare JSBSim")

@@ -43,6 +43,7 @@ from uavcosim.mavlink.shim import Setpoint
 from uavcosim.planner.api import Planner, PlanStatus
 from uavcosim.planner.fallback import least_risk_path
 from uavcosim.planner.intruders import IntruderTracker, predict_tracks
+from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD
 from uavcosim.planner.flatness import ReferenceStart, build_reference
 from uavcosim.planner.predict import predict_conflicts
 from uavcosim.plants.base import Command, InitialCondition, Limits, Plant, PlantDiverged
@@ -225,7 +226,7 @@ def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, ta
                 dt_p = prefix_t - t
                 preds = [intr_pos[None, :, :] + dt_p[:, None, None] * intr_vel[None, :, :]]
                 if omega is not None and np.any(omega != 0.0):
-                    preds.append(predict_tracks(intr_pos, intr_vel, omega, dt_p, max_turn_rad=math.pi))
+                    preds.append(predict_tracks(intr_pos, intr_vel, omega, dt_p, max_turn_rad=ARC_MAX_TURN_RAD))
                 near = all(bool(np.min(np.hypot(*(pr - prefix[:, None, :]).transpose(2, 0, 1))) > r_safe)
                            for pr in preds)
             if near:
@@ -233,7 +234,7 @@ def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, ta
                 start_xy = (flown.cells[kk].astype(float) + 0.5) * planner.cell_m
                 heading = float(flown.headings[kk]) * math.pi / 4.0
                 if omega is not None and np.any(omega != 0.0):   # the intruders where they will be at the landing
-                    ip = predict_tracks(intr_pos, intr_vel, omega, np.array([lead]))[0]
+                    ip = predict_tracks(intr_pos, intr_vel, omega, np.array([lead]), max_turn_rad=ARC_MAX_TURN_RAD)[0]
                     ang = omega * lead
                     c, s_ = np.cos(ang), np.sin(ang)
                     iv = np.column_stack([c * intr_vel[:, 0] - s_ * intr_vel[:, 1], s_ * intr_vel[:, 0] + c * intr_vel[:, 1]])

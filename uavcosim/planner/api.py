@@ -329,13 +329,21 @@ class Planner:
         t3 = time.perf_counter()
         layers = np.rint(path.tau_layers).astype(int)
         grid_path = [(int(c[0]), int(c[1]), int(k)) for c, k in zip(path.cells, layers, strict=True)]
+        pts, tms = path.points_m, path.times_s
+        if path.reached:
+            # the MDP captures the target's cell; the run captures within capture_radius_m of the target itself,
+            # which may sit on a cell corner: end the plan at the target, where the curve passes nearest to it
+            txy = target_xy[None, :] + tms[:, None] * target_vel[None, :]
+            m = int(np.argmin(np.hypot(*(pts - txy).T)))
+            pts = np.vstack([pts[:m + 1], txy[m]])
+            tms = np.append(tms[:m + 1], tms[m] + math.hypot(*(txy[m] - pts[m])) / self.scenario.uav.speed_mps)
         # the dense curve, thinned to ~5 m: the reference follows it, the figures draw it
-        keep = np.zeros(len(path.times_s), dtype=bool)
+        keep = np.zeros(len(tms), dtype=bool)
         keep[::5] = True
         keep[-1] = True
         l0 = min(int(round(tau0)), sol.policy.shape[0] - 1)
         return PlanResult(
-            grid_path=grid_path, waypoints_m=path.points_m[keep], times_s=t_s + path.times_s[keep],
+            grid_path=grid_path, waypoints_m=pts[keep], times_s=t_s + tms[keep],
             reached_target=path.reached, status=path.status, solve_ms=(t2 - t1) * 1e3,
             total_ms=(time.perf_counter() - t0) * 1e3, occupancy_ms=(t1 - t0) * 1e3, extract_ms=(t3 - t2) * 1e3,
             t_s=float(t_s), start_action=h0, policy0=sol.policy[l0, h0].copy(), value0=sol.value[l0, h0].copy(),

@@ -239,37 +239,85 @@ def _bench_size(side: int, layers: int, quick: bool) -> list[dict[str, Any]]:
     return rows
 
 
-def _bench_replan(side: int, layers: int, reps: int) -> dict[str, Any]:
-    """A whole replan (occupancy, fast solve, backtracking) through :class:`Planner` on a scenario."""
-    from uavcosim.planner.api import Planner
-    from uavcosim.scenario import GridSpec, IntruderSpec, PlannerSpec, Scenario, TargetSpec, UavSpec, validate
+def _replan_scenario(side: int, layers: int, model: str):
+    from uavcosim.scenario import GridSpec, IntruderSpec, PlannerModel, PlannerSpec, Scenario, TargetSpec, UavSpec
+    from uavcosim.scenario import validate
 
     ext = side * CELL_M
-    sc = validate(Scenario(
+    return validate(Scenario(
         uav=UavSpec(position_m=(0.05 * ext, 0.5 * ext)), target=TargetSpec(position_m=(0.92 * ext, 0.45 * ext),
                                                                           velocity_mps=(0.0, 6.0)),
         grid=GridSpec(cell_m=CELL_M, size=(side, side)),
         forbidden=tuple(Rect((fx * ext, fy * ext), ((fx + w) * ext, (fy + h) * ext)) for fx, fy, w, h in
                         ((0.30, 0.10, 0.08, 0.35), (0.30, 0.55, 0.08, 0.30), (0.55, 0.30, 0.10, 0.40))),
         intruders=(IntruderSpec((0.9 * ext, 0.5 * ext), (-30.0, 0.0)),),
-        planner=PlannerSpec(horizon_steps=layers)))
+        planner=PlannerSpec(horizon_steps=layers, model=PlannerModel(model))))
+
+
+def _bench_replan(side: int, layers: int, reps: int, model: str = "paper", reuse: bool = False) -> dict[str, Any]:
+    """A whole replan (occupancy, solve, path extraction) through :class:`Planner` on a scenario.
+
+    ``reuse`` False: the intruder's velocity changes a little at every replan (more than the kinematic model's
+    reuse tolerance), so every plan re-solves; True (kinematic): the world moves as predicted, so the solution
+    is reused and a replan is occupancy-free path extraction."""
+    from uavcosim.planner.api import Planner
+
+    ext = side * CELL_M
+    sc = _replan_scenario(side, layers, model)
     planner = Planner(sc)
     ip = np.array([[0.9 * ext, 0.5 * ext]])
     iv = np.array([[-30.0, 0.0]])
     uav, tgt, tv = np.array(sc.uav.position_m), np.array(sc.target.position_m), np.array([0.0, 6.0])
     res = planner.plan(0.0, uav, 0.0, ip, iv, tgt, tv)   # warm-up
-    totals, solves = [], []
-    for k in range(reps):  # a replan sequence: the intruder and target move on, so every plan re-solves
+    totals, solves, reused = [], [], 0
+    for k in range(reps):  # a replan sequence: the intruder and target move on
         t = float(k + 1)
-        res = planner.plan(t, uav, 0.0, ip + t * iv, iv, tgt + t * tv, tv)
-        if res.reused_solution:
+        v = iv if reuse else iv + np.array([[0.0, 0.5 * (-1) ** k]])
+        res = planner.plan(t, uav, 0.0, ip + t * iv, v, tgt + t * tv, tv)
+        if res.reused_solution and not reuse:
             raise RuntimeError("replan benchmark: the planner reused a solution; the inputs must change")
+        reused += bool(res.reused_solution)
         totals.append(res.total_ms)
         solves.append(res.solve_ms)
     ms = statistics.median(totals)
-    return _row("replan", side, layers, ms, layers * side * side * N_ACTIONS, None,
-                note="Planner.plan: occupancy + fast solve + backtracking", solve_median_ms=statistics.median(solves),
-                status=str(res.status), path_steps=len(res.grid_path) - 1)
+    name = "replan" if model == "paper" else ("replan-kinematic-reuse" if reuse else "replan-kinematic")
+    h = 1 if model == "paper" else 8
+    b = N_ACTIONS if model == "paper" else 5
+    return _row(name, side, layers, ms, layers * side * side * h * b, None,
+                note="Planner.plan: occupancy + solve + path extraction", solve_median_ms=statistics.median(solves),
+                status=str(res.status), path_steps=len(res.grid_path) - 1, reused=reused, headings=h)
+
+
+def _bench_kinematic(side: int, layers: int, reps: int, with_pi: bool) -> list[dict[str, Any]]:
+    """The kinematic solver on the replan scenario's MDP (8 headings, 5 primitives); policy iteration beside it
+    on small instances (agreement reported)."""
+    from uavcosim.planner.api import Planner
+    from uavcosim.planner.kinematic import solve_kinematic, solve_kinematic_pi
+
+    sc = _replan_scenario(side, layers, "kinematic")
+    planner = Planner(sc)
+    ext = side * CELL_M
+    _, model = planner._kinematic_world(0.0, planner.static, np.array([[0.9 * ext, 0.5 * ext]]),
+                                        np.array([[-30.0, 0.0]]), np.array(sc.target.position_m),
+                                        np.array([0.0, 6.0]), np.zeros(1))
+    model.masks()
+    solve_kinematic(model)   # compile / load
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        sol = solve_kinematic(model)
+        times.append((time.perf_counter() - t0) * 1e3)
+    sa = model.n_state_actions
+    policy_mb = sol.policy.nbytes / 1e6
+    value_mb = sol.value.base.nbytes / 1e6 if sol.value.base is not None else sol.value.nbytes / 1e6
+    rows = [_row("kinematic", side, layers + 1, statistics.median(times), sa, None, headings=8, primitives=5,
+                 policy_table_mb=round(policy_mb, 1), value_table_mb=round(value_mb, 1))]
+    if with_pi:
+        ms, peak, pi_sol = _peak_mb(lambda: solve_kinematic_pi(model))
+        rows.append(_row("kinematic-policy-iteration", side, layers + 1, ms, sa, peak, headings=8, primitives=5,
+                         iterations=int(pi_sol.iterations),
+                         max_rel_diff_vs_fast=_rel_diff(np.asarray(pi_sol.value), np.asarray(sol.value))))
+    return rows
 
 
 def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -311,8 +359,12 @@ def _print_table(rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
             note.append(f"max rel diff vs fast {r['max_rel_diff_vs_fast']:.1e}")
         if "policy_table_mb" in r:
             note.append(f"policy table {r['policy_table_mb']:.1f} MB")
-        if r["solver"] == "replan":
+        if r["solver"].startswith("replan"):
             note.append(f"solve {r['solve_median_ms']:.3f} ms, {r['status']}")
+        if "headings" in r and r["solver"].startswith("kinematic"):
+            note.append(f"{r['headings']} headings x {r['primitives']} primitives")
+        if "value_table_mb" in r:
+            note.append(f"value table {r['value_table_mb']:.1f} MB")
         print(f"{r['solver']:<18}{grid:>9}{r['layers']:>7}{r['median_ms']:>12.3f}{r['ns_per_state_action']:>10.3f}"
               f"{peak:>9}  {', '.join(note)}")
     for k, v in summary.items():
@@ -331,6 +383,13 @@ def run_planner_bench(out_json: Path, quick: bool = False) -> list[dict[str, Any
         rows += _bench_size(side, layers, quick)
     rep_side = sides[-1] if quick else 50
     rows.append(_bench_replan(rep_side, 12 if quick else layers_for(rep_side), 5 if quick else 50))
+    for side in ((12,) if quick else (50, 100)):
+        layers = 12 if quick else layers_for(side)
+        rows += _bench_kinematic(side, layers, 3 if quick else 5, with_pi=quick)
+    k_side = 12 if quick else 50
+    k_layers = 12 if quick else layers_for(50)
+    rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic"))
+    rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic", reuse=True))
     summary = _summary(rows)
     _print_table(rows, summary)
     out = Path(out_json)
