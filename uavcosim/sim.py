@@ -187,16 +187,86 @@ class _Flown:
     landing_times_s: np.ndarray
     cells: np.ndarray
     headings: np.ndarray
+    reached: bool
 
 
 def _flown(result, prefix_t, prefix_xy) -> _Flown:
     cells = np.array([g[:2] for g in result.grid_path], dtype=np.int64).reshape(-1, 2)
     return _Flown(np.concatenate([prefix_t, result.times_s]), np.vstack([prefix_xy, result.waypoints_m]),
-                  np.asarray(result.landing_times_s), cells, np.asarray(result.headings))
+                  np.asarray(result.landing_times_s), cells, np.asarray(result.headings), bool(result.reached_target))
+
+
+KEEP_SIDE_MARGIN_S = 3.0
+"""planner.keep_side: a replan that would pass an intruder on the other side than the plan being flown replaces
+it only when it reaches the target this much earlier (s), or when the plan being flown is no longer clear."""
+ENCOUNTER_RANGE_FACTOR = 3.0
+"""An intruder is "passed on a side" by a plan when the plan comes within this many safety distances of it."""
+
+
+def _passing_sides(points, times, t, intr_pos, intr_vel, r_safe) -> np.ndarray:
+    """(K,) the side (+1 / -1, 0 when not met) on which the path passes each intruder's constant-velocity track:
+    the sign of v_intruder x (uav - intruder) at the closest approach."""
+    dt = times - t
+    out = np.zeros(len(intr_pos), dtype=np.int64)
+    for k, (p, v) in enumerate(zip(intr_pos, intr_vel, strict=True)):
+        d = points - (p[None, :] + dt[:, None] * v[None, :])
+        m = int(np.argmin(np.hypot(d[:, 0], d[:, 1])))
+        if math.hypot(*d[m]) <= ENCOUNTER_RANGE_FACTOR * r_safe:
+            out[k] = 1 if v[0] * d[m, 1] - v[1] * d[m, 0] > 0 else -1
+    return out
+
+
+def _clear(points, times, t, intr_pos, intr_vel, omega, r_safe, rects, margin_m) -> bool:
+    """The path keeps the safety distance from every intruder hypothesis (line, and arc when turning) and the
+    margin from every forbidden rectangle."""
+    dt = times - t
+    preds = [intr_pos[None, :, :] + dt[:, None, None] * intr_vel[None, :, :]]
+    if omega is not None and np.any(omega != 0.0):
+        preds.append(predict_tracks(intr_pos, intr_vel, omega, dt, max_turn_rad=ARC_MAX_TURN_RAD))
+    for pr in preds:
+        if len(intr_pos) and np.min(np.hypot(pr[..., 0] - points[:, None, 0], pr[..., 1] - points[:, None, 1])) <= r_safe:
+            return False
+    return not rects or bool(np.min(rect_clearance(rects, points)) >= margin_m)
+
+
+def _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, rects, margin_m):
+    """planner.keep_side: (PlanResult, prefix, flown) to fly, the plan being flown kept when the new one would pass
+    an intruder on the other side and is not :data:`KEEP_SIDE_MARGIN_S` faster, while the old one stays clear."""
+    if flown is None or not flown.reached or not len(intr_pos):
+        return None
+    keep = flown.times_s >= t - 1e-9
+    old_pts, old_t = flown.points_m[keep], flown.times_s[keep]
+    if len(old_pts) < 2:
+        return None
+    new_pts = res.waypoints_m if prefix is None else np.vstack([prefix, res.waypoints_m])
+    new_t = res.times_s if prefix is None else np.concatenate([np.linspace(t, res.t_s, len(prefix)), res.times_s])
+    s_old = _passing_sides(old_pts, old_t, t, intr_pos, intr_vel, r_safe)
+    s_new = _passing_sides(new_pts, new_t, t, intr_pos, intr_vel, r_safe)
+    if not np.any(s_old * s_new < 0):
+        return None
+    if res.reached_target and new_t[-1] < old_t[-1] - KEEP_SIDE_MARGIN_S:
+        return None
+    if not _clear(old_pts, old_t, t, intr_pos, intr_vel, omega, r_safe, rects, margin_m):
+        return None
+    kept = dataclasses.replace(res, waypoints_m=old_pts, times_s=old_t)
+    return kept, None, flown
 
 
 def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe,
                     omega=None):
+    """:func:`_plan_kinematic_new`, then ``planner.keep_side`` (:func:`_keep_side`) when the new plan reaches."""
+    res, prefix, new_flown = _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel,
+                                                 target_xy, target_vel, r_safe, omega)
+    sc = planner.scenario
+    if sc.planner.keep_side and (res.reached_target or res.status is PlanStatus.HORIZON):
+        kept = _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, sc.forbidden, planner.margin_m)
+        if kept is not None:
+            return kept
+    return res, prefix, new_flown
+
+
+def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe,
+                        omega=None):
     """A kinematic replan at ``t``: (PlanResult, prefix (n, 2) m or None, the new :class:`_Flown` or None).
 
     A lattice plan is a chain of primitives; restarting it from the vehicle's cell every second would restart the
