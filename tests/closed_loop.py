@@ -61,18 +61,30 @@ def signed_clearance_m(rect, x: float, y: float) -> float:
     return math.hypot(dx, dy)
 
 
+def _leg(x, y, vx, vy, w, dt):
+    """Position and velocity after ``dt`` s of a leg at turn rate ``w`` (rad/s, from +x toward +y): exact arcs."""
+    if w == 0.0:
+        return x + vx * dt, y + vy * dt, vx, vy
+    s, c = math.sin(w * dt), math.cos(w * dt)
+    return (x + (vx * s - vy * (1.0 - c)) / w, y + (vx * (1.0 - c) + vy * s) / w, c * vx - s * vy, s * vx + c * vy)
+
+
 def intruder_xy(spec, t_s: float) -> tuple[float, float]:
-    """Position of an intruder at ``t_s``: straight legs, the velocity changing at each maneuver."""
+    """Position of an intruder at ``t_s``, written apart from uavcosim.world: legs between maneuvers, each
+    maneuver setting the velocity (when given) and the turn rate (straight when 0)."""
     x, y = spec.position_m
     vx, vy = spec.velocity_mps
-    t_prev = 0.0
+    w, t_prev = 0.0, 0.0
     for m in spec.maneuvers:
         if m.at_s >= t_s:
             break
-        x, y = x + vx * (m.at_s - t_prev), y + vy * (m.at_s - t_prev)
+        x, y, vx, vy = _leg(x, y, vx, vy, w, m.at_s - t_prev)
         t_prev = m.at_s
-        vx, vy = m.velocity_mps
-    return x + vx * (t_s - t_prev), y + vy * (t_s - t_prev)
+        if m.velocity_mps is not None:
+            vx, vy = m.velocity_mps
+        w = math.radians(getattr(m, "turn_rate_deg_s", 0.0))
+    x, y, _, _ = _leg(x, y, vx, vy, w, t_s - t_prev)
+    return x, y
 
 
 def expected_verdict(sc, t_s, x_m, y_m) -> tuple[float | None, float | None, bool]:

@@ -26,13 +26,14 @@ def test_version_and_help():
 
 def test_plan_flags_override_the_scenario(tmp_path):
     plain = tmp_path / "plain"
-    r = _run("plan", "scenarios/local_minimum.toml", "--out", str(plain), "--no-backtracking", "--no-plots", "--model", "paper")
+    r = _run("plan", "scenarios/local_minimum.toml", "--out", str(plain), "--no-backtracking", "--no-plots",
+             "--model", "paper")
     assert r.returncode == 0, r.stderr
     doc = json.loads((plain / "plan.json").read_text())
     assert doc["reached_target"] is False and doc["status"] in ("oscillation", "stall")
     ctg = tmp_path / "ctg"
-    r = _run("plan", "scenarios/local_minimum.toml", "--out", str(ctg), "--no-backtracking", "--model", "paper", "--terminal",
-             "cost-to-go", "--solver", "policy-iteration")
+    r = _run("plan", "scenarios/local_minimum.toml", "--out", str(ctg), "--no-backtracking", "--model", "paper",
+             "--terminal", "cost-to-go", "--solver", "policy-iteration")
     assert r.returncode == 0, r.stderr
     doc = json.loads((ctg / "plan.json").read_text())
     assert doc["reached_target"] is True

@@ -93,7 +93,7 @@ CASES.update({
                     (up(27.75), True), (30.0, True)],
     # ... and at least 2 cells a side; 18 x 30 m and 8 x 30 m no longer hold the target
     "grid.size": [((-20, 10), False), ((0, 10), False), ((1, 10), False), ((18, 10), "target.position_m"),
-                  ((19, 10), True), ((20, 8), "target.position_m"), ((20, 9), True), ((1000, 1000), True)],
+                  ((19, 10), True), ((20, 8), "target.position_m"), ((20, 9), True), ((400, 400), True)],
     # on the grid: [0, W) x [0, H), and outside the block [200, 300] x [100, 200] (closed)
     "uav.position_m": [((-EPS, 45.0), False), ((0.0, 0.0), True), ((45.0, -EPS), False), ((down(W), 45.0), True),
                        ((W, 45.0), False), ((45.0, down(H)), True), ((45.0, H), False),

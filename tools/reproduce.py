@@ -2,13 +2,15 @@
 """Fly every shipped scenario on both plants (default seeds, noise on) and print the tables of
 docs/reproduction.md: the per-run summary and the seed-robustness sweep.
 
-    python tools/reproduce.py            # the summary table
-    python tools/reproduce.py --seeds 20 # also seeds 1..20 per scenario and plant
+    python tools/reproduce.py                 # the summary table, both planner models
+    python tools/reproduce.py --model paper   # one model only
+    python tools/reproduce.py --seeds 20      # also seeds 1..20 per scenario, plant and model
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -16,21 +18,22 @@ import numpy as np
 from uavcosim import load_scenario, replace, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
-CASES = ("case1_static", "case2_tracking", "case3_cluttered", "local_minimum")
+CASES = ("case1_static", "case2_tracking", "case3_cluttered", "local_minimum", "turning_intruder")
+MODELS = ("paper", "kinematic")
 
 
 def _f(v, fmt=".2f"):
     return "–" if v is None else format(v, fmt)
 
 
-def summary_rows() -> list[str]:
-    rows = ["| run | outcome | collision free | min sep (m) (at t s) | min clearance (m) | t target (s) | max roll (°) "
-            "| max aileron (°) | max rudder (°) | max roll err (°) | max yaw err (°) | max alt err (m) "
+def summary_rows(models=MODELS) -> list[str]:
+    rows = ["| run | model | outcome | collision free | min sep (m) (at t s) | min clearance (m) | t target (s) "
+            "| max roll (°) | max aileron (°) | max rudder (°) | max roll err (°) | max yaw err (°) | max alt err (m) "
             "| max speed err (m/s) | replans | mean / max replan (ms) | × real time |",
-            "|" + "---|" * 16]
-    for plant in ("simplified", "jsbsim"):
-        for case in CASES:
-            sc = load_scenario(ROOT / "scenarios" / f"{case}.toml")
+            "|" + "---|" * 17]
+    for plant, model, case in itertools.product(("simplified", "jsbsim"), models, CASES):
+        if True:   # one level, as before the model loop
+            sc = replace(load_scenario(ROOT / "scenarios" / f"{case}.toml"), **{"planner.model": model})
             variants = [(case, sc)]
             if case == "local_minimum":
                 variants.append((f"{case}, no backtracking", replace(sc, **{"planner.backtracking": False})))
@@ -44,7 +47,7 @@ def summary_rows() -> list[str]:
                 alt = _f(s.max_abs_altitude_error_m) if plant == "jsbsim" else "–"
                 spd = _f(s.max_abs_speed_error_mps) if plant == "jsbsim" else "–"
                 rows.append(
-                    f"| {plant} {label} | {s.outcome} | {'yes' if s.collision_free else 'no'} | {sep} "
+                    f"| {plant} {label} | {model} | {s.outcome} | {'yes' if s.collision_free else 'no'} | {sep} "
                     f"| {_f(s.min_forbidden_clearance_m, '.1f')} | {_f(s.time_to_target_s, '.1f')} "
                     f"| {s.max_abs_roll_deg:.1f} | {s.max_abs_aileron_deg:.2f} | {s.max_abs_rudder_deg:.2f} "
                     f"| {s.max_abs_roll_error_deg:.2f} | {s.max_abs_yaw_error_deg:.2f} | {alt} | {spd} | {s.replans} "
@@ -52,31 +55,34 @@ def summary_rows() -> list[str]:
     return rows
 
 
-def seed_rows(n: int) -> list[str]:
-    rows = ["| plant | scenario | runs | reached, collision-free | min clearance (m) | min separation (m) "
+def seed_rows(n: int, models=MODELS) -> list[str]:
+    rows = ["| plant | model | scenario | runs | reached, collision-free | min clearance (m) | min separation (m) "
             "| max roll (°) |",
-            "|---|---|---|---|---|---|---|"]
-    for plant in ("simplified", "jsbsim"):
-        for case in CASES:
-            sc = load_scenario(ROOT / "scenarios" / f"{case}.toml")
+            "|---|---|---|---|---|---|---|---|"]
+    for plant, model, case in itertools.product(("simplified", "jsbsim"), models, CASES):
+        if True:   # one level, as before the model loop
+            sc = replace(load_scenario(ROOT / "scenarios" / f"{case}.toml"), **{"planner.model": model})
             res = [simulate(replace(sc, seed=k), plant=plant, progress=False) for k in range(1, n + 1)]
             ok = sum(r.success for r in res)
-            clear = min(r.summary.min_forbidden_clearance_m for r in res)
+            clears = [c for c in (r.summary.min_forbidden_clearance_m for r in res) if c is not None]
+            clear = min(clears) if clears else None
             seps = [r.summary.min_intruder_separation_m for r in res if r.summary.min_intruder_separation_m is not None]
             roll = max(r.summary.max_abs_roll_deg for r in res)
-            rows.append(f"| {plant} | {case} | {n} | {ok} | {clear:.1f} | {_f(min(seps) if seps else None, '.1f')} "
-                        f"| {roll:.1f} |")
+            sep = _f(min(seps) if seps else None, ".1f")
+            rows.append(f"| {plant} | {model} | {case} | {n} | {ok} | {_f(clear, '.1f')} | {sep} | {roll:.1f} |")
     return rows
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=0, help="also sweep seeds 1..N")
+    ap.add_argument("--model", choices=["both", *MODELS], default="both")
     args = ap.parse_args()
-    print("\n".join(summary_rows()))
+    models = MODELS if args.model == "both" else (args.model,)
+    print("\n".join(summary_rows(models)))
     if args.seeds:
         print()
-        print("\n".join(seed_rows(args.seeds)))
+        print("\n".join(seed_rows(args.seeds, models)))
     return 0
 
 

@@ -42,9 +42,9 @@ from uavcosim.io.results import Outcome, SimResult, Summary
 from uavcosim.mavlink.shim import Setpoint
 from uavcosim.planner.api import Planner, PlanStatus
 from uavcosim.planner.fallback import least_risk_path
+from uavcosim.planner.flatness import ReferenceStart, build_reference
 from uavcosim.planner.intruders import IntruderTracker, predict_tracks
 from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD
-from uavcosim.planner.flatness import ReferenceStart, build_reference
 from uavcosim.planner.predict import predict_conflicts
 from uavcosim.plants.base import Command, InitialCondition, Limits, Plant, PlantDiverged
 from uavcosim.scenario import Fallback, Scenario
@@ -224,7 +224,8 @@ def _clear(points, times, t, intr_pos, intr_vel, omega, r_safe, rects, margin_m)
     if omega is not None and np.any(omega != 0.0):
         preds.append(predict_tracks(intr_pos, intr_vel, omega, dt, max_turn_rad=ARC_MAX_TURN_RAD))
     for pr in preds:
-        if len(intr_pos) and np.min(np.hypot(pr[..., 0] - points[:, None, 0], pr[..., 1] - points[:, None, 1])) <= r_safe:
+        d = np.hypot(pr[..., 0] - points[:, None, 0], pr[..., 1] - points[:, None, 1])
+        if len(intr_pos) and np.min(d) <= r_safe:
             return False
     return not rects or bool(np.min(rect_clearance(rects, points)) >= margin_m)
 
@@ -307,7 +308,8 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
                     ip = predict_tracks(intr_pos, intr_vel, omega, np.array([lead]), max_turn_rad=ARC_MAX_TURN_RAD)[0]
                     ang = omega * lead
                     c, s_ = np.cos(ang), np.sin(ang)
-                    iv = np.column_stack([c * intr_vel[:, 0] - s_ * intr_vel[:, 1], s_ * intr_vel[:, 0] + c * intr_vel[:, 1]])
+                    iv = np.column_stack([c * intr_vel[:, 0] - s_ * intr_vel[:, 1],
+                                          s_ * intr_vel[:, 0] + c * intr_vel[:, 1]])
                 else:
                     ip, iv = intr_pos + lead * intr_vel, intr_vel
                 res = planner.plan(float(lt[kk]), start_xy, heading, ip, iv, target_xy + lead * target_vel, target_vel,

@@ -15,14 +15,6 @@ from typing import Any
 import numpy as np
 
 from uavcosim.planner.backtrack import PlanStatus, extract_path
-from uavcosim.planner.mdp import (
-    Model,
-    heading_to_action,
-    solve_fast,
-    solve_fast_heading,
-    solve_policy_iteration,
-    terminal_values,
-)
 from uavcosim.planner.intruders import MIN_TURN_RATE_RPS
 from uavcosim.planner.kinematic import (
     KinematicModel,
@@ -31,6 +23,14 @@ from uavcosim.planner.kinematic import (
     solve_kinematic,
     solve_kinematic_pi,
     static_masks,
+)
+from uavcosim.planner.mdp import (
+    Model,
+    heading_to_action,
+    solve_fast,
+    solve_fast_heading,
+    solve_policy_iteration,
+    terminal_values,
 )
 from uavcosim.planner.occupancy import (
     TRACKING_ALLOWANCE_M,
@@ -333,10 +333,16 @@ class Planner:
         if path.reached:
             # the MDP captures the target's cell; the run captures within capture_radius_m of the target itself,
             # which may sit on a cell corner: end the plan at the target, where the curve passes nearest to it
+            # (and on through it along the curve's direction there, where the reference's straight extension goes)
             txy = target_xy[None, :] + tms[:, None] * target_vel[None, :]
             m = int(np.argmin(np.hypot(*(pts - txy).T)))
-            pts = np.vstack([pts[:m + 1], txy[m]])
-            tms = np.append(tms[:m + 1], tms[m] + math.hypot(*(txy[m] - pts[m])) / self.scenario.uav.speed_mps)
+            v = self.scenario.uav.speed_mps
+            u = pts[min(m + 1, len(pts) - 1)] - pts[max(m - 1, 0)]
+            u = u / max(float(np.hypot(*u)), 1e-9)
+            tgt = txy[m] + target_vel * (math.hypot(*(txy[m] - pts[m])) / v)
+            t_tgt = tms[m] + math.hypot(*(tgt - pts[m])) / v
+            pts = np.vstack([pts[:m + 1], tgt, tgt + 60.0 * u])
+            tms = np.concatenate([tms[:m + 1], [t_tgt, t_tgt + 60.0 / v]])
         # the dense curve, thinned to ~5 m: the reference follows it, the figures draw it
         keep = np.zeros(len(tms), dtype=bool)
         keep[::5] = True

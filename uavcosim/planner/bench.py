@@ -240,8 +240,16 @@ def _bench_size(side: int, layers: int, quick: bool) -> list[dict[str, Any]]:
 
 
 def _replan_scenario(side: int, layers: int, model: str):
-    from uavcosim.scenario import GridSpec, IntruderSpec, PlannerModel, PlannerSpec, Scenario, TargetSpec, UavSpec
-    from uavcosim.scenario import validate
+    from uavcosim.scenario import (
+        GridSpec,
+        IntruderSpec,
+        PlannerModel,
+        PlannerSpec,
+        Scenario,
+        TargetSpec,
+        UavSpec,
+        validate,
+    )
 
     ext = side * CELL_M
     return validate(Scenario(

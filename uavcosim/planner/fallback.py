@@ -78,7 +78,8 @@ def least_risk_path(prims: PrimitiveSet, start_xy: np.ndarray, yaw_rad: float, i
             vv = np.asarray(intr_vel, dtype=float).reshape(-1, 2)
             tracks = [p[None] + tms[:, None, None] * vv[None]]
             if intr_turn_rps is not None and np.any(np.asarray(intr_turn_rps) != 0.0):
-                tracks.append(predict_tracks(p, vv, np.asarray(intr_turn_rps, dtype=float), tms, max_turn_rad=ARC_MAX_TURN_RAD))
+                tracks.append(predict_tracks(p, vv, np.asarray(intr_turn_rps, dtype=float), tms,
+                                             max_turn_rad=ARC_MAX_TURN_RAD))
             for tr in tracks:
                 sep = np.hypot(tr[..., 0] - pts[:, None, 0], tr[..., 1] - pts[:, None, 1])
                 score = min(score, float(np.min(sep)) - safety_m)

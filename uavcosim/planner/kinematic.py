@@ -348,7 +348,7 @@ def q_kinematic(model: KinematicModel, V: np.ndarray, t: int, h: int, i: int, j:
         rs = model.reward_step * ps.duration_layers[h, b]
         a, c = i + int(ps.di[h, b]), j + int(ps.dj[h, b])
 
-        def land(u: int, v: int, side: bool) -> float:
+        def land(u: int, v: int, side: bool, f: int = f, fr: float = fr, rs: float = rs, h1: int = h1) -> float:
             val = 0.0
             for lay, pw in ((t + f, 1.0 - fr), (t + f + 1, fr)):
                 if pw == 0.0:
@@ -395,8 +395,6 @@ def flatten_kinematic(model: KinematicModel) -> FlatMDP:
     tt, hh, ii, jj = np.meshgrid(np.arange(T), np.arange(H), np.arange(nx), np.arange(ny), indexing="ij")
     tt, hh, ii, jj = tt.ravel(), hh.ravel(), ii.ravel(), jj.ravel()
     src = ((tt * H + hh) * nx + ii) * ny + jj
-    mask_any = (sm[ii, jj].astype(np.int64) | dm[tt, ii, jj].astype(np.int64))
-    mask_tgt = tm[tt, ii, jj].astype(np.int64)
     g = model.discount
     for a in range(A):
         bit = np.left_shift(1, hh * B + a)
@@ -656,8 +654,9 @@ class KinematicPath:
     """An extracted kinematic path.
 
     ``cells`` (n+1, 2) the landing cells (the start cell first), ``headings`` (n+1,), ``prims`` (n,) primitive
-    indices (:data:`~uavcosim.planner.primitives.PRIM_NAMES`), ``tau_layers`` (n+1,) the true time of each landing in layers; ``points_m`` (m, 2)
-    and ``times_s`` (m,) the dense curve (about every metre) with its true times from the plan's start.
+    indices (:data:`~uavcosim.planner.primitives.PRIM_NAMES`), ``tau_layers`` (n+1,) the true time of each landing
+    in layers; ``points_m`` (m, 2) and ``times_s`` (m,) the dense curve (about every metre) with its true times
+    from the plan's start.
     """
 
     cells: np.ndarray
