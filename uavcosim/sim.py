@@ -475,7 +475,10 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                         reference, wp = _repair(reference, wp, t, start, sc, planner, origin, meas_yaw,
                                                 intr_pos_all[k], intr_vel_all[k], target_all[k],
                                                 world.target_velocity(), ref_roll_max, ref_horizon_s)
-                    plans.append({"t_s": t, "waypoints_m": wp, "status": str(getattr(result, "status", ""))})
+                    rec = {"t_s": t, "waypoints_m": wp, "status": str(getattr(result, "status", ""))}
+                    if planner.kinematic and flown is not None and not on_fallback:   # the plan, timed
+                        rec.update(plan_points_m=flown.points_m, plan_times_s=flown.times_s)
+                    plans.append(rec)
                 wall["reference"] += time.perf_counter() - t1
             # -- control
             t2 = time.perf_counter()

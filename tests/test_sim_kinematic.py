@@ -1,0 +1,79 @@
+"""The kinematic planner in the closed loop: what the paper model could not fly, flown (issue: flyable plans)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from closed_loop import assert_closed_loop_bounds as assert_invariants
+from closed_loop import expected_verdict
+
+from uavcosim import load_scenario, simulate
+from uavcosim.scenario import parse_scenario
+
+TURN_CIRCLE = {"duration_s": 60.0, "grid": {"size": [40, 30]},
+               "uav": {"position_m": [300.0, 300.0], "heading_deg": 0.0},
+               "target": {"position_m": [400.0, 450.0]}}
+"""A target beside the vehicle, inside its 197 m turn circle (docs/reproduction.md: the paper model orbits it)."""
+
+
+@pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
+def test_a_target_inside_the_turn_circle_is_captured(plant):
+    r = simulate(parse_scenario(TURN_CIRCLE, "turn_circle"), plant=plant, progress=False)
+    assert_invariants(r)
+    # measured 45.7 s (simplified) and 45.9 s (JSBSim): the plan flies out and back in on R >= R_min
+    assert r.summary.outcome == "reached_target" and r.summary.time_to_target_s <= 60.0, r.summary.reason
+    paper = simulate(parse_scenario({**TURN_CIRCLE, "planner": {"model": "paper"}}, "turn_circle"), plant=plant,
+                     progress=False)
+    assert paper.summary.outcome == "timeout"   # the contrast: the 8-move grid plan orbits the target
+
+
+@pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
+def test_the_turning_intruder_is_avoided_without_dithering(plant):
+    """scenarios/turning_intruder.toml: the intruder turns toward the UAV 14 s before the encounter. Separation
+    recomputed from the true tracks >= the safety distance, and at most two sign reversals of the roll reference
+    while the intruder is in conflict (measured: 128.5 m and 0 on both plants; the paper model, 69 m)."""
+    sc = load_scenario("scenarios/turning_intruder.toml")
+    r = simulate(sc, plant=plant, progress=False)
+    assert_invariants(r)
+    clear, sep, free = expected_verdict(sc, r["t_s"], r["x_m"], r["y_m"])
+    assert free and sep >= sc.planner.safety_distance_m, (clear, sep)
+    assert r.summary.roll_reversals_in_conflict <= 2
+    assert r.summary.outcome == "reached_target"
+
+
+FALLBACK = {"duration_s": 40.0, "seed": 3, "grid": {"size": [40, 30]},
+            "uav": {"position_m": [150.0, 450.0], "heading_deg": 0.0},
+            "target": {"position_m": [1100.0, 450.0]},
+            "intruders": [{"position_m": [450.0, 455.0], "velocity_mps": [-30.0, 0.0]}]}
+"""A head-on intruder 300 m ahead, closing at 60 m/s: for the first seconds no path avoids every occupied cell."""
+
+
+def test_with_no_free_path_the_least_risk_fallback_turns_away():
+    lr = simulate(parse_scenario(FALLBACK, "fallback"), plant="simplified", progress=False)
+    hold = simulate(parse_scenario({**FALLBACK, "planner": {"fallback": "hold"}}, "fallback"), plant="simplified",
+                    progress=False)
+    for r in (lr, hold):
+        assert r.summary.planner_failures >= 1 and r.summary.fallback_s > 0.0
+    # it turns away from the intruder's line (y = 455 m, the vehicle starts at 450 m): south, within 5 s
+    assert lr["y_m"][int(5.0 * 50)] < 430.0
+    # and keeps more separation than holding the deepest partial path (measured 42.3 m against 36.8 m)
+    _, sep_lr, _ = expected_verdict(lr.scenario, lr["t_s"], lr["x_m"], lr["y_m"])
+    _, sep_hold, _ = expected_verdict(hold.scenario, hold["t_s"], hold["x_m"], hold["y_m"])
+    assert sep_lr > sep_hold + 2.0, (sep_lr, sep_hold)
+
+
+def test_kinematic_plans_are_recorded_with_their_true_times():
+    """Each plan the loop flies carries its dense curve and the true time at every point: consecutive points are
+    V dt apart (the plan's clock is the aircraft's), and the first plan starts at the run's start."""
+    sc = load_scenario("scenarios/case1_static.toml")
+    r = simulate(sc, plant="simplified", progress=False)
+    timed = [p for p in r.plans if "plan_times_s" in p]
+    assert len(timed) >= 0.9 * len(r.plans)
+    for p in timed[:10]:
+        pts, ts = p["plan_points_m"], p["plan_times_s"]
+        # (the last two segments join the curve to the target point and run on through it: chords, not arcs)
+        step = np.hypot(*np.diff(pts, axis=0).T)[:-2]
+        dt = np.diff(ts)[:-2]
+        ok = dt > 1e-9
+        assert np.allclose(step[ok] / dt[ok], sc.uav.speed_mps, rtol=0.02)
+    assert timed[0]["plan_times_s"][0] == pytest.approx(0.0)
