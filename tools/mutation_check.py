@@ -138,6 +138,16 @@ MUTATIONS: tuple[Mutation, ...] = (
              "no position noise on y (the golden traces with noise must see it)",
              "spec.position_std_m, spec.position_std_m])", "spec.position_std_m, 0.0])",
              ("tests/test_regression_plants.py::test_closed_loop_golden_trace",)),
+    Mutation("kinematic-side-landing-ignores-blocks", "uavcosim/planner/kinematic.py",
+             "the kinematic solver's sideward landings ignore blocked cells at the first landing layer",
+             "((r_obs if B0[a + ai, c + aj] else rs + g0 * Va[a + ai, c + aj])",
+             "((rs + g0 * Va[a + ai, c + aj])",
+             ("tests/test_planner_kinematic.py",)),
+    Mutation("kinematic-extraction-ignores-occupancy", "uavcosim/planner/kinematic.py",
+             "the time-true extraction no longer checks a primitive's curve against the occupied cells",
+             "        if ci < 0 or ci >= nx or cj < 0 or cj >= ny or blocked[lay, ci, cj]:\n            return 1",
+             "        if ci < 0 or ci >= nx or cj < 0 or cj >= ny:\n            return 1",
+             ("tests/test_planner_kinematic.py",)),
 )
 
 @dataclass
