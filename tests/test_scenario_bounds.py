@@ -75,7 +75,7 @@ CASES.update({
                           (2.0, False)],
     "planner.discount": [(-0.5, False), (0.0, False), (EPS, True), (down(1.0), True), (1.0, False),
                          (up(1.0), False)],
-    "planner.headings": [(-8, False), (0, False), (7, False), (8, True), (9, False), (15, False), (16, True),
+    "planner.headings": [(-8, False), (0, False), (7, False), (8, True), (9, False), (15, False), (16, False),
                          (17, False), (32, False)],
     "planner.reward_target": [(-20.0, False), (-EPS, False), (0.0, False), (EPS, True), (20.0, True)],
     "planner.reward_obstacle": [(20.0, False), (EPS, False), (0.0, False), (-0.0, False), (-EPS, True),

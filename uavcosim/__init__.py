@@ -1,6 +1,6 @@
 """uavcosim: MDP collision avoidance for fixed-wing UAVs, co-simulated on JSBSim.
 
-The top level offers the Python API of ``DESIGN.md``, the same path the CLI takes::
+The top level offers the Python API of ``docs/architecture.md``, the same path the CLI takes::
 
     import uavcosim
     sc = uavcosim.load_scenario("scenarios/case2_tracking.toml")   # frozen dataclasses, validated

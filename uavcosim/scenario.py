@@ -186,7 +186,7 @@ class PlannerSpec:
     lookahead_s: float = 60.0        # conflict prediction window (t_cpa in [0, lookahead_s])
     heading_in_state: bool = False   # state (cell, heading, t): heading continuity by construction
     model: PlannerModel = PlannerModel.KINEMATIC
-    headings: int = 8                # kinematic model: number of discrete headings (8 or 16)
+    headings: int = 8                # kinematic model: number of discrete headings (8: the lattice built)
     turning_intruders: bool = True   # also predict each intruder along an arc at its estimated turn rate
     keep_side: bool = True           # keep the side an intruder is passed on unless the other is clearly better
     fallback: Fallback = Fallback.LEAST_RISK
@@ -571,8 +571,9 @@ def validate(sc: Scenario) -> Scenario:
         pr.add("planner.p_forward", f"must be in (0, 1], got {sc.planner.p_forward!r}")
     if not 0 < sc.planner.discount < 1:
         pr.add("planner.discount", f"must be in (0, 1), got {sc.planner.discount!r}")
-    if sc.planner.headings not in (8, 16):
-        pr.add("planner.headings", f"must be 8 or 16, got {sc.planner.headings!r}")
+    if sc.planner.headings != 8:
+        pr.add("planner.headings", f"must be 8 (the only heading lattice built: k * 45 deg), got "
+                                   f"{sc.planner.headings!r}")
     if sc.planner.safety_distance_m < 0:
         pr.add("planner.safety_distance_m", f"must be >= 0, got {sc.planner.safety_distance_m!r}")
     if sc.planner.reward_target <= 0:
@@ -595,7 +596,7 @@ def validate(sc: Scenario) -> Scenario:
     if not -180.0 <= sc.plant.origin_lon_deg <= 180.0:
         pr.add("plant.origin_lon_deg", f"must be in [-180, 180], got {sc.plant.origin_lon_deg!r}")
 
-    # rates: integer ratios (DESIGN.md), never rounded
+    # rates: integer ratios (docs/architecture.md), never rounded
     if sc.plant.rate_hz > 0 and c.rate_hz > 0 and not _is_integer_ratio(sc.plant.rate_hz, c.rate_hz):
         pr.add("plant.rate_hz", f"must be an integer multiple of controller.rate_hz ({c.rate_hz:g} Hz), "
                                 f"got {sc.plant.rate_hz:g} Hz")

@@ -1,6 +1,6 @@
 """The closed loop: sense, replan when due, control, step the plant, log (Sec. 5 of the paper).
 
-Only this module wires planner, reference, controller and plant together (``DESIGN.md``). Each control
+Only this module wires planner, reference, controller and plant together (``docs/architecture.md``). Each control
 tick (``controller.rate_hz``):
 
 1. sense: the plant's true state plus band-limited noise on roll, yaw and position (Sec. 5.1);

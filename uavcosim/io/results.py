@@ -2,7 +2,7 @@
 
 ``SimResult`` follows python-control's ``TimeResponseData``: named channels (numpy arrays, one sample per
 control tick) plus a :class:`Summary`, with :meth:`SimResult.to_csv` and :meth:`SimResult.write`. The files
-are fixed by ``DESIGN.md``: ``summary.json`` and ``timeseries.csv`` (true, not noisy, positions).
+are fixed by ``docs/architecture.md``: ``summary.json`` and ``timeseries.csv`` (true, not noisy, positions).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ BASE_CHANNELS = ("t_s", "x_m", "y_m", "altitude_m", "speed_mps", "roll_deg", "ro
 
 @dataclass(frozen=True)
 class Summary:
-    """The keys of ``summary.json`` (``DESIGN.md``); angles in degrees, times in seconds."""
+    """The keys of ``summary.json`` (``docs/architecture.md``); angles in degrees, times in seconds."""
 
     scenario: str
     plant: str

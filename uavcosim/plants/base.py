@@ -2,7 +2,7 @@
 
 Modelled on Gymnasium's ``Env.reset/step``: the closed loop in :mod:`uavcosim.sim` talks to a plant
 only through :class:`Plant`, and nothing upstream branches on which plant it is. Units are SI and
-radians; frames as ``DESIGN.md``: x north, y east (m), altitude up (m), heading from +x toward +y,
+radians; frames as ``docs/architecture.md``: x north, y east (m), altitude up (m), heading from +x toward +y,
 roll positive right wing down.
 """
 

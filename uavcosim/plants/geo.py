@@ -1,7 +1,7 @@
 """Local tangent plane (x north, y east, metres) <-> geodetic latitude/longitude (WGS-84).
 
 The JSBSim plant places the vehicle by latitude/longitude; the project works in a local frame
-(``DESIGN.md``). Near the origin (lat0, lon0) a metre north is 1/M degrees... exactly: the
+(``docs/architecture.md``). Near the origin (lat0, lon0) a metre north is 1/M degrees... exactly: the
 meridian radius of curvature M and the prime-vertical radius N of the WGS-84 ellipsoid at lat0
 give  dlat = x / (M + h0),  dlon = y / ((N + h0) cos lat0)  (the first-order tangent-plane map;
 over the few kilometres of a scenario the neglected terms are below a centimetre per km^2/R, ~0.1 m

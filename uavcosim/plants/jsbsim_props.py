@@ -1,6 +1,6 @@
 """One typed catalog of every JSBSim property :mod:`uavcosim.plants.jsbsim` reads or writes.
 
-JSBSim works in feet, pounds, slugs and degrees; this project in SI and radians (``DESIGN.md``).
+JSBSim works in feet, pounds, slugs and degrees; this project in SI and radians (``docs/architecture.md``).
 Each property is declared once here with its JSBSim unit, and the conversion to and from SI lives
 in :class:`Unit`, so a misspelt name is an ``AttributeError`` at import time of the plant and a unit
 is converted in exactly one place.

@@ -132,7 +132,7 @@ class SimplifiedPlant:
     """Fixed-step RK4 integration of :func:`simplified_dynamics`, implementing the ``Plant`` protocol.
 
     ``rate_hz`` is the integration rate: ``step(cmd, dt_s)`` takes ``dt_s * rate_hz`` substeps, which must be
-    an integer (ValueError otherwise, as DESIGN.md's integer rate ratios). ``rho_kgpm3`` None uses the
+    an integer (ValueError otherwise, as the integer rate ratios of docs/architecture.md). ``rho_kgpm3`` None uses the
     airframe's density. The command is held (zero-order hold) over the step and saturated to ``limits``.
     """
 
