@@ -1,4 +1,4 @@
-"""Closed loop on the simplified plant: every scenario flies, outputs as docs/architecture.md fixes them, determinism."""
+"""Closed loop on the simplified plant: every scenario flies, outputs as docs/architecture.md fixes them."""
 
 from __future__ import annotations
 
