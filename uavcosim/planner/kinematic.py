@@ -517,6 +517,18 @@ def _q_true(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, 
 
 
 @njit(cache=True)
+def _copy_path(si, sj, sh, stau, sb, di, dj, dh, dtau, db, n):
+    """Copy a path of n steps (n + 1 landings, n primitives) from the s* arrays into the d* arrays."""
+    for m in range(n + 1):
+        di[m] = si[m]
+        dj[m] = sj[m]
+        dh[m] = sh[m]
+        dtau[m] = stau[m]
+        if m < n:
+            db[m] = sb[m]
+
+
+@njit(cache=True)
 def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, lat_i, lat_j, tie, i0, j0, h0,
              tau0, step, cell, p, q,
              r_tgt, r_obs, r_step, gamma, max_steps, backtrack, path_i, path_j, path_h, path_b, path_tau):
@@ -596,13 +608,8 @@ def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t,
             continue
         if nxt[n] >= B:
             if n == 0:
-                for k in range(best_len + 1):
-                    path_i[k] = best_i[k]
-                    path_j[k] = best_j[k]
-                    path_h[k] = best_h[k]
-                    path_tau[k] = best_tau[k]
-                    if k < best_len:
-                        path_b[k] = best_b[k]
+                _copy_path(best_i, best_j, best_h, best_tau, best_b, path_i, path_j, path_h, path_tau, path_b,
+                           best_len)
                 return 3, best_len, expansions
             n -= 1
             on_path[path_i[n + 1], path_j[n + 1]] = False
@@ -633,13 +640,7 @@ def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t,
         on_path[ci, cj] = True
         if n > best_len:
             best_len = n
-            for m in range(n + 1):
-                best_i[m] = path_i[m]
-                best_j[m] = path_j[m]
-                best_h[m] = path_h[m]
-                best_tau[m] = path_tau[m]
-                if m < n:
-                    best_b[m] = path_b[m]
+            _copy_path(path_i, path_j, path_h, path_tau, path_b, best_i, best_j, best_h, best_tau, best_b, n)
         if n >= max_steps:
             return 4, n, expansions
         fresh = True
