@@ -130,10 +130,12 @@ class Planner:
         self._static_mask = static_masks(self.static, self.prims) if self.kinematic else None
         self._kin_last: dict[str, Any] | None = None   # the last kinematic solve and the world it predicted
         self._terminal_cache: dict[tuple[int, int], np.ndarray] = {}
-        self._buffers = (np.empty((self.n_layers, self.nx, self.ny)),
-                         np.empty((sp.horizon_steps, self.nx, self.ny), dtype=np.int8))
+        self._buffers = None if self.kinematic else (np.empty((self.n_layers, self.nx, self.ny)),
+                                                     np.empty((sp.horizon_steps, self.nx, self.ny), dtype=np.int8))
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray, Any] | None = None  # (blocked, target_ij, terminal, sol)
         _warm_up()
+        if self.kinematic:
+            _warm_up_kinematic(self.prims)
 
     def _solve(self, model: Model) -> tuple[Any, bool]:
         """The model's solution, reusing the previous one when the model is the same.
@@ -382,6 +384,17 @@ def _warm_up() -> None:
         extract_path(model, sol.value, sol.policy, (0, 0), 0, bt)
     build_occupancy(blocked[0], 3, 1.0, 1.0, np.zeros((1, 2)), np.zeros((1, 2)), 1.0, np.zeros(2), np.zeros(2))
     terminal_values(TerminalValue.COST_TO_GO, blocked[0], (1, 1), 1.0, 0.5)
+
+
+def _warm_up_kinematic(prims) -> None:
+    """Load (or compile) the kinematic model's numba kernels on a tiny problem, outside the plan timings."""
+    n, T = 16, 4
+    blocked = np.zeros((T + 1, n, n), dtype=bool)
+    blocked[2, 8, 8] = True
+    static = np.zeros((n, n), dtype=bool)
+    model = KinematicModel(blocked, static, np.full((T + 1, 2), 12, dtype=np.int64), np.zeros((n, n)), prims)
+    sol = solve_kinematic(model)
+    extract_kinematic(model, sol.value, (2, 8), 0, True)
 
 
 def plan_scenario(scenario: Scenario) -> PlanResult:
