@@ -82,7 +82,7 @@ def make_scenario(rects, intruders, heading_deg, terminal, horizon=30) -> Scenar
         return None
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(rects=st.lists(rect_st, max_size=5), intruders=st.lists(intr_st, max_size=3),
        heading=st.sampled_from([0.0, 45.0, 90.0, 180.0, -135.0, 22.0]),
        terminal=st.sampled_from(list(TerminalValue)), heading_state=st.booleans())
@@ -192,3 +192,23 @@ def test_target_in_the_start_cell_can_be_re_entered():
     assert ext.reached and tuple(ext.cells[-1]) == (4, 4) and tuple(ext.cells[0]) == (4, 4)
     inner = [tuple(c) for c in ext.cells[1:-1]]
     assert len(set(inner)) == len(inner) and (4, 4) not in inner
+
+
+def test_a_walled_off_target_gives_a_partial_path_that_never_revisits_a_cell():
+    """Deterministic companion of the property test above: the target is sealed off, so the search explores the
+    open pocket around the start exhaustively and returns its deepest partial path. Heading-continuous moves can
+    close a loop (an octagon returns to its first cell); Remark 4's no-revisit check must keep it out."""
+    nx = ny = 12
+    T = 40
+    blocked = np.zeros((T + 1, nx, ny), dtype=bool)
+    blocked[:, 8:, :] = True            # a wall across the grid ...
+    blocked[:, 9:12, 4:7] = False       # ... with the target in a sealed pocket behind it
+    blocked[:, 10, 5] = False
+    tij = np.tile([[10, 5]], (T + 1, 1))
+    m = Model(blocked, tij, np.zeros((nx, ny)))
+    sol = solve_fast(m)
+    ext = extract_path(m, sol.value, sol.policy, (3, 5), 0, backtracking=True)
+    assert not ext.reached and ext.status is PlanStatus.NO_ADMISSIBLE_PATH
+    cells = [tuple(c) for c in ext.cells]
+    assert len(cells) > 8                       # it explored a real path, long enough to have looped
+    assert len(set(cells)) == len(cells), "the partial path revisits a cell"
