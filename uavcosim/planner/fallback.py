@@ -22,7 +22,7 @@ import numpy as np
 
 from uavcosim.planner.intruders import predict_tracks
 from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD
-from uavcosim.planner.primitives import N_PRIMITIVES, TIE_ORDER, PrimitiveSet
+from uavcosim.planner.primitives import TIE_ORDER, PrimitiveSet
 from uavcosim.scenario import Rect
 from uavcosim.world import rect_clearance
 
@@ -87,5 +87,4 @@ def least_risk_path(prims: PrimitiveSet, start_xy: np.ndarray, yaw_rad: float, i
             score = min(score, float(np.min(rect_clearance(rects, pts))) - margin_m)
         if score > best_score:
             best_score, best_pts = score, pts
-    assert best_pts is not None and N_PRIMITIVES > 0
     return best_pts[::5] if len(best_pts) > 10 else best_pts, best_score

@@ -241,15 +241,6 @@ class PrimitiveSet:
     def n_headings(self) -> int:
         return len(self.prims)
 
-    def max_cross_layer_error(self) -> float:
-        """Largest |layer offset - true time| (layers) over all samples: the sweep's time rounding (<= 0.5)."""
-        worst = 0.0
-        for row in self.prims:
-            for p in row:
-                worst = max(worst, float(np.max(np.abs(np.rint(p.samples_t / self.step_s) - p.samples_t
-                                                         / self.step_s))))
-        return worst
-
 
 def build_primitives(cell_m: float, speed_mps: float, step_s: float, r_min_m: float) -> PrimitiveSet:
     """The primitive set for a grid of ``cell_m`` (m), flown at ``speed_mps`` (m/s), layers of ``step_s`` (s),
