@@ -41,6 +41,7 @@ from uavcosim.control.pbc import Measurement, PBCController
 from uavcosim.io.results import Outcome, SimResult, Summary
 from uavcosim.mavlink.shim import Setpoint
 from uavcosim.planner.api import Planner, PlanStatus
+from uavcosim.planner.connector import lattice_connectors
 from uavcosim.planner.fallback import least_risk_path
 from uavcosim.planner.flatness import ReferenceStart, build_reference
 from uavcosim.planner.intruders import IntruderTracker, predict_tracks
@@ -266,6 +267,46 @@ def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, ta
     return res, prefix, new_flown
 
 
+CONNECTOR_RADIUS_FACTOR = 1.25
+"""A connector (:mod:`uavcosim.planner.connector`) turns on this many minimum turn radii: the reference keeps roll
+authority to correct while it flies it."""
+CONNECTOR_TRIES = 2
+"""How many connectors (the shortest first) a replan from the measured state tries before it plans from the
+vehicle's cell as if it were at its centre."""
+
+
+def _prefix_clear(prefix, prefix_t, t, intr_pos, intr_vel, omega, r_safe) -> bool:
+    """The prefix keeps more than ``r_safe`` from every intruder hypothesis (line, and arc when turning)."""
+    if not len(intr_pos):
+        return True
+    dt_p = prefix_t - t
+    preds = [intr_pos[None, :, :] + dt_p[:, None, None] * intr_vel[None, :, :]]
+    if omega is not None and np.any(omega != 0.0):
+        preds.append(predict_tracks(intr_pos, intr_vel, omega, dt_p, max_turn_rad=ARC_MAX_TURN_RAD))
+    return all(bool(np.min(np.hypot(*(pr - prefix[:, None, :]).transpose(2, 0, 1))) > r_safe) for pr in preds)
+
+
+def _plan_from_landing(planner, t_land, cell, heading, prefix, prefix_t, t, intr_pos, intr_vel, target_xy,
+                       target_vel, omega):
+    """Plan from a lattice state the vehicle will reach at ``t_land`` along ``prefix``: (PlanResult, prefix, _Flown),
+    or None when that plan neither reaches the target nor fills the horizon. The intruders and the target are
+    predicted to ``t_land``."""
+    lead = float(t_land - t)
+    start_xy = (np.asarray(cell, dtype=float) + 0.5) * planner.cell_m
+    if omega is not None and np.any(omega != 0.0):   # the intruders where they will be at the landing
+        ip = predict_tracks(intr_pos, intr_vel, omega, np.array([lead]), max_turn_rad=ARC_MAX_TURN_RAD)[0]
+        ang = omega * lead
+        c, s_ = np.cos(ang), np.sin(ang)
+        iv = np.column_stack([c * intr_vel[:, 0] - s_ * intr_vel[:, 1], s_ * intr_vel[:, 0] + c * intr_vel[:, 1]])
+    else:
+        ip, iv = intr_pos + lead * intr_vel, intr_vel
+    res = planner.plan(float(t_land), start_xy, heading * math.pi / 4.0, ip, iv, target_xy + lead * target_vel,
+                       target_vel, intr_turn_rps=omega)
+    if res.reached_target or res.status is PlanStatus.HORIZON:
+        return res, prefix, _flown(res, prefix_t[:-1], prefix[:-1])
+    return None
+
+
 def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe,
                         omega=None):
     """A kinematic replan at ``t``: (PlanResult, prefix (n, 2) m or None, the new :class:`_Flown` or None).
@@ -275,9 +316,14 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
     while the vehicle flies the previous plan (within :data:`COMMIT_TOLERANCE_M` and 30 deg of it), the new plan
     starts where the primitive in flight lands, at its landing time, with the intruders and the target predicted
     to that time; the rest of that primitive is the ``prefix`` of the new reference. The prefix is kept only if it
-    stays clear of every predicted intruder disc; otherwise, or when the plan from the landing finds no path, the
-    planner starts from the measured state: its cell, with the nearer of the two lattice headings around the
-    measured one (the farther one when only that one finds a path).
+    stays clear of every predicted intruder disc.
+
+    Otherwise (the first plan, or the vehicle off its plan) the plan starts at the end of a *connector*
+    (:func:`~uavcosim.planner.connector.lattice_connectors`): a flyable curve from the measured pose onto a lattice
+    state, which is then the prefix; the shortest :data:`CONNECTOR_TRIES` connectors clear of the intruders and the
+    forbidden regions are tried. When none gives a path, the planner starts from the measured state: its cell, with
+    the nearer of the two lattice headings around the measured one (the farther one when only that one finds a
+    path).
     """
     if flown is not None and len(flown.landing_times_s) >= 1:
         lt = flown.landing_times_s
@@ -285,37 +331,40 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
         tw = flown.times_s
         if ahead.size and tw[0] <= t:
             kk = int(ahead[0])
-            seg = (tw >= t - 1e-9) & (tw <= lt[kk] + 1e-9)
-            px = float(np.interp(t, tw, flown.points_m[:, 0]))
-            py = float(np.interp(t, tw, flown.points_m[:, 1]))
-            prefix, prefix_t = flown.points_m[seg], tw[seg]
-            near = np.count_nonzero(seg) >= 2 and math.hypot(px - meas_xy[0], py - meas_xy[1]) <= COMMIT_TOLERANCE_M
+            # the curve from now to the landing: its point now, the samples between, the landing
+            inner = (tw > t + 1e-9) & (tw < lt[kk] - 1e-9)
+            ends = np.array([t, lt[kk]])
+            ends_xy = np.column_stack([np.interp(ends, tw, flown.points_m[:, 0]),
+                                       np.interp(ends, tw, flown.points_m[:, 1])])
+            prefix = np.vstack([ends_xy[:1], flown.points_m[inner], ends_xy[1:]])
+            prefix_t = np.concatenate([ends[:1], tw[inner], ends[1:]])
+            near = math.hypot(*(ends_xy[0] - meas_xy)) <= COMMIT_TOLERANCE_M
             if near:
-                d = prefix[1] - prefix[0]
+                # the curve's direction now: from its point now to a sample at least a few metres on
+                j = min(int(np.searchsorted(tw, t + 0.2, side="left")), len(tw) - 1)
+                d = flown.points_m[j] - ends_xy[0] if tw[j] > t + 1e-9 else prefix[-1] - prefix[0]
                 near = abs(wrap_pi(math.atan2(d[1], d[0]) - meas_yaw)) <= COMMIT_HEADING_TOLERANCE_RAD
-            if near and len(intr_pos):
-                dt_p = prefix_t - t
-                preds = [intr_pos[None, :, :] + dt_p[:, None, None] * intr_vel[None, :, :]]
-                if omega is not None and np.any(omega != 0.0):
-                    preds.append(predict_tracks(intr_pos, intr_vel, omega, dt_p, max_turn_rad=ARC_MAX_TURN_RAD))
-                near = all(bool(np.min(np.hypot(*(pr - prefix[:, None, :]).transpose(2, 0, 1))) > r_safe)
-                           for pr in preds)
-            if near:
-                lead = float(lt[kk] - t)
-                start_xy = (flown.cells[kk].astype(float) + 0.5) * planner.cell_m
-                heading = float(flown.headings[kk]) * math.pi / 4.0
-                if omega is not None and np.any(omega != 0.0):   # the intruders where they will be at the landing
-                    ip = predict_tracks(intr_pos, intr_vel, omega, np.array([lead]), max_turn_rad=ARC_MAX_TURN_RAD)[0]
-                    ang = omega * lead
-                    c, s_ = np.cos(ang), np.sin(ang)
-                    iv = np.column_stack([c * intr_vel[:, 0] - s_ * intr_vel[:, 1],
-                                          s_ * intr_vel[:, 0] + c * intr_vel[:, 1]])
-                else:
-                    ip, iv = intr_pos + lead * intr_vel, intr_vel
-                res = planner.plan(float(lt[kk]), start_xy, heading, ip, iv, target_xy + lead * target_vel, target_vel,
-                                   intr_turn_rps=omega)
-                if res.reached_target or res.status is PlanStatus.HORIZON:
-                    return res, prefix, _flown(res, prefix_t[:-1], prefix[:-1])
+            if near and _prefix_clear(prefix, prefix_t, t, intr_pos, intr_vel, omega, r_safe):
+                got = _plan_from_landing(planner, lt[kk], flown.cells[kk], int(flown.headings[kk]), prefix, prefix_t,
+                                         t, intr_pos, intr_vel, target_xy, target_vel, omega)
+                if got is not None:
+                    return got
+    sc = planner.scenario
+    conns = lattice_connectors(meas_xy, meas_yaw, planner.cell_m, CONNECTOR_RADIUS_FACTOR * planner.r_min_m,
+                               sc.uav.speed_mps, (planner.nx, planner.ny))
+    tried = 0
+    for cn in conns:
+        if tried >= CONNECTOR_TRIES:
+            break
+        pts, pt = cn.points_m, t + cn.times_s
+        if planner.static[cn.cell] or not _clear(pts, pt, t, intr_pos, intr_vel, omega, r_safe, sc.forbidden,
+                                                 planner.margin_m):
+            continue
+        tried += 1
+        got = _plan_from_landing(planner, t + cn.duration_s, cn.cell, cn.heading, pts, pt, t, intr_pos, intr_vel,
+                                 target_xy, target_vel, omega)
+        if got is not None:
+            return got
     step = math.pi / 4.0
     lo = math.floor(meas_yaw / step) * step
     near_first = (lo, lo + step) if meas_yaw - lo <= 0.5 * step else (lo + step, lo)
@@ -470,7 +519,8 @@ def simulate(sc: Scenario, plant: PlantKind | str = PlantKind.JSBSIM, *, flightg
                     start = ReferenceStart(float(meas_xy[0]), float(meas_xy[1]), meas_yaw, state.yaw_rate_rps,
                                            meas_roll, state.roll_rate_rps)
                     reference = build_reference(wp, t, start, sc.uav.speed_mps, ref_roll_max,
-                                                horizon_s=ref_horizon_s)
+                                                horizon_s=ref_horizon_s,
+                                                curvature_feedforward=planner.kinematic and not on_fallback)
                     if replan and len(result.waypoints_m) >= 2 and sc.forbidden and not planner.kinematic:
                         reference, wp = _repair(reference, wp, t, start, sc, planner, origin, meas_yaw,
                                                 intr_pos_all[k], intr_vel_all[k], target_all[k],

@@ -52,6 +52,10 @@ DEFAULT_LOOKAHEAD_S = 3.0         # look-ahead >= V * 3 s ...
 DEFAULT_LOOKAHEAD_TURN_RADII = 1.0  # ... and >= this many minimum turn radii (197 m at 30 m/s, 25 deg)
 DEFAULT_BLEND_RATE = 2.0          # rad/s, decay of the yaw-rate start blend
 CARROT_SPEED_FRACTION = 0.5       # the look-ahead point advances at least at this fraction of V
+FOLLOW_OMEGA_RPS = 0.4            # curvature feed-forward: natural frequency (rad/s) of the cross-track error ...
+FOLLOW_ZETA = 0.8                 # ... and its damping
+FOLLOW_MIN_CHORD_M = 2.0          # waypoints closer than this to the previous one are dropped (a tangent from a
+                                  # chord of a few cm, where a prefix joins its plan, would point anywhere)
 
 
 class FlatnessError(ValueError):
@@ -273,12 +277,7 @@ def _simulate(wx, wy, x0, y0, psi0, phi0, phid0, c0, v, phi_max, omega, lookahea
             s0 = sk
     s_here = cum[seg] + min(max(s0, 0.0), 1.0) * (cum[seg + 1] - cum[seg])
     s_carrot = s_here + lookahead
-    # exact transition of the critically damped filter z = [phi - phi_c, phi_dot] over dt and dt/2
-    e1 = math.exp(-omega * dt)
-    a00, a01, a10, a11 = e1 * (1 + omega * dt), e1 * dt, -e1 * omega * omega * dt, e1 * (1 - omega * dt)
-    h = 0.5 * dt
-    e2 = math.exp(-omega * h)
-    b00, b01 = e2 * (1 + omega * h), e2 * h
+    a00, a01, a10, a11, b00, b01 = _filter_coefficients(omega, dt)
     x, y, psi, phi, phid = x0, y0, psi0, phi0, phid0
     gv = g / v
     passed_end = False
@@ -322,40 +321,145 @@ def _simulate(wx, wy, x0, y0, psi0, phi0, phid0, c0, v, phi_max, omega, lookahea
         acc = 2.0 * v * v * se / max(l1, 1e-6)
         phic = math.atan(acc / g)
         phic = min(max(phic, -phi_max), phi_max)
-        # -- blend of the yaw rate (start continuity) and its derivative
-        eb = math.exp(-blend * t)
-        c = c0 * (1.0 + blend * t) * eb
-        cd = -c0 * blend * blend * t * eb
-        phidd = omega * omega * (phic - phi) - 2.0 * omega * phid
-        cphi = math.cos(phi)
-        psid = gv * math.tan(phi) + c
-        psidd = gv * phid / (cphi * cphi) + cd
-        out[i, 0] = x
-        out[i, 1] = y
-        out[i, 2] = psi
-        out[i, 3] = psid
-        out[i, 4] = psidd
-        out[i, 5] = phi
-        out[i, 6] = phid
-        out[i, 7] = phidd
+        # -- the row, with the blend of the yaw rate (start continuity) and its derivative
+        psid = _store(out, i, x, y, psi, phi, phid, phic, t, c0, blend, omega, gv)
         rows = i + 1
         if passed_end and abs(phi) < 1e-3 and abs(phid) < 1e-3 and abs(phic) < 1e-3:
             break
-        # -- propagate the roll filter exactly with the held command phic
-        z0 = phi - phic
-        phi_m = phic + b00 * z0 + b01 * phid
-        phi_1 = phic + a00 * z0 + a01 * phid
-        phid_1 = a10 * z0 + a11 * phid
-        # -- heading and position by Simpson's rule over the step
-        ebm = math.exp(-blend * (t + h))
-        eb1 = math.exp(-blend * (t + dt))
-        psid_m = gv * math.tan(phi_m) + c0 * (1.0 + blend * (t + h)) * ebm
-        psid_1 = gv * math.tan(phi_1) + c0 * (1.0 + blend * (t + dt)) * eb1
-        psi_m = psi + h * (5.0 * psid + 8.0 * psid_m - psid_1) / 12.0
-        psi_1 = psi + dt * (psid + 4.0 * psid_m + psid_1) / 6.0
-        x += v * dt * (math.cos(psi) + 4.0 * math.cos(psi_m) + math.cos(psi_1)) / 6.0
-        y += v * dt * (math.sin(psi) + 4.0 * math.sin(psi_m) + math.sin(psi_1)) / 6.0
-        psi, phi, phid = psi_1, phi_1, phid_1
+        x, y, psi, phi, phid = _advance(x, y, psi, phi, phid, psid, phic, t, c0, blend, gv, v, dt, a00, a01, a10,
+                                        a11, b00, b01)
+    return rows, i_end
+
+
+@numba.njit(cache=True)
+def _filter_coefficients(omega, dt):
+    """The exact transition of the critically damped roll filter z = [phi - phi_c, phi_dot] over dt (a00..a11)
+    and its first row over dt / 2 (b00, b01)."""
+    e1 = math.exp(-omega * dt)
+    h = 0.5 * dt
+    e2 = math.exp(-omega * h)
+    return (e1 * (1 + omega * dt), e1 * dt, -e1 * omega * omega * dt, e1 * (1 - omega * dt), e2 * (1 + omega * h),
+            e2 * h)
+
+
+@numba.njit(cache=True)
+def _store(out, i, x, y, psi, phi, phid, phic, t, c0, blend, omega, gv):
+    """Row i of the reference grid; returns psi_dot (the Eq. 25 yaw rate plus the start blend)."""
+    eb = math.exp(-blend * t)
+    c = c0 * (1.0 + blend * t) * eb
+    cd = -c0 * blend * blend * t * eb
+    phidd = omega * omega * (phic - phi) - 2.0 * omega * phid
+    cphi = math.cos(phi)
+    psid = gv * math.tan(phi) + c
+    psidd = gv * phid / (cphi * cphi) + cd
+    out[i, 0] = x
+    out[i, 1] = y
+    out[i, 2] = psi
+    out[i, 3] = psid
+    out[i, 4] = psidd
+    out[i, 5] = phi
+    out[i, 6] = phid
+    out[i, 7] = phidd
+    return psid
+
+
+@numba.njit(cache=True)
+def _advance(x, y, psi, phi, phid, psid, phic, t, c0, blend, gv, v, dt, a00, a01, a10, a11, b00, b01):
+    """One step: the roll filter propagated exactly with the held command phic, heading and position by
+    Simpson's rule over the step; returns (x, y, psi, phi, phi_dot) at t + dt."""
+    h = 0.5 * dt
+    z0 = phi - phic
+    phi_m = phic + b00 * z0 + b01 * phid
+    phi_1 = phic + a00 * z0 + a01 * phid
+    phid_1 = a10 * z0 + a11 * phid
+    ebm = math.exp(-blend * (t + h))
+    eb1 = math.exp(-blend * (t + dt))
+    psid_m = gv * math.tan(phi_m) + c0 * (1.0 + blend * (t + h)) * ebm
+    psid_1 = gv * math.tan(phi_1) + c0 * (1.0 + blend * (t + dt)) * eb1
+    psi_m = psi + h * (5.0 * psid + 8.0 * psid_m - psid_1) / 12.0
+    psi_1 = psi + dt * (psid + 4.0 * psid_m + psid_1) / 6.0
+    x += v * dt * (math.cos(psi) + 4.0 * math.cos(psi_m) + math.cos(psi_1)) / 6.0
+    y += v * dt * (math.sin(psi) + 4.0 * math.sin(psi_m) + math.sin(psi_1)) / 6.0
+    return x, y, psi_1, phi_1, phid_1
+
+
+@numba.njit(cache=True)
+def _simulate_ff(wx, wy, kv, hv, x0, y0, psi0, phi0, phid0, c0, v, phi_max, omega, lead_s, omega_c, zeta, blend,
+                 dt, max_steps, out):
+    """Fly the reference model along a flyable curve (kinematic plans); fills ``out`` (max_steps, 8); returns
+    (rows, row where the projection passed the last waypoint or -1).
+
+    The roll command is the curve's own coordinated-turn roll, read ``lead_s`` ahead of the projection (the roll
+    filter's mean delay, 2 / omega), plus a linear path-following correction: lateral acceleration
+    a = V^2 kappa - omega_c^2 e_y - 2 zeta omega_c V e_psi, which makes the small cross-track error e_y a
+    second-order system with natural frequency omega_c and damping zeta. ``kv`` and ``hv`` are the curvature
+    (1/m) and the tangent heading (rad, unwrapped) at each waypoint."""
+    g = 9.80665
+    n = wx.shape[0]
+    cum = np.zeros(n)
+    for k in range(n - 1):
+        cum[k + 1] = cum[k] + math.hypot(wx[k + 1] - wx[k], wy[k + 1] - wy[k])
+    total = cum[n - 1]
+    seg = 0
+    best = 1e300
+    for k in range(min(3, n - 1)):
+        _, d = _seg_proj(x0, y0, wx[k], wy[k], wx[k + 1], wy[k + 1])
+        if d < best - 1e-9:
+            best = d
+            seg = k
+    a00, a01, a10, a11, b00, b01 = _filter_coefficients(omega, dt)
+    x, y, psi, phi, phid = x0, y0, psi0, phi0, phid0
+    gv = g / v
+    passed_end = False
+    i_end = -1
+    rows = 0
+    s_here = 0.0
+    window = 2.0 * v
+    for i in range(max_steps):
+        t = i * dt
+        # -- progress: the closest segment between the current one and 2 s of flight further on (monotone)
+        best = 1e300
+        k_best = seg
+        s_best = 0.0
+        k = seg
+        while k < n - 1 and cum[k] <= cum[seg] + window + (cum[seg + 1] - cum[seg]):
+            sk, d = _seg_proj(x, y, wx[k], wy[k], wx[k + 1], wy[k + 1])
+            if d < best - 1e-9:
+                best = d
+                k_best = k
+                s_best = sk
+            k += 1
+        seg = k_best
+        f = max(s_best, 0.0) if seg == n - 2 else min(max(s_best, 0.0), 1.0)
+        s_here = max(s_here, cum[seg] + f * (cum[seg + 1] - cum[seg]))
+        if s_here >= total and not passed_end:
+            passed_end = True
+            i_end = i
+        # -- the curve's tangent and signed cross-track at the projection, its curvature lead_s ahead
+        fs = min(f, 1.0)
+        dx, dy = wx[seg + 1] - wx[seg], wy[seg + 1] - wy[seg]
+        ln = max(math.hypot(dx, dy), 1e-12)
+        e_y = (dx * (y - wy[seg]) - dy * (x - wx[seg])) / ln
+        psi_p = hv[seg] + fs * (hv[seg + 1] - hv[seg])
+        e_psi = psi - psi_p
+        e_psi = math.pi - (math.pi - e_psi) % (2.0 * math.pi)
+        s_ff = s_here + v * lead_s
+        kap = 0.0
+        if s_ff < total:
+            kf = seg
+            while kf < n - 2 and cum[kf + 1] <= s_ff:
+                kf += 1
+            u = (s_ff - cum[kf]) / max(cum[kf + 1] - cum[kf], 1e-12)
+            kap = kv[kf] + u * (kv[kf + 1] - kv[kf])
+        acc = v * v * kap - omega_c * omega_c * e_y - 2.0 * zeta * omega_c * v * math.sin(e_psi)
+        phic = math.atan(acc / g)
+        phic = min(max(phic, -phi_max), phi_max)
+        psid = _store(out, i, x, y, psi, phi, phid, phic, t, c0, blend, omega, gv)
+        rows = i + 1
+        if passed_end and abs(phi) < 1e-3 and abs(phid) < 1e-3 and abs(phic) < 1e-3:
+            break
+        x, y, psi, phi, phid = _advance(x, y, psi, phi, phid, psid, phic, t, c0, blend, gv, v, dt, a00, a01, a10,
+                                        a11, b00, b01)
     return rows, i_end
 
 
@@ -370,10 +474,37 @@ def _clean_waypoints(waypoints_m: np.ndarray) -> np.ndarray:
     return w[keep]
 
 
+def _thin(w: np.ndarray, min_chord_m: float) -> np.ndarray:
+    """The waypoints without those closer than ``min_chord_m`` to the last one kept (the last is always kept)."""
+    keep = [0]
+    for k in range(1, len(w) - 1):
+        if math.hypot(w[k, 0] - w[keep[-1], 0], w[k, 1] - w[keep[-1], 1]) >= min_chord_m:
+            keep.append(k)
+    if len(w) > 1:
+        if len(keep) > 1 and math.hypot(*(w[-1] - w[keep[-1]])) < min_chord_m:
+            keep.pop()
+        keep.append(len(w) - 1)
+    return w[keep]
+
+
+def _tangent_and_curvature(w: np.ndarray, max_kappa: float) -> tuple[np.ndarray, np.ndarray]:
+    """(tangent heading rad, unwrapped; curvature 1/m, clipped to +-max_kappa) at each waypoint of a polyline."""
+    d = np.diff(w, axis=0)
+    th = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    ln = np.hypot(d[:, 0], d[:, 1])
+    hv = np.empty(len(w))
+    kv = np.zeros(len(w))
+    hv[0], hv[-1] = th[0], th[-1]
+    hv[1:-1] = 0.5 * (th[:-1] + th[1:])
+    kv[1:-1] = np.clip((th[1:] - th[:-1]) / (0.5 * (ln[:-1] + ln[1:])), -max_kappa, max_kappa)
+    return np.ascontiguousarray(hv), np.ascontiguousarray(kv)
+
+
 def build_reference(waypoints_m: np.ndarray, t0_s: float, start: ReferenceStart, speed_mps: float,
                     max_roll_rad: float, *, dt_s: float = DEFAULT_DT_S,
                     roll_settling_time_s: float = DEFAULT_ROLL_SETTLING_S, lookahead_m: float | None = None,
-                    blend_rate_rps: float = DEFAULT_BLEND_RATE, horizon_s: float | None = None) -> Reference:
+                    blend_rate_rps: float = DEFAULT_BLEND_RATE, horizon_s: float | None = None,
+                    curvature_feedforward: bool = False) -> Reference:
     """A flyable reference along ``waypoints_m`` (N x 2, m) starting at time ``t0_s`` (s) from ``start``.
 
     ``speed_mps`` V (constant), ``max_roll_rad`` the reference's roll bound phi_max. Options:
@@ -387,6 +518,14 @@ def build_reference(waypoints_m: np.ndarray, t0_s: float, start: ReferenceStart,
     The start roll and roll rate are used as given when admissible, |phi0| <= phi_max and
     -omega_n (phi_max + phi0) <= phi_dot0 <= omega_n (phi_max - phi0) (then the filter cannot overshoot
     phi_max); otherwise they are projected onto that set (``Reference.start_projected``).
+
+    ``curvature_feedforward``: the waypoints are a flyable curve (a kinematic plan: arcs of radius >= R_min and
+    straights, sampled densely) to be followed, not averaged. The roll command is then the curve's own
+    coordinated-turn roll atan(V^2 kappa / g), read 2 / omega_n ahead (the roll filter's mean delay), plus a
+    linear correction of the cross-track and heading errors (natural frequency :data:`FOLLOW_OMEGA_RPS`, damping
+    :data:`FOLLOW_ZETA`), instead of the look-ahead law, which cuts every turn by starting it a look-ahead early.
+    The curvature at each waypoint is the turn of the tangent over the mean of the adjacent chords, clipped to
+    g tan(phi_max) / V^2.
     """
     vals = (t0_s, start.x_m, start.y_m, start.yaw_rad, start.yaw_rate_rps, start.roll_rad, start.roll_rate_rps,
             speed_mps, max_roll_rad, dt_s, roll_settling_time_s, blend_rate_rps)
@@ -421,10 +560,18 @@ def build_reference(waypoints_m: np.ndarray, t0_s: float, start: ReferenceStart,
         t_max = min(t_max, float(horizon_s))
     max_steps = int(t_max / dt_s) + 2
     out = np.empty((max_steps, 8))
-    rows, i_end = _simulate(np.ascontiguousarray(w[:, 0]), np.ascontiguousarray(w[:, 1]), float(start.x_m),
-                     float(start.y_m), float(start.yaw_rad), phi0, phid0, c0, float(speed_mps), float(max_roll_rad),
-                     omega, la, CARROT_SPEED_FRACTION * float(speed_mps), float(blend_rate_rps), float(dt_s),
-                     max_steps, out)
+    if curvature_feedforward and len(w) >= 2:
+        w = _thin(w, FOLLOW_MIN_CHORD_M)
+        hv, kv = _tangent_and_curvature(w, 1.0 / r_min)
+        rows, i_end = _simulate_ff(np.ascontiguousarray(w[:, 0]), np.ascontiguousarray(w[:, 1]), kv, hv,
+                                   float(start.x_m), float(start.y_m), float(start.yaw_rad), phi0, phid0, c0,
+                                   float(speed_mps), float(max_roll_rad), omega, 2.0 / omega, FOLLOW_OMEGA_RPS,
+                                   FOLLOW_ZETA, float(blend_rate_rps), float(dt_s), max_steps, out)
+    else:
+        rows, i_end = _simulate(np.ascontiguousarray(w[:, 0]), np.ascontiguousarray(w[:, 1]), float(start.x_m),
+                                float(start.y_m), float(start.yaw_rad), phi0, phid0, c0, float(speed_mps),
+                                float(max_roll_rad), omega, la, CARROT_SPEED_FRACTION * float(speed_mps),
+                                float(blend_rate_rps), float(dt_s), max_steps, out)
     grid = out[:rows].copy()
     # exact in continuous time; remove float rounding only (|phi| <= phi_max is the contract)
     np.clip(grid[:, 5], -max_roll_rad, max_roll_rad, out=grid[:, 5])

@@ -1,0 +1,178 @@
+"""Flyable connectors from the vehicle's measured pose onto the kinematic planner's lattice.
+
+The kinematic MDP (:mod:`uavcosim.planner.kinematic`) plans from a lattice state: a cell centre and one of eight
+headings. The vehicle is almost never on one: it may be up to 21 m from its cell's centre and 22.5 deg from the
+nearer lattice heading. Planning from the cell it is in, as if it were at the centre, starts every such plan up to
+a cell away from the aircraft, and the offset never decays: the reference follows the plan's geometry at the
+aircraft's speed, so an along-track offset stays and a cross-track one decays only as fast as the guidance law
+pulls it in (measured: the flown path 20 m off its plan from t = 0 on Case 1, growing to 33 m at t = 10 s).
+
+A connector removes that offset. It is a curve the aircraft can fly from its exact pose, turning at radius
+``radius_m`` >= R_min, that ends on a lattice state: the line through cell centres along a lattice heading is
+joined by two opposite arcs (a straight between them when the arcs alone cannot reach that line), and then
+followed straight to the next cell centre on it. The plan then starts from that landing, at the time the aircraft
+gets there, exactly as a plan continued from the landing of the primitive in flight (``uavcosim.sim``).
+
+Geometry, in the frame of the target line (x along the lattice heading psi_h, y to the +psi side): the vehicle is
+at (0, e) with heading delta = psi - psi_h. An arc of radius R from heading a to heading b moves it by
+Delta y = sgn(b - a) R (cos a - cos b) and Delta x = sgn(b - a) R (sin b - sin a). The connector turns from delta
+to an intermediate heading theta, then from theta back to 0, and needs e + Delta y_1 + Delta y_2 = 0: a
+non-decreasing function of theta, solved by bisection on [-theta_max, theta_max]; past theta_max a straight at
+theta_max covers the rest.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Connector", "lattice_connectors", "CONNECTOR_MAX_S", "CONNECTOR_THETA_MAX_RAD"]
+
+CONNECTOR_THETA_MAX_RAD = math.radians(60.0)
+"""The largest heading (rad) a connector takes relative to its target line."""
+CONNECTOR_MAX_S = 12.0
+"""Connectors longer than this (s) are not offered: the vehicle would be committed to them too long."""
+_SAMPLE_M = 5.0   # spacing (m) of the connector's points, as the plans' thinned curves
+_LATTICE = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
+
+
+@dataclass(frozen=True, slots=True)
+class Connector:
+    """A flyable curve from the measured pose to a lattice state.
+
+    Attributes:
+        points_m: (n, 2) world positions (m), the first the vehicle's, the last the landing cell's centre.
+        times_s: (n,) time (s) from the start of the connector at each point (arc length over the speed).
+        cell: (i, j) the landing cell.
+        heading: the landing's lattice heading index (psi = heading * 45 deg).
+        duration_s: the time to fly it (s).
+    """
+
+    points_m: np.ndarray
+    times_s: np.ndarray
+    cell: tuple[int, int]
+    heading: int
+    duration_s: float
+
+
+def _lateral_shift(e: float, delta: float, theta: float, r: float) -> float:
+    """e + Delta y of the two arcs delta -> theta -> 0 (see the module docstring)."""
+    return (e + math.copysign(1.0, theta - delta) * r * (math.cos(delta) - math.cos(theta))
+            + math.copysign(1.0, theta) * r * (1.0 - math.cos(theta)))
+
+
+def _segments(e: float, delta: float, r: float) -> list[tuple[float, float]]:
+    """(curvature 1/m, length m) of the arcs (and straight) that take (0, e, delta) onto the line y = 0, heading 0."""
+    lo, hi = -CONNECTOR_THETA_MAX_RAD, CONNECTOR_THETA_MAX_RAD
+    f_lo, f_hi = _lateral_shift(e, delta, lo, r), _lateral_shift(e, delta, hi, r)
+    straight = 0.0
+    if f_hi < 0.0:       # even theta_max does not reach the line: a straight at theta_max covers the rest
+        theta, straight = hi, -f_hi / math.sin(hi)
+    elif f_lo > 0.0:
+        theta, straight = lo, -f_lo / math.sin(lo)
+    else:
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if _lateral_shift(e, delta, mid, r) < 0.0:
+                lo = mid
+            else:
+                hi = mid
+        theta = 0.5 * (lo + hi)
+    segs = []
+    if abs(theta - delta) > 1e-12:
+        segs.append((math.copysign(1.0 / r, theta - delta), r * abs(theta - delta)))
+    if straight > 1e-9:
+        segs.append((0.0, straight))
+    if abs(theta) > 1e-12:
+        segs.append((math.copysign(1.0 / r, -theta), r * abs(theta)))
+    return segs
+
+
+def _fly(x: float, y: float, psi: float, segs: list[tuple[float, float]]) -> tuple[np.ndarray, float, float,
+                                                                                    float, float]:
+    """Dense points (n, 2) along the segments from pose (x, y, psi), and the end pose and total length."""
+    pts = [(x, y)]
+    total = 0.0
+    for kappa, length in segs:
+        n = max(1, int(math.ceil(length / _SAMPLE_M)))
+        ds = length / n
+        for _ in range(n):
+            if kappa == 0.0:
+                x += ds * math.cos(psi)
+                y += ds * math.sin(psi)
+            else:
+                p1 = psi + kappa * ds
+                x += (math.sin(p1) - math.sin(psi)) / kappa
+                y += (math.cos(psi) - math.cos(p1)) / kappa
+                psi = p1
+            pts.append((x, y))
+        total += length
+    return np.asarray(pts), x, y, psi, total
+
+
+def lattice_connectors(xy_m: np.ndarray, yaw_rad: float, cell_m: float, radius_m: float, speed_mps: float,
+                       grid_shape: tuple[int, int]) -> list[Connector]:
+    """Connectors from the pose (``xy_m`` m, ``yaw_rad`` rad) onto the lattice, the shortest first.
+
+    Candidates: the two lattice headings around ``yaw_rad``, each with the two lines of cell centres along it
+    nearest the vehicle. Those that land outside the grid (``grid_shape`` cells) or take longer than
+    :data:`CONNECTOR_MAX_S` are left out.
+
+    Args:
+        xy_m: the vehicle's position (m).
+        yaw_rad: its heading (rad, from +x toward +y).
+        cell_m: the grid's cell size (m).
+        radius_m: the connector's turn radius (m), at least R_min.
+        speed_mps: the vehicle's speed (m/s): the connector's clock.
+        grid_shape: (nx, ny) cells.
+
+    Returns:
+        The connectors, sorted by duration.
+
+    Raises:
+        ValueError: non-finite input or a non-positive cell size, radius or speed.
+    """
+    px, py = (float(v) for v in np.asarray(xy_m, dtype=float).reshape(2))
+    vals = (px, py, float(yaw_rad), cell_m, radius_m, speed_mps)
+    if not all(math.isfinite(v) for v in vals) or min(cell_m, radius_m, speed_mps) <= 0.0:
+        raise ValueError(f"lattice_connectors: bad input {vals!r}")
+    step = math.pi / 4.0
+    k_lo = math.floor(yaw_rad / step)
+    out: list[Connector] = []
+    c0 = (np.floor(np.array([px, py]) / cell_m) + 0.5) * cell_m
+    for k in (k_lo, k_lo + 1):
+        h = k % 8
+        psi_h = h * step
+        u = np.array([math.cos(psi_h), math.sin(psi_h)])
+        nrm = np.array([-u[1], u[0]])
+        along = cell_m * math.hypot(*_LATTICE[h])
+        lat_step = cell_m if h % 2 == 0 else cell_m / math.sqrt(2.0)
+        w = next(np.array(v, dtype=float) for v in ((1, 0), (0, 1), (-1, 0), (0, -1))
+                 if abs(float(nrm @ np.array(v)) * cell_m - lat_step) < 1e-9)
+        e0 = float(nrm @ (np.array([px, py]) - c0))
+        delta = math.remainder(yaw_rad - psi_h, 2.0 * math.pi)
+        for m in sorted({math.floor(e0 / lat_step), math.ceil(e0 / lat_step)}):
+            c_line = c0 + m * cell_m * w          # a cell centre on this line
+            e = e0 - m * lat_step                 # the vehicle's offset from it (m, toward +psi)
+            segs = _segments(e, delta, radius_m)
+            pts, x1, y1, _, length = _fly(px, py, yaw_rad, segs)
+            a_end = float(u @ (np.array([x1, y1]) - c_line))
+            extra = (math.ceil(a_end / along - 1e-9)) * along - a_end
+            if extra > 1e-9:
+                n = max(1, int(math.ceil(extra / _SAMPLE_M)))
+                tail = np.array([x1, y1])[None, :] + np.linspace(extra / n, extra, n)[:, None] * u[None, :]
+                pts = np.vstack([pts, tail])
+                length += extra
+            land = pts[-1]
+            cell = tuple(int(v) for v in np.floor(land / cell_m))
+            duration = length / speed_mps
+            if not (0 <= cell[0] < grid_shape[0] and 0 <= cell[1] < grid_shape[1]) or duration > CONNECTOR_MAX_S:
+                continue
+            pts[-1] = (np.array(cell) + 0.5) * cell_m   # exact: remove float drift from the landing
+            seg_len = np.hypot(*np.diff(pts, axis=0).T)
+            times = np.concatenate([[0.0], np.cumsum(seg_len)]) / speed_mps
+            out.append(Connector(pts, times, (cell[0], cell[1]), h, float(times[-1])))
+    out.sort(key=lambda c: c.duration_s)
+    return out
