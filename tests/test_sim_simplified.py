@@ -189,12 +189,21 @@ def test_plan_origin_keeps_the_plans_cell_near_its_edge():
     np.testing.assert_array_equal(plan_origin(np.array([1.0, 2.0]), None, 30.0), [1.0, 2.0])
 
 
-def test_case3_roll_reference_does_not_reverse_in_the_first_seconds():
-    """Case 3 starts on a cell edge (y = 750 m); with the start-cell hysteresis the first replans agree, so the
-    roll reference does not swing one way and back before the first real turn (it did: -5 deg, +13 deg, -22 deg)."""
+def test_case3_first_replans_agree_and_the_roll_reference_does_not_dither():
+    """Case 3 starts on a cell edge (y = 750 m), where plans from either cell are equally good. The first replans
+    must agree: each continues the one before, so the vehicle flies the first plan (within 10 m over its first
+    10 s), and the roll reference changes sign at most once in those seconds (the connector onto the lattice may
+    be an S-curve; the paper-era loop swung -5, +13, -22 deg from replans that disagreed)."""
+    from uavcosim.sim import roll_reversals
     r = simulate(load_scenario("scenarios/case3_cluttered.toml"), plant="simplified", progress=False)
-    early = r["roll_ref_deg"][r["t_s"] <= 8.0]
-    assert not (early.max() > 5.0 and early.min() < -5.0), (early.min(), early.max())
+    first = r.plans[0]
+    lay = np.arange(0.0, 10.0 + 1e-9, 1.0)
+    px = np.interp(lay, first["plan_times_s"], first["plan_points_m"][:, 0])
+    py = np.interp(lay, first["plan_times_s"], first["plan_points_m"][:, 1])
+    dev = np.hypot(px - np.interp(lay, r["t_s"], r["x_m"]), py - np.interp(lay, r["t_s"], r["y_m"]))
+    assert dev.max() < 10.0, dev
+    early = r["t_s"] <= 10.0
+    assert roll_reversals(r["roll_ref_deg"][early], np.ones(int(early.sum()), dtype=bool)) <= 1
     assert_invariants(r)
 
 

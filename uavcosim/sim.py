@@ -270,9 +270,15 @@ def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, ta
 CONNECTOR_RADIUS_FACTOR = 1.25
 """A connector (:mod:`uavcosim.planner.connector`) turns on this many minimum turn radii: the reference keeps roll
 authority to correct while it flies it."""
-CONNECTOR_TRIES = 2
-"""How many connectors (the shortest first) a replan from the measured state tries before it plans from the
-vehicle's cell as if it were at its centre."""
+CONNECTOR_TRIES = 6
+"""How many connectors (the shortest first, clear of intruders and forbidden regions) a replan from the measured
+state plans from; the plan that reaches the target first is flown. Only when none finds a path does the planner
+start from the vehicle's cell as if it were at its centre. (The later landings reuse the first one's solution,
+:meth:`~uavcosim.planner.api.Planner.plan`: one solve and up to six roll-outs.)"""
+
+CONNECTOR_REVERSAL_PENALTY_S = 3.0
+"""A connector that turns one way and then the other (an S-curve) is chosen only when its plan reaches the target
+this much earlier (s) than one that does not: a roll reversal costs the flight more than its time."""
 
 
 def _prefix_clear(prefix, prefix_t, t, intr_pos, intr_vel, omega, r_safe) -> bool:
@@ -352,7 +358,7 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
     sc = planner.scenario
     conns = lattice_connectors(meas_xy, meas_yaw, planner.cell_m, CONNECTOR_RADIUS_FACTOR * planner.r_min_m,
                                sc.uav.speed_mps, (planner.nx, planner.ny))
-    tried = 0
+    tried, best, best_key = 0, None, None
     for cn in conns:
         if tried >= CONNECTOR_TRIES:
             break
@@ -364,7 +370,11 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
         got = _plan_from_landing(planner, t + cn.duration_s, cn.cell, cn.heading, pts, pt, t, intr_pos, intr_vel,
                                  target_xy, target_vel, omega)
         if got is not None:
-            return got
+            key = (not got[0].reached_target, float(got[0].times_s[-1]) + CONNECTOR_REVERSAL_PENALTY_S * cn.reversals)
+            if best_key is None or key < best_key:
+                best, best_key = got, key
+    if best is not None:
+        return best
     step = math.pi / 4.0
     lo = math.floor(meas_yaw / step) * step
     near_first = (lo, lo + step) if meas_yaw - lo <= 0.5 * step else (lo + step, lo)

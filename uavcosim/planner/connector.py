@@ -9,8 +9,9 @@ pulls it in (measured: the flown path 20 m off its plan from t = 0 on Case 1, gr
 
 A connector removes that offset. It is a curve the aircraft can fly from its exact pose, turning at radius
 ``radius_m`` >= R_min, that ends on a lattice state: the line through cell centres along a lattice heading is
-joined by two opposite arcs (a straight between them when the arcs alone cannot reach that line), and then
-followed straight to the next cell centre on it. The plan then starts from that landing, at the time the aircraft
+joined by a straight along the measured heading and one arc when that reaches it, else by two opposite arcs (a
+straight between them when the arcs alone cannot reach that line), and then followed straight to the next cell
+centre on it. The plan then starts from that landing, at the time the aircraft
 gets there, exactly as a plan continued from the landing of the primitive in flight (``uavcosim.sim``).
 
 Geometry, in the frame of the target line (x along the lattice heading psi_h, y to the +psi side): the vehicle is
@@ -18,7 +19,9 @@ at (0, e) with heading delta = psi - psi_h. An arc of radius R from heading a to
 Delta y = sgn(b - a) R (cos a - cos b) and Delta x = sgn(b - a) R (sin b - sin a). The connector turns from delta
 to an intermediate heading theta, then from theta back to 0, and needs e + Delta y_1 + Delta y_2 = 0: a
 non-decreasing function of theta, solved by bisection on [-theta_max, theta_max]; past theta_max a straight at
-theta_max covers the rest.
+theta_max covers the rest. When the single arc delta -> 0 ends short of the line, on the side a straight along
+delta approaches it from, the straight of length -(e + sgn(delta) R (1 - cos delta)) / sin(delta) comes first
+instead, and there is no counter-turn.
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ class Connector:
         cell: (i, j) the landing cell.
         heading: the landing's lattice heading index (psi = heading * 45 deg).
         duration_s: the time to fly it (s).
+        reversals: how many times its turn changes direction (1 for an S-curve, 0 for straight and one arc).
     """
 
     points_m: np.ndarray
@@ -55,6 +59,7 @@ class Connector:
     cell: tuple[int, int]
     heading: int
     duration_s: float
+    reversals: int
 
 
 def _lateral_shift(e: float, delta: float, theta: float, r: float) -> float:
@@ -65,6 +70,13 @@ def _lateral_shift(e: float, delta: float, theta: float, r: float) -> float:
 
 def _segments(e: float, delta: float, r: float) -> list[tuple[float, float]]:
     """(curvature 1/m, length m) of the arcs (and straight) that take (0, e, delta) onto the line y = 0, heading 0."""
+    if abs(math.sin(delta)) > 1e-6:
+        # a straight along the measured heading, then one arc onto the line, when the arc alone falls short of
+        # the line: no counter-turn
+        y_arc = e + math.copysign(r * (1.0 - math.cos(delta)), delta)
+        straight = -y_arc / math.sin(delta)
+        if straight >= 0.0:
+            return [(0.0, straight), (math.copysign(1.0 / r, -delta), r * abs(delta))]
     lo, hi = -CONNECTOR_THETA_MAX_RAD, CONNECTOR_THETA_MAX_RAD
     f_lo, f_hi = _lateral_shift(e, delta, lo, r), _lateral_shift(e, delta, hi, r)
     straight = 0.0
@@ -116,8 +128,9 @@ def lattice_connectors(xy_m: np.ndarray, yaw_rad: float, cell_m: float, radius_m
                        grid_shape: tuple[int, int]) -> list[Connector]:
     """Connectors from the pose (``xy_m`` m, ``yaw_rad`` rad) onto the lattice, the shortest first.
 
-    Candidates: the two lattice headings around ``yaw_rad``, each with the two lines of cell centres along it
-    nearest the vehicle. Those that land outside the grid (``grid_shape`` cells) or take longer than
+    Candidates: the lattice heading nearest ``yaw_rad`` and its two neighbours, each with the two lines of cell
+    centres along it nearest where a single arc from ``yaw_rad`` onto that heading would end (a neighbouring
+    heading gives a connector that turns one way only, onto a plan that turns on that way). Those that land outside the grid (``grid_shape`` cells) or take longer than
     :data:`CONNECTOR_MAX_S` are left out.
 
     Args:
@@ -139,10 +152,10 @@ def lattice_connectors(xy_m: np.ndarray, yaw_rad: float, cell_m: float, radius_m
     if not all(math.isfinite(v) for v in vals) or min(cell_m, radius_m, speed_mps) <= 0.0:
         raise ValueError(f"lattice_connectors: bad input {vals!r}")
     step = math.pi / 4.0
-    k_lo = math.floor(yaw_rad / step)
+    k_near = round(yaw_rad / step)
     out: list[Connector] = []
     c0 = (np.floor(np.array([px, py]) / cell_m) + 0.5) * cell_m
-    for k in (k_lo, k_lo + 1):
+    for k in (k_near - 1, k_near, k_near + 1):
         h = k % 8
         psi_h = h * step
         u = np.array([math.cos(psi_h), math.sin(psi_h)])
@@ -153,7 +166,9 @@ def lattice_connectors(xy_m: np.ndarray, yaw_rad: float, cell_m: float, radius_m
                  if abs(float(nrm @ np.array(v)) * cell_m - lat_step) < 1e-9)
         e0 = float(nrm @ (np.array([px, py]) - c0))
         delta = math.remainder(yaw_rad - psi_h, 2.0 * math.pi)
-        for m in sorted({math.floor(e0 / lat_step), math.ceil(e0 / lat_step)}):
+        # the lines nearest where a single arc from the measured heading onto psi_h would end
+        e_arc = e0 + math.copysign(radius_m * (1.0 - math.cos(delta)), delta)
+        for m in sorted({math.floor(e_arc / lat_step), math.ceil(e_arc / lat_step)}):
             c_line = c0 + m * cell_m * w          # a cell centre on this line
             e = e0 - m * lat_step                 # the vehicle's offset from it (m, toward +psi)
             segs = _segments(e, delta, radius_m)
@@ -173,6 +188,8 @@ def lattice_connectors(xy_m: np.ndarray, yaw_rad: float, cell_m: float, radius_m
             pts[-1] = (np.array(cell) + 0.5) * cell_m   # exact: remove float drift from the landing
             seg_len = np.hypot(*np.diff(pts, axis=0).T)
             times = np.concatenate([[0.0], np.cumsum(seg_len)]) / speed_mps
-            out.append(Connector(pts, times, (cell[0], cell[1]), h, float(times[-1])))
+            signs = [math.copysign(1.0, kap) for kap, _ in segs if kap != 0.0]
+            rev = sum(1 for a, b in zip(signs, signs[1:]) if a != b)
+            out.append(Connector(pts, times, (cell[0], cell[1]), h, float(times[-1]), rev))
     out.sort(key=lambda c: c.duration_s)
     return out
