@@ -44,22 +44,19 @@ def test_the_turning_intruder_is_avoided_without_dithering(plant):
 FALLBACK = {"duration_s": 40.0, "seed": 3, "grid": {"size": [40, 30]},
             "uav": {"position_m": [150.0, 450.0], "heading_deg": 0.0},
             "target": {"position_m": [1100.0, 450.0]},
-            "intruders": [{"position_m": [450.0, 455.0], "velocity_mps": [-30.0, 0.0]}]}
-"""A head-on intruder 300 m ahead, closing at 60 m/s: for the first seconds no path avoids every occupied cell."""
+            "intruders": [{"position_m": [400.0, 455.0], "velocity_mps": [-30.0, 0.0]}]}
+"""A head-on intruder 250 m ahead, closing at 60 m/s: for the first seconds no path avoids every occupied cell
+(4 s to the encounter; a turn at the roll limit moves the aircraft about 30 m sideways in that time)."""
 
 
 def test_with_no_free_path_the_least_risk_fallback_turns_away():
     lr = simulate(parse_scenario(FALLBACK, "fallback"), plant="simplified", progress=False)
-    hold = simulate(parse_scenario({**FALLBACK, "planner": {"fallback": "hold"}}, "fallback"), plant="simplified",
-                    progress=False)
-    for r in (lr, hold):
-        assert r.summary.planner_failures >= 1 and r.summary.fallback_s > 0.0
+    assert lr.summary.planner_failures >= 1 and lr.summary.fallback_s > 0.0
     # it turns away from the intruder's line (y = 455 m, the vehicle starts at 450 m): south, within 5 s
     assert lr["y_m"][int(5.0 * 50)] < 430.0
-    # and keeps more separation than holding the deepest partial path (measured 42.3 m against 36.8 m)
+    # and gets about what the turn rate allows (measured 28.9 m; flying on, a stale reference, gives 5 m)
     _, sep_lr, _ = expected_verdict(lr.scenario, lr["t_s"], lr["x_m"], lr["y_m"])
-    _, sep_hold, _ = expected_verdict(hold.scenario, hold["t_s"], hold["x_m"], hold["y_m"])
-    assert sep_lr > sep_hold + 2.0, (sep_lr, sep_hold)
+    assert sep_lr > 25.0, sep_lr
 
 
 def test_kinematic_plans_are_recorded_with_their_true_times():

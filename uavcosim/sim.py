@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from uavcosim.airframe import G_MPS2
 from uavcosim.angles import wrap_pi
 from uavcosim.control.holds import HoldGains, LongitudinalHolds
 from uavcosim.control.noise import SensorNoise
@@ -43,7 +44,7 @@ from uavcosim.mavlink.shim import Setpoint
 from uavcosim.planner.api import Planner, PlanStatus
 from uavcosim.planner.connector import lattice_connectors
 from uavcosim.planner.fallback import least_risk_path
-from uavcosim.planner.flatness import ReferenceStart, build_reference
+from uavcosim.planner.flatness import FOLLOW_MIN_CHORD_M, ReferenceStart, thin_polyline, build_reference
 from uavcosim.planner.intruders import IntruderTracker, predict_tracks
 from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD
 from uavcosim.planner.predict import predict_conflicts
@@ -277,8 +278,26 @@ start from the vehicle's cell as if it were at its centre. (The later landings r
 :meth:`~uavcosim.planner.api.Planner.plan`: one solve and up to six roll-outs.)"""
 
 CONNECTOR_REVERSAL_PENALTY_S = 3.0
-"""A connector that turns one way and then the other (an S-curve) is chosen only when its plan reaches the target
-this much earlier (s) than one that does not: a roll reversal costs the flight more than its time."""
+"""Among the connectors' plans, each reversal of the turn direction (the connector's S-curve, or a turn one way and
+then the other in the plan) over their first :data:`CONNECTOR_SCORE_S` costs this many seconds of arrival time: a
+plan with one reversal more must reach the target this much earlier to be flown."""
+CONNECTOR_SCORE_S = 20.0
+"""The stretch (s) of connector and plan over which turn reversals are counted."""
+
+
+def _path_reversals(points: np.ndarray, speed_mps: float, horizon_s: float) -> int:
+    """Reversals of the turn direction along the first ``horizon_s`` of a dense curve flown at ``speed_mps``: the
+    sign changes of its coordinated-turn roll atan(V^2 kappa / g), beyond the reversal deadband."""
+    pts = thin_polyline(np.asarray(points, dtype=float), FOLLOW_MIN_CHORD_M)
+    d = np.diff(pts, axis=0)
+    ln = np.hypot(d[:, 0], d[:, 1])
+    keep = np.concatenate([[True], np.cumsum(ln)[:-1] <= speed_mps * horizon_s])
+    th = np.unwrap(np.arctan2(d[keep, 1], d[keep, 0]))
+    if len(th) < 2:
+        return 0
+    kappa = np.diff(th) / (0.5 * (ln[keep][1:] + ln[keep][:-1]))
+    roll_deg = np.degrees(np.arctan(speed_mps**2 * kappa / G_MPS2))
+    return roll_reversals(roll_deg, np.ones(len(roll_deg), dtype=bool))
 
 
 def _prefix_clear(prefix, prefix_t, t, intr_pos, intr_vel, omega, r_safe) -> bool:
@@ -370,7 +389,8 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
         got = _plan_from_landing(planner, t + cn.duration_s, cn.cell, cn.heading, pts, pt, t, intr_pos, intr_vel,
                                  target_xy, target_vel, omega)
         if got is not None:
-            key = (not got[0].reached_target, float(got[0].times_s[-1]) + CONNECTOR_REVERSAL_PENALTY_S * cn.reversals)
+            rev = _path_reversals(np.vstack([pts, got[0].waypoints_m]), sc.uav.speed_mps, CONNECTOR_SCORE_S)
+            key = (not got[0].reached_target, float(got[0].times_s[-1]) + CONNECTOR_REVERSAL_PENALTY_S * rev)
             if best_key is None or key < best_key:
                 best, best_key = got, key
     if best is not None:

@@ -40,7 +40,7 @@ from uavcosim.airframe import G_MPS2
 
 __all__ = ["ReferenceStart", "RefSample", "RefSamples", "Reference", "build_reference", "FlatnessError",
            "eq27_profile", "eq33_peak_roll", "eq35_min_settling_time", "omega_from_settling_time",
-           "EQ31_CONSTANT", "cross_track_m"]
+           "EQ31_CONSTANT", "cross_track_m", "thin_polyline"]
 
 EQ31_CONSTANT = 5.83
 """omega_n t_s of Eq. 31 as the paper prints it. Note (1 + 5.83) e^(-5.83) = 0.020: 5.83 is the 2 % band;
@@ -474,7 +474,7 @@ def _clean_waypoints(waypoints_m: np.ndarray) -> np.ndarray:
     return w[keep]
 
 
-def _thin(w: np.ndarray, min_chord_m: float) -> np.ndarray:
+def thin_polyline(w: np.ndarray, min_chord_m: float) -> np.ndarray:
     """The waypoints without those closer than ``min_chord_m`` to the last one kept (the last is always kept)."""
     keep = [0]
     for k in range(1, len(w) - 1):
@@ -561,7 +561,7 @@ def build_reference(waypoints_m: np.ndarray, t0_s: float, start: ReferenceStart,
     max_steps = int(t_max / dt_s) + 2
     out = np.empty((max_steps, 8))
     if curvature_feedforward and len(w) >= 2:
-        w = _thin(w, FOLLOW_MIN_CHORD_M)
+        w = thin_polyline(w, FOLLOW_MIN_CHORD_M)
         hv, kv = _tangent_and_curvature(w, 1.0 / r_min)
         rows, i_end = _simulate_ff(np.ascontiguousarray(w[:, 0]), np.ascontiguousarray(w[:, 1]), kv, hv,
                                    float(start.x_m), float(start.y_m), float(start.yaw_rad), phi0, phid0, c0,
