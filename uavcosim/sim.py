@@ -44,7 +44,8 @@ from uavcosim.mavlink.shim import Setpoint
 from uavcosim.planner.api import Planner, PlanStatus
 from uavcosim.planner.connector import lattice_connectors
 from uavcosim.planner.fallback import least_risk_path
-from uavcosim.planner.flatness import FOLLOW_MIN_CHORD_M, ReferenceStart, thin_polyline, build_reference
+from uavcosim.planner.flatness import (DEFAULT_ROLL_SETTLING_S, FOLLOW_MIN_CHORD_M, ReferenceStart, build_reference,
+                                      omega_from_settling_time, thin_polyline)
 from uavcosim.planner.intruders import IntruderTracker, predict_tracks
 from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD
 from uavcosim.planner.predict import predict_conflicts
@@ -268,14 +269,14 @@ def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, ta
     return res, prefix, new_flown
 
 
-CONNECTOR_RADIUS_FACTOR = 1.25
+CONNECTOR_RADIUS_FACTOR = 1.2
 """A connector (:mod:`uavcosim.planner.connector`) turns on this many minimum turn radii: the reference keeps roll
 authority to correct while it flies it."""
-CONNECTOR_TRIES = 6
+CONNECTOR_TRIES = 20
 """How many connectors (the shortest first, clear of intruders and forbidden regions) a replan from the measured
 state plans from; the plan that reaches the target first is flown. Only when none finds a path does the planner
 start from the vehicle's cell as if it were at its centre. (The later landings reuse the first one's solution,
-:meth:`~uavcosim.planner.api.Planner.plan`: one solve and up to six roll-outs.)"""
+:meth:`~uavcosim.planner.api.Planner.plan`: one solve and up to twenty roll-outs.)"""
 
 CONNECTOR_REVERSAL_PENALTY_S = 3.0
 """Among the connectors' plans, each reversal of the turn direction (the connector's S-curve, or a turn one way and
@@ -376,7 +377,8 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
                     return got
     sc = planner.scenario
     conns = lattice_connectors(meas_xy, meas_yaw, planner.cell_m, CONNECTOR_RADIUS_FACTOR * planner.r_min_m,
-                               sc.uav.speed_mps, (planner.nx, planner.ny))
+                               sc.uav.speed_mps, (planner.nx, planner.ny),
+                               lead_m=sc.uav.speed_mps * 2.0 / omega_from_settling_time(DEFAULT_ROLL_SETTLING_S))
     tried, best, best_key = 0, None, None
     for cn in conns:
         if tried >= CONNECTOR_TRIES:

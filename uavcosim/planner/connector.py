@@ -37,6 +37,14 @@ CONNECTOR_THETA_MAX_RAD = math.radians(60.0)
 """The largest heading (rad) a connector takes relative to its target line."""
 CONNECTOR_MAX_S = 12.0
 """Connectors longer than this (s) are not offered: the vehicle would be committed to them too long."""
+NEIGHBOUR_HEADINGS = 2
+"""Connectors are offered onto the lattice heading nearest the measured one and this many on either side."""
+EARLY_TURN_FRACTIONS = (0.5, 0.75)
+"""Connectors that turn one way only: the fractions of the turn made at once, before the straight (besides the
+turn made after it)."""
+NEIGHBOUR_LINES = 2
+"""For each heading, the lines of cell centres offered: this many on either side of where a single arc from the
+measured heading would end."""
 _SAMPLE_M = 5.0   # spacing (m) of the connector's points, as the plans' thinned curves
 _LATTICE = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
 
@@ -68,15 +76,31 @@ def _lateral_shift(e: float, delta: float, theta: float, r: float) -> float:
             + math.copysign(1.0, theta) * r * (1.0 - math.cos(theta)))
 
 
-def _segments(e: float, delta: float, r: float) -> list[tuple[float, float]]:
-    """(curvature 1/m, length m) of the arcs (and straight) that take (0, e, delta) onto the line y = 0, heading 0."""
+def _shapes(e: float, delta: float, r: float) -> list[list[tuple[float, float]]]:
+    """The connector shapes that take (0, e, delta) onto the line y = 0, heading 0: lists of (curvature 1/m,
+    length m) segments.
+
+    When one arc delta -> 0 alone falls short of the line, on the side a straight along delta approaches it from,
+    the shapes turn one way only: a straight along delta then the arc (the turn made late), and, for each
+    fraction f of :data:`EARLY_TURN_FRACTIONS`, f of the turn at once, a straight at (1 - f) delta, then the rest
+    (the turn begun at once keeps nearer the measured position: a corner close ahead may allow only that). Otherwise the two-arc S-curve of
+    :func:`_segments`."""
     if abs(math.sin(delta)) > 1e-6:
-        # a straight along the measured heading, then one arc onto the line, when the arc alone falls short of
-        # the line: no counter-turn
         y_arc = e + math.copysign(r * (1.0 - math.cos(delta)), delta)
-        straight = -y_arc / math.sin(delta)
-        if straight >= 0.0:
-            return [(0.0, straight), (math.copysign(1.0 / r, -delta), r * abs(delta))]
+        late = -y_arc / math.sin(delta)
+        if late >= 0.0:
+            k = math.copysign(1.0 / r, -delta)
+            out = [[(0.0, late), (k, r * abs(delta))]]
+            for f in EARLY_TURN_FRACTIONS:
+                out.append([(k, f * abs(delta) * r), (0.0, -y_arc / math.sin((1.0 - f) * delta)),
+                            (k, (1.0 - f) * abs(delta) * r)])
+            return out
+    return [_segments(e, delta, r)]
+
+
+def _segments(e: float, delta: float, r: float) -> list[tuple[float, float]]:
+    """(curvature 1/m, length m) of the two opposite arcs (and a straight between them past theta_max) that take
+    (0, e, delta) onto the line y = 0, heading 0."""
     lo, hi = -CONNECTOR_THETA_MAX_RAD, CONNECTOR_THETA_MAX_RAD
     f_lo, f_hi = _lateral_shift(e, delta, lo, r), _lateral_shift(e, delta, hi, r)
     straight = 0.0
@@ -125,11 +149,11 @@ def _fly(x: float, y: float, psi: float, segs: list[tuple[float, float]]) -> tup
 
 
 def lattice_connectors(xy_m: np.ndarray, yaw_rad: float, cell_m: float, radius_m: float, speed_mps: float,
-                       grid_shape: tuple[int, int]) -> list[Connector]:
+                       grid_shape: tuple[int, int], lead_m: float = 0.0) -> list[Connector]:
     """Connectors from the pose (``xy_m`` m, ``yaw_rad`` rad) onto the lattice, the shortest first.
 
-    Candidates: the lattice heading nearest ``yaw_rad`` and its two neighbours, each with the two lines of cell
-    centres along it nearest where a single arc from ``yaw_rad`` onto that heading would end (a neighbouring
+    Candidates: the lattice heading nearest ``yaw_rad`` and :data:`NEIGHBOUR_HEADINGS` on either side, each with the :data:`NEIGHBOUR_LINES` lines of cell
+    centres along it on either side of where a single arc from ``yaw_rad`` onto that heading would end (a neighbouring
     heading gives a connector that turns one way only, onto a plan that turns on that way). Those that land outside the grid (``grid_shape`` cells) or take longer than
     :data:`CONNECTOR_MAX_S` are left out.
 
@@ -140,6 +164,9 @@ def lattice_connectors(xy_m: np.ndarray, yaw_rad: float, cell_m: float, radius_m
         radius_m: the connector's turn radius (m), at least R_min.
         speed_mps: the vehicle's speed (m/s): the connector's clock.
         grid_shape: (nx, ny) cells.
+        lead_m: a straight (m) along ``yaw_rad`` before any turn: the roll the first arc needs takes time to build
+            (the reference's roll filter lags its command by about 2 / omega_n), and an arc begun at once would
+            be flown outside its curve.
 
     Returns:
         The connectors, sorted by duration.
@@ -147,15 +174,19 @@ def lattice_connectors(xy_m: np.ndarray, yaw_rad: float, cell_m: float, radius_m
     Raises:
         ValueError: non-finite input or a non-positive cell size, radius or speed.
     """
-    px, py = (float(v) for v in np.asarray(xy_m, dtype=float).reshape(2))
-    vals = (px, py, float(yaw_rad), cell_m, radius_m, speed_mps)
-    if not all(math.isfinite(v) for v in vals) or min(cell_m, radius_m, speed_mps) <= 0.0:
+    x0, y0 = (float(v) for v in np.asarray(xy_m, dtype=float).reshape(2))
+    vals = (x0, y0, float(yaw_rad), cell_m, radius_m, speed_mps, lead_m)
+    if not all(math.isfinite(v) for v in vals) or min(cell_m, radius_m, speed_mps) <= 0.0 or lead_m < 0.0:
         raise ValueError(f"lattice_connectors: bad input {vals!r}")
+    px, py = x0 + lead_m * math.cos(yaw_rad), y0 + lead_m * math.sin(yaw_rad)
+    n_lead = int(math.ceil(lead_m / _SAMPLE_M))
+    lead_pts = np.column_stack([x0 + np.linspace(0.0, lead_m, n_lead + 1)[:-1] * math.cos(yaw_rad),
+                                y0 + np.linspace(0.0, lead_m, n_lead + 1)[:-1] * math.sin(yaw_rad)])
     step = math.pi / 4.0
     k_near = round(yaw_rad / step)
     out: list[Connector] = []
     c0 = (np.floor(np.array([px, py]) / cell_m) + 0.5) * cell_m
-    for k in (k_near - 1, k_near, k_near + 1):
+    for k in range(k_near - NEIGHBOUR_HEADINGS, k_near + NEIGHBOUR_HEADINGS + 1):
         h = k % 8
         psi_h = h * step
         u = np.array([math.cos(psi_h), math.sin(psi_h)])
@@ -168,28 +199,41 @@ def lattice_connectors(xy_m: np.ndarray, yaw_rad: float, cell_m: float, radius_m
         delta = math.remainder(yaw_rad - psi_h, 2.0 * math.pi)
         # the lines nearest where a single arc from the measured heading onto psi_h would end
         e_arc = e0 + math.copysign(radius_m * (1.0 - math.cos(delta)), delta)
-        for m in sorted({math.floor(e_arc / lat_step), math.ceil(e_arc / lat_step)}):
+        m_lo = math.floor(e_arc / lat_step)
+        for m in range(m_lo - NEIGHBOUR_LINES + 1, m_lo + NEIGHBOUR_LINES + 1):
             c_line = c0 + m * cell_m * w          # a cell centre on this line
             e = e0 - m * lat_step                 # the vehicle's offset from it (m, toward +psi)
-            segs = _segments(e, delta, radius_m)
-            pts, x1, y1, _, length = _fly(px, py, yaw_rad, segs)
-            a_end = float(u @ (np.array([x1, y1]) - c_line))
-            extra = (math.ceil(a_end / along - 1e-9)) * along - a_end
-            if extra > 1e-9:
-                n = max(1, int(math.ceil(extra / _SAMPLE_M)))
-                tail = np.array([x1, y1])[None, :] + np.linspace(extra / n, extra, n)[:, None] * u[None, :]
-                pts = np.vstack([pts, tail])
-                length += extra
-            land = pts[-1]
-            cell = tuple(int(v) for v in np.floor(land / cell_m))
-            duration = length / speed_mps
-            if not (0 <= cell[0] < grid_shape[0] and 0 <= cell[1] < grid_shape[1]) or duration > CONNECTOR_MAX_S:
-                continue
-            pts[-1] = (np.array(cell) + 0.5) * cell_m   # exact: remove float drift from the landing
-            seg_len = np.hypot(*np.diff(pts, axis=0).T)
-            times = np.concatenate([[0.0], np.cumsum(seg_len)]) / speed_mps
-            signs = [math.copysign(1.0, kap) for kap, _ in segs if kap != 0.0]
-            rev = sum(1 for a, b in zip(signs, signs[1:]) if a != b)
-            out.append(Connector(pts, times, (cell[0], cell[1]), h, float(times[-1]), rev))
+            for segs in _shapes(e, delta, radius_m):
+                _add(out, lead_pts, segs, px, py, yaw_rad, c_line, u, along, cell_m, speed_mps, grid_shape, h)
     out.sort(key=lambda c: c.duration_s)
     return out
+
+
+def _add(out: list[Connector], lead_pts: np.ndarray, segs: list[tuple[float, float]], px: float, py: float,
+         yaw_rad: float,
+         c_line: np.ndarray, u: np.ndarray, along: float, cell_m: float, speed_mps: float,
+         grid_shape: tuple[int, int], h: int) -> None:
+    """Fly ``segs`` from the pose after the lead straight (``lead_pts``), on to the next cell centre of the line,
+    and append the connector if it lands in the grid within :data:`CONNECTOR_MAX_S`."""
+    pts, x1, y1, _, length = _fly(px, py, yaw_rad, segs)
+    if len(lead_pts):
+        length += float(np.hypot(*(pts[0] - lead_pts[0])))
+        pts = np.vstack([lead_pts, pts])
+    a_end = float(u @ (np.array([x1, y1]) - c_line))
+    extra = (math.ceil(a_end / along - 1e-9)) * along - a_end
+    if extra > 1e-9:
+        n = max(1, int(math.ceil(extra / _SAMPLE_M)))
+        tail = np.array([x1, y1])[None, :] + np.linspace(extra / n, extra, n)[:, None] * u[None, :]
+        pts = np.vstack([pts, tail])
+        length += extra
+    land = pts[-1]
+    cell = tuple(int(v) for v in np.floor(land / cell_m))
+    duration = length / speed_mps
+    if not (0 <= cell[0] < grid_shape[0] and 0 <= cell[1] < grid_shape[1]) or duration > CONNECTOR_MAX_S:
+        return
+    pts[-1] = (np.array(cell) + 0.5) * cell_m   # exact: remove float drift from the landing
+    seg_len = np.hypot(*np.diff(pts, axis=0).T)
+    times = np.concatenate([[0.0], np.cumsum(seg_len)]) / speed_mps
+    signs = [math.copysign(1.0, kap) for kap, _ in segs if kap != 0.0]
+    rev = sum(1 for a, b in zip(signs, signs[1:]) if a != b)
+    out.append(Connector(pts, times, (cell[0], cell[1]), h, float(times[-1]), rev))
