@@ -100,3 +100,22 @@ def expected_verdict(sc, t_s, x_m, y_m) -> tuple[float | None, float | None, boo
                   for it in sc.intruders for t, x, y in zip(t_s, x_m, y_m, strict=True))
     free = (clear is None or clear >= 0.0) and (sep is None or sep >= sc.planner.safety_distance_m)
     return clear, sep, free
+
+
+def plan_timing_errors_m(result, horizon_s: float = 20.0) -> np.ndarray:
+    """For each kinematic plan the loop flew: the largest distance (m) between the flown position and the plan's
+    position at each whole second (a layer time) over the plan's first ``horizon_s``, both read from the records
+    (``plan_points_m`` / ``plan_times_s``) and the logged channels, not from the planner."""
+    t, x, y = result["t_s"], result["x_m"], result["y_m"]
+    out = []
+    for p in result.plans:
+        if "plan_times_s" not in p:
+            continue
+        pt, pp = p["plan_times_s"], p["plan_points_m"]
+        lay = np.arange(math.ceil(p["t_s"]), min(p["t_s"] + horizon_s, t[-1], pt[-1]) + 1e-9, 1.0)
+        if not len(lay):
+            continue
+        d = np.hypot(np.interp(lay, pt, pp[:, 0]) - np.interp(lay, t, x),
+                     np.interp(lay, pt, pp[:, 1]) - np.interp(lay, t, y))
+        out.append(float(d.max()))
+    return np.asarray(out)

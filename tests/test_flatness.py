@@ -262,3 +262,30 @@ def test_xy_many_equals_sample_many_positions():
     ts = np.linspace(1.0, 40.0, 333)   # before the start, inside, and past the end of the built reference
     full = ref.sample_many(ts)
     np.testing.assert_allclose(ref.xy_many(ts), np.column_stack([full.x_m, full.y_m]), rtol=0, atol=1e-12)
+
+
+def _straight_turn_straight(radius_m: float = 205.0) -> np.ndarray:
+    """200 m east, a 90 deg turn toward +y on ``radius_m``, 300 m north: a kinematic plan's shape, every 5 m."""
+    s = np.arange(0.0, 200.0, 5.0)
+    a = np.arange(0.0, math.pi / 2, 5.0 / radius_m)
+    s2 = np.arange(0.0, 300.0, 5.0)
+    return np.vstack([np.column_stack([s, 0 * s]),
+                      np.column_stack([200 + radius_m * np.sin(a), radius_m * (1 - np.cos(a))]),
+                      np.column_stack([200 + radius_m + 0 * s2, radius_m + s2])])
+
+
+@pytest.mark.parametrize("y0_m", [0.0, 15.0])
+def test_curvature_feedforward_follows_a_flyable_turn_the_look_ahead_law_cuts(y0_m):
+    """A kinematic plan is flyable: the reference follows its turn (R = 205 m, 1.04 R_min) within 1 m once the start
+    offset has decayed (10 s), where the look-ahead law, built for the paper's 45-deg-a-second polylines, cuts it
+    by 14 m (measured 0.66 / 1.49 m against 14.2 / 16.3 m). The roll bound holds either way."""
+    w = _straight_turn_straight()
+    start = ReferenceStart(0.0, y0_m, 0.0, 0.0, 0.0, 0.0)
+    ts = np.arange(0.0, 25.0, 0.1)
+    ct = {}
+    for ff in (False, True):
+        ref = build_reference(w, 0.0, start, 30.0, math.radians(25.0), curvature_feedforward=ff, horizon_s=40.0)
+        s = ref.sample_many(ts)
+        assert np.max(np.abs(s.roll_rad)) <= math.radians(25.0) + 1e-12
+        ct[ff] = cross_track_m(np.column_stack([s.x_m, s.y_m]), w)[ts >= 10.0].max()
+    assert ct[True] <= 2.0 and ct[False] >= 10.0, ct

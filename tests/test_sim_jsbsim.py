@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.closed_loop import expected_verdict
+from tests.closed_loop import expected_verdict, plan_timing_errors_m
 from tests.conftest import SCENARIOS
 from tests.test_sim_simplified import assert_invariants
 from uavcosim import load_scenario, replace, simulate
@@ -35,6 +35,16 @@ def test_every_scenario_flies_on_jsbsim(runs, path):
     assert np.max(np.abs(r["speed_mps"] - r.scenario.uav.speed_mps)) <= SPEED_BOUND_MPS
     assert s.max_abs_roll_error_deg <= TRACKING_BOUND_DEG
     assert s.max_abs_yaw_error_deg <= TRACKING_BOUND_DEG
+
+
+@pytest.mark.parametrize("name", ["case1_static", "case2_tracking", "case3_cluttered"])
+def test_every_plan_of_cases_1_to_3_is_flown_on_its_clock_on_jsbsim(runs, name):
+    """As on the simplified plant (``test_sim_simplified``): within one cell of every plan over its first 20 s
+    (measured at most about 7, 4 and 9 m)."""
+    r = runs[name]
+    err = plan_timing_errors_m(r)
+    assert len(err) >= 0.9 * r.summary.replans, (len(err), r.summary.replans)
+    assert err.max() <= r.scenario.grid.cell_m, err.max()
 
 
 def test_local_minimum_without_backtracking_fails_on_jsbsim():

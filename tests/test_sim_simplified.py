@@ -14,6 +14,7 @@ from tests.closed_loop import (
     assert_closed_loop_bounds,
     expected_verdict,
     intruder_xy,
+    plan_timing_errors_m,
     tracking_errors_deg,
     tracks_within,
 )
@@ -53,6 +54,17 @@ def test_every_scenario_flies_on_the_simplified_plant(runs, path):
     # the run really ended at the target
     d = math.hypot(r["x_m"][-1] - r["target_x_m"][-1], r["y_m"][-1] - r["target_y_m"][-1])
     assert d <= r.scenario.target.capture_radius_m
+
+
+@pytest.mark.parametrize("name", ["case1_static", "case2_tracking", "case3_cluttered"])
+def test_every_plan_of_cases_1_to_3_is_flown_on_its_clock(runs, name):
+    """The kinematic plan's layers are the aircraft's clock: for every replan, over the plan's first 20 s, the flown
+    position at each layer time is within one cell of the plan (measured at most 3.8, 2.8 and 3.7 m; the plans
+    started at the cell centre and followed by the look-ahead law were up to 62, 49 and 53 m off)."""
+    r = runs[name]
+    err = plan_timing_errors_m(r)
+    assert len(err) >= 0.9 * r.summary.replans, (len(err), r.summary.replans)
+    assert err.max() <= r.scenario.grid.cell_m, err.max()
 
 
 def test_local_minimum_needs_backtracking_in_closed_loop():

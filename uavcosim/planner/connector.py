@@ -45,6 +45,7 @@ turn made after it)."""
 NEIGHBOUR_LINES = 2
 """For each heading, the lines of cell centres offered: this many on either side of where a single arc from the
 measured heading would end."""
+_MIN_SEGMENT_M = 1e-3   # shorter arcs and straights (m) are rounding, not part of the shape
 _SAMPLE_M = 5.0   # spacing (m) of the connector's points, as the plans' thinned curves
 _LATTICE = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
 
@@ -117,11 +118,11 @@ def _segments(e: float, delta: float, r: float) -> list[tuple[float, float]]:
                 hi = mid
         theta = 0.5 * (lo + hi)
     segs = []
-    if abs(theta - delta) > 1e-12:
+    if r * abs(theta - delta) > _MIN_SEGMENT_M:
         segs.append((math.copysign(1.0 / r, theta - delta), r * abs(theta - delta)))
-    if straight > 1e-9:
+    if straight > _MIN_SEGMENT_M:
         segs.append((0.0, straight))
-    if abs(theta) > 1e-12:
+    if r * abs(theta) > _MIN_SEGMENT_M:
         segs.append((math.copysign(1.0 / r, -theta), r * abs(theta)))
     return segs
 
