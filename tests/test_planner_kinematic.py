@@ -149,3 +149,25 @@ def test_a_blocked_gap_is_avoided_and_an_open_one_used():
     assert _free_along(path, m)
     x_cross = np.flatnonzero(np.floor(path.points_m[:, 0] / 30.0).astype(int) == 20)
     assert x_cross.size and np.all((path.points_m[x_cross, 1] >= 600.0) & (path.points_m[x_cross, 1] < 720.0))
+
+
+def test_a_target_beside_a_block_is_reachable_though_its_cell_overlaps_the_margin():
+    """A static target 14 m below a block: its cell overlaps the block's 5 m margin. Blocked, it could never be
+    reached (the random sweep's seed 7 #56 orbited for 200 s); kept free, the plan reaches it and no point of the
+    plan comes within the margin of the block before the capture radius."""
+    from uavcosim.planner.api import Planner
+    from uavcosim.scenario import parse_scenario
+    from uavcosim.world import rect_clearance
+    doc = {"grid": {"size": [30, 32]}, "uav": {"position_m": [100.0, 700.0], "heading_deg": 0.0},
+           "target": {"position_m": [687.0, 724.0]},
+           "forbidden": [{"min_m": [564.0, 738.0], "max_m": [672.0, 946.0]}]}
+    sc = parse_scenario(doc, "beside_a_block")
+    pl = Planner(sc)
+    i, j = int(687.0 // 30), int(724.0 // 30)
+    assert not pl.static[i, j] and pl.static[i, j + 1]
+    res = pl.plan(0.0, np.array([115.0, 705.0]), 0.0, np.zeros((0, 2)), np.zeros((0, 2)), np.array([687.0, 724.0]),
+                  np.zeros(2))
+    assert res.reached_target
+    pts = res.waypoints_m
+    before = np.hypot(pts[:, 0] - 687.0, pts[:, 1] - 724.0) > sc.target.capture_radius_m
+    assert np.min(rect_clearance(sc.forbidden, pts[before])) >= pl.margin_m

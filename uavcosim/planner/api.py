@@ -42,6 +42,7 @@ from uavcosim.planner.occupancy import (
 )
 from uavcosim.planner.primitives import build_primitives, min_turn_radius_m
 from uavcosim.scenario import PlannerModel, Scenario, Solver, TerminalValue
+from uavcosim.world import rect_clearance
 
 __all__ = ["Planner", "PlanResult", "PlanStatus", "plan_scenario", "PlannerInputError"]
 
@@ -127,6 +128,8 @@ class Planner:
         else:
             self.margin_m = forbidden_margin_m(scenario)
         self.static = static_blocked(scenario.forbidden, self.nx, self.ny, self.cell_m, self.margin_m)
+        if self.kinematic:
+            self._free_target_cell(scenario)
         self._static_mask = static_masks(self.static, self.prims) if self.kinematic else None
         self._kin_last: dict[str, Any] | None = None   # the last kinematic solve and the world it predicted
         self._terminal_cache: dict[tuple[int, int], np.ndarray] = {}
@@ -136,6 +139,20 @@ class Planner:
         _warm_up()
         if self.kinematic:
             _warm_up_kinematic(self.prims)
+
+    def _free_target_cell(self, scenario: Scenario) -> None:
+        """A static target clear of every forbidden rectangle by the margin keeps its cell free, though the cell
+        overlaps a rectangle's margin: otherwise the MDP's target cell is an obstacle, the target can never be
+        reached and the run orbits until it times out (found by the random sweep: a target 14 m below a block).
+        Every sweep that enters the cell ends there (the target's reward), from a free neighbour."""
+        tx, ty = scenario.target.position_m
+        if scenario.target.velocity_mps != (0.0, 0.0) or not scenario.forbidden:
+            return
+        if float(np.min(rect_clearance(scenario.forbidden, np.array([[tx, ty]])))) < self.margin_m:
+            return
+        i, j = cell_of(np.array([tx, ty]), self.cell_m)
+        if 0 <= i < self.nx and 0 <= j < self.ny:
+            self.static[i, j] = False
 
     def _solve(self, model: Model) -> tuple[Any, bool]:
         """The model's solution, reusing the previous one when the model is the same.
