@@ -119,7 +119,7 @@ MUTATIONS: tuple[Mutation, ...] = (
              ("tests/test_connector.py",)),
     Mutation("sim-no-connectors", "uavcosim/sim.py",
              "replans from the measured pose start at the vehicle's cell centre (no connector onto the lattice)",
-             "CONNECTOR_TRIES = 20\n", "CONNECTOR_TRIES = 0\n",
+             "CONNECTOR_TRIES = 24\n", "CONNECTOR_TRIES = 0\n",
              ("tests/test_sim_simplified.py::test_every_plan_of_cases_1_to_3_is_flown_on_its_clock",
               "tests/test_sim_simplified.py::test_case3_first_replans_agree_and_the_roll_reference_does_not_dither")),
     Mutation("pbc-no-saturation", "uavcosim/control/pbc.py",

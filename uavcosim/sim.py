@@ -269,14 +269,17 @@ def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, ta
     return res, prefix, new_flown
 
 
-CONNECTOR_RADIUS_FACTOR = 1.2
-"""A connector (:mod:`uavcosim.planner.connector`) turns on this many minimum turn radii: the reference keeps roll
-authority to correct while it flies it."""
-CONNECTOR_TRIES = 20
+CONNECTOR_RADIUS_FACTORS = (1.2, 1.05)
+"""Connectors (:mod:`uavcosim.planner.connector`) turn on these many minimum turn radii: the first keeps the
+reference roll authority to correct while it flies it; the second, about the primitives' own radius, is for a
+start that allows no wider turn (a block close ahead) and costs :data:`CONNECTOR_TIGHT_PENALTY_S`."""
+CONNECTOR_TIGHT_PENALTY_S = 2.0
+"""Arrival-time penalty (s) of a connector on the tighter radius when connectors' plans are compared."""
+CONNECTOR_TRIES = 24
 """How many connectors (the shortest first, clear of intruders and forbidden regions) a replan from the measured
 state plans from; the plan that reaches the target first is flown. Only when none finds a path does the planner
 start from the vehicle's cell as if it were at its centre. (The later landings reuse the first one's solution,
-:meth:`~uavcosim.planner.api.Planner.plan`: one solve and up to twenty roll-outs.)"""
+:meth:`~uavcosim.planner.api.Planner.plan`: one solve and up to 24 roll-outs.)"""
 
 CONNECTOR_REVERSAL_PENALTY_S = 3.0
 """Among the connectors' plans, each reversal of the turn direction (the connector's S-curve, or a turn one way and
@@ -376,9 +379,11 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
                 if got is not None:
                     return got
     sc = planner.scenario
-    conns = lattice_connectors(meas_xy, meas_yaw, planner.cell_m, CONNECTOR_RADIUS_FACTOR * planner.r_min_m,
-                               sc.uav.speed_mps, (planner.nx, planner.ny),
-                               lead_m=sc.uav.speed_mps * 2.0 / omega_from_settling_time(DEFAULT_ROLL_SETTLING_S))
+    lead_m = sc.uav.speed_mps * 2.0 / omega_from_settling_time(DEFAULT_ROLL_SETTLING_S)
+    conns = sorted((c for f in CONNECTOR_RADIUS_FACTORS
+                    for c in lattice_connectors(meas_xy, meas_yaw, planner.cell_m, f * planner.r_min_m,
+                                                sc.uav.speed_mps, (planner.nx, planner.ny), lead_m=lead_m)),
+                   key=lambda c: c.duration_s)
     tried, best, best_key = 0, None, None
     for cn in conns:
         if tried >= CONNECTOR_TRIES:
@@ -392,7 +397,9 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
                                  target_xy, target_vel, omega)
         if got is not None:
             rev = _path_reversals(np.vstack([pts, got[0].waypoints_m]), sc.uav.speed_mps, CONNECTOR_SCORE_S)
-            key = (not got[0].reached_target, float(got[0].times_s[-1]) + CONNECTOR_REVERSAL_PENALTY_S * rev)
+            tight = cn.radius_m < CONNECTOR_RADIUS_FACTORS[0] * planner.r_min_m - 1e-6
+            key = (not got[0].reached_target, float(got[0].times_s[-1]) + CONNECTOR_REVERSAL_PENALTY_S * rev
+                   + CONNECTOR_TIGHT_PENALTY_S * tight)
             if best_key is None or key < best_key:
                 best, best_key = got, key
     if best is not None:

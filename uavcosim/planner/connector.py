@@ -35,7 +35,7 @@ __all__ = ["Connector", "lattice_connectors", "CONNECTOR_MAX_S", "CONNECTOR_THET
 
 CONNECTOR_THETA_MAX_RAD = math.radians(60.0)
 """The largest heading (rad) a connector takes relative to its target line."""
-CONNECTOR_MAX_S = 12.0
+CONNECTOR_MAX_S = 16.0
 """Connectors longer than this (s) are not offered: the vehicle would be committed to them too long."""
 NEIGHBOUR_HEADINGS = 2
 """Connectors are offered onto the lattice heading nearest the measured one and this many on either side."""
@@ -61,6 +61,7 @@ class Connector:
         heading: the landing's lattice heading index (psi = heading * 45 deg).
         duration_s: the time to fly it (s).
         reversals: how many times its turn changes direction (1 for an S-curve, 0 for straight and one arc).
+        radius_m: the radius (m) of its arcs.
     """
 
     points_m: np.ndarray
@@ -69,6 +70,7 @@ class Connector:
     heading: int
     duration_s: float
     reversals: int
+    radius_m: float
 
 
 def _lateral_shift(e: float, delta: float, theta: float, r: float) -> float:
@@ -237,4 +239,5 @@ def _add(out: list[Connector], lead_pts: np.ndarray, segs: list[tuple[float, flo
     times = np.concatenate([[0.0], np.cumsum(seg_len)]) / speed_mps
     signs = [math.copysign(1.0, kap) for kap, _ in segs if kap != 0.0]
     rev = sum(1 for a, b in zip(signs, signs[1:]) if a != b)
-    out.append(Connector(pts, times, (cell[0], cell[1]), h, float(times[-1]), rev))
+    radius = min((1.0 / abs(k) for k, _ in segs if k != 0.0), default=math.inf)
+    out.append(Connector(pts, times, (cell[0], cell[1]), h, float(times[-1]), rev, radius))
