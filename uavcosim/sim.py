@@ -285,7 +285,7 @@ CONNECTOR_REVERSAL_PENALTY_S = 3.0
 """Among the connectors' plans, each reversal of the turn direction (the connector's S-curve, or a turn one way and
 then the other in the plan) over their first :data:`CONNECTOR_SCORE_S` costs this many seconds of arrival time: a
 plan with one reversal more must reach the target this much earlier to be flown."""
-CONNECTOR_SCORE_S = 20.0
+CONNECTOR_SCORE_S = 10.0
 """The stretch (s) of connector and plan over which turn reversals are counted."""
 
 

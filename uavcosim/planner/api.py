@@ -353,15 +353,25 @@ class Planner:
             # the MDP captures the target's cell; the run captures within capture_radius_m of the target itself,
             # which may sit on a cell corner: end the plan at the target, where the curve passes nearest to it
             # (and on through it along the curve's direction there, where the reference's straight extension goes)
+            # -- unless the curve itself passes within the capture radius less the tracking allowance: then the
+            # curve is kept (a chord to the target point is a kink the reference cannot follow), and runs on
+            # straight along its last tangent
             txy = target_xy[None, :] + tms[:, None] * target_vel[None, :]
-            m = int(np.argmin(np.hypot(*(pts - txy).T)))
+            dist = np.hypot(*(pts - txy).T)
+            m = int(np.argmin(dist))
             v = self.scenario.uav.speed_mps
-            u = pts[min(m + 1, len(pts) - 1)] - pts[max(m - 1, 0)]
-            u = u / max(float(np.hypot(*u)), 1e-9)
-            tgt = txy[m] + target_vel * (math.hypot(*(txy[m] - pts[m])) / v)
-            t_tgt = tms[m] + math.hypot(*(tgt - pts[m])) / v
-            pts = np.vstack([pts[:m + 1], tgt, tgt + 60.0 * u])
-            tms = np.concatenate([tms[:m + 1], [t_tgt, t_tgt + 60.0 / v]])
+            if dist[m] + self.margin_m <= self.scenario.target.capture_radius_m:
+                u = pts[-1] - pts[-2]
+                u = u / max(float(np.hypot(*u)), 1e-9)
+                pts = np.vstack([pts, pts[-1] + 60.0 * u])
+                tms = np.concatenate([tms, [tms[-1] + 60.0 / v]])
+            else:
+                u = pts[min(m + 1, len(pts) - 1)] - pts[max(m - 1, 0)]
+                u = u / max(float(np.hypot(*u)), 1e-9)
+                tgt = txy[m] + target_vel * (math.hypot(*(txy[m] - pts[m])) / v)
+                t_tgt = tms[m] + math.hypot(*(tgt - pts[m])) / v
+                pts = np.vstack([pts[:m + 1], tgt, tgt + 60.0 * u])
+                tms = np.concatenate([tms[:m + 1], [t_tgt, t_tgt + 60.0 / v]])
         # the dense curve, thinned to ~5 m: the reference follows it, the figures draw it
         keep = np.zeros(len(tms), dtype=bool)
         keep[::5] = True
