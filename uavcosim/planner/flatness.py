@@ -255,17 +255,19 @@ def _point_at(wx, wy, cum, s):
 
 
 @numba.njit(cache=True)
-def _simulate(wx, wy, x0, y0, psi0, phi0, phid0, c0, v, phi_max, omega, lookahead, carrot_speed, blend, dt,
-              max_steps, out):
-    """Fly the reference model on the grid; fills ``out`` (max_steps, 8); returns (rows, row where the
-    projection passed the last waypoint or -1)."""
-    g = 9.80665
+def _arc_lengths(wx, wy):
+    """Cumulative arc length (m) at each waypoint of the polyline."""
     n = wx.shape[0]
     cum = np.zeros(n)
     for k in range(n - 1):
         cum[k + 1] = cum[k] + math.hypot(wx[k + 1] - wx[k], wy[k + 1] - wy[k])
-    total = cum[n - 1]
-    # initial projection: the closest of the first three segments
+    return cum
+
+
+@numba.njit(cache=True)
+def _initial_segment(x0, y0, wx, wy):
+    """The start's projection: (segment, fraction along it) on the closest of the first three segments."""
+    n = wx.shape[0]
     seg = 0
     best = 1e300
     s0 = 0.0
@@ -275,6 +277,19 @@ def _simulate(wx, wy, x0, y0, psi0, phi0, phid0, c0, v, phi_max, omega, lookahea
             best = d
             seg = k
             s0 = sk
+    return seg, s0
+
+
+@numba.njit(cache=True)
+def _simulate(wx, wy, x0, y0, psi0, phi0, phid0, c0, v, phi_max, omega, lookahead, carrot_speed, blend, dt,
+              max_steps, out):
+    """Fly the reference model on the grid; fills ``out`` (max_steps, 8); returns (rows, row where the
+    projection passed the last waypoint or -1)."""
+    g = 9.80665
+    n = wx.shape[0]
+    cum = _arc_lengths(wx, wy)
+    total = cum[n - 1]
+    seg, s0 = _initial_segment(x0, y0, wx, wy)
     s_here = cum[seg] + min(max(s0, 0.0), 1.0) * (cum[seg + 1] - cum[seg])
     s_carrot = s_here + lookahead
     a00, a01, a10, a11, b00, b01 = _filter_coefficients(omega, dt)
@@ -396,17 +411,9 @@ def _simulate_ff(wx, wy, kv, hv, x0, y0, psi0, phi0, phid0, c0, v, phi_max, omeg
     (1/m) and the tangent heading (rad, unwrapped) at each waypoint."""
     g = 9.80665
     n = wx.shape[0]
-    cum = np.zeros(n)
-    for k in range(n - 1):
-        cum[k + 1] = cum[k] + math.hypot(wx[k + 1] - wx[k], wy[k + 1] - wy[k])
+    cum = _arc_lengths(wx, wy)
     total = cum[n - 1]
-    seg = 0
-    best = 1e300
-    for k in range(min(3, n - 1)):
-        _, d = _seg_proj(x0, y0, wx[k], wy[k], wx[k + 1], wy[k + 1])
-        if d < best - 1e-9:
-            best = d
-            seg = k
+    seg, _ = _initial_segment(x0, y0, wx, wy)
     a00, a01, a10, a11, b00, b01 = _filter_coefficients(omega, dt)
     x, y, psi, phi, phid = x0, y0, psi0, phi0, phid0
     gv = g / v
