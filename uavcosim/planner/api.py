@@ -47,9 +47,10 @@ from uavcosim.world import rect_clearance
 __all__ = ["Planner", "PlanResult", "PlanStatus", "plan_scenario", "PlannerInputError"]
 
 
-REUSE_MAX_S = 20.0
+REUSE_MAX_S = 60.0
 """Kinematic model: the longest (s) a solution serves later plans before it is solved again (its horizon shrinks
-by the offset: 120 s becomes 100 s at worst)."""
+by the offset: 120 s becomes 60 s at worst; a reused solution whose path no longer reaches the target is solved
+afresh at once)."""
 REUSE_POSITION_TOL_M = 1.0
 """Kinematic model: how far (m) an intruder or the target may be from where the solved MDP predicted it."""
 REUSE_VELOCITY_TOL_MPS = 0.1
@@ -322,6 +323,18 @@ class Planner:
             return None
         return dt / self.spec.step_s
 
+    def _solve_afresh(self, t_s: float, static: np.ndarray, intr_pos: np.ndarray, intr_vel: np.ndarray,
+                      target_xy: np.ndarray, target_vel: np.ndarray, omega: np.ndarray) -> tuple:
+        """Solve the kinematic MDP of the world at ``t_s`` and keep it for reuse: (occ, model, sol, reused, the
+        time the solve started)."""
+        occ, model = self._kinematic_world(t_s, static, intr_pos, intr_vel, target_xy, target_vel, omega)
+        t1 = time.perf_counter()
+        sol, reused = self._solve(model)
+        self._kin_last = {"t_s": float(t_s), "static": static, "intr_pos": intr_pos.copy(),
+                          "intr_vel": intr_vel.copy(), "target_xy": target_xy.copy(),
+                          "target_vel": target_vel.copy(), "occ": occ, "model": model, "sol": sol}
+        return occ, model, sol, reused, t1
+
     def _plan_kinematic(self, t_s: float, start: np.ndarray, heading_rad: float, static: np.ndarray,
                         intr_pos: np.ndarray, intr_vel: np.ndarray, target_xy: np.ndarray, target_vel: np.ndarray,
                         t0: float, omega: np.ndarray) -> PlanResult:
@@ -330,13 +343,9 @@ class Planner:
         sp = self.spec
         intr_pos, intr_vel = intr_pos.reshape(-1, 2), intr_vel.reshape(-1, 2)
         tau0 = self._still_valid(t_s, static, intr_pos, intr_vel, target_xy, target_vel, omega)
+        world = (t_s, static, intr_pos, intr_vel, target_xy, target_vel, omega)
         if tau0 is None:
-            occ, model = self._kinematic_world(t_s, static, intr_pos, intr_vel, target_xy, target_vel, omega)
-            t1 = time.perf_counter()
-            sol, reused = self._solve(model)
-            self._kin_last = {"t_s": float(t_s), "static": static, "intr_pos": intr_pos.copy(),
-                              "intr_vel": intr_vel.copy(), "target_xy": target_xy.copy(),
-                              "target_vel": target_vel.copy(), "occ": occ, "model": model, "sol": sol}
+            occ, model, sol, reused, t1 = self._solve_afresh(*world)
             tau0 = 0.0
         else:
             k = self._kin_last
@@ -345,6 +354,12 @@ class Planner:
         t2 = time.perf_counter()
         h0 = heading_to_action(heading_rad)
         path = extract_kinematic(model, sol.value, (int(start[0]), int(start[1])), h0, sp.backtracking, tau0=tau0)
+        if reused and tau0 > 0.0 and not path.reached:
+            # the shortened horizon of a reused solution may be what stops the path: solve afresh
+            occ, model, sol, reused, t1 = self._solve_afresh(*world)
+            tau0 = 0.0
+            t2 = time.perf_counter()
+            path = extract_kinematic(model, sol.value, (int(start[0]), int(start[1])), h0, sp.backtracking)
         t3 = time.perf_counter()
         layers = np.rint(path.tau_layers).astype(int)
         grid_path = [(int(c[0]), int(c[1]), int(k)) for c, k in zip(path.cells, layers, strict=True)]
