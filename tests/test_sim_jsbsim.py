@@ -40,7 +40,7 @@ def test_every_scenario_flies_on_jsbsim(runs, path):
 @pytest.mark.parametrize("name", ["case1_static", "case2_tracking", "case3_cluttered"])
 def test_every_plan_of_cases_1_to_3_is_flown_on_its_clock_on_jsbsim(runs, name):
     """As on the simplified plant (``test_sim_simplified``): within one cell of every plan over its first 20 s
-    (measured at most about 7, 4 and 9 m)."""
+    (measured at most 4.7, 3.4 and 5.9 m)."""
     r = runs[name]
     err = plan_timing_errors_m(r)
     assert len(err) >= 0.9 * r.summary.replans, (len(err), r.summary.replans)

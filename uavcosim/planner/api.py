@@ -49,8 +49,8 @@ __all__ = ["Planner", "PlanResult", "PlanStatus", "plan_scenario", "PlannerInput
 
 REUSE_MAX_S = 60.0
 """Kinematic model: the longest (s) a solution serves later plans before it is solved again (its horizon shrinks
-by the offset: 120 s becomes 60 s at worst; a reused solution whose path no longer reaches the target is solved
-afresh at once)."""
+by the offset: 120 s becomes 60 s at worst; a reused solution whose path runs out of layers before the target is
+solved afresh at once)."""
 REUSE_POSITION_TOL_M = 1.0
 """Kinematic model: how far (m) an intruder or the target may be from where the solved MDP predicted it."""
 REUSE_VELOCITY_TOL_MPS = 0.1
@@ -354,8 +354,8 @@ class Planner:
         t2 = time.perf_counter()
         h0 = heading_to_action(heading_rad)
         path = extract_kinematic(model, sol.value, (int(start[0]), int(start[1])), h0, sp.backtracking, tau0=tau0)
-        if reused and tau0 > 0.0 and not path.reached:
-            # the shortened horizon of a reused solution may be what stops the path: solve afresh
+        if reused and tau0 > 0.0 and path.status is PlanStatus.HORIZON:
+            # the shortened horizon of a reused solution is what stopped the path: solve afresh
             occ, model, sol, reused, t1 = self._solve_afresh(*world)
             tau0 = 0.0
             t2 = time.perf_counter()
