@@ -20,7 +20,7 @@ TURN_CIRCLE = {"duration_s": 60.0, "grid": {"size": [40, 30]},
 def test_a_target_inside_the_turn_circle_is_captured(plant):
     r = simulate(parse_scenario(TURN_CIRCLE, "turn_circle"), plant=plant, progress=False)
     assert_invariants(r)
-    # measured 45.7 s (simplified) and 45.9 s (JSBSim): the plan flies out and back in on R >= R_min
+    # measured 43.6 s (simplified) and 43.7 s (JSBSim): the plan flies out and back in on R >= R_min
     assert r.summary.outcome == "reached_target" and r.summary.time_to_target_s <= 60.0, r.summary.reason
     paper = simulate(parse_scenario({**TURN_CIRCLE, "planner": {"model": "paper"}}, "turn_circle"), plant=plant,
                      progress=False)
@@ -31,7 +31,8 @@ def test_a_target_inside_the_turn_circle_is_captured(plant):
 def test_the_turning_intruder_is_avoided_without_dithering(plant):
     """scenarios/turning_intruder.toml: the intruder turns toward the UAV 14 s before the encounter. Separation
     recomputed from the true tracks >= the safety distance, and at most two sign reversals of the roll reference
-    while the intruder is in conflict (measured: 128.5 m and 0 on both plants; the paper model, 69 m)."""
+    while the intruder is in conflict (measured: 156.4 m and 0 on the simplified plant, 156.2 m and 0 on JSBSim;
+    the paper model, 69 m)."""
     sc = load_scenario("scenarios/turning_intruder.toml")
     r = simulate(sc, plant=plant, progress=False)
     assert_invariants(r)

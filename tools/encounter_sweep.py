@@ -14,6 +14,8 @@ outcomes are tabulated per configuration.
 Configurations: ``paper`` (planner.model = "paper"; other keys at the schema defaults), ``kinematic`` (model
 "kinematic" with turning_intruders, keep_side and the least-risk fallback on), and the kinematic model with
 one of these switched off: ``kin-no-turning``, ``kin-no-keep-side``, ``kin-hold`` (fallback = "hold").
+``--configs`` picks them: ``all``, ``kinematic`` (the kinematic model and its three ablations), ``paper``, or
+``kinematic-only`` (the kinematic model alone, for a quick re-measurement).
 """
 
 from __future__ import annotations
@@ -46,7 +48,8 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "kin-hold": {**_KIN, "fallback": "hold"},
 }
 """Planner keys ([planner] of the scenario) of each configuration."""
-CONFIG_SETS = {"all": list(CONFIGS), "kinematic": [c for c in CONFIGS if c != "paper"], "paper": ["paper"]}
+CONFIG_SETS = {"all": list(CONFIGS), "kinematic": [c for c in CONFIGS if c != "paper"], "paper": ["paper"],
+               "kinematic-only": ["kinematic"]}
 OPTIONAL_SUMMARY_KEYS = ("roll_reversals_in_conflict", "fallback_s")
 """Summary fields read when the loop provides them (``getattr(summary, name, None)``)."""
 
