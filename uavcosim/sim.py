@@ -350,7 +350,9 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
     Otherwise (the first plan, or the vehicle off its plan) the plan starts at the end of a *connector*
     (:func:`~uavcosim.planner.connector.lattice_connectors`): a flyable curve from the measured pose onto a lattice
     state, which is then the prefix; the shortest :data:`CONNECTOR_TRIES` connectors clear of the intruders and the
-    forbidden regions are tried. When none gives a path, the planner starts from the measured state: its cell, with
+    forbidden regions are planned from, and the plan that reaches the target first is flown, counting
+    :data:`CONNECTOR_REVERSAL_PENALTY_S` per turn reversal over its first :data:`CONNECTOR_SCORE_S` and
+    :data:`CONNECTOR_TIGHT_PENALTY_S` for the tighter radius. When none gives a path, the planner starts from the measured state: its cell, with
     the nearer of the two lattice headings around the measured one (the farther one when only that one finds a
     path).
     """
