@@ -219,25 +219,25 @@ D_INTRUDER_M = math.dist(BASE.intruders[0].position_m, BASE.uav.position_m)   # 
 def test_intruder_start_distance_bound(safety, ok):
     """An intruder must start outside the safety distance: at it is rejected, just beyond it accepted."""
     assert D_INTRUDER_M == pytest.approx(455.0)
-    for build in (_api, _file):
-        if ok:
-            assert build("planner.safety_distance_m", safety).planner.safety_distance_m == safety
-        else:
-            with pytest.raises(ScenarioError) as info:
-                build("planner.safety_distance_m", safety)
-            assert "intruders[0].position_m" in _keys(info.value)
+    _accepted_or_named(safety, ok, "intruders[0].position_m")
 
 
 @pytest.mark.parametrize(("safety", "ok"), [(-1.0, False), (-EPS, False), (-0.0, True), (0.0, True), (EPS, True),
                                             (50.0, True)])
 def test_safety_distance_lower_bound(safety, ok):
+    _accepted_or_named(safety, ok, "planner.safety_distance_m")
+
+
+def _accepted_or_named(safety: float, ok: bool, error_key: str) -> None:
+    """``planner.safety_distance_m = safety`` through the API and a file: kept as given, or refused naming
+    ``error_key``."""
     for build in (_api, _file):
         if ok:
             assert build("planner.safety_distance_m", safety).planner.safety_distance_m == safety
         else:
             with pytest.raises(ScenarioError) as info:
                 build("planner.safety_distance_m", safety)
-            assert "planner.safety_distance_m" in _keys(info.value)
+            assert error_key in _keys(info.value)
 
 
 @pytest.mark.parametrize(("times", "ok"), [((-EPS,), False), ((0.0,), True), ((5.0, 5.0), False),

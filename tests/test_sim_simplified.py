@@ -59,7 +59,7 @@ def test_every_scenario_flies_on_the_simplified_plant(runs, path):
 @pytest.mark.parametrize("name", ["case1_static", "case2_tracking", "case3_cluttered"])
 def test_every_plan_of_cases_1_to_3_is_flown_on_its_clock(runs, name):
     """The kinematic plan's layers are the aircraft's clock: for every replan, over the plan's first 20 s, the flown
-    position at each layer time is within one cell of the plan (measured at most 3.8, 2.8 and 3.7 m; the plans
+    position at each layer time is within one cell of the plan (measured at most 3.7, 2.8 and 2.5 m; the plans
     started at the cell centre and followed by the look-ahead law were up to 62, 49 and 53 m off)."""
     r = runs[name]
     err = plan_timing_errors_m(r)

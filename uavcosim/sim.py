@@ -304,17 +304,6 @@ def _path_reversals(points: np.ndarray, speed_mps: float, horizon_s: float) -> i
     return roll_reversals(roll_deg, np.ones(len(roll_deg), dtype=bool))
 
 
-def _prefix_clear(prefix, prefix_t, t, intr_pos, intr_vel, omega, r_safe) -> bool:
-    """The prefix keeps more than ``r_safe`` from every intruder hypothesis (line, and arc when turning)."""
-    if not len(intr_pos):
-        return True
-    dt_p = prefix_t - t
-    preds = [intr_pos[None, :, :] + dt_p[:, None, None] * intr_vel[None, :, :]]
-    if omega is not None and np.any(omega != 0.0):
-        preds.append(predict_tracks(intr_pos, intr_vel, omega, dt_p, max_turn_rad=ARC_MAX_TURN_RAD))
-    return all(bool(np.min(np.hypot(*(pr - prefix[:, None, :]).transpose(2, 0, 1))) > r_safe) for pr in preds)
-
-
 def _plan_from_landing(planner, t_land, cell, heading, prefix, prefix_t, t, intr_pos, intr_vel, target_xy,
                        target_vel, omega):
     """Plan from a lattice state the vehicle will reach at ``t_land`` along ``prefix``: (PlanResult, prefix, _Flown),
@@ -375,7 +364,7 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
                 j = min(int(np.searchsorted(tw, t + 0.2, side="left")), len(tw) - 1)
                 d = flown.points_m[j] - ends_xy[0] if tw[j] > t + 1e-9 else prefix[-1] - prefix[0]
                 near = abs(wrap_pi(math.atan2(d[1], d[0]) - meas_yaw)) <= COMMIT_HEADING_TOLERANCE_RAD
-            if near and _prefix_clear(prefix, prefix_t, t, intr_pos, intr_vel, omega, r_safe):
+            if near and _clear(prefix, prefix_t, t, intr_pos, intr_vel, omega, r_safe, (), 0.0):
                 got = _plan_from_landing(planner, lt[kk], flown.cells[kk], int(flown.headings[kk]), prefix, prefix_t,
                                          t, intr_pos, intr_vel, target_xy, target_vel, omega)
                 if got is not None:
