@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from uavcosim.planner.bench import layers_for, run_planner_bench
+from uavcosim.bench.planner import layers_for, run_planner_bench
 
 
 def test_quick_bench(tmp_path, capsys):

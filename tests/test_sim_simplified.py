@@ -235,12 +235,12 @@ def test_a_vehicle_carried_off_the_grid_heads_back_for_the_target():
     assert_invariants(r)
 
 
-def test_plan_check_repair_keeps_the_flown_path_out_of_a_block(monkeypatch):
+def test_plan_check_repair_keeps_the_flown_path_out_of_a_block():
     """tests/data/turn_repair.json: the grid path turns faster than the aircraft can beside a block. Without the
     repair the smoothed path cuts 37 m into it; with it the loop avoids the turn it cannot fly and stays clear."""
     import json
 
-    import uavcosim.sim as sim_module
+    from uavcosim.planner.grid_replanner import GridReplanner
     from uavcosim.scenario import parse_scenario
 
     sc = parse_scenario(json.loads(open("tests/data/turn_repair.json").read()), "tests/data/turn_repair.json")
@@ -250,8 +250,7 @@ def test_plan_check_repair_keeps_the_flown_path_out_of_a_block(monkeypatch):
     clear, _, free = expected_verdict(sc, repaired["t_s"], repaired["x_m"], repaired["y_m"])
     assert free and clear >= 0.0 and repaired.summary.min_forbidden_clearance_m == pytest.approx(clear, abs=1e-6)
     assert_invariants(repaired)
-    monkeypatch.setattr(sim_module, "REPAIR_ATTEMPTS", 0)
-    plain = simulate(sc, plant="simplified", progress=False)
+    plain = simulate(sc, plant="simplified", progress=False, planner=GridReplanner(sc, repair_attempts=0))
     s = plain.summary
     # it still arrives, but through the block: a failure, and the verdict says so
     assert s.outcome == "reached_target" and not s.collision_free and not plain.success

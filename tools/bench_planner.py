@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from uavcosim.planner.bench import run_planner_bench
+from uavcosim.bench.planner import run_planner_bench
 
 
 def main() -> int:

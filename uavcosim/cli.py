@@ -12,7 +12,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from uavcosim import __version__
-from uavcosim.scenario import ScenarioError, load_scenario
+from uavcosim.errors import InputError, PlantSetupError, ScenarioError, UsageError
+from uavcosim.planner import planner_models
+from uavcosim.plants import plant_kinds, plant_spec
+from uavcosim.scenario import Solver, TerminalValue, load_scenario
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -24,10 +27,6 @@ EPILOG = """examples:
   uavcosim compare scenarios/case1_static.toml --out runs/cmp1
   uavcosim bench planner --out runs/bench_planner.json
 """
-
-
-class UsageError(Exception):
-    """Bad command-line input detected after argument parsing (exit 2)."""
 
 
 def _err(msg: str) -> None:
@@ -50,7 +49,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def _load_with_overrides(args: argparse.Namespace):
     """Load the scenario and apply the planner flags common to ``plan`` and ``run``."""
-    from uavcosim.scenario import Solver, TerminalValue, replace
+    from uavcosim.scenario import replace
 
     sc = load_scenario(args.scenario)
     changes: dict[str, object] = {}
@@ -88,7 +87,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     sc = _load_with_overrides(args)
     _check_out(args.out)
-    from uavcosim.sim import PlantKind, simulate
+    from uavcosim.sim import simulate
 
     fg = _flightgear(args.flightgear)
     shim = None
@@ -100,7 +99,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         except ValueError as e:
             raise UsageError(f"--mavlink: {e}") from None
     try:
-        result = simulate(sc, plant=PlantKind(args.plant), flightgear=fg, mavlink=shim,
+        result = simulate(sc, plant=args.plant, flightgear=fg, mavlink=shim,
                           progress=None if args.quiet else sys.stderr.isatty(),
                           realtime=args.realtime or fg is not None)
     finally:
@@ -127,31 +126,37 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "planner":
-        from uavcosim.planner.bench import run_planner_bench
+        from uavcosim.bench.planner import run_planner_bench
 
         run_planner_bench(args.out, quick=args.quick)
     else:
-        from uavcosim.bench import run_loop_bench
+        from uavcosim.bench.loop import run_loop_bench
 
         run_loop_bench(args.out, quick=args.quick)
     return EXIT_OK
 
 
 def _flightgear(value: str | None) -> str | None:
+    """``--flightgear HOST:PORT`` checked and normalised (the plant's own parser; the CLI also needs the port)."""
     if value is None:
         return None
-    host, _, port = value.rpartition(":")
-    if not port.isdigit() or not 0 < int(port) < 65536:
-        raise UsageError(f"--flightgear {value!r}: expected HOST:PORT with a port in 1..65535")
-    return f"{host or '127.0.0.1'}:{port}"
+    from uavcosim.plants.jsbsim import parse_flightgear
+
+    try:
+        if ":" not in value:
+            raise PlantSetupError("no port")
+        host, port = parse_flightgear(value)
+    except PlantSetupError:
+        raise UsageError(f"--flightgear {value!r}: expected HOST:PORT with a port in 1..65535") from None
+    return f"{host}:{port}"
 
 
 def _add_planner_flags(s: argparse.ArgumentParser) -> None:
     s.add_argument("--no-backtracking", action="store_true", help="plain greedy rollout of the policy")
-    s.add_argument("--solver", choices=["policy-iteration", "fast"], help="override planner.solver")
-    s.add_argument("--terminal", choices=["zero", "euclidean", "cost-to-go"],
+    s.add_argument("--solver", choices=[v.value for v in Solver], help="override planner.solver")
+    s.add_argument("--terminal", choices=[v.value for v in TerminalValue],
                    help="override planner.terminal_value")
-    s.add_argument("--model", choices=["kinematic", "paper"],
+    s.add_argument("--model", choices=planner_models(),
                    help="override planner.model: the kinematic MDP (default) or the paper's grid MDP")
 
 
@@ -178,7 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="fly a scenario in closed loop; write summary.json, timeseries.csv, figures")
     r.add_argument("scenario", type=Path)
     r.add_argument("--out", type=Path, required=True)
-    r.add_argument("--plant", choices=["jsbsim", "simplified"], default="jsbsim")
+    r.add_argument("--plant", choices=plant_kinds(), default="jsbsim",
+                   help="the plant to fly (the plant registry): " + "; ".join(
+                       f"{k}: {plant_spec(k).description}" for k in plant_kinds()))
     r.add_argument("--seed", type=int, help="override the scenario's seed")
     r.add_argument("--no-plots", action="store_true")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -197,7 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("scenario", type=Path)
     c.add_argument("--out", type=Path, required=True)
     c.add_argument("--no-plots", action="store_true")
-    c.add_argument("--model", choices=["kinematic", "paper"],
+    c.add_argument("--model", choices=planner_models(),
                    help="override planner.model: the kinematic MDP (default) or the paper's grid MDP")
     c.set_defaults(func=cmd_compare)
 
@@ -218,7 +225,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (ScenarioError, UsageError) as e:
+    except InputError as e:   # scenario, usage and set-up errors (an unknown aircraft, an untrimmable condition)
         _err(e)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

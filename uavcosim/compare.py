@@ -84,13 +84,28 @@ class CompareReport:
         return written
 
 
-def compare_plants(sc: Scenario) -> CompareReport:
-    """Fly ``sc``'s first plan on the simplified plant and on JSBSim; returns the gap report."""
+def compare_plants(sc: Scenario, plants: tuple[str, str] = ("simplified", "jsbsim")) -> CompareReport:
+    """Fly ``sc``'s first plan, without noise, on two registered plants; returns the gap report.
+
+    Args:
+        sc: the scenario.
+        plants: the two plant kinds (``uavcosim.plants.plant_kinds()``), the reference plant first: the paper's
+            simplified model against JSBSim by default.
+
+    Returns:
+        The :class:`CompareReport` (both runs and their :class:`PlantGap`).
+
+    Raises:
+        SetupError: a kind is not registered.
+    """
+    from uavcosim.plants import plant_spec
     from uavcosim.sim import simulate
 
+    for k in plants:
+        plant_spec(k)
     quiet = replace(sc, **{"noise.enabled": False})
-    runs = {k: simulate(quiet, plant=k, replan=False, progress=False) for k in ("simplified", "jsbsim")}
-    return CompareReport(sc, runs, plant_gap(runs["simplified"], runs["jsbsim"]))
+    runs = {k: simulate(quiet, plant=k, replan=False, progress=False) for k in plants}
+    return CompareReport(sc, runs, plant_gap(runs[plants[0]], runs[plants[1]]))
 
 
 def _plot_overlay(report: CompareReport, out: Path) -> list[Path]:

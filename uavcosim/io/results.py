@@ -21,9 +21,13 @@ __all__ = ["Outcome", "Summary", "SimResult", "BASE_CHANNELS"]
 
 
 class Outcome(enum.Enum):
+    """How a run ended (``summary.outcome``); every outcome but ``reached_target`` comes with a reason."""
+
     REACHED = "reached_target"
-    TIMEOUT = "timeout"
-    DIVERGED = "diverged"
+    TIMEOUT = "timeout"          # duration_s elapsed
+    DIVERGED = "diverged"        # the plant left its envelope (PlantDiverged)
+    FAILED = "failed"            # the controller, the reference or the noise failed (a RunFailure)
+    TERMINATED = "terminated"    # the caller's terminate condition ended it
 
 
 BASE_CHANNELS = ("t_s", "x_m", "y_m", "altitude_m", "speed_mps", "roll_deg", "roll_ref_deg", "yaw_deg",

@@ -21,14 +21,14 @@ from uavcosim.scenario import load_scenario, replace
 
 __all__ = ["run_loop_bench", "reference_timing", "LOOP_CASES"]
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LOOP_CASES = ("case1_static", "case2_tracking", "case3_cluttered", "local_minimum")
 
 
 def _bare_seconds(sc, sim_time_s: float) -> float:
-    from uavcosim.sim import PlantKind, make_plant
+    from uavcosim.plants import make_plant
 
-    with make_plant(PlantKind.JSBSIM, sc) as p:
+    with make_plant("jsbsim", sc) as p:
         p.reset(InitialCondition(sc.uav.position_m[0], sc.uav.position_m[1], sc.uav.heading_rad, sc.uav.speed_mps,
                                  sc.uav.altitude_m))
         n = int(round(sim_time_s * sc.plant.rate_hz))

@@ -1,0 +1,322 @@
+"""The kinematic planner model in the closed loop (``planner.model = "kinematic"``): the time-space MDP of motion
+primitives (:mod:`uavcosim.planner.kinematic`) flown on its own clock.
+
+Each replan either continues the plan being flown from the landing of the primitive in flight
+(:func:`_plan_kinematic_new`), or starts at the end of a connector from the measured pose onto the lattice
+(:mod:`uavcosim.planner.connector`); ``planner.keep_side`` keeps the side on which an intruder is passed
+(:func:`_keep_side`), and ``planner.fallback = "least-risk"`` flies the least-risk path
+(:mod:`uavcosim.planner.fallback`) when no free path exists. The plan carries its true times, so the reference
+feeds its curvature forward (``build_reference(curvature_feedforward=True)``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavcosim.airframe import G_MPS2
+from uavcosim.angles import wrap_pi
+from uavcosim.planner.api import Planner, PlanStatus
+from uavcosim.planner.connector import lattice_connectors
+from uavcosim.planner.fallback import least_risk_path
+from uavcosim.planner.flatness import DEFAULT_ROLL_SETTLING_S, FOLLOW_MIN_CHORD_M, omega_from_settling_time, thin_polyline
+from uavcosim.planner.grid_replanner import free_cell_centres, recovery_waypoints
+from uavcosim.planner.intruders import predict_tracks
+from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD
+from uavcosim.planner.protocol import Plan, ReferenceBuilder, Sensed, WorldView
+from uavcosim.scenario import Fallback, Scenario
+from uavcosim.metrics import roll_reversals
+from uavcosim.world import rect_clearance
+
+__all__ = ["LatticeReplanner", "COMMIT_TOLERANCE_M", "COMMIT_HEADING_TOLERANCE_RAD", "KEEP_SIDE_MARGIN_S",
+           "CONNECTOR_TRIES"]
+
+
+COMMIT_TOLERANCE_M = 30.0
+"""A kinematic replan continues the plan being flown (from the landing of the primitive in flight) while the vehicle
+is within this distance of where that plan has it now; farther off, it plans from the measured state."""
+COMMIT_HEADING_TOLERANCE_RAD = math.radians(30.0)
+
+
+@dataclass(frozen=True, eq=False)
+class _Flown:
+    """The kinematic plan being flown: its dense curve with true times (the prefix of the primitive that was in
+    flight when it was planned, then the plan), and its landings (time, cell, heading)."""
+
+    times_s: np.ndarray
+    points_m: np.ndarray
+    landing_times_s: np.ndarray
+    cells: np.ndarray
+    headings: np.ndarray
+    reached: bool
+
+
+def _flown(result, prefix_t, prefix_xy) -> _Flown:
+    cells = np.array([g[:2] for g in result.grid_path], dtype=np.int64).reshape(-1, 2)
+    return _Flown(np.concatenate([prefix_t, result.times_s]), np.vstack([prefix_xy, result.waypoints_m]),
+                  np.asarray(result.landing_times_s), cells, np.asarray(result.headings), bool(result.reached_target))
+
+
+KEEP_SIDE_MARGIN_S = 3.0
+"""planner.keep_side: a replan that would pass an intruder on the other side than the plan being flown replaces
+it only when it reaches the target this much earlier (s), or when the plan being flown is no longer clear."""
+ENCOUNTER_RANGE_FACTOR = 3.0
+"""An intruder is "passed on a side" by a plan when the plan comes within this many safety distances of it."""
+
+
+def _passing_sides(points, times, t, intr_pos, intr_vel, r_safe) -> np.ndarray:
+    """(K,) the side (+1 / -1, 0 when not met) on which the path passes each intruder's constant-velocity track:
+    the sign of v_intruder x (uav - intruder) at the closest approach."""
+    dt = times - t
+    out = np.zeros(len(intr_pos), dtype=np.int64)
+    for k, (p, v) in enumerate(zip(intr_pos, intr_vel, strict=True)):
+        d = points - (p[None, :] + dt[:, None] * v[None, :])
+        m = int(np.argmin(np.hypot(d[:, 0], d[:, 1])))
+        if math.hypot(*d[m]) <= ENCOUNTER_RANGE_FACTOR * r_safe:
+            out[k] = 1 if v[0] * d[m, 1] - v[1] * d[m, 0] > 0 else -1
+    return out
+
+
+def _clear(points, times, t, intr_pos, intr_vel, omega, r_safe, rects, margin_m) -> bool:
+    """The path keeps the safety distance from every intruder hypothesis (line, and arc when turning) and the
+    margin from every forbidden rectangle."""
+    dt = times - t
+    preds = [intr_pos[None, :, :] + dt[:, None, None] * intr_vel[None, :, :]]
+    if omega is not None and np.any(omega != 0.0):
+        preds.append(predict_tracks(intr_pos, intr_vel, omega, dt, max_turn_rad=ARC_MAX_TURN_RAD))
+    for pr in preds:
+        d = np.hypot(pr[..., 0] - points[:, None, 0], pr[..., 1] - points[:, None, 1])
+        if len(intr_pos) and np.min(d) <= r_safe:
+            return False
+    return not rects or bool(np.min(rect_clearance(rects, points)) >= margin_m)
+
+
+def _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, rects, margin_m):
+    """planner.keep_side: (PlanResult, prefix, flown) to fly, the plan being flown kept when the new one would pass
+    an intruder on the other side and is not :data:`KEEP_SIDE_MARGIN_S` faster, while the old one stays clear."""
+    if flown is None or not flown.reached or not len(intr_pos):
+        return None
+    keep = flown.times_s >= t - 1e-9
+    old_pts, old_t = flown.points_m[keep], flown.times_s[keep]
+    if len(old_pts) < 2:
+        return None
+    new_pts = res.waypoints_m if prefix is None else np.vstack([prefix, res.waypoints_m])
+    new_t = res.times_s if prefix is None else np.concatenate([np.linspace(t, res.t_s, len(prefix)), res.times_s])
+    s_old = _passing_sides(old_pts, old_t, t, intr_pos, intr_vel, r_safe)
+    s_new = _passing_sides(new_pts, new_t, t, intr_pos, intr_vel, r_safe)
+    if not np.any(s_old * s_new < 0):
+        return None
+    if res.reached_target and new_t[-1] < old_t[-1] - KEEP_SIDE_MARGIN_S:
+        return None
+    if not _clear(old_pts, old_t, t, intr_pos, intr_vel, omega, r_safe, rects, margin_m):
+        return None
+    kept = dataclasses.replace(res, waypoints_m=old_pts, times_s=old_t)
+    return kept, None, flown
+
+
+def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe,
+                    omega=None):
+    """:func:`_plan_kinematic_new`, then ``planner.keep_side`` (:func:`_keep_side`) when the new plan reaches."""
+    res, prefix, new_flown = _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel,
+                                                 target_xy, target_vel, r_safe, omega)
+    sc = planner.scenario
+    if sc.planner.keep_side and (res.reached_target or res.status is PlanStatus.HORIZON):
+        kept = _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, sc.forbidden, planner.margin_m)
+        if kept is not None:
+            return kept
+    return res, prefix, new_flown
+
+
+CONNECTOR_RADIUS_FACTORS = (1.2, 1.05)
+"""Connectors (:mod:`uavcosim.planner.connector`) turn on these many minimum turn radii: the first keeps the
+reference roll authority to correct while it flies it; the second, about the primitives' own radius, is for a
+start that allows no wider turn (a block close ahead) and costs :data:`CONNECTOR_TIGHT_PENALTY_S`."""
+CONNECTOR_TIGHT_PENALTY_S = 2.0
+"""Arrival-time penalty (s) of a connector on the tighter radius when connectors' plans are compared."""
+CONNECTOR_TRIES = 24
+"""How many connectors (the shortest first, clear of intruders and forbidden regions) a replan from the measured
+state plans from; the plan that reaches the target first is flown. Only when none finds a path does the planner
+start from the vehicle's cell as if it were at its centre. (The later landings reuse the first one's solution,
+:meth:`~uavcosim.planner.api.Planner.plan`: one solve and up to 24 roll-outs.)"""
+
+CONNECTOR_REVERSAL_PENALTY_S = 3.0
+"""Among the connectors' plans, each reversal of the turn direction (the connector's S-curve, or a turn one way and
+then the other in the plan) over their first :data:`CONNECTOR_SCORE_S` costs this many seconds of arrival time: a
+plan with one reversal more must reach the target this much earlier to be flown."""
+CONNECTOR_SCORE_S = 10.0
+"""The stretch (s) of connector and plan over which turn reversals are counted."""
+
+
+def _path_reversals(points: np.ndarray, speed_mps: float, horizon_s: float) -> int:
+    """Reversals of the turn direction along the first ``horizon_s`` of a dense curve flown at ``speed_mps``: the
+    sign changes of its coordinated-turn roll atan(V^2 kappa / g), beyond the reversal deadband."""
+    pts = thin_polyline(np.asarray(points, dtype=float), FOLLOW_MIN_CHORD_M)
+    d = np.diff(pts, axis=0)
+    ln = np.hypot(d[:, 0], d[:, 1])
+    keep = np.concatenate([[True], np.cumsum(ln)[:-1] <= speed_mps * horizon_s])
+    th = np.unwrap(np.arctan2(d[keep, 1], d[keep, 0]))
+    if len(th) < 2:
+        return 0
+    kappa = np.diff(th) / (0.5 * (ln[keep][1:] + ln[keep][:-1]))
+    roll_deg = np.degrees(np.arctan(speed_mps**2 * kappa / G_MPS2))
+    return roll_reversals(roll_deg, np.ones(len(roll_deg), dtype=bool))
+
+
+def _plan_from_landing(planner, t_land, cell, heading, prefix, prefix_t, t, intr_pos, intr_vel, target_xy,
+                       target_vel, omega):
+    """Plan from a lattice state the vehicle will reach at ``t_land`` along ``prefix``: (PlanResult, prefix, _Flown),
+    or None when that plan neither reaches the target nor fills the horizon. The intruders and the target are
+    predicted to ``t_land``."""
+    lead = float(t_land - t)
+    start_xy = (np.asarray(cell, dtype=float) + 0.5) * planner.cell_m
+    if omega is not None and np.any(omega != 0.0):   # the intruders where they will be at the landing
+        ip = predict_tracks(intr_pos, intr_vel, omega, np.array([lead]), max_turn_rad=ARC_MAX_TURN_RAD)[0]
+        ang = omega * lead
+        c, s_ = np.cos(ang), np.sin(ang)
+        iv = np.column_stack([c * intr_vel[:, 0] - s_ * intr_vel[:, 1], s_ * intr_vel[:, 0] + c * intr_vel[:, 1]])
+    else:
+        ip, iv = intr_pos + lead * intr_vel, intr_vel
+    res = planner.plan(float(t_land), start_xy, heading * math.pi / 4.0, ip, iv, target_xy + lead * target_vel,
+                       target_vel, intr_turn_rps=omega)
+    if res.reached_target or res.status is PlanStatus.HORIZON:
+        return res, prefix, _flown(res, prefix_t[:-1], prefix[:-1])
+    return None
+
+
+def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe,
+                        omega=None):
+    """A kinematic replan at ``t``: (PlanResult, prefix (n, 2) m or None, the new :class:`_Flown` or None).
+
+    A lattice plan is a chain of primitives; restarting it from the vehicle's cell every second would restart the
+    turn in flight each time (a 5.5 s turn never completes, and the path through a gap moves 30 m a second). So
+    while the vehicle flies the previous plan (within :data:`COMMIT_TOLERANCE_M` and 30 deg of it), the new plan
+    starts where the primitive in flight lands, at its landing time, with the intruders and the target predicted
+    to that time; the rest of that primitive is the ``prefix`` of the new reference. The prefix is kept only if it
+    stays clear of every predicted intruder disc.
+
+    Otherwise (the first plan, or the vehicle off its plan) the plan starts at the end of a *connector*
+    (:func:`~uavcosim.planner.connector.lattice_connectors`): a flyable curve from the measured pose onto a lattice
+    state, which is then the prefix; the shortest :data:`CONNECTOR_TRIES` connectors clear of the intruders and the
+    forbidden regions are planned from, and the plan that reaches the target first is flown, counting
+    :data:`CONNECTOR_REVERSAL_PENALTY_S` per turn reversal over its first :data:`CONNECTOR_SCORE_S` and
+    :data:`CONNECTOR_TIGHT_PENALTY_S` for the tighter radius. When none gives a path, the planner starts from the measured state: its cell, with
+    the nearer of the two lattice headings around the measured one (the farther one when only that one finds a
+    path).
+    """
+    if flown is not None and len(flown.landing_times_s) >= 1:
+        lt = flown.landing_times_s
+        ahead = np.flatnonzero(lt > t + 1e-9)
+        tw = flown.times_s
+        if ahead.size and tw[0] <= t:
+            kk = int(ahead[0])
+            # the curve from now to the landing: its point now, the samples between, the landing
+            inner = (tw > t + 1e-9) & (tw < lt[kk] - 1e-9)
+            ends = np.array([t, lt[kk]])
+            ends_xy = np.column_stack([np.interp(ends, tw, flown.points_m[:, 0]),
+                                       np.interp(ends, tw, flown.points_m[:, 1])])
+            prefix = np.vstack([ends_xy[:1], flown.points_m[inner], ends_xy[1:]])
+            prefix_t = np.concatenate([ends[:1], tw[inner], ends[1:]])
+            near = math.hypot(*(ends_xy[0] - meas_xy)) <= COMMIT_TOLERANCE_M
+            if near:
+                # the curve's direction now: from its point now to a sample at least a few metres on
+                j = min(int(np.searchsorted(tw, t + 0.2, side="left")), len(tw) - 1)
+                d = flown.points_m[j] - ends_xy[0] if tw[j] > t + 1e-9 else prefix[-1] - prefix[0]
+                near = abs(wrap_pi(math.atan2(d[1], d[0]) - meas_yaw)) <= COMMIT_HEADING_TOLERANCE_RAD
+            if near and _clear(prefix, prefix_t, t, intr_pos, intr_vel, omega, r_safe, (), 0.0):
+                got = _plan_from_landing(planner, lt[kk], flown.cells[kk], int(flown.headings[kk]), prefix, prefix_t,
+                                         t, intr_pos, intr_vel, target_xy, target_vel, omega)
+                if got is not None:
+                    return got
+    sc = planner.scenario
+    lead_m = sc.uav.speed_mps * 2.0 / omega_from_settling_time(DEFAULT_ROLL_SETTLING_S)
+    conns = sorted((c for f in CONNECTOR_RADIUS_FACTORS
+                    for c in lattice_connectors(meas_xy, meas_yaw, planner.cell_m, f * planner.r_min_m,
+                                                sc.uav.speed_mps, (planner.nx, planner.ny), lead_m=lead_m)),
+                   key=lambda c: c.duration_s)
+    tried, best, best_key = 0, None, None
+    for cn in conns:
+        if tried >= CONNECTOR_TRIES:
+            break
+        pts, pt = cn.points_m, t + cn.times_s
+        if planner.static[cn.cell] or not _clear(pts, pt, t, intr_pos, intr_vel, omega, r_safe, sc.forbidden,
+                                                 planner.margin_m):
+            continue
+        tried += 1
+        got = _plan_from_landing(planner, t + cn.duration_s, cn.cell, cn.heading, pts, pt, t, intr_pos, intr_vel,
+                                 target_xy, target_vel, omega)
+        if got is not None:
+            rev = _path_reversals(np.vstack([pts, got[0].waypoints_m]), sc.uav.speed_mps, CONNECTOR_SCORE_S)
+            tight = cn.radius_m < CONNECTOR_RADIUS_FACTORS[0] * planner.r_min_m - 1e-6
+            key = (not got[0].reached_target, float(got[0].times_s[-1]) + CONNECTOR_REVERSAL_PENALTY_S * rev
+                   + CONNECTOR_TIGHT_PENALTY_S * tight)
+            if best_key is None or key < best_key:
+                best, best_key = got, key
+    if best is not None:
+        return best
+    step = math.pi / 4.0
+    lo = math.floor(meas_yaw / step) * step
+    near_first = (lo, lo + step) if meas_yaw - lo <= 0.5 * step else (lo + step, lo)
+    res = None
+    for heading in near_first:
+        r = planner.plan(t, meas_xy, heading, intr_pos, intr_vel, target_xy, target_vel, intr_turn_rps=omega)
+        if res is None or (r.reached_target and not res.reached_target):
+            res = r
+        if res.reached_target:
+            break
+    ok = len(res.waypoints_m) >= 2 and res.landing_times_s is not None
+    return res, None, (_flown(res, np.zeros(0), np.zeros((0, 2))) if ok else None)
+
+
+class LatticeReplanner:
+    """The kinematic time-space MDP (:class:`~uavcosim.planner.api.Planner` with ``planner.model = "kinematic"``)
+    as a closed-loop planner model. It keeps the plan being flown between calls.
+
+    Args:
+        sc: the scenario.
+        core: the MDP planner to use (built from ``sc`` when None).
+    """
+
+    def __init__(self, sc: Scenario, *, core: Planner | None = None):
+        self.scenario = sc
+        self.core = core if core is not None else Planner(sc)
+        self._free_centres = free_cell_centres(self.core, sc)
+        self._flown: _Flown | None = None   # the plan being flown (its primitive in flight is kept)
+
+    def plan(self, sensed: Sensed, world: WorldView) -> Plan:
+        """Continue the plan in flight, or connect onto the lattice; the least-risk path when nothing is free."""
+        sc, core = self.scenario, self.core
+        r_safe = sc.planner.safety_distance_m
+        omega = world.intruder_turn_rps
+        meas_xy, meas_yaw = sensed.xy_m, sensed.yaw_rad
+        result, prefix, new_flown = _plan_kinematic(core, self._flown, sensed.t_s, meas_xy, meas_yaw,
+                                                    world.intruder_pos_m, world.intruder_vel_mps, world.target_xy_m,
+                                                    world.target_vel_mps, r_safe, omega)
+        failed = not (result.reached_target or result.status is PlanStatus.HORIZON)
+        if not failed:
+            self._flown = new_flown
+        elif sc.planner.fallback is Fallback.LEAST_RISK:
+            fb, _ = least_risk_path(core.prims, meas_xy, meas_yaw, world.intruder_pos_m, world.intruder_vel_mps,
+                                    omega, sc.forbidden, r_safe, core.margin_m)
+            result = dataclasses.replace(result, waypoints_m=fb)
+            self._flown = None
+        wp, hold = recovery_waypoints(np.asarray(result.waypoints_m, dtype=float),
+                                      result.status is PlanStatus.OFF_GRID, meas_xy, meas_yaw, self._free_centres)
+        if prefix is not None and len(prefix):
+            wp = np.vstack([prefix, wp])
+        timed = self._flown is not None and not failed
+        return Plan(t_s=sensed.t_s, waypoints_m=wp, status=result.status, failed=failed, hold=hold, fallback=failed,
+                    curvature_feedforward=not failed, times_s=None,
+                    timed_points_m=self._flown.points_m if timed else None,
+                    timed_times_s=self._flown.times_s if timed else None, result=result)
+
+    def review(self, plan: Plan, reference, start, world: WorldView, build: ReferenceBuilder):
+        """Nothing to review: the plan is flyable by construction."""
+        return plan, reference
+
+
+def make(sc: Scenario) -> LatticeReplanner:
+    """The registry's factory for ``"kinematic"``."""
+    return LatticeReplanner(sc)
