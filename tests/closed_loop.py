@@ -109,10 +109,10 @@ def plan_timing_errors_m(result, horizon_s: float = 20.0) -> np.ndarray:
     t, x, y = result["t_s"], result["x_m"], result["y_m"]
     out = []
     for p in result.plans:
-        if "plan_times_s" not in p:
+        if not p.timed:
             continue
-        pt, pp = p["plan_times_s"], p["plan_points_m"]
-        lay = np.arange(math.ceil(p["t_s"]), min(p["t_s"] + horizon_s, t[-1], pt[-1]) + 1e-9, 1.0)
+        pt, pp = p.plan_times_s, p.plan_points_m
+        lay = np.arange(math.ceil(p.t_s), min(p.t_s + horizon_s, t[-1], pt[-1]) + 1e-9, 1.0)
         if not len(lay):
             continue
         d = np.hypot(np.interp(lay, pt, pp[:, 0]) - np.interp(lay, t, x),

@@ -95,7 +95,7 @@ def test_heading_change_time_vs_eq35():
     w = corner90()
     ref = build_reference(w, 0.0, on_path_start(w), V, PHI_MAX)
     s = dense(ref, dt=0.01)
-    turning = s.t_s[np.abs(s.yaw_rate) > 1e-4]
+    turning = s.t_s[np.abs(s.yaw_rate_rps) > 1e-4]
     t_on = turning[0]
     t_95 = s.t_s[np.nonzero(s.yaw_rad >= 0.95 * math.pi / 2)[0][0]]
     psi_dot_max = G_MPS2 * math.tan(PHI_MAX) / V
@@ -129,7 +129,7 @@ def test_roll_bound_dense_sampling(ps, t0):
     s = dense(ref, ref.t_end_s + 5.0, 0.003)
     assert np.max(np.abs(s.roll_rad)) <= PHI_MAX
     late = s.t_s > t0 + 8.0   # once the yaw-rate start blend has decayed (< 1e-6 rad/s), the Eq. 4 rate limit
-    assert np.all(np.abs(s.yaw_rate[late]) <= G_MPS2 * math.tan(PHI_MAX) / V + 1e-5)
+    assert np.all(np.abs(s.yaw_rate_rps[late]) <= G_MPS2 * math.tan(PHI_MAX) / V + 1e-5)
     for t in np.linspace(t0 - 1.0, ref.t_end_s + 1.0, 97):                                         # the scalar path
         assert abs(ref.sample(float(t)).roll_rad) <= PHI_MAX
 
@@ -142,13 +142,13 @@ def test_start_continuity(ps):
     ref = build_reference(w, 12.0, start, V, PHI_MAX)
     s0 = ref.sample(12.0)
     if not ref.start_projected:
-        assert (s0.x_m, s0.y_m, s0.yaw_rad, s0.yaw_rate, s0.roll_rad, s0.roll_rate) == pytest.approx(
+        assert (s0.x_m, s0.y_m, s0.yaw_rad, s0.yaw_rate_rps, s0.roll_rad, s0.roll_rate_rps) == pytest.approx(
             (start.x_m, start.y_m, start.yaw_rad, start.yaw_rate_rps, start.roll_rad, start.roll_rate_rps), abs=1e-12)
     else:   # roll rate pushing out of the envelope: roll kept, rate projected onto the admissible interval
-        assert (s0.x_m, s0.y_m, s0.yaw_rad, s0.yaw_rate) == pytest.approx(
+        assert (s0.x_m, s0.y_m, s0.yaw_rad, s0.yaw_rate_rps) == pytest.approx(
             (start.x_m, start.y_m, start.yaw_rad, start.yaw_rate_rps), abs=1e-12)
         assert s0.roll_rad == pytest.approx(start.roll_rad, abs=1e-12)
-        assert abs(s0.roll_rate) < abs(start.roll_rate_rps)
+        assert abs(s0.roll_rate_rps) < abs(start.roll_rate_rps)
     # continuous just after the start (no jump inside the first grid step)
     s1 = ref.sample(12.0 + 1e-3)
     assert abs(s1.roll_rad - s0.roll_rad) < 2e-3 and abs(s1.yaw_rad - s0.yaw_rad) < 2e-3
@@ -160,7 +160,7 @@ def test_admissible_start_reproduced_near_limit():
     start = ReferenceStart(0.0, 0.0, 0.0, 0.1, math.radians(24.0), math.radians(1.5))
     ref = build_reference(w, 0.0, start, V, PHI_MAX)
     assert not ref.start_projected
-    assert ref.sample(0.0).roll_rate == pytest.approx(math.radians(1.5))
+    assert ref.sample(0.0).roll_rate_rps == pytest.approx(math.radians(1.5))
     assert np.max(np.abs(dense(ref).roll_rad)) <= PHI_MAX
 
 
@@ -176,14 +176,14 @@ def test_flat_consistency():
     ref = build_reference(w, 3.0, ReferenceStart(0.0, 0.0, 0.3, 0.05, 0.1, -0.05), V, PHI_MAX)
     s = dense(ref, dt=0.02)
     t = s.t_s
-    for f, fd, tol in ((s.roll_rad, s.roll_rate, 2e-3), (s.yaw_rad, s.yaw_rate, 1e-4), (s.yaw_rate, s.yaw_acc, 2e-3)):
+    for f, fd, tol in ((s.roll_rad, s.roll_rate_rps, 2e-3), (s.yaw_rad, s.yaw_rate_rps, 1e-4), (s.yaw_rate_rps, s.yaw_acc_rps2, 2e-3)):
         np.testing.assert_allclose(np.gradient(f, t)[2:-2], fd[2:-2], atol=tol)
-    # roll_acc may jump where the guidance command does (finite, by design): compare forward differences
-    np.testing.assert_allclose(np.diff(s.roll_rate) / np.diff(t), s.roll_acc[:-1], rtol=0.1, atol=1e-2)
+    # roll_acc_rps2 may jump where the guidance command does (finite, by design): compare forward differences
+    np.testing.assert_allclose(np.diff(s.roll_rate_rps) / np.diff(t), s.roll_acc_rps2[:-1], rtol=0.1, atol=1e-2)
     np.testing.assert_allclose(np.gradient(s.x_m, t)[2:-2], V * np.cos(s.yaw_rad[2:-2]), atol=5e-3)
     np.testing.assert_allclose(np.gradient(s.y_m, t)[2:-2], V * np.sin(s.yaw_rad[2:-2]), atol=5e-3)
     late = t > 3.0 + 8.0   # once the yaw-rate start blend has decayed
-    np.testing.assert_allclose(s.roll_rad[late], np.arctan(V * s.yaw_rate[late] / G_MPS2), atol=1e-5)
+    np.testing.assert_allclose(s.roll_rad[late], np.arctan(V * s.yaw_rate_rps[late] / G_MPS2), atol=1e-5)
 
 
 def test_coordinated_start_obeys_eq25_everywhere():
@@ -191,9 +191,9 @@ def test_coordinated_start_obeys_eq25_everywhere():
     start = ReferenceStart(0.0, 0.0, 0.0, G_MPS2 * math.tan(phi0) / V, phi0, 0.0)
     ref = build_reference(corner90(), 0.0, start, V, PHI_MAX)
     s = dense(ref)
-    np.testing.assert_allclose(s.roll_rad, np.arctan(V * s.yaw_rate / G_MPS2), atol=1e-5)   # interpolation only
+    np.testing.assert_allclose(s.roll_rad, np.arctan(V * s.yaw_rate_rps / G_MPS2), atol=1e-5)   # interpolation only
     g = ref.sample_many(ref.grid_times_s)                                                    # exact on the grid
-    np.testing.assert_allclose(g.roll_rad, np.arctan(V * g.yaw_rate / G_MPS2), atol=1e-12)
+    np.testing.assert_allclose(g.roll_rad, np.arctan(V * g.yaw_rate_rps / G_MPS2), atol=1e-12)
 
 
 def test_straight_after_end():
@@ -201,7 +201,7 @@ def test_straight_after_end():
     end = ref.sample(ref.t_end_s)
     assert abs(end.roll_rad) < 1e-3
     late = ref.sample(ref.t_end_s + 10.0)
-    assert late.roll_rad == 0.0 and late.yaw_rate == 0.0 and late.yaw_rad == end.yaw_rad
+    assert late.roll_rad == 0.0 and late.yaw_rate_rps == 0.0 and late.yaw_rad == end.yaw_rad
     assert (late.x_m - end.x_m, late.y_m - end.y_m) == pytest.approx(
         (10 * V * math.cos(end.yaw_rad), 10 * V * math.sin(end.yaw_rad)), abs=1e-9)
     assert ref.t_path_end_s <= ref.t_end_s

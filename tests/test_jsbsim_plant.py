@@ -11,7 +11,7 @@ import pytest
 
 from uavcosim.airframe import AEROSONDE, G_MPS2
 from uavcosim.control.holds import LongitudinalHolds
-from uavcosim.plants.base import Command, InitialCondition, PlantDiverged, PlantSetupError
+from uavcosim.plants.base import Command, InitialCondition, Limits, PlantDiverged, PlantSetupError, PlantStateError
 from uavcosim.plants.jsbsim import PROJECT_AIRCRAFT_DIR, JSBSimPlant, parse_flightgear
 from uavcosim.plants.jsbsim_props import P
 
@@ -43,6 +43,38 @@ def test_reset_places_and_trims(plant):
     assert math.atan2(s.y_m - 300.0, s.x_m - 60.0) == pytest.approx(math.radians(45.0), abs=2e-3)
 
 
+def test_yaw_and_course_are_wrapped(plant):
+    """The VehicleState convention on JSBSim too: a right turn through south keeps yaw and course in (-pi, pi]
+    (they jump from +pi to -pi); an IC heading given outside that range is reported wrapped."""
+    s = plant.reset(InitialCondition(0.0, 0.0, 3 * math.pi - 0.02, 30.0, 300.0))
+    assert s.yaw_rad == pytest.approx(math.pi - 0.02, abs=1e-9)
+    yaws, courses = [], []
+    for _ in range(100):
+        da = 0.6 * (math.radians(30.0) - s.roll_rad) - 0.08 * s.roll_rate_rps
+        s = plant.step(Command(da, 0.0, plant.trim_command.elevator_rad, plant.trim_command.throttle), 0.02)
+        yaws.append(s.yaw_rad)
+        courses.append(s.course_rad)
+    assert min(yaws) < -3.0 and max(yaws) > 3.0      # it did turn through south
+    assert all(-math.pi < a <= math.pi for a in yaws + courses)
+
+
+def test_a_second_reset_flies_exactly_as_a_fresh_plant(plant):
+    """JSBSim's initial-condition object keeps the last run's velocities; the plant rebuilds the FGFDMExec at every
+    reset after the first, so the same ic and commands give bit-identical states."""
+    def fly(p):
+        states = [p.reset(IC)]
+        for k in range(10):
+            cmd = Command(0.1 if k < 3 else 0.0, 0.0, p.trim_command.elevator_rad, p.trim_command.throttle)
+            states.append(p.step(cmd, 0.02))
+        return states
+
+    first = fly(plant)
+    plant.reset(InitialCondition(0.0, 0.0, 2.0, 25.0, 500.0))   # somewhere else in between
+    assert fly(plant) == first
+    with JSBSimPlant() as fresh:
+        assert fly(fresh) == first
+
+
 def test_initial_position_is_exact(plant):
     """No float64 latitude round-off at t = 0: a start on a grid-cell boundary stays on it (case 3)."""
     s = plant.reset(InitialCondition(30.0, 750.0, 0.0, 30.0, 300.0))
@@ -55,8 +87,31 @@ def test_step_must_be_whole_jsbsim_steps(plant):
     plant.reset(IC)
     plant.step(plant.trim_command, 0.02)       # 4 steps at 200 Hz
     for bad in (0.0, 0.001, 0.0125, -0.02):
-        with pytest.raises(ValueError, match="whole number"):
+        with pytest.raises(PlantSetupError, match="whole number"):
             plant.step(plant.trim_command, bad)
+
+
+def test_bad_constructor_input_is_a_setup_error():
+    with pytest.raises(PlantSetupError, match="rate_hz"):
+        JSBSimPlant(rate_hz=0.0)
+    with pytest.raises(PlantSetupError, match="limits"):
+        JSBSimPlant(limits=Limits(0.0, 0.1))
+    with pytest.raises(PlantSetupError, match="latitude"):
+        JSBSimPlant(origin_lat_deg=95.0)
+    with pytest.raises(PlantSetupError, match="port"):
+        JSBSimPlant(flightgear="127.0.0.1:99999")
+
+
+def test_misuse_is_a_plant_state_error(plant):
+    s = InitialCondition(0.0, 0.0, 0.0, 30.0, 300.0)
+    with pytest.raises(PlantStateError, match="before reset"):
+        plant.step(plant.trim_command, 0.02)
+    st = plant.reset(s)
+    plant.close()
+    for call in (lambda: plant.step(plant.trim_command, 0.02), lambda: plant.model_terms(st),
+                 lambda: plant.reset(s), lambda: plant.read(P.QBAR)):
+        with pytest.raises(PlantStateError, match="after close"):
+            call()
 
 
 def test_bad_aircraft_names_it():
@@ -79,7 +134,7 @@ def test_close_twice_is_safe_and_closed_plant_refuses():
     p = JSBSimPlant()
     p.close()
     p.close()
-    with pytest.raises(PlantSetupError, match="closed"):
+    with pytest.raises(PlantStateError, match="closed"):
         p.reset(IC)
 
 
@@ -208,5 +263,5 @@ def test_parse_flightgear():
     assert parse_flightgear("") == ("127.0.0.1", 5550)
     assert parse_flightgear(":5600") == ("127.0.0.1", 5600)
     assert parse_flightgear("10.0.0.2:5501") == ("10.0.0.2", 5501)
-    with pytest.raises(ValueError, match="port"):
+    with pytest.raises(PlantSetupError, match="port"):
         parse_flightgear("host:99999")

@@ -138,7 +138,9 @@ def test_heading_continuity_forbids_turning_back():
     g = extract_path(m, sol.value, sol.policy, (7, 7), 0, backtracking=False)
     assert g.reached and len(g.cells) - 1 == 4 and g.actions[0] == 4
     hs = solve_fast_heading(m)
-    h = extract_path(m, hs.value, hs.policy, (7, 7), 0, backtracking=False)
+    h = extract_path(m, hs.value, hs.policy, (7, 7), 0, backtracking=False, heading_in_state=True)
+    with pytest.raises(ValueError, match="heading_in_state"):   # the caller must say which layout it solved
+        extract_path(m, hs.value, hs.policy, (7, 7), 0, backtracking=False)
     assert h.reached
     assert all(cyc(int(a), int(b)) <= 1 for a, b in zip(np.r_[0, h.actions[:-1]], h.actions, strict=True))
 

@@ -80,7 +80,7 @@ def test_closed_loop_golden_trace(case, plant):
     sc = load_scenario(CLOSED_LOOP_CASES[case])
     new, r = closed_loop_golden_run(sc, plant)
     assert r.scenario.planner.model.value == "paper" and r.scenario.noise.enabled
-    off_period = [p["t_s"] for p in r.plans if abs(p["t_s"] / 5.0 - round(p["t_s"] / 5.0)) > 1e-9]
+    off_period = [p.t_s for p in r.plans if abs(p.t_s / 5.0 - round(p.t_s / 5.0)) > 1e-9]
     assert off_period and 11.5 <= off_period[0] <= 11.6 + 1e-9, off_period
     assert r.success, (r.summary.outcome, r.summary.reason)
     assert_closed_loop_bounds(r)   # roll and yaw within 3 deg (measured <= 1.1 deg), deflections within limits

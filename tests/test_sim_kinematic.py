@@ -65,13 +65,13 @@ def test_kinematic_plans_are_recorded_with_their_true_times():
     V dt apart (the plan's clock is the aircraft's), and the first plan starts at the run's start."""
     sc = load_scenario("scenarios/case1_static.toml")
     r = simulate(sc, plant="simplified", progress=False)
-    timed = [p for p in r.plans if "plan_times_s" in p]
+    timed = [p for p in r.plans if p.timed]
     assert len(timed) >= 0.9 * len(r.plans)
     for p in timed[:10]:
-        pts, ts = p["plan_points_m"], p["plan_times_s"]
+        pts, ts = p.plan_points_m, p.plan_times_s
         # (the last two segments join the curve to the target point and run on through it: chords, not arcs)
         step = np.hypot(*np.diff(pts, axis=0).T)[:-2]
         dt = np.diff(ts)[:-2]
         ok = dt > 1e-9
         assert np.allclose(step[ok] / dt[ok], sc.uav.speed_mps, rtol=0.02)
-    assert timed[0]["plan_times_s"][0] == pytest.approx(0.0)
+    assert timed[0].plan_times_s[0] == pytest.approx(0.0)

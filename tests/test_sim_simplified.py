@@ -20,6 +20,7 @@ from tests.closed_loop import (
 )
 from tests.conftest import SCENARIOS
 from uavcosim import load_scenario, replace, simulate
+from uavcosim.planner.backtrack import PlanStatus
 
 SUMMARY_KEYS = {"scenario", "plant", "aircraft", "seed", "outcome", "reason", "collision_free",
                 "min_intruder_separation_m", "min_forbidden_clearance_m", "time_to_target_s", "max_abs_roll_deg",
@@ -138,7 +139,7 @@ def test_new_conflict_from_a_maneuver_triggers_an_immediate_replan():
            "planner": {"replan_period_s": 5.0}, "noise": {"enabled": False}}
     sc = parse_scenario(doc)
     r = simulate(sc, plant="simplified", progress=False)
-    times = [p["t_s"] for p in r.plans]
+    times = [p.t_s for p in r.plans]
     off_period = [t for t in times if abs(t / 5.0 - round(t / 5.0)) > 1e-9]
     assert off_period, times
     assert 11.5 <= off_period[0] <= 11.6 + 1e-9
@@ -210,8 +211,8 @@ def test_case3_first_replans_agree_and_the_roll_reference_does_not_dither():
     r = simulate(load_scenario("scenarios/case3_cluttered.toml"), plant="simplified", progress=False)
     first = r.plans[0]
     lay = np.arange(0.0, 10.0 + 1e-9, 1.0)
-    px = np.interp(lay, first["plan_times_s"], first["plan_points_m"][:, 0])
-    py = np.interp(lay, first["plan_times_s"], first["plan_points_m"][:, 1])
+    px = np.interp(lay, first.plan_times_s, first.plan_points_m[:, 0])
+    py = np.interp(lay, first.plan_times_s, first.plan_points_m[:, 1])
     dev = np.hypot(px - np.interp(lay, r["t_s"], r["x_m"]), py - np.interp(lay, r["t_s"], r["y_m"]))
     assert dev.max() < 10.0, dev
     early = r["t_s"] <= 10.0
@@ -229,7 +230,7 @@ def test_a_vehicle_carried_off_the_grid_heads_back_for_the_target():
                          "target": {"position_m": [1200.0, 300.0]}, "noise": {"enabled": False}})
     r = simulate(sc, plant="simplified", progress=False)
     assert r["y_m"].min() < 0.0                       # it really left the grid
-    assert any(p["status"] == "off-grid" for p in r.plans)
+    assert any(p.status is PlanStatus.OFF_GRID for p in r.plans)
     assert r.summary.outcome == "reached_target", r.summary.reason
     assert r.success
     assert_invariants(r)

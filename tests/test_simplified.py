@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 
 from uavcosim.airframe import AEROSONDE, G_MPS2
-from uavcosim.plants.base import Command, InitialCondition, Limits, Plant, PlantDiverged
+from uavcosim.plants.base import (
+    Command,
+    InitialCondition,
+    Limits,
+    Plant,
+    PlantDiverged,
+    PlantSetupError,
+    PlantStateError,
+)
 from uavcosim.plants.lateral import lateral_model_terms
 from uavcosim.plants.simplified import SimplifiedParams, SimplifiedPlant, simplified_dynamics
 
@@ -138,8 +146,39 @@ def test_protocol_and_reset():
 def test_non_integer_substeps_rejected():
     with SimplifiedPlant(rate_hz=200.0) as p:
         p.reset(ic())
-        with pytest.raises(ValueError):
+        with pytest.raises(PlantSetupError, match="integer number"):
             p.step(Command(0, 0), 0.0125)   # 2.5 substeps
+
+
+def test_misuse_is_a_plant_state_error():
+    p = SimplifiedPlant()
+    with pytest.raises(PlantStateError, match="before reset"):
+        p.step(Command(0, 0), 0.02)
+    s = p.reset(ic())
+    with pytest.raises(PlantStateError, match="before reset"):
+        SimplifiedPlant().model_terms(s)
+    p.close()
+    p.close()
+    for call in (lambda: p.step(Command(0, 0), 0.02), lambda: p.model_terms(s), lambda: p.reset(ic()),
+                 lambda: p.raw_state):
+        with pytest.raises(PlantStateError, match="after close"):
+            call()
+
+
+def test_yaw_and_course_are_wrapped():
+    """Heading through south: yaw and course stay in (-pi, pi] (the VehicleState convention)."""
+    with SimplifiedPlant() as p:
+        s = p.reset(ic(heading=3 * math.pi - 0.01))
+        assert s.yaw_rad == pytest.approx(math.pi - 0.01) and s.course_rad == pytest.approx(math.pi - 0.01)
+        p.set_raw_state(np.array([0.0, 0.0, math.pi - 0.01, 0.3, 0.0, math.pi - 0.01, 0.1]))
+        yaws = [p.step(Command(0.0, 0.0), 0.02).yaw_rad for _ in range(20)]
+    assert min(yaws) < -3.0 and all(-math.pi < y <= math.pi for y in yaws)
+
+
+def test_bad_constructor_input_is_a_setup_error():
+    for kw in ({"rate_hz": 0.0}, {"limits": Limits(0.0, 0.1)}, {"rho_kgpm3": -1.0}):
+        with pytest.raises(PlantSetupError):
+            SimplifiedPlant(**kw)
 
 
 def test_diverges_beyond_80_deg_roll():

@@ -22,14 +22,30 @@ __all__ = ["Scenario", "ScenarioError", "load_scenario", "replace", "plan", "sim
 
 
 def plan(sc: Scenario) -> Any:
-    """Plan once from the scenario's start state (``uavcosim plan``); returns a ``PlanResult``."""
+    """Plan once from the scenario's start state (``uavcosim plan``).
+
+    Args:
+        sc: the scenario.
+
+    Returns:
+        The :class:`~uavcosim.planner.api.PlanResult`.
+    """
     from uavcosim.planner.api import plan_scenario
 
     return plan_scenario(sc)
 
 
 def simulate(sc: Scenario, plant: str = "jsbsim", **kwargs: Any) -> Any:
-    """Fly ``sc`` in closed loop (``uavcosim run``); returns a :class:`~uavcosim.io.results.SimResult`."""
+    """Fly ``sc`` in closed loop (``uavcosim run``): :func:`uavcosim.sim.simulate`.
+
+    Args:
+        sc: the scenario.
+        plant: a registered plant kind (``uavcosim.plants.plant_kinds()``).
+        **kwargs: the keyword arguments of :func:`uavcosim.sim.simulate`.
+
+    Returns:
+        The :class:`~uavcosim.io.results.SimResult`.
+    """
     from uavcosim.sim import simulate as _simulate
 
     return _simulate(sc, plant, **kwargs)

@@ -31,11 +31,24 @@ class PlantGap:
     common_s: float
 
     def to_dict(self) -> dict[str, float]:
+        """The gap as JSON-ready numbers.
+
+        Returns:
+            Field name -> value, rounded to 4 decimals.
+        """
         return {k: round(float(v), 4) for k, v in self.__dict__.items()}
 
 
 def plant_gap(a: SimResult, b: SimResult) -> PlantGap:
-    """Tick-by-tick gap between runs ``a`` and ``b`` (same control rate)."""
+    """Tick-by-tick gap between runs ``a`` and ``b`` (same control rate).
+
+    Args:
+        a: the reference plant's run.
+        b: the other plant's run.
+
+    Returns:
+        The :class:`PlantGap` over their common ticks (m, deg, s).
+    """
     n = min(len(a["t_s"]), len(b["t_s"]))
     dpos = np.hypot(a["x_m"][:n] - b["x_m"][:n], a["y_m"][:n] - b["y_m"][:n])
     dyaw = (a["yaw_deg"][:n] - b["yaw_deg"][:n] + 180.0) % 360.0 - 180.0
@@ -46,6 +59,8 @@ def plant_gap(a: SimResult, b: SimResult) -> PlantGap:
 
 @dataclass(frozen=True)
 class CompareReport:
+    """Two plants flying one reference: the runs and their gap (``uavcosim compare``)."""
+
     scenario: Scenario
     runs: dict[str, SimResult]
     gap: PlantGap
@@ -55,11 +70,21 @@ class CompareReport:
         return all(r.success for r in self.runs.values())
 
     def to_dict(self) -> dict[str, Any]:
+        """``compare.json``: the scenario, how the reference was made, the gap and each run's summary.
+
+        Returns:
+            A JSON-ready dict.
+        """
         return {"scenario": self.scenario.name, "reference": "plan at t = 0, no replanning, no noise",
                 "gap": self.gap.to_dict(),
                 "runs": {k: r.summary.to_dict() for k, r in self.runs.items()}}
 
     def to_markdown(self) -> str:
+        """``compare.md``: the gap table and one line per run.
+
+        Returns:
+            Markdown text.
+        """
         g = self.gap
         rows = [f"| {self.scenario.name} | {g.max_position_m:.2f} | {g.rms_position_m:.2f} | {g.max_heading_deg:.2f} "
                 f"| {g.max_roll_deg:.2f} | {g.common_s:.1f} |"]
@@ -71,6 +96,15 @@ class CompareReport:
         return head + "\n" + "\n".join(rows) + "\n\n" + outcome + "\n"
 
     def write(self, out_dir: str | Path, plots: bool = True) -> list[Path]:
+        """Write ``compare.json``, ``compare.md``, each run's time series and (with ``plots``) the overlays.
+
+        Args:
+            out_dir: the output directory (created).
+            plots: also draw the overlay figures.
+
+        Returns:
+            The files written.
+        """
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         written = [out / "compare.json", out / "compare.md"]

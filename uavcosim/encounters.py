@@ -47,6 +47,8 @@ from typing import Any
 
 import numpy as np
 
+from uavcosim.errors import EncounterError
+
 __all__ = [
     "EncounterParams",
     "EncounterInfo",
@@ -68,10 +70,6 @@ __all__ = [
 G_MPS2 = 9.80665
 TURN_RATE_KEY = "turn_rate_deg_s"
 """Manoeuvre key of a constant-rate turn (``{at_s, turn_rate_deg_s}``); positive turns toward +heading."""
-
-
-class EncounterError(RuntimeError):
-    """No admissible encounter was found within ``max_draws`` draws (the parameters are contradictory)."""
 
 
 @dataclass(frozen=True)
@@ -124,12 +122,21 @@ class EncounterParams:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> EncounterParams:
-        """The inverse of :meth:`to_dict` (lists become tuples), e.g. from a campaign file's table; unknown keys
-        raise ``ValueError``."""
+        """The inverse of :meth:`to_dict` (lists become tuples), e.g. from a campaign file's table.
+
+        Args:
+            d: field name -> value, as :meth:`to_dict` gives it (lists accepted for tuples).
+
+        Returns:
+            The parameters.
+
+        Raises:
+            EncounterError: an unknown key (also a ``ValueError``).
+        """
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(d) - names)
         if unknown:
-            raise ValueError(f"unknown encounter parameter(s): {', '.join(unknown)}")
+            raise EncounterError(f"unknown encounter parameter(s): {', '.join(unknown)}")
 
         def tup(v: Any) -> Any:
             return tuple(tup(x) for x in v) if isinstance(v, list | tuple) else v
@@ -410,7 +417,20 @@ def _round_doc_vectors(intr: dict[str, Any], off: np.ndarray) -> dict[str, Any]:
 
 
 def generate(params: EncounterParams, seed: int, k: int) -> Encounter:
-    """Encounter ``k`` of ``seed``: its scenario document and geometry. A pure function of its arguments."""
+    """Encounter ``k`` of ``seed``: its scenario document and geometry. A pure function of its arguments.
+
+    Args:
+        params: the distributions (:class:`EncounterParams`).
+        seed: the campaign's seed.
+        k: the encounter's index; it draws from ``numpy.random.default_rng([seed, k])`` alone.
+
+    Returns:
+        The :class:`Encounter` (``document`` and ``info``).
+
+    Raises:
+        EncounterError: the parameters admit no encounter (a miss distance not below the safety distance, or no
+            admissible draw within ``params.max_draws``); an :class:`~uavcosim.errors.InputError`.
+    """
     p = params
     if not p.miss_distance_m[1] < p.safety_distance_m:
         raise EncounterError(f"miss_distance_m {p.miss_distance_m} must stay below safety_distance_m "
@@ -508,12 +528,37 @@ def generate(params: EncounterParams, seed: int, k: int) -> Encounter:
 
 
 def make_encounter(params: EncounterParams, seed: int, k: int) -> dict[str, Any]:
-    """Encounter ``k`` of ``seed`` as a scenario document (a fresh dict; pure in its arguments)."""
+    """Encounter ``k`` of ``seed`` as a scenario document (a fresh dict; pure in its arguments).
+
+    Args:
+        params: the distributions.
+        seed: the campaign's seed.
+        k: the encounter's index.
+
+    Returns:
+        The scenario document (:func:`uavcosim.scenario.parse_scenario` reads it).
+
+    Raises:
+        EncounterError: as :func:`generate`.
+    """
     return generate(params, seed, k).document
 
 
 def make_encounters(params: EncounterParams, seed: int, n: int, start: int = 0) -> list[Encounter]:
-    """Encounters ``start`` .. ``start + n - 1`` of ``seed``."""
+    """Encounters ``start`` .. ``start + n - 1`` of ``seed``.
+
+    Args:
+        params: the distributions.
+        seed: the campaign's seed.
+        n: how many.
+        start: the first index.
+
+    Returns:
+        The encounters, in index order.
+
+    Raises:
+        EncounterError: as :func:`generate`.
+    """
     return [generate(params, seed, k) for k in range(start, start + n)]
 
 

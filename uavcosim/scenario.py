@@ -5,6 +5,12 @@ This is the only module that reads scenario files. Every problem found is report
 wrong; the CLI prints it as one line and exits 2. Omitted sections take the paper's values
 (Tables 1 and 2 of the paper; see ``docs/scenarios.md``). Units are in the key names; angles in degrees
 in the file, radians in code (the ``*_rad`` properties).
+
+Each key is declared once, as a field of its section's dataclass, with :func:`spec` (a value) or
+:func:`section` (a table or an array of tables): the field's metadata holds its converter, its bounds and its
+doc. The known keys of a table, the conversion of a file's values, the bound checks of :func:`validate` and the
+overrides of :func:`replace` are all derived from ``dataclasses.fields()``; :func:`validate` adds only the
+checks that involve more than one field (rates, geometry, memory).
 """
 
 from __future__ import annotations
@@ -15,9 +21,12 @@ import enum
 import math
 import tomllib
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
+
+from uavcosim.errors import ScenarioError
 
 __all__ = [
     "ScenarioError",
@@ -53,14 +62,15 @@ BYTES_PER_STATE = 10
 """Planner bytes per (cell, layer): value float64 + policy int8 + occupancy bool."""
 
 
-class ScenarioError(ValueError):
-    """A scenario is invalid. ``problems`` lists ``(key_path, message)``; ``source`` names the file."""
-
-    def __init__(self, source: str, problems: list[tuple[str, str]]):
-        self.source = source
-        self.problems = list(problems)
-        text = "; ".join(f"{k}: {m}" if k else m for k, m in self.problems)
-        super().__init__(f"{source}: {text}")
+def _error(source: str, problems: list[tuple[str, str]]) -> ScenarioError:
+    """One :class:`ScenarioError` for all ``problems`` (``(key_path, message)``) of ``source``: the message is
+    ``"<source>: <key>: <message>; ..."``; ``source`` and ``problems`` are kept as attributes."""
+    problems = list(problems)
+    text = "; ".join(f"{k}: {m}" if k else m for k, m in problems)
+    err = ScenarioError(f"{source}: {text}")
+    err.source = source
+    err.problems = problems
+    return err
 
 
 class TerminalValue(enum.Enum):
@@ -92,161 +102,10 @@ class Solver(enum.Enum):
     FAST = "fast"                          # exact backward induction over the time-expanded DAG
 
 
-@dataclass(frozen=True, slots=True)
-class GridSpec:
-    """Planner grid: cell (i, j) covers [i, i+1)*cell_m along x times [j, j+1)*cell_m along y."""
-
-    cell_m: float = 30.0
-    size: tuple[int, int] = (80, 40)
-
-    @property
-    def extent_m(self) -> tuple[float, float]:
-        return (self.size[0] * self.cell_m, self.size[1] * self.cell_m)
-
-
-@dataclass(frozen=True, slots=True)
-class UavSpec:
-    position_m: tuple[float, float]
-    heading_deg: float = 0.0
-    speed_mps: float = 30.0
-    altitude_m: float = 300.0
-    aircraft: str | None = None   # None: the project's default model
-
-    @property
-    def heading_rad(self) -> float:
-        return math.radians(self.heading_deg)
-
-
-@dataclass(frozen=True, slots=True)
-class TargetSpec:
-    position_m: tuple[float, float]
-    velocity_mps: tuple[float, float] = (0.0, 0.0)
-    capture_radius_m: float = 30.0
-
-    @property
-    def moving(self) -> bool:
-        return self.velocity_mps != (0.0, 0.0)
-
-
-@dataclass(frozen=True, slots=True)
-class Rect:
-    """Axis-aligned forbidden rectangle (m)."""
-
-    min_m: tuple[float, float]
-    max_m: tuple[float, float]
-
-    def contains(self, x: float, y: float) -> bool:
-        return self.min_m[0] <= x <= self.max_m[0] and self.min_m[1] <= y <= self.max_m[1]
-
-
-MAX_INTRUDER_TURN_RATE_DEG_S = 30.0
-"""Largest |turn_rate_deg_s| of an intruder maneuver (deg/s); a small fixed wing at 30 m/s and 60 deg of bank
-turns at about 33 deg/s."""
-
-
-@dataclass(frozen=True, slots=True)
-class Maneuver:
-    """From ``at_s`` on: velocity ``velocity_mps`` (None: keep the current one), then a coordinated turn at
-    constant speed at ``turn_rate_deg_s`` (deg/s, positive from +x toward +y; 0: straight) until the next one."""
-
-    at_s: float
-    velocity_mps: tuple[float, float] | None = None
-    turn_rate_deg_s: float = 0.0
-
-    @property
-    def turn_rate_rps(self) -> float:
-        return math.radians(self.turn_rate_deg_s)
-
-
-@dataclass(frozen=True, slots=True)
-class IntruderSpec:
-    """An intruder flying at constant velocity, changing velocity and turn rate at its maneuver times."""
-
-    position_m: tuple[float, float]
-    velocity_mps: tuple[float, float]
-    maneuvers: tuple[Maneuver, ...] = ()
-
-
-@dataclass(frozen=True, slots=True)
-class PlannerSpec:
-    """Planner settings (paper Table 1 and Sec. 3.2 as defaults)."""
-
-    step_s: float = 1.0
-    horizon_steps: int = 120
-    discount: float = 0.6
-    p_forward: float = 0.9
-    reward_target: float = 20.0
-    reward_obstacle: float = -20.0
-    reward_step: float = -1e-10
-    safety_distance_m: float = 50.0
-    backtracking: bool = True
-    terminal_value: TerminalValue = TerminalValue.COST_TO_GO
-    replan_period_s: float = 1.0
-    solver: Solver = Solver.FAST
-    lookahead_s: float = 60.0        # conflict prediction window (t_cpa in [0, lookahead_s])
-    heading_in_state: bool = False   # state (cell, heading, t): heading continuity by construction
-    model: PlannerModel = PlannerModel.KINEMATIC
-    headings: int = 8                # kinematic model: number of discrete headings (8: the lattice built)
-    turning_intruders: bool = True   # also predict each intruder along an arc at its estimated turn rate
-    keep_side: bool = True           # keep the side an intruder is passed on unless the other is clearly better
-    fallback: Fallback = Fallback.LEAST_RISK
-
-
-@dataclass(frozen=True, slots=True)
-class ControllerSpec:
-    """Lateral controller (Sec. 4) and the limits of Eq. 6 and Table 1."""
-
-    rate_hz: float = 50.0
-    max_roll_deg: float = 30.0
-    reference_max_roll_deg: float = 25.0   # the flatness reference keeps this margin below max_roll_deg
-    max_aileron_deg: float = 25.0
-    max_rudder_deg: float = 30.0
-    roll_natural_freq_rps: float = 10.0
-    yaw_natural_freq_rps: float = 4.0
-    damping_ratio: float = 1.0
-
-
-@dataclass(frozen=True, slots=True)
-class PlantSpec:
-    """Plant integration rate and the tangent-plane origin for JSBSim's latitude/longitude."""
-
-    rate_hz: float = 200.0
-    origin_lat_deg: float = 37.4
-    origin_lon_deg: float = -122.1
-
-
-@dataclass(frozen=True, slots=True)
-class NoiseSpec:
-    """Band-limited white noise on the measured roll, yaw and position (Sec. 5.1)."""
-
-    enabled: bool = True
-    roll_std_deg: float = 0.1
-    yaw_std_deg: float = 0.1
-    position_std_m: float = 1.0
-    sample_time_s: float = 0.1   # zero-order-held samples, as Simulink's band-limited white noise
-
-
-@dataclass(frozen=True, slots=True)
-class Scenario:
-    """A whole scenario. Build from a file with :func:`load_scenario`, or in code and :func:`validate`."""
-
-    uav: UavSpec
-    target: TargetSpec
-    name: str = "scenario"
-    description: str = ""
-    duration_s: float = 300.0
-    seed: int = 1
-    grid: GridSpec = field(default_factory=GridSpec)
-    forbidden: tuple[Rect, ...] = ()
-    intruders: tuple[IntruderSpec, ...] = ()
-    planner: PlannerSpec = field(default_factory=PlannerSpec)
-    controller: ControllerSpec = field(default_factory=ControllerSpec)
-    plant: PlantSpec = field(default_factory=PlantSpec)
-    noise: NoiseSpec = field(default_factory=NoiseSpec)
-    source: str = "<scenario>"
-
-
-# --------------------------------------------------------------------------- parsing
+# --------------------------------------------------------------------------- converters
+#
+# A converter takes a value as written in the file (or given to ``replace``), the key path and the problem
+# list; it returns the value in code form, or None after recording a problem naming the key path.
 
 
 class _Problems:
@@ -255,6 +114,9 @@ class _Problems:
 
     def add(self, key: str, msg: str) -> None:
         self.items.append((key, msg))
+
+
+_Conv = Callable[[Any, str, _Problems], Any]
 
 
 def _typename(v: Any) -> str:
@@ -319,8 +181,11 @@ def _size2(v: Any, key: str, pr: _Problems) -> tuple[int, int] | None:
     return (v[0], v[1])
 
 
-def _enum(cls: type[enum.Enum]) -> Callable[[Any, str, _Problems], Any]:
+def _enum(cls: type[enum.Enum]) -> _Conv:
+    """A converter to ``cls``: from its value as written in a file, or a member of ``cls`` as given in code."""
     def conv(v: Any, key: str, pr: _Problems) -> Any:
+        if isinstance(v, cls):
+            return v
         names = [m.value for m in cls]
         if not isinstance(v, str) or v not in names:
             pr.add(key, f"expected one of {', '.join(repr(n) for n in names)}, got {v!r}")
@@ -329,38 +194,275 @@ def _enum(cls: type[enum.Enum]) -> Callable[[Any, str, _Problems], Any]:
     return conv
 
 
-_Conv = Callable[[Any, str, _Problems], Any]
+# --------------------------------------------------------------------------- field declarations
 
-_SECTION_KEYS: dict[str, dict[str, _Conv]] = {
-    "grid": {"cell_m": _float, "size": _size2},
-    "uav": {"position_m": _vec2, "heading_deg": _float, "speed_mps": _float, "altitude_m": _float,
-            "aircraft": _str},
-    "target": {"position_m": _vec2, "velocity_mps": _vec2, "capture_radius_m": _float},
-    "forbidden": {"min_m": _vec2, "max_m": _vec2},
-    "intruders": {"position_m": _vec2, "velocity_mps": _vec2, "maneuvers": None},  # type: ignore[dict-item]
-    "maneuvers": {"at_s": _float, "velocity_mps": _vec2, "turn_rate_deg_s": _float},
-    "planner": {
-        "step_s": _float, "horizon_steps": _int, "discount": _float, "p_forward": _float,
-        "reward_target": _float, "reward_obstacle": _float, "reward_step": _float,
-        "safety_distance_m": _float, "backtracking": _bool, "terminal_value": _enum(TerminalValue),
-        "replan_period_s": _float, "solver": _enum(Solver), "lookahead_s": _float,
-        "heading_in_state": _bool, "model": _enum(PlannerModel), "headings": _int,
-        "turning_intruders": _bool, "keep_side": _bool, "fallback": _enum(Fallback),
-    },
-    "controller": {k: _float for k in (
-        "rate_hz", "max_roll_deg", "reference_max_roll_deg", "max_aileron_deg", "max_rudder_deg",
-        "roll_natural_freq_rps", "yaw_natural_freq_rps", "damping_ratio")},
-    "plant": {"rate_hz": _float, "origin_lat_deg": _float, "origin_lon_deg": _float},
-    "noise": {"enabled": _bool, "roll_std_deg": _float, "yaw_std_deg": _float, "position_std_m": _float,
-              "sample_time_s": _float},
-}
-_REQUIRED: dict[str, tuple[str, ...]] = {
-    "uav": ("position_m",), "target": ("position_m",), "forbidden": ("min_m", "max_m"),
-    "intruders": ("position_m", "velocity_mps"), "maneuvers": ("at_s",),
-}
-_TOP_KEYS: dict[str, _Conv] = {"name": _str, "description": _str, "duration_s": _float, "seed": _int}
-_TOP_SECTIONS = ("grid", "uav", "target", "forbidden", "intruders", "planner", "controller", "plant",
-                 "noise")
+
+def spec(default: Any = MISSING, *, convert: _Conv, lo: float | None = None, hi: float | None = None,
+         lo_open: bool = False, hi_open: bool = False, allowed: tuple[Any, ...] | None = None,
+         rule: str | None = None, note: str = "", doc: str = "", in_file: bool = True) -> Any:
+    """Declare a scenario value: its default, converter, bounds and doc, in one ``dataclasses.field``.
+
+    Args:
+        default: The value when the key is omitted; omitted: the key is required. ``None`` as the default also
+            lets a built scenario hold ``None`` (no such value; the file cannot write it).
+        convert: The converter ``(value, key_path, problems) -> value or None`` applied to a file's value and to
+            a :func:`replace` override, and by :func:`validate` to a built scenario's value.
+        lo: Lower bound checked by :func:`validate` (None: none); ``lo_open`` makes it strict (``> lo``).
+        hi: Upper bound checked by :func:`validate` (None: none); ``hi_open`` makes it strict (``< hi``).
+        lo_open: See ``lo``.
+        hi_open: See ``hi``.
+        allowed: The only values accepted, checked by :func:`validate` (None: any).
+        rule: Wording of the bounds in the error (``"must be <rule>, got <value>"``) instead of the generated
+            one.
+        note: Why the bound holds, appended to the error in parentheses.
+        doc: What the key means (units are in the key's name).
+        in_file: False for a field a scenario file does not write (the file's name, ``source``).
+
+    Returns:
+        A ``dataclasses.field`` whose read-only ``metadata`` holds ``convert``, ``lo``, ``hi``, ``lo_open``,
+        ``hi_open``, ``allowed``, ``rule``, ``note``, ``doc``, ``in_file`` and ``section`` (None).
+    """
+    meta = {"convert": convert, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "allowed": allowed,
+            "rule": rule, "note": note, "doc": doc, "in_file": in_file, "section": None, "array": False}
+    return field(default=default, metadata=MappingProxyType(meta))
+
+
+def section(cls: type, *, array: bool = False, required: bool = False, doc: str = "") -> Any:
+    """Declare a nested section: a table (``[grid]``) or an array of tables (``[[forbidden]]``) of ``cls``.
+
+    Args:
+        cls: The section's dataclass, itself declared with :func:`spec` and :func:`section`.
+        array: An array of tables (a tuple of ``cls`` in code; default empty) instead of one table.
+        required: The section must be given; else one table takes ``cls()``'s defaults.
+        doc: What the section holds.
+
+    Returns:
+        A ``dataclasses.field`` whose metadata holds the table converter (``convert``), ``section`` (``cls``),
+        ``array``, ``doc`` and ``in_file`` (True), with no bounds.
+    """
+    if array:
+        def convert(v: Any, key: str, pr: _Problems) -> Any:
+            return _convert_array(cls, v, key, pr)
+    else:
+        def convert(v: Any, key: str, pr: _Problems) -> Any:
+            return _convert_table(cls, v, key, pr)
+    meta = {"convert": convert, "lo": None, "hi": None, "lo_open": False, "hi_open": False, "allowed": None,
+            "rule": None, "note": "", "doc": doc, "in_file": True, "section": cls, "array": array}
+    if required:
+        return field(metadata=MappingProxyType(meta))
+    if array:
+        return field(default=(), metadata=MappingProxyType(meta))
+    return field(default_factory=cls, metadata=MappingProxyType(meta))
+
+
+def _positive(default: float, doc: str, note: str = "") -> Any:
+    return spec(default, convert=_float, lo=0.0, lo_open=True, note=note, doc=doc)
+
+
+# --------------------------------------------------------------------------- the sections
+
+
+@dataclass(frozen=True, slots=True)
+class GridSpec:
+    """Planner grid: cell (i, j) covers [i, i+1)*cell_m along x times [j, j+1)*cell_m along y."""
+
+    cell_m: float = _positive(30.0, "side of a square cell")
+    size: tuple[int, int] = spec((80, 40), convert=_size2, doc="cells along x and y, at least 2 each")
+
+    @property
+    def extent_m(self) -> tuple[float, float]:
+        """The grid's width and height (m)."""
+        return (self.size[0] * self.cell_m, self.size[1] * self.cell_m)
+
+
+@dataclass(frozen=True, slots=True)
+class UavSpec:
+    """The UAV's initial state and its aircraft model."""
+
+    position_m: tuple[float, float] = spec(convert=_vec2, doc="start position, on the grid")
+    heading_deg: float = spec(0.0, convert=_float, doc="initial heading, from +x toward +y")
+    speed_mps: float = _positive(30.0, "airspeed")
+    altitude_m: float = _positive(300.0, "flight altitude", note="above ground")
+    aircraft: str | None = spec(None, convert=_str, doc="aircraft model; None: the project's default model")
+
+    @property
+    def heading_rad(self) -> float:
+        """The initial heading (rad)."""
+        return math.radians(self.heading_deg)
+
+
+@dataclass(frozen=True, slots=True)
+class TargetSpec:
+    """The target: a point, or one moving at constant velocity."""
+
+    position_m: tuple[float, float] = spec(convert=_vec2, doc="initial position, on the grid")
+    velocity_mps: tuple[float, float] = spec((0.0, 0.0), convert=_vec2, doc="constant velocity")
+    capture_radius_m: float = _positive(30.0, "reached within this distance")
+
+    @property
+    def moving(self) -> bool:
+        """Whether the target moves (a non-zero velocity)."""
+        return self.velocity_mps != (0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Rect:
+    """Axis-aligned forbidden rectangle (m)."""
+
+    min_m: tuple[float, float] = spec(convert=_vec2, doc="lower-left corner")
+    max_m: tuple[float, float] = spec(convert=_vec2, doc="upper-right corner, beyond min_m on both axes")
+
+    def contains(self, x: float, y: float) -> bool:
+        """Whether the point ``(x, y)`` (m) lies in the closed rectangle.
+
+        Args:
+            x: Coordinate along x (m).
+            y: Coordinate along y (m).
+
+        Returns:
+            True on the rectangle or inside it.
+        """
+        return self.min_m[0] <= x <= self.max_m[0] and self.min_m[1] <= y <= self.max_m[1]
+
+
+MAX_INTRUDER_TURN_RATE_DEG_S = 30.0
+"""Largest |turn_rate_deg_s| of an intruder maneuver (deg/s); a small fixed wing at 30 m/s and 60 deg of bank
+turns at about 33 deg/s."""
+
+
+@dataclass(frozen=True, slots=True)
+class Maneuver:
+    """From ``at_s`` on: velocity ``velocity_mps`` (None: keep the current one), then a coordinated turn at
+    constant speed at ``turn_rate_deg_s`` (deg/s, positive from +x toward +y; 0: straight) until the next one."""
+
+    at_s: float = spec(convert=_float, lo=0.0, doc="start time; the maneuvers of an intruder are increasing")
+    velocity_mps: tuple[float, float] | None = spec(None, convert=_vec2,
+                                                    doc="new velocity; None: keep the current one")
+    turn_rate_deg_s: float = spec(0.0, convert=_float, lo=-MAX_INTRUDER_TURN_RATE_DEG_S,
+                                  hi=MAX_INTRUDER_TURN_RATE_DEG_S,
+                                  rule=f"finite with magnitude <= {MAX_INTRUDER_TURN_RATE_DEG_S:g} deg/s",
+                                  doc="turn rate, positive from +x toward +y; 0: straight")
+
+    @property
+    def turn_rate_rps(self) -> float:
+        """The turn rate (rad/s)."""
+        return math.radians(self.turn_rate_deg_s)
+
+
+_ONE_OF: dict[type, tuple[str, ...]] = {Maneuver: ("velocity_mps", "turn_rate_deg_s")}
+"""Tables of a file that must give at least one of these keys."""
+
+
+@dataclass(frozen=True, slots=True)
+class IntruderSpec:
+    """An intruder flying at constant velocity, changing velocity and turn rate at its maneuver times."""
+
+    position_m: tuple[float, float] = spec(convert=_vec2, doc="initial position, outside the safety distance")
+    velocity_mps: tuple[float, float] = spec(convert=_vec2, doc="initial velocity")
+    maneuvers: tuple[Maneuver, ...] = section(Maneuver, array=True, doc="velocity and turn-rate changes")
+
+
+@dataclass(frozen=True, slots=True)
+class PlannerSpec:
+    """Planner settings (paper Table 1 and Sec. 3.2 as defaults)."""
+
+    step_s: float = _positive(1.0, "time of one layer; an integer number of control periods")
+    horizon_steps: int = spec(120, convert=_int, lo=1, doc="layers after the first")
+    discount: float = spec(0.6, convert=_float, lo=0.0, hi=1.0, lo_open=True, hi_open=True, doc="MDP discount")
+    p_forward: float = spec(0.9, convert=_float, lo=0.0, hi=1.0, lo_open=True,
+                            doc="probability that a move goes where it is meant to")
+    reward_target: float = spec(20.0, convert=_float, lo=0.0, lo_open=True, doc="reward at the target")
+    reward_obstacle: float = spec(-20.0, convert=_float, hi=0.0, hi_open=True, doc="reward in an obstacle")
+    reward_step: float = spec(-1e-10, convert=_float, doc="reward of every other step")
+    safety_distance_m: float = spec(50.0, convert=_float, lo=0.0, doc="separation kept from intruders")
+    backtracking: bool = spec(True, convert=_bool, doc="moves that go back are allowed")
+    terminal_value: TerminalValue = spec(TerminalValue.COST_TO_GO, convert=_enum(TerminalValue),
+                                         doc="value at the horizon")
+    replan_period_s: float = _positive(1.0, "time between replans; an integer number of control periods")
+    solver: Solver = spec(Solver.FAST, convert=_enum(Solver), doc="MDP solver")
+    lookahead_s: float = _positive(60.0, "conflict prediction window (t_cpa in [0, lookahead_s])")
+    heading_in_state: bool = spec(False, convert=_bool,
+                                  doc="state (cell, heading, t): heading continuity by construction")
+    model: PlannerModel = spec(PlannerModel.KINEMATIC, convert=_enum(PlannerModel), doc="motion model")
+    headings: int = spec(8, convert=_int, allowed=(8,), note="the only heading lattice built: k * 45 deg",
+                         doc="kinematic model: number of discrete headings")
+    turning_intruders: bool = spec(True, convert=_bool,
+                                   doc="also predict each intruder along an arc at its estimated turn rate")
+    keep_side: bool = spec(True, convert=_bool,
+                           doc="keep the side an intruder is passed on unless the other is clearly better")
+    fallback: Fallback = spec(Fallback.LEAST_RISK, convert=_enum(Fallback), doc="what to fly with no free path")
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerSpec:
+    """Lateral controller (Sec. 4) and the limits of Eq. 6 and Table 1."""
+
+    rate_hz: float = _positive(50.0, "control rate; divides plant.rate_hz")
+    max_roll_deg: float = spec(30.0, convert=_float, lo=0.0, hi=90.0, lo_open=True, hi_open=True,
+                               doc="roll limit")
+    reference_max_roll_deg: float = _positive(25.0, "the flatness reference keeps this margin below max_roll_deg")
+    max_aileron_deg: float = _positive(25.0, "aileron limit")
+    max_rudder_deg: float = _positive(30.0, "rudder limit")
+    roll_natural_freq_rps: float = _positive(10.0, "roll loop natural frequency")
+    yaw_natural_freq_rps: float = _positive(4.0, "yaw loop natural frequency")
+    damping_ratio: float = _positive(1.0, "damping ratio of both loops")
+
+
+@dataclass(frozen=True, slots=True)
+class PlantSpec:
+    """Plant integration rate and the tangent-plane origin for JSBSim's latitude/longitude."""
+
+    rate_hz: float = _positive(200.0, "integration rate; an integer multiple of controller.rate_hz")
+    origin_lat_deg: float = spec(37.4, convert=_float, lo=-90.0, hi=90.0, lo_open=True, hi_open=True,
+                                 doc="latitude of the grid's origin")
+    origin_lon_deg: float = spec(-122.1, convert=_float, lo=-180.0, hi=180.0, doc="longitude of the grid's origin")
+
+
+@dataclass(frozen=True, slots=True)
+class NoiseSpec:
+    """Band-limited white noise on the measured roll, yaw and position (Sec. 5.1)."""
+
+    enabled: bool = spec(True, convert=_bool, doc="noise on")
+    roll_std_deg: float = spec(0.1, convert=_float, lo=0.0, doc="roll standard deviation")
+    yaw_std_deg: float = spec(0.1, convert=_float, lo=0.0, doc="yaw standard deviation")
+    position_std_m: float = spec(1.0, convert=_float, lo=0.0, doc="position standard deviation")
+    sample_time_s: float = _positive(0.1, "zero-order-held samples, as Simulink's band-limited white noise")
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """A whole scenario. Build from a file with :func:`load_scenario`, or in code and :func:`validate`."""
+
+    uav: UavSpec = section(UavSpec, required=True, doc="the UAV")
+    target: TargetSpec = section(TargetSpec, required=True, doc="the target")
+    name: str = spec("scenario", convert=_str, doc="name; a file's default is its stem")
+    description: str = spec("", convert=_str, doc="what the scenario exercises")
+    duration_s: float = _positive(300.0, "simulated time")
+    seed: int = spec(1, convert=_int, lo=0, note="numpy's seed", doc="seed of the noise")
+    grid: GridSpec = section(GridSpec, doc="the planner grid")
+    forbidden: tuple[Rect, ...] = section(Rect, array=True, doc="forbidden rectangles")
+    intruders: tuple[IntruderSpec, ...] = section(IntruderSpec, array=True, doc="intruders")
+    planner: PlannerSpec = section(PlannerSpec, doc="planner settings")
+    controller: ControllerSpec = section(ControllerSpec, doc="controller settings")
+    plant: PlantSpec = section(PlantSpec, doc="plant settings")
+    noise: NoiseSpec = section(NoiseSpec, doc="sensor noise")
+    source: str = spec("<scenario>", convert=_str, in_file=False, doc="the file read, or a label")
+
+
+# --------------------------------------------------------------------------- derived from the declarations
+
+
+def _fields(cls: type) -> dict[str, dataclasses.Field]:
+    """The fields of a section class that a scenario file may write, by name."""
+    return {f.name: f for f in dataclasses.fields(cls) if f.metadata["in_file"]}
+
+
+def _required(f: dataclasses.Field) -> bool:
+    return f.default is MISSING and f.default_factory is MISSING
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
 
 
 def _unknown(key: str, allowed: list[str]) -> str:
@@ -369,132 +471,147 @@ def _unknown(key: str, allowed: list[str]) -> str:
     return f"unknown key{hint}"
 
 
-def _table(raw: Any, path: str, section: str, pr: _Problems) -> dict[str, Any] | None:
-    """Convert one table by its spec; returns converted values (only those that were valid)."""
+def _rule(meta: Mapping[str, Any]) -> str:
+    """The bounds of a field as the error states them: ``> 0``, ``in (0, 1]``, ``8``."""
+    if meta["rule"]:
+        text = meta["rule"]
+    elif meta["allowed"] is not None:
+        text = " or ".join(f"{a!r}" for a in meta["allowed"])
+    else:
+        lo, hi = meta["lo"], meta["hi"]
+        if lo is not None and hi is not None:
+            text = f"in {'(' if meta['lo_open'] else '['}{lo:g}, {hi:g}{')' if meta['hi_open'] else ']'}"
+        elif lo is not None:
+            text = f"{'>' if meta['lo_open'] else '>='} {lo:g}"
+        else:
+            text = f"{'<' if meta['hi_open'] else '<='} {hi:g}"
+    return f"{text} ({meta['note']})" if meta["note"] else text
+
+
+def _in_bounds(meta: Mapping[str, Any], v: Any) -> bool:
+    lo, hi = meta["lo"], meta["hi"]
+    if meta["allowed"] is not None and v not in meta["allowed"]:
+        return False
+    if lo is not None and not (v > lo if meta["lo_open"] else v >= lo):
+        return False
+    return hi is None or (v < hi if meta["hi_open"] else v <= hi)
+
+
+def _check_field(f: dataclasses.Field, v: Any, key: str, types: _Problems, bounds: _Problems) -> None:
+    """Check one value of a built section against its declaration: its converter (type, shape, finiteness:
+    into ``types``), then its bounds (into ``bounds``)."""
+    if v is None and f.default is None:
+        return
+    n = len(types.items)
+    c = f.metadata["convert"](list(v) if isinstance(v, tuple) else v, key, types)
+    if len(types.items) == n and c is not None and not _in_bounds(f.metadata, c):
+        bounds.add(key, f"must be {_rule(f.metadata)}, got {v!r}")
+
+
+def _check_section(obj: Any, path: str, types: _Problems, bounds: _Problems) -> None:
+    """Check every field of a built section, and of the sections it holds, against its declaration."""
+    for f in dataclasses.fields(obj):
+        v, key, cls = getattr(obj, f.name), _join(path, f.name), f.metadata["section"]
+        if cls is None:
+            _check_field(f, v, key, types, bounds)
+        elif f.metadata["array"]:
+            if not isinstance(v, tuple) or not all(isinstance(e, cls) for e in v):
+                types.add(key, f"expected a tuple of {cls.__name__}, got {v!r}")
+                continue
+            for n, e in enumerate(v):
+                _check_section(e, f"{key}[{n}]", types, bounds)
+        elif not isinstance(v, cls):
+            types.add(key, f"expected a {cls.__name__}, got {_typename(v)} {v!r}")
+        else:
+            _check_section(v, key, types, bounds)
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+def _convert_table(cls: type, raw: Any, path: str, pr: _Problems,
+                   defaults: Mapping[str, Any] | None = None) -> Any:
+    """Convert one table of a file into ``cls`` by its fields' converters; None after recording problems."""
     if not isinstance(raw, dict):
         pr.add(path, f"expected a table, got {_typename(raw)}")
         return None
-    spec = _SECTION_KEYS[section]
-    out: dict[str, Any] = {}
+    fields = _fields(cls)
+    n = len(pr.items)
+    vals: dict[str, Any] = dict(defaults or {})
     for k, v in raw.items():
-        kp = f"{path}.{k}"
-        if k not in spec:
-            pr.add(kp, _unknown(k, list(spec)))
+        f = fields.get(k)
+        if f is None:
+            pr.add(_join(path, k), _unknown(k, list(fields)))
             continue
-        conv = spec[k]
-        if conv is None:
-            out[k] = v
-            continue
-        c = conv(v, kp, pr)
+        c = f.metadata["convert"](v, _join(path, k), pr)
         if c is not None:
-            out[k] = c
-    for k in _REQUIRED.get(section, ()):
-        if k not in raw:
-            pr.add(f"{path}.{k}", "required key is missing")
-    return out
+            vals[k] = c
+    for k, f in fields.items():
+        if _required(f) and k not in raw:
+            pr.add(_join(path, k), f"required section [{k}] is missing" if f.metadata["section"] else
+                   "required key is missing")
+    if cls in _ONE_OF and not set(_ONE_OF[cls]) & raw.keys():
+        pr.add(path, f"give {', '.join(_ONE_OF[cls])} or both")
+    return cls(**vals) if len(pr.items) == n else None
 
 
-def _array(raw: Any, path: str, section: str, pr: _Problems) -> list[dict[str, Any] | None]:
+def _convert_array(cls: type, raw: Any, path: str, pr: _Problems) -> tuple[Any, ...] | None:
+    """Convert an array of tables of a file into a tuple of ``cls``; None after recording problems."""
     if not isinstance(raw, list):
         pr.add(path, f"expected an array of tables ([[{path}]]), got {_typename(raw)}")
-        return []
-    return [_table(item, f"{path}[{n}]", section, pr) for n, item in enumerate(raw)]
+        return None
+    items = [_convert_table(cls, item, f"{path}[{n}]", pr) for n, item in enumerate(raw)]
+    return None if any(it is None for it in items) else tuple(items)
 
 
 def parse_scenario(doc: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
-    """Build and validate a :class:`Scenario` from a parsed TOML document."""
+    """Build and validate a :class:`Scenario` from a parsed TOML document.
+
+    Args:
+        doc: The document, as ``tomllib`` returns it (plain dicts, lists and scalars, in file units).
+        source: Names the document in errors and becomes ``Scenario.source``; a file's stem is the default
+            ``name``.
+
+    Returns:
+        The scenario, checked by :func:`validate`.
+
+    Raises:
+        ScenarioError: Every problem found (an unknown key, a value of the wrong type, a missing required key or
+            section, a bound or cross-check of :func:`validate`), each naming its key path.
+    """
     pr = _Problems()
-    top: dict[str, Any] = {}
-    for k, v in doc.items():
-        if k in _TOP_KEYS:
-            c = _TOP_KEYS[k](v, k, pr)
-            if c is not None:
-                top[k] = c
-        elif k not in _TOP_SECTIONS:
-            pr.add(k, _unknown(k, list(_TOP_KEYS) + list(_TOP_SECTIONS)))
-    for sec in ("uav", "target"):
-        if sec not in doc:
-            pr.add(sec, f"required section [{sec}] is missing")
-
-    kwargs: dict[str, Any] = {"source": source}
-    if "name" not in top:
-        top["name"] = Path(source).stem if source and not source.startswith("<") else "scenario"
-    kwargs.update(top)
-
-    complete = True
-    for sec, cls in (("grid", GridSpec), ("planner", PlannerSpec), ("controller", ControllerSpec),
-                     ("plant", PlantSpec), ("noise", NoiseSpec), ("uav", UavSpec), ("target", TargetSpec)):
-        if sec in doc:
-            vals = _table(doc[sec], sec, sec, pr)
-            if vals is None:
-                complete = False
-                continue
-            try:
-                kwargs[sec] = cls(**vals)
-            except TypeError:  # a required key missing or invalid: already reported
-                complete = False
-        elif sec in ("uav", "target"):
-            complete = False
-
-    if "forbidden" in doc:
-        rects = []
-        for vals in _array(doc["forbidden"], "forbidden", "forbidden", pr):
-            if vals is not None and {"min_m", "max_m"} <= vals.keys():
-                rects.append(Rect(**vals))
-            else:
-                complete = False
-        kwargs["forbidden"] = tuple(rects)
-
-    if "intruders" in doc:
-        intr = []
-        for n, vals in enumerate(_array(doc["intruders"], "intruders", "intruders", pr)):
-            if vals is None:
-                complete = False
-                continue
-            mans = []
-            if "maneuvers" in vals:
-                raw_mans = vals.pop("maneuvers")
-                for m_n, m in enumerate(_array(raw_mans, f"intruders[{n}].maneuvers", "maneuvers", pr)):
-                    if m is None:
-                        complete = False
-                        continue
-                    raw = raw_mans[m_n]
-                    if not {"velocity_mps", "turn_rate_deg_s"} & raw.keys():
-                        pr.add(f"intruders[{n}].maneuvers[{m_n}]",
-                               "give velocity_mps, turn_rate_deg_s or both")
-                        complete = False
-                    elif "at_s" in m and {"velocity_mps", "turn_rate_deg_s"} & raw.keys() <= m.keys():
-                        mans.append(Maneuver(**m))
-                    else:  # a key missing or invalid: already reported
-                        complete = False
-            if {"position_m", "velocity_mps"} <= vals.keys():
-                intr.append(IntruderSpec(maneuvers=tuple(mans), **vals))
-            else:
-                complete = False
-        kwargs["intruders"] = tuple(intr)
-
-    if pr.items or not complete:
+    name = Path(source).stem if source and not source.startswith("<") else "scenario"
+    sc = _convert_table(Scenario, dict(doc), "", pr, defaults={"source": source, "name": name})
+    if pr.items or sc is None:
         if not pr.items:  # pragma: no cover - every incomplete path records a problem
             pr.add("", "incomplete scenario")
-        raise ScenarioError(source, pr.items)
-    sc = Scenario(**kwargs)
-    validate(sc)
-    return sc
+        raise _error(source, pr.items)
+    return validate(sc)
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read, parse and validate a scenario file; raises :class:`ScenarioError`."""
+    """Read, parse and validate a scenario file.
+
+    Args:
+        path: The TOML file.
+
+    Returns:
+        The scenario (``source`` is ``str(path)``; ``name`` defaults to the file's stem).
+
+    Raises:
+        ScenarioError: The file cannot be read, is not UTF-8 or not TOML, or :func:`parse_scenario` refuses it.
+    """
     p = Path(path)
     try:
         data = p.read_bytes()
     except OSError as e:
-        raise ScenarioError(str(path), [("", f"cannot read file: {e.strerror or e}")]) from None
+        raise _error(str(path), [("", f"cannot read file: {e.strerror or e}")]) from None
     try:
         doc = tomllib.loads(data.decode("utf-8"))
     except UnicodeDecodeError as e:
-        raise ScenarioError(str(path), [("", f"not UTF-8 text: {e.reason} at byte {e.start}")]) from None
+        raise _error(str(path), [("", f"not UTF-8 text: {e.reason} at byte {e.start}")]) from None
     except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(str(path), [("", f"TOML syntax error: {e}")]) from None
+        raise _error(str(path), [("", f"TOML syntax error: {e}")]) from None
     return parse_scenario(doc, source=str(path))
 
 
@@ -512,8 +629,17 @@ float64), rewards, and the sparse matrices built from them (measured about 600 o
 
 
 def planner_memory_bytes(sc: Scenario) -> int:
-    """Estimated bytes of the planner's tables: cells x layers (x headings when the heading is in the state),
-    times the bytes per state of the solver (policy iteration flattens the MDP: :data:`BYTES_PER_STATE_PI`)."""
+    """Estimated bytes of the planner's tables.
+
+    Cells x layers (x headings when the heading is in the state), times the bytes per state of the solver
+    (policy iteration flattens the MDP: :data:`BYTES_PER_STATE_PI`).
+
+    Args:
+        sc: The scenario (its grid size, horizon, solver and model are used).
+
+    Returns:
+        The estimate in bytes.
+    """
     nx, ny = sc.grid.size
     layers = sc.planner.horizon_steps + 1
     per_state = BYTES_PER_STATE_PI if sc.planner.solver is Solver.POLICY_ITERATION else BYTES_PER_STATE
@@ -524,77 +650,33 @@ def planner_memory_bytes(sc: Scenario) -> int:
     return nx * ny * layers * mult * per_state
 
 
-def _non_finite(obj: Any, path: str, pr: _Problems) -> None:
-    """Every float of a built scenario (sections, rectangles, intruders and their maneuvers) must be finite:
-    a scenario built in code or by :func:`replace` has not been through the file parser's checks."""
-    if isinstance(obj, float):
-        if not math.isfinite(obj):
-            pr.add(path, f"must be finite, got {obj!r}")
-    elif isinstance(obj, tuple):
-        for n, v in enumerate(obj):
-            _non_finite(v, f"{path}[{n}]" if dataclasses.is_dataclass(v) else path, pr)
-    elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        for f in dataclasses.fields(obj):
-            _non_finite(getattr(obj, f.name), f"{path}.{f.name}" if path else f.name, pr)
-
-
 def validate(sc: Scenario) -> Scenario:
-    """Check ranges, geometry and rates of a built :class:`Scenario`; raises :class:`ScenarioError`."""
-    pr = _Problems()
-    _non_finite(sc, "", pr)
-    if pr.items:  # the range checks below would misreport NaN and infinity
-        raise ScenarioError(sc.source, pr.items)
-    if isinstance(sc.seed, bool) or not isinstance(sc.seed, int) or sc.seed < 0:
-        pr.add("seed", f"must be an integer >= 0 (numpy's seed), got {sc.seed!r}")
-    size = sc.grid.size
-    if len(size) != 2 or any(isinstance(n, bool) or not isinstance(n, int) or n < 2 for n in size):
-        pr.add("grid.size", f"grid needs at least 2 cells along each axis, got {list(size)!r}")
-        raise ScenarioError(sc.source, pr.items)
-    pos = [("duration_s", sc.duration_s), ("grid.cell_m", sc.grid.cell_m), ("uav.speed_mps", sc.uav.speed_mps),
-           ("planner.step_s", sc.planner.step_s), ("planner.replan_period_s", sc.planner.replan_period_s),
-           ("planner.lookahead_s", sc.planner.lookahead_s), ("controller.rate_hz", sc.controller.rate_hz),
-           ("plant.rate_hz", sc.plant.rate_hz), ("target.capture_radius_m", sc.target.capture_radius_m),
-           ("controller.max_roll_deg", sc.controller.max_roll_deg),
-           ("controller.reference_max_roll_deg", sc.controller.reference_max_roll_deg),
-           ("controller.max_aileron_deg", sc.controller.max_aileron_deg),
-           ("controller.max_rudder_deg", sc.controller.max_rudder_deg),
-           ("controller.roll_natural_freq_rps", sc.controller.roll_natural_freq_rps),
-           ("controller.yaw_natural_freq_rps", sc.controller.yaw_natural_freq_rps),
-           ("controller.damping_ratio", sc.controller.damping_ratio),
-           ("noise.sample_time_s", sc.noise.sample_time_s)]
-    for k, v in pos:
-        if not v > 0:
-            pr.add(k, f"must be > 0, got {v!r}")
-    if sc.planner.horizon_steps < 1:
-        pr.add("planner.horizon_steps", f"must be >= 1, got {sc.planner.horizon_steps}")
-    if not 0 < sc.planner.p_forward <= 1:
-        pr.add("planner.p_forward", f"must be in (0, 1], got {sc.planner.p_forward!r}")
-    if not 0 < sc.planner.discount < 1:
-        pr.add("planner.discount", f"must be in (0, 1), got {sc.planner.discount!r}")
-    if sc.planner.headings != 8:
-        pr.add("planner.headings", f"must be 8 (the only heading lattice built: k * 45 deg), got "
-                                   f"{sc.planner.headings!r}")
-    if sc.planner.safety_distance_m < 0:
-        pr.add("planner.safety_distance_m", f"must be >= 0, got {sc.planner.safety_distance_m!r}")
-    if sc.planner.reward_target <= 0:
-        pr.add("planner.reward_target", f"must be > 0, got {sc.planner.reward_target!r}")
-    if sc.planner.reward_obstacle >= 0:
-        pr.add("planner.reward_obstacle", f"must be < 0, got {sc.planner.reward_obstacle!r}")
-    for k in ("roll_std_deg", "yaw_std_deg", "position_std_m"):
-        if getattr(sc.noise, k) < 0:
-            pr.add(f"noise.{k}", f"must be >= 0, got {getattr(sc.noise, k)!r}")
+    """Check a built :class:`Scenario`: every field against its declaration, then rates, geometry and memory.
+
+    A scenario built in code or by :func:`replace` has not been through the file parser, so every field's
+    converter is applied again (types, shapes, finiteness: these problems alone are reported if any), then its
+    declared bounds, then the checks across fields (the reference roll limit, integer rate ratios, the start,
+    the target, the rectangles, the intruders and their maneuvers, the planner's memory).
+
+    Args:
+        sc: The scenario.
+
+    Returns:
+        ``sc`` itself, unchanged.
+
+    Raises:
+        ScenarioError: Every problem found, each naming its key path (``planner.discount``,
+            ``intruders[0].maneuvers[1].at_s``).
+    """
+    types, pr = _Problems(), _Problems()
+    _check_section(sc, "", types, pr)
+    if types.items:  # the checks below would misreport a wrong type, a NaN or an infinity
+        raise _error(str(sc.source), types.items)
+
     c = sc.controller
-    if c.max_roll_deg >= 90:
-        pr.add("controller.max_roll_deg", f"must be < 90, got {c.max_roll_deg!r}")
     if c.reference_max_roll_deg > c.max_roll_deg:
         pr.add("controller.reference_max_roll_deg",
                f"must not exceed controller.max_roll_deg ({c.max_roll_deg}), got {c.reference_max_roll_deg}")
-    if sc.uav.altitude_m <= 0:
-        pr.add("uav.altitude_m", f"must be > 0 (above ground), got {sc.uav.altitude_m!r}")
-    if not -90.0 < sc.plant.origin_lat_deg < 90.0:
-        pr.add("plant.origin_lat_deg", f"must be in (-90, 90), got {sc.plant.origin_lat_deg!r}")
-    if not -180.0 <= sc.plant.origin_lon_deg <= 180.0:
-        pr.add("plant.origin_lon_deg", f"must be in [-180, 180], got {sc.plant.origin_lon_deg!r}")
 
     # rates: integer ratios (docs/architecture.md), never rounded
     if sc.plant.rate_hz > 0 and c.rate_hz > 0 and not _is_integer_ratio(sc.plant.rate_hz, c.rate_hz):
@@ -630,18 +712,11 @@ def validate(sc: Scenario) -> Scenario:
         if d <= sc.planner.safety_distance_m:
             pr.add(f"intruders[{n}].position_m", f"starts {d:.1f} m from the UAV, inside the safety distance "
                                                  f"({sc.planner.safety_distance_m:g} m)")
-        last = -math.inf
-        for m, man in enumerate(it.maneuvers):
-            if man.at_s < 0 or man.at_s <= last:
+        for m in range(1, len(it.maneuvers)):
+            before, at = it.maneuvers[m - 1].at_s, it.maneuvers[m].at_s
+            if at <= before:
                 pr.add(f"intruders[{n}].maneuvers[{m}].at_s",
-                       f"must be >= 0 and increasing, got {man.at_s:g}")
-            last = man.at_s
-            w = man.turn_rate_deg_s
-            if not math.isfinite(w) or abs(w) > MAX_INTRUDER_TURN_RATE_DEG_S:
-                pr.add(f"intruders[{n}].maneuvers[{m}].turn_rate_deg_s",
-                       f"must be finite with magnitude <= {MAX_INTRUDER_TURN_RATE_DEG_S:g} deg/s, got {w!r}")
-            if man.velocity_mps is not None and not all(math.isfinite(v) for v in man.velocity_mps):
-                pr.add(f"intruders[{n}].maneuvers[{m}].velocity_mps", f"must be finite, got {man.velocity_mps!r}")
+                       f"must be after the previous maneuver's ({before:g} s), got {at:g}")
 
     mem = planner_memory_bytes(sc)
     if mem > MEMORY_LIMIT_BYTES:
@@ -650,46 +725,94 @@ def validate(sc: Scenario) -> Scenario:
                             f"{MEMORY_LIMIT_BYTES / 1024**3:.0f} GiB limit; reduce grid.size or "
                             f"planner.horizon_steps")
     if pr.items:
-        raise ScenarioError(sc.source, pr.items)
+        raise _error(str(sc.source), pr.items)
     return sc
 
 
-def replace(sc: Scenario, **changes: Any) -> Scenario:
-    """A copy of ``sc`` with fields replaced (``seed=7``, ``planner=...``), checked as the loader checks them.
+def _override(f: dataclasses.Field, v: Any, key: str, pr: _Problems) -> tuple[bool, Any]:
+    """An override of :func:`replace` for field ``f``: ``(True, value in code form)``, or ``(False, None)`` after
+    recording a problem naming ``key``."""
+    cls = f.metadata["section"]
+    if cls is not None:
+        if f.metadata["array"]:
+            if isinstance(v, tuple | list) and all(isinstance(e, cls) for e in v):
+                return True, tuple(v)
+            pr.add(key, f"expected a tuple of {cls.__name__}, got {v!r}")
+        elif isinstance(v, cls):
+            return True, v
+        else:
+            pr.add(key, f"expected a {cls.__name__}, got {_typename(v)} {v!r}")
+        return False, None
+    if v is None and f.default is None:
+        return True, None
+    n = len(pr.items)
+    c = f.metadata["convert"](list(v) if isinstance(v, tuple) else v, key, pr)
+    return len(pr.items) == n and c is not None, c
 
-    Nested sections can be changed with dotted names: ``replace(sc, **{"planner.backtracking": False})``.
-    A dotted value goes through the same converter as the file's key (so ``"planner.model": "kinematic"``
-    and ``PlannerModel.KINEMATIC`` are the same; an unknown key gets a did-you-mean).
+
+def replace(sc: Scenario, **changes: Any) -> Scenario:
+    """A copy of ``sc`` with fields replaced, each converted and checked as the loader converts and checks it.
+
+    A top-level field takes its value in code form (``seed=7``, ``duration_s=60.0``, ``planner=PlannerSpec()``,
+    ``forbidden=(Rect(...),)``). A field of a section is named with a dot:
+    ``replace(sc, **{"planner.backtracking": False})``; its value goes through the same converter as the file's
+    key (so ``"planner.model": "kinematic"`` and ``PlannerModel.KINEMATIC`` are the same; an integer for a
+    number becomes a float, as in a file). Dotted overrides apply on top of a replaced section.
+
+    Args:
+        sc: The scenario to copy.
+        **changes: Field name (``seed``) or dotted section field (``planner.discount``) to its new value.
+
+    Returns:
+        The new scenario, checked by :func:`validate`.
 
     Raises:
-        ScenarioError: an unknown key, a value of the wrong type, or a scenario that fails :func:`validate`.
+        ScenarioError: An unknown key (with a did-you-mean), a value of the wrong type, a NaN or an infinity,
+            or a new scenario that fails :func:`validate` (a value out of its bounds, a failed cross-check); each
+            problem names the key.
     """
     pr = _Problems()
+    fields = {f.name: f for f in dataclasses.fields(Scenario)}
+    sections = [k for k, f in fields.items() if f.metadata["section"] and not f.metadata["array"]]
     top: dict[str, Any] = {}
     nested: dict[str, dict[str, Any]] = {}
     for k, v in changes.items():
-        if "." in k:
-            sec, key = k.split(".", 1)
-            spec = _SECTION_KEYS.get(sec) if sec in _TOP_SECTIONS else None
-            if spec is None or key not in spec or spec[key] is None:
-                pr.add(k, _unknown(key, list(spec) if spec else list(_TOP_SECTIONS)))
+        sec, dot, key = k.partition(".")
+        if not dot:
+            if k not in fields:
+                pr.add(k, _unknown(k, list(fields)))
                 continue
-            raw = v.value if isinstance(v, enum.Enum) else list(v) if isinstance(v, tuple) else v
-            conv = spec[key](raw, k, pr)
-            if conv is not None:
-                nested.setdefault(sec, {})[key] = conv
-        else:
-            top[k] = v
+            ok, c = _override(fields[k], v, k, pr)
+            if ok:
+                top[k] = c
+            continue
+        if sec not in sections:
+            pr.add(k, _unknown(sec, sections))
+            continue
+        sub = {f.name: f for f in dataclasses.fields(fields[sec].metadata["section"]) if not f.metadata["section"]}
+        if key not in sub:
+            pr.add(k, _unknown(key, list(sub)))
+            continue
+        ok, c = _override(sub[key], v, k, pr)
+        if ok:
+            nested.setdefault(sec, {})[key] = c
     if pr.items:
-        raise ScenarioError(sc.source, pr.items)
+        raise _error(str(sc.source), pr.items)
     for sec, vals in nested.items():
-        base = top.get(sec, getattr(sc, sec))
-        top[sec] = dataclasses.replace(base, **vals)
+        top[sec] = dataclasses.replace(top.get(sec, getattr(sc, sec)), **vals)
     return validate(dataclasses.replace(sc, **top))
 
 
 def to_document(sc: Scenario) -> dict[str, Any]:
-    """The TOML document (plain dict, file units) that parses back into ``sc``: ``parse_scenario(to_document(sc))``."""
+    """The TOML document of a scenario: ``parse_scenario(to_document(sc), sc.source) == sc``.
+
+    Args:
+        sc: The scenario.
+
+    Returns:
+        A plain dict in file units (enums as their values, tuples as lists); fields a file does not write
+        (``source``), None values and empty arrays of tables are left out.
+    """
 
     def plain(obj: Any) -> Any:
         if isinstance(obj, enum.Enum):
@@ -698,11 +821,10 @@ def to_document(sc: Scenario) -> dict[str, Any]:
             return [plain(o) for o in obj]
         if dataclasses.is_dataclass(obj):
             return {f.name: plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)
-                    if getattr(obj, f.name) is not None}
+                    if f.metadata["in_file"] and getattr(obj, f.name) is not None}
         return obj
 
     doc = plain(sc)
-    doc.pop("source", None)
     for key in ("forbidden", "intruders"):
         if not doc[key]:
             doc.pop(key)

@@ -173,7 +173,7 @@ class AttitudeController:
     def command(self, meas: Measured, state: VehicleState, ref: RefSample, plant: Plant):
         """The :class:`~uavcosim.plants.base.AttitudeCommand` of ``ref``; no deflections to record."""
         sc = self.scenario
-        return (AttitudeCommand(ref.roll_rad, wrap_pi(ref.yaw_rad), ref.roll_rate, ref.yaw_rate, sc.uav.altitude_m,
+        return (AttitudeCommand(ref.roll_rad, wrap_pi(ref.yaw_rad), ref.roll_rate_rps, ref.yaw_rate_rps, sc.uav.altitude_m,
                                 sc.uav.speed_mps), self._NAN4)
 
 
@@ -288,8 +288,9 @@ class ClosedLoop:
         self.planner = make_planner(sc.planner.model.value, sc) if planner is None else (
             make_planner(planner, sc) if isinstance(planner, str) else planner)
         self.build = reference_builder or default_reference_builder(sc, replan)
+        # load (or compile) the reference's kernels outside the timing
         build_reference(np.array([[0.0, 0.0], [100.0, 0.0]]), 0.0, ReferenceStart(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-                        sc.uav.speed_mps, math.radians(sc.controller.reference_max_roll_deg), horizon_s=1.0)  # load the reference's kernels outside the timing
+                        sc.uav.speed_mps, math.radians(sc.controller.reference_max_roll_deg), horizon_s=1.0)
         self._controller_arg = controller
         self.noise = noise if noise is not None else SensorNoise(sc.noise, np.random.default_rng(sc.seed))
         self.outputs = tuple(outputs)
@@ -337,15 +338,24 @@ class ClosedLoop:
         self.in_conflict = np.zeros(self.n_intr, dtype=bool)
         self.check_every = max(1, int(round(sc.controller.rate_hz / CONFLICT_CHECK_HZ)))
         self.replan_every = int(round(sc.planner.replan_period_s * sc.controller.rate_hz))
-        self.outcome, self.reason, self.t_reached = Outcome.TIMEOUT, f"target not reached within {sc.duration_s:g} s", None
+        self.outcome, self.t_reached = Outcome.TIMEOUT, None
+        self.reason = f"target not reached within {sc.duration_s:g} s"
         self.log = _Log([], [], [], [], [], {"setup": 0.0, "planner": 0.0, "reference": 0.0, "controller": 0.0,
                                              "plant": 0.0})
         return state
 
     # -- the loop ------------------------------------------------------------------------------------------
     def run(self) -> SimResult:
-        """Fly the scenario to its end; returns the :class:`~uavcosim.io.results.SimResult` (complete on every
-        path: capture, timeout, termination, divergence or failure)."""
+        """Fly the scenario to its end.
+
+        Returns:
+            The :class:`~uavcosim.io.results.SimResult`, complete on every path: capture, timeout, termination,
+            divergence or failure.
+
+        Raises:
+            SetupError: the plant cannot be built (an option it does not take); PlantSetupError: it cannot be
+                trimmed for the scenario. (Failures while flying end the run instead.)
+        """
         bar = _Progress(self.n_ticks, sys.stderr.isatty() if self._progress is None else self._progress)
         t_wall0 = time.perf_counter()
         with self._open_plant() as plant:
@@ -374,12 +384,25 @@ class ClosedLoop:
         return self.result(time.perf_counter() - t_wall0)
 
     def record_state(self, state: VehicleState) -> None:
-        """Log the true state of this tick."""
+        """Log the true state of this tick.
+
+        Args:
+            state: the plant's state.
+        """
         self.log.state_rows.append((state.x_m, state.y_m, state.altitude_m, state.speed_mps, state.roll_rad,
                                     state.yaw_rad))
 
     def ended(self, k: int, t: float, state: VehicleState) -> bool:
-        """The end conditions: capture, the user's ``terminate``, the last tick (timeout)."""
+        """The end conditions: capture, the user's ``terminate``, the last tick (timeout).
+
+        Args:
+            k: the tick index; ``t`` its time (s).
+            t: time (s).
+            state: the plant's state.
+
+        Returns:
+            True when the run ends at this tick (``outcome`` and ``reason`` are set).
+        """
         tx, ty = self.target_xy_list
         if math.hypot(state.x_m - tx[k], state.y_m - ty[k]) <= self.sc.target.capture_radius_m:
             self.outcome, self.reason, self.t_reached = Outcome.REACHED, "", t
@@ -393,12 +416,26 @@ class ClosedLoop:
         return k == self.n_ticks
 
     def sense(self, t: float, state: VehicleState) -> Measured:
-        """The measurement: the true state plus band-limited noise on roll, yaw and position (Sec. 5.1)."""
+        """The measurement: the true state plus band-limited noise on roll, yaw and position (Sec. 5.1).
+
+        Args:
+            t: time (s).
+            state: the plant's state.
+
+        Returns:
+            The :class:`Measured` position (m), yaw and roll (rad).
+        """
         d_roll, d_yaw, d_x, d_y = self.noise.sample(t)
         return Measured(state.x_m + d_x, state.y_m + d_y, wrap_pi(state.yaw_rad + d_yaw), state.roll_rad + d_roll)
 
     def replan_if_due(self, k: int, t: float, meas: Measured, state: VehicleState) -> Measured:
         """Check conflicts (Eq. 7-10) at 10 Hz; replan when due or on a new conflict, and build the reference.
+
+        Args:
+            k: the tick index.
+            t: time (s).
+            meas: this tick's measurement.
+            state: the plant's state (its rates and velocity).
 
         Returns:
             The measurement the controller uses this tick (the scenario's nominal start when a single plan is made
@@ -436,7 +473,17 @@ class ClosedLoop:
         return meas
 
     def make_reference(self, plan: Plan, sensed: Sensed, world: WorldView):
-        """The reference of ``plan`` from the vehicle's current state (Sec. 3.4), as the planner reviews it."""
+        """The reference of ``plan`` from the vehicle's current state (Sec. 3.4), as the planner reviews it; the
+        plan flown is recorded.
+
+        Args:
+            plan: the new plan.
+            sensed: the measured state it starts from.
+            world: the world it was planned in.
+
+        Returns:
+            The reference to fly.
+        """
         xy = sensed.xy_m
         start = ReferenceStart(float(xy[0]), float(xy[1]), sensed.yaw_rad, sensed.yaw_rate_rps, sensed.roll_rad,
                                sensed.roll_rate_rps)
@@ -447,7 +494,16 @@ class ClosedLoop:
         return reference
 
     def control(self, t: float, meas: Measured, state: VehicleState) -> Command | AttitudeCommand:
-        """The command of this tick (and its record), sent to the outputs."""
+        """The command of this tick (and its record), sent to the outputs.
+
+        Args:
+            t: time (s).
+            meas: this tick's measurement.
+            state: the plant's state.
+
+        Returns:
+            The plant's command.
+        """
         t2 = time.perf_counter()
         ref = self.reference.sample(t)
         cmd, (da, dr, de, th) = self.controller.command(meas, state, ref, self.plant)
@@ -460,14 +516,28 @@ class ClosedLoop:
         return cmd
 
     def advance(self, cmd: Command | AttitudeCommand) -> VehicleState:
-        """Step the plant one control period (raises :class:`~uavcosim.errors.PlantDiverged`)."""
+        """Step the plant one control period.
+
+        Args:
+            cmd: the command to hold.
+
+        Returns:
+            The plant's new state.
+
+        Raises:
+            PlantDiverged: the plant left its envelope.
+        """
         try:
             return self.plant.step(cmd, self.dt)
         finally:
             self.log.wall["plant"] += time.perf_counter() - self.t3
 
     def pace(self, t: float) -> None:
-        """With ``realtime``, sleep until the wall clock catches up with simulated time."""
+        """With ``realtime``, sleep until the wall clock catches up with simulated time.
+
+        Args:
+            t: the time (s) of the tick just flown.
+        """
         if self.realtime:
             ahead = (t + self.dt) - (time.perf_counter() - self.t_loop0)
             if ahead > 0.0:
@@ -475,7 +545,14 @@ class ClosedLoop:
 
     # -- the result ----------------------------------------------------------------------------------------
     def result(self, wall_s: float) -> SimResult:
-        """The run's :class:`~uavcosim.io.results.SimResult`: channels, summary, plans."""
+        """The run's result.
+
+        Args:
+            wall_s: the run's wall time (s).
+
+        Returns:
+            The :class:`~uavcosim.io.results.SimResult`: channels, summary, plans.
+        """
         sc, log = self.sc, self.log
         n = self.k_last + 1
         st = np.array(log.state_rows, dtype=float).reshape(n, 6)

@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from uavcosim.errors import NoiseError
 from uavcosim.scenario import NoiseSpec
 
 __all__ = ["SensorNoise", "NoiseError"]
@@ -23,12 +24,16 @@ __all__ = ["SensorNoise", "NoiseError"]
 _CHUNK = 65536
 
 
-class NoiseError(ValueError):
-    """Bad noise input: negative std, non-positive sample time, time running backwards."""
-
-
 class SensorNoise:
-    """Zero-order-held Gaussian noise ``(d_roll_rad, d_yaw_rad, d_x_m, d_y_m)``; zeros when disabled."""
+    """Zero-order-held Gaussian noise ``(d_roll_rad, d_yaw_rad, d_x_m, d_y_m)``; zeros when disabled.
+
+    Args:
+        spec: the scenario's noise settings (standard deviations, sample time, enabled).
+        rng: the run's generator (never a global one).
+
+    Raises:
+        NoiseError: a non-positive sample time or a negative / non-finite standard deviation.
+    """
 
     def __init__(self, spec: NoiseSpec, rng: np.random.Generator):
         if not (math.isfinite(spec.sample_time_s) and spec.sample_time_s > 0):
@@ -49,7 +54,17 @@ class SensorNoise:
         return int(math.floor(t_s / self.spec.sample_time_s + 1e-9))
 
     def sample(self, t_s: float) -> tuple[float, float, float, float]:
-        """Noise at time ``t_s`` (s, non-decreasing across calls): (roll rad, yaw rad, x m, y m)."""
+        """Noise at time ``t_s``.
+
+        Args:
+            t_s: time (s), finite, >= 0 and non-decreasing across calls.
+
+        Returns:
+            (roll rad, yaw rad, x m, y m), held over each ``spec.sample_time_s``; zeros when disabled.
+
+        Raises:
+            NoiseError: a non-finite or negative time, or a time before the last sample's hold interval.
+        """
         if not self.spec.enabled:
             return (0.0, 0.0, 0.0, 0.0)
         if not math.isfinite(t_s) or t_s < 0:

@@ -29,14 +29,11 @@ from typing import NamedTuple
 import numpy as np
 
 from uavcosim.angles import wrap_pi
+from uavcosim.errors import ControllerError
 from uavcosim.plants.base import Limits, ModelTerms
 from uavcosim.scenario import ControllerSpec
 
 __all__ = ["Measurement", "ControlOutput", "PBCController", "storage_function", "wrap_pi", "ControllerError"]
-
-
-class ControllerError(ValueError):
-    """Bad controller input: non-positive frequencies, a singular input matrix, non-finite measurement."""
 
 
 class Measurement(NamedTuple):
@@ -76,6 +73,13 @@ class PBCController:
 
     Sees the vehicle only through :class:`ModelTerms` (per call) and :class:`Limits`; holds no state
     between calls (no integrator), so the same controller serves any plant and any number of replans.
+
+    Args:
+        spec: the scenario's controller settings (natural frequencies, damping ratio).
+        limits: the deflection limits of Eq. 6 (rad).
+
+    Raises:
+        ControllerError: a non-positive or non-finite frequency or damping ratio, or a non-positive limit.
     """
 
     def __init__(self, spec: ControllerSpec, limits: Limits):
@@ -94,7 +98,17 @@ class PBCController:
         self._gain_cache: dict[tuple[float, ...], tuple[float, ...]] = {}
 
     def gains_for(self, terms: ModelTerms) -> tuple[np.ndarray, np.ndarray]:
-        """(k1, k2), both symmetric positive definite: k2 = S W^2 S, k1 = 2 zeta S W S, S = I^(1/2)."""
+        """(k1, k2), both symmetric positive definite: k2 = S W^2 S, k1 = 2 zeta S W S, S = I^(1/2).
+
+        Args:
+            terms: the model terms; only the inertia I is used.
+
+        Returns:
+            (k1, k2), 2x2 arrays (N m s/rad and N m/rad).
+
+        Raises:
+            ControllerError: I is not positive definite.
+        """
         inertia = np.asarray(terms.inertia, dtype=float)
         if inertia[0, 1] == 0.0 and inertia[1, 0] == 0.0:  # the usual diagonal I: no eigendecomposition
             d = np.diag(inertia)
@@ -108,7 +122,7 @@ class PBCController:
     def errors(self, meas: Measurement, ref) -> tuple[np.ndarray, np.ndarray]:
         """Tracking error e = Upsilon - Upsilon_r (Eq. 40; yaw wrapped to (-pi, pi]) and its rate (rad, rad/s)."""
         e = np.array([meas.roll_rad - ref.roll_rad, wrap_pi(meas.yaw_rad - ref.yaw_rad)])
-        ed = np.array([meas.roll_rate_rps - ref.roll_rate, meas.yaw_rate_rps - ref.yaw_rate])
+        ed = np.array([meas.roll_rate_rps - ref.roll_rate_rps, meas.yaw_rate_rps - ref.yaw_rate_rps])
         return e, ed
 
     def _gains_scalar(self, key: tuple[float, ...]) -> tuple[float, ...]:
@@ -124,21 +138,34 @@ class PBCController:
         return g
 
     def command(self, meas: Measurement, ref, terms: ModelTerms) -> ControlOutput:
-        """Eq. 42 for the reference sample ``ref`` (a ``RefSample``: roll_rad, roll_rate, roll_acc, yaw_rad,
-        yaw_rate, yaw_acc), saturated by direction-preserving scaling to the Eq. 6 limits.
+        """Eq. 42 for the reference sample ``ref`` (a ``RefSample``: roll_rad, roll_rate_rps, roll_acc_rps2, yaw_rad,
+        yaw_rate_rps, yaw_acc_rps2), saturated by direction-preserving scaling to the Eq. 6 limits.
 
         Called at the control rate, so the 2x2 algebra is written out in floats (numpy's per-call overhead
         on 2x2 arrays is ten times the arithmetic); ``tests/test_pbc.py`` checks it against the matrix form.
+
+        Args:
+            meas: the measured roll, roll rate, yaw, yaw rate (rad, rad/s); the yaw error is wrapped.
+            ref: the reference sample at this tick.
+            terms: Eq. 5 terms of the plant at this state.
+
+        Returns:
+            :class:`ControlOutput`: aileron and rudder (rad) within the limits, the unsaturated demand and
+            whether it was scaled.
+
+        Raises:
+            ControllerError: a non-finite measurement or reference, a singular input matrix M, or an inertia
+                that is not positive definite.
         """
         e0 = meas.roll_rad - ref.roll_rad
         e1 = wrap_pi(meas.yaw_rad - ref.yaw_rad)
-        ed0 = meas.roll_rate_rps - ref.roll_rate
-        ed1 = meas.yaw_rate_rps - ref.yaw_rate
+        ed0 = meas.roll_rate_rps - ref.roll_rate_rps
+        ed1 = meas.yaw_rate_rps - ref.yaw_rate_rps
         if not (math.isfinite(e0) and math.isfinite(e1) and math.isfinite(ed0) and math.isfinite(ed1)):
             raise ControllerError(f"non-finite measurement or reference: {meas!r}, {ref!r}")
         i00, i01, i10, i11, d0, d1, m00, m01, m10, m11 = terms.scalars
         a00, a01, a10, a11, b00, b01, b10, b11 = self._gains_scalar((i00, i01, i10, i11))
-        acc0, acc1 = ref.roll_acc, ref.yaw_acc
+        acc0, acc1 = ref.roll_acc_rps2, ref.yaw_acc_rps2
         tau0 = i00 * acc0 + i01 * acc1 + d0 - (a00 * ed0 + a01 * ed1) - (b00 * e0 + b01 * e1)
         tau1 = i10 * acc0 + i11 * acc1 + d1 - (a10 * ed0 + a11 * ed1) - (b10 * e0 + b11 * e1)
         det = m00 * m11 - m01 * m10

@@ -52,7 +52,7 @@ def plot_run(result, out_dir: str | Path) -> list[Path]:
     ax.plot(ch["target_x_m"], ch["target_y_m"], "c-", lw=1)
     ax.plot(ch["target_x_m"][-1], ch["target_y_m"][-1], "r*", ms=12, label="target")
     if result.plans:
-        wp = np.asarray(result.plans[0]["waypoints_m"])
+        wp = np.asarray(result.plans[0].waypoints_m)
         ax.plot(wp[:, 0], wp[:, 1], "k.-", lw=0.8, ms=3, label="grid path (first plan)")
     ax.plot(ch["x_ref_m"], ch["y_ref_m"], "b-", lw=0.8, alpha=0.6, label="reference (flatness)")
     ax.plot(ch["x_m"], ch["y_m"], "r-", lw=1.5, label=f"flown ({s.plant})")
@@ -60,7 +60,7 @@ def plot_run(result, out_dir: str | Path) -> list[Path]:
                  f"{'-' if s.min_intruder_separation_m is None else f'{s.min_intruder_separation_m:.0f} m'}")
     ax.legend(loc="best", fontsize=8)
     if result.plans:  # the paper's inset: the first seconds, grid path against the smoothed path
-        wp = np.asarray(result.plans[0]["waypoints_m"])
+        wp = np.asarray(result.plans[0].waypoints_m)
         k = min(len(wp) - 1, 12)
         draw_world(ins, sc, label=False)
         ins.plot(wp[: k + 1, 0], wp[: k + 1, 1], "k.-", lw=0.8, ms=4, label="grid path")

@@ -13,11 +13,15 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-__all__ = ["Outcome", "Summary", "SimResult", "BASE_CHANNELS"]
+if TYPE_CHECKING:
+    from uavcosim.planner.backtrack import PlanStatus
+    from uavcosim.scenario import Scenario
+
+__all__ = ["Outcome", "Summary", "SimResult", "PlanRecord", "BASE_CHANNELS"]
 
 
 class Outcome(enum.Enum):
@@ -77,14 +81,38 @@ class Summary:
         return {k: clean(v) for k, v in dataclasses.asdict(self).items()}
 
 
+@dataclass(frozen=True, eq=False)
+class PlanRecord:
+    """One plan the loop flew (``SimResult.plans``).
+
+    Attributes:
+        t_s: when it was planned (s).
+        waypoints_m: (N, 2) the path its reference was built from (m).
+        status: how the planner's path extraction ended (:class:`~uavcosim.planner.backtrack.PlanStatus`).
+        plan_points_m: (M, 2) the plan's timed curve (m), or None for an untimed plan (the paper model, a fallback).
+        plan_times_s: (M,) its times (s), or None.
+    """
+
+    t_s: float
+    waypoints_m: np.ndarray
+    status: PlanStatus
+    plan_points_m: np.ndarray | None = None
+    plan_times_s: np.ndarray | None = None
+
+    @property
+    def timed(self) -> bool:
+        """The plan carries its own clock (``plan_points_m``, ``plan_times_s``)."""
+        return self.plan_times_s is not None
+
+
 @dataclass(frozen=True)
 class SimResult:
-    """A closed-loop run: ``channels`` (name -> array over ticks), ``summary``, and the plans flown."""
+    """A closed-loop run: ``channels`` (name -> array over ticks), ``summary``, the scenario and the plans flown."""
 
     summary: Summary
     channels: dict[str, np.ndarray]
-    scenario: Any                                    # uavcosim.scenario.Scenario
-    plans: tuple[dict[str, Any], ...] = ()           # {t_s, waypoints_m (N,2), status}
+    scenario: Scenario
+    plans: tuple[PlanRecord, ...] = ()
 
     @property
     def success(self) -> bool:

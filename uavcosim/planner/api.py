@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from uavcosim.errors import PlannerInputError
 from uavcosim.planner.backtrack import PlanStatus, extract_path
 from uavcosim.planner.intruders import MIN_TURN_RATE_RPS
 from uavcosim.planner.kinematic import (
@@ -21,15 +22,12 @@ from uavcosim.planner.kinematic import (
     extract_kinematic,
     kinematic_terminal_values,
     solve_kinematic,
-    solve_kinematic_pi,
     static_masks,
 )
 from uavcosim.planner.mdp import (
     Model,
     heading_to_action,
     solve_fast,
-    solve_fast_heading,
-    solve_policy_iteration,
     terminal_values,
 )
 from uavcosim.planner.occupancy import (
@@ -41,7 +39,8 @@ from uavcosim.planner.occupancy import (
     static_blocked,
 )
 from uavcosim.planner.primitives import build_primitives, min_turn_radius_m
-from uavcosim.scenario import PlannerModel, Scenario, Solver, TerminalValue
+from uavcosim.planner.solvers import solver_for
+from uavcosim.scenario import PlannerModel, Scenario, TerminalValue
 from uavcosim.world import rect_clearance
 
 __all__ = ["Planner", "PlanResult", "PlanStatus", "plan_scenario", "PlannerInputError"]
@@ -55,10 +54,6 @@ REUSE_POSITION_TOL_M = 1.0
 """Kinematic model: how far (m) an intruder or the target may be from where the solved MDP predicted it."""
 REUSE_VELOCITY_TOL_MPS = 0.1
 """Kinematic model: how far (m/s) an intruder's or the target's velocity may differ from the solved MDP's."""
-
-
-class PlannerInputError(ValueError):
-    """The planner was called with an invalid state (a non-finite position)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,6 +132,8 @@ class Planner:
         self._buffers = None if self.kinematic else (np.empty((self.n_layers, self.nx, self.ny)),
                                                      np.empty((sp.horizon_steps, self.nx, self.ny), dtype=np.int8))
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray, Any] | None = None  # (blocked, target_ij, terminal, sol)
+        self.layout = "lattice" if self.kinematic else "grid-heading" if sp.heading_in_state else "grid"
+        self.solver_used, self._solver = solver_for(self.layout, sp.solver.value)
         _warm_up()
         if self.kinematic:
             _warm_up_kinematic(self.prims)
@@ -162,19 +159,11 @@ class Planner:
         value, not on where the vehicle is: in a static world (no intruders, a still target) every replan poses
         the same MDP, so it is solved once and only the path is extracted again. Exact, not an approximation.
         """
-        sp = self.spec
         last = self._last
         if (last is not None and last[2] is model.terminal and np.array_equal(last[1], model.target_ij)
                 and np.array_equal(last[0], model.blocked)):
             return last[3], True
-        if self.kinematic:
-            sol = solve_kinematic_pi(model) if sp.solver is Solver.POLICY_ITERATION else solve_kinematic(model)
-        elif sp.heading_in_state:   # fast solver only: policy iteration has no heading-state variant
-            sol = solve_fast_heading(model)
-        elif sp.solver is Solver.POLICY_ITERATION:
-            sol = solve_policy_iteration(model)
-        else:
-            sol = solve_fast(model, out=self._buffers)
+        sol = self._solver(model, self._buffers)
         self._last = (model.blocked, model.target_ij, model.terminal, sol)
         return sol, False
 
@@ -189,8 +178,8 @@ class Planner:
             "cell_m": self.cell_m, "grid_size": [self.nx, self.ny], "forbidden_margin_m": self.margin_m,
             "intruder_radius_m": sp.safety_distance_m + 0.5 * math.sqrt(2.0) * self.cell_m,
             # heading_in_state has only the fast variant (policy iteration is not offered for it)
-            "solver_used": ("kinematic-" + sp.solver.value if self.kinematic else
-                            "fast-heading" if sp.heading_in_state else sp.solver.value),
+            "solver_used": ("kinematic-" + self.solver_used if self.kinematic else
+                            "fast-heading" if sp.heading_in_state else self.solver_used),
             "model": sp.model.value,
             **({"r_min_m": self.r_min_m, "headings": self.prims.n_headings} if self.kinematic else {}),
         }
@@ -262,11 +251,11 @@ class Planner:
         a0 = heading_to_action(uav_heading_rad)
         sol, reused = self._solve(model)
         t2 = time.perf_counter()
+        ext = extract_path(model, sol.value, sol.policy, (int(start[0]), int(start[1])), a0, sp.backtracking,
+                           heading_in_state=sp.heading_in_state)
         if sp.heading_in_state:
-            ext = extract_path(model, sol.value, sol.policy, (int(start[0]), int(start[1])), a0, sp.backtracking)
             value0, policy0 = sol.value[0, a0].copy(), sol.policy[0, a0].copy()
         else:
-            ext = extract_path(model, sol.value, sol.policy, (int(start[0]), int(start[1])), a0, sp.backtracking)
             value0, policy0 = sol.value[0].copy(), sol.policy[0].copy()
         t3 = time.perf_counter()
         n = len(ext.cells)

@@ -374,11 +374,12 @@ def _shortcut(blocked, target_ij, cells_i, cells_j, acts, n, a0, reached, out_i,
 
 def extract_path(model: Model, value: np.ndarray, policy: np.ndarray, start_ij: tuple[int, int],
                  start_action: int, backtracking: bool, max_steps: int | None = None,
-                 continuity: bool = True, shortcut: bool = True) -> Extraction:
+                 continuity: bool = True, shortcut: bool = True, *, heading_in_state: bool = False) -> Extraction:
     """Extract the path from ``start_ij`` at layer 0 (see the module docstring).
 
-    ``value`` (T+1, nx, ny) and ``policy`` (T, nx, ny), or with a heading axis after the layer axis
-    (T+1, 8, nx, ny) / (T, 8, nx, ny) when the heading is in the state. ``max_steps``: longest path in steps;
+    ``value`` (T+1, nx, ny) and ``policy`` (T, nx, ny), or, with ``heading_in_state``, with a heading axis after
+    the layer axis: (T+1, 8, nx, ny) / (T, 8, nx, ny) (the caller says which layout it solved; a shape that does
+    not match it is a ValueError). ``max_steps``: longest path in steps;
     default T + nx * ny (continue beyond the horizon with the terminal value as heuristic). Pass T to stop
     at the horizon. ``continuity``: check (1) (backtracking only). ``shortcut``: remove the detours a
     depth-first search leaves in its path (backtracking only; every shortcut keeps checks (1)-(3)).
@@ -394,8 +395,13 @@ def extract_path(model: Model, value: np.ndarray, policy: np.ndarray, start_ij: 
     pi = np.empty(steps + 1, dtype=np.int64)
     pj = np.empty(steps + 1, dtype=np.int64)
     pa = np.empty(steps + 1, dtype=np.int64)
-    val4 = value if value.ndim == 4 else value[:, None, :, :]
-    pol4 = policy if policy.ndim == 4 else policy[:, None, :, :]
+    want = 4 if heading_in_state else 3
+    if value.ndim != want or policy.ndim != want or (heading_in_state and (value.shape[1], policy.shape[1]) != (8, 8)):
+        raise ValueError(f"extract_path: heading_in_state={heading_in_state} needs value (T+1{', 8' * heading_in_state}"
+                         f", nx, ny) and policy (T{', 8' * heading_in_state}, nx, ny); got {value.shape}, "
+                         f"{policy.shape}")
+    val4 = value if heading_in_state else value[:, None, :, :]   # the kernels take one heading axis: H = 8 or 1
+    pol4 = policy if heading_in_state else policy[:, None, :, :]
     args = (np.ascontiguousarray(model.blocked), np.ascontiguousarray(model.target_ij, dtype=np.int64),
             np.ascontiguousarray(val4), model.p_forward, 0.5 * (1.0 - model.p_forward), model.reward_target,
             model.reward_obstacle, model.reward_step, model.discount)

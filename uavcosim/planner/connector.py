@@ -86,8 +86,8 @@ def _shapes(e: float, delta: float, r: float) -> list[list[tuple[float, float]]]
     When one arc delta -> 0 alone falls short of the line, on the side a straight along delta approaches it from,
     the shapes turn one way only: a straight along delta then the arc (the turn made late), and, for each
     fraction f of :data:`EARLY_TURN_FRACTIONS`, f of the turn at once, a straight at (1 - f) delta, then the rest
-    (the turn begun at once keeps nearer the measured position: a corner close ahead may allow only that). Otherwise the two-arc S-curve of
-    :func:`_segments`."""
+    (the turn begun at once keeps nearer the measured position: a corner close ahead may allow only that).
+    Otherwise the two-arc S-curve of :func:`_segments`."""
     if abs(math.sin(delta)) > 1e-6:
         y_arc = e + math.copysign(r * (1.0 - math.cos(delta)), delta)
         late = -y_arc / math.sin(delta)
@@ -155,9 +155,10 @@ def lattice_connectors(xy_m: np.ndarray, yaw_rad: float, cell_m: float, radius_m
                        grid_shape: tuple[int, int], lead_m: float = 0.0) -> list[Connector]:
     """Connectors from the pose (``xy_m`` m, ``yaw_rad`` rad) onto the lattice, the shortest first.
 
-    Candidates: the lattice heading nearest ``yaw_rad`` and :data:`NEIGHBOUR_HEADINGS` on either side, each with the :data:`NEIGHBOUR_LINES` lines of cell
-    centres along it on either side of where a single arc from ``yaw_rad`` onto that heading would end (a neighbouring
-    heading gives a connector that turns one way only, onto a plan that turns on that way). Those that land outside the grid (``grid_shape`` cells) or take longer than
+    Candidates: the lattice heading nearest ``yaw_rad`` and :data:`NEIGHBOUR_HEADINGS` on either side, each with
+    the :data:`NEIGHBOUR_LINES` lines of cell centres along it on either side of where a single arc from ``yaw_rad``
+    onto that heading would end (a neighbouring heading gives a connector that turns one way only, onto a plan that
+    turns on that way). Those that land outside the grid (``grid_shape`` cells) or take longer than
     :data:`CONNECTOR_MAX_S` are left out.
 
     Args:
@@ -238,6 +239,6 @@ def _add(out: list[Connector], lead_pts: np.ndarray, segs: list[tuple[float, flo
     seg_len = np.hypot(*np.diff(pts, axis=0).T)
     times = np.concatenate([[0.0], np.cumsum(seg_len)]) / speed_mps
     signs = [math.copysign(1.0, kap) for kap, _ in segs if kap != 0.0]
-    rev = sum(1 for a, b in zip(signs, signs[1:]) if a != b)
+    rev = sum(1 for a, b in zip(signs, signs[1:], strict=False) if a != b)
     radius = min((1.0 / abs(k) for k, _ in segs if k != 0.0), default=math.inf)
     out.append(Connector(pts, times, (cell[0], cell[1]), h, float(times[-1]), rev, radius))

@@ -37,6 +37,7 @@ import numba
 import numpy as np
 
 from uavcosim.airframe import G_MPS2
+from uavcosim.errors import FlatnessError
 
 __all__ = ["ReferenceStart", "RefSample", "RefSamples", "Reference", "build_reference", "FlatnessError",
            "eq27_profile", "eq33_peak_roll", "eq35_min_settling_time", "omega_from_settling_time",
@@ -56,10 +57,6 @@ FOLLOW_OMEGA_RPS = 0.4            # curvature feed-forward: natural frequency (r
 FOLLOW_ZETA = 0.8                 # ... and its damping
 FOLLOW_MIN_CHORD_M = 2.0          # waypoints closer than this to the previous one are dropped (a tangent from a
                                   # chord of a few cm, where a prefix joins its plan, would point anywhere)
-
-
-class FlatnessError(ValueError):
-    """Bad input to :func:`build_reference` (waypoints shape, non-finite values, non-positive speed...)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,11 +80,11 @@ class RefSample(NamedTuple):
     x_m: float
     y_m: float
     yaw_rad: float
-    yaw_rate: float
-    yaw_acc: float
+    yaw_rate_rps: float
+    yaw_acc_rps2: float
     roll_rad: float
-    roll_rate: float
-    roll_acc: float
+    roll_rate_rps: float
+    roll_acc_rps2: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,15 +95,15 @@ class RefSamples:
     x_m: np.ndarray
     y_m: np.ndarray
     yaw_rad: np.ndarray
-    yaw_rate: np.ndarray
-    yaw_acc: np.ndarray
+    yaw_rate_rps: np.ndarray
+    yaw_acc_rps2: np.ndarray
     roll_rad: np.ndarray
-    roll_rate: np.ndarray
-    roll_acc: np.ndarray
+    roll_rate_rps: np.ndarray
+    roll_acc_rps2: np.ndarray
 
 
 _CHUNK_ROWS = 64  # rows converted to lists at a time by Reference.sample (1.3 s of reference at 0.02 s)
-_COLS = ("x_m", "y_m", "yaw_rad", "yaw_rate", "yaw_acc", "roll_rad", "roll_rate", "roll_acc")
+_COLS = ("x_m", "y_m", "yaw_rad", "yaw_rate_rps", "yaw_acc_rps2", "roll_rad", "roll_rate_rps", "roll_acc_rps2")
 
 
 class Reference:
@@ -177,7 +174,7 @@ class Reference:
             d = (ts[after] - self.t_end_s) * self.speed_mps
             out["x_m"][after] = last[0] + d * math.cos(last[2])
             out["y_m"][after] = last[1] + d * math.sin(last[2])
-            for c in ("yaw_rate", "yaw_acc", "roll_rad", "roll_rate", "roll_acc"):
+            for c in ("yaw_rate_rps", "yaw_acc_rps2", "roll_rad", "roll_rate_rps", "roll_acc_rps2"):
                 out[c][after] = 0.0
         return RefSamples(t_s=ts, **out)
 

@@ -19,16 +19,21 @@ import numpy as np
 
 from uavcosim.airframe import G_MPS2
 from uavcosim.angles import wrap_pi
+from uavcosim.metrics import roll_reversals
 from uavcosim.planner.api import Planner, PlanStatus
 from uavcosim.planner.connector import lattice_connectors
 from uavcosim.planner.fallback import least_risk_path
-from uavcosim.planner.flatness import DEFAULT_ROLL_SETTLING_S, FOLLOW_MIN_CHORD_M, omega_from_settling_time, thin_polyline
+from uavcosim.planner.flatness import (
+    DEFAULT_ROLL_SETTLING_S,
+    FOLLOW_MIN_CHORD_M,
+    omega_from_settling_time,
+    thin_polyline,
+)
 from uavcosim.planner.grid_replanner import free_cell_centres, recovery_waypoints
 from uavcosim.planner.intruders import predict_tracks
 from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD
 from uavcosim.planner.protocol import Plan, ReferenceBuilder, Sensed, WorldView
 from uavcosim.scenario import Fallback, Scenario
-from uavcosim.metrics import roll_reversals
 from uavcosim.world import rect_clearance
 
 __all__ = ["LatticeReplanner", "COMMIT_TOLERANCE_M", "COMMIT_HEADING_TOLERANCE_RAD", "KEEP_SIDE_MARGIN_S",
@@ -202,9 +207,9 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
     state, which is then the prefix; the shortest :data:`CONNECTOR_TRIES` connectors clear of the intruders and the
     forbidden regions are planned from, and the plan that reaches the target first is flown, counting
     :data:`CONNECTOR_REVERSAL_PENALTY_S` per turn reversal over its first :data:`CONNECTOR_SCORE_S` and
-    :data:`CONNECTOR_TIGHT_PENALTY_S` for the tighter radius. When none gives a path, the planner starts from the measured state: its cell, with
-    the nearer of the two lattice headings around the measured one (the farther one when only that one finds a
-    path).
+    :data:`CONNECTOR_TIGHT_PENALTY_S` for the tighter radius. When none gives a path, the planner starts from the
+    measured state: its cell, with the nearer of the two lattice headings around the measured one (the farther one
+    when only that one finds a path).
     """
     if flown is not None and len(flown.landing_times_s) >= 1:
         lt = flown.landing_times_s

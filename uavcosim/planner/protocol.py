@@ -26,6 +26,7 @@ import numpy as np
 from uavcosim.errors import SetupError
 
 if TYPE_CHECKING:
+    from uavcosim.io.results import PlanRecord
     from uavcosim.planner.backtrack import PlanStatus
     from uavcosim.planner.flatness import Reference, ReferenceStart
     from uavcosim.scenario import Scenario
@@ -41,7 +42,7 @@ class Sensed:
     Attributes:
         t_s: time (s).
         xy_m: (2,) measured position (m), x north, y east.
-        yaw_rad: measured heading (rad), wrapped to [-pi, pi).
+        yaw_rad: measured heading (rad), wrapped to (-pi, pi].
         roll_rad: measured roll (rad), positive right wing down.
         yaw_rate_rps: heading rate (rad/s).
         roll_rate_rps: roll rate (rad/s).
@@ -113,16 +114,15 @@ class Plan:
     timed_times_s: np.ndarray | None = None
     result: Any = field(default=None, repr=False)
 
-    def record(self) -> dict[str, Any]:
-        """The entry of ``SimResult.plans`` for this plan.
+    def record(self) -> PlanRecord:
+        """The entry of ``SimResult.plans`` for this plan (without the planner's own, large, result).
 
         Returns:
-            ``{"t_s", "waypoints_m", "status"}`` plus ``plan_points_m`` and ``plan_times_s`` when timed.
+            The :class:`~uavcosim.io.results.PlanRecord`.
         """
-        rec: dict[str, Any] = {"t_s": self.t_s, "waypoints_m": self.waypoints_m, "status": str(self.status)}
-        if self.timed_points_m is not None:
-            rec.update(plan_points_m=self.timed_points_m, plan_times_s=self.timed_times_s)
-        return rec
+        from uavcosim.io.results import PlanRecord
+
+        return PlanRecord(self.t_s, self.waypoints_m, self.status, self.timed_points_m, self.timed_times_s)
 
 
 ReferenceBuilder = Callable[..., "Reference"]
@@ -194,12 +194,20 @@ def register_planner(name: str, entry_point: str | PlannerFactory, *, descriptio
 
 
 def unregister_planner(name: str) -> None:
-    """Remove a registered model (a test's toy planner); unknown names are ignored."""
+    """Remove a registered model (a test's toy planner); unknown names are ignored.
+
+    Args:
+        name: the model's name.
+    """
     _REGISTRY.pop(name, None)
 
 
 def planner_models() -> tuple[str, ...]:
-    """The registered planner model names, in registration order."""
+    """The registered planner model names.
+
+    Returns:
+        The names, in registration order.
+    """
     return tuple(_REGISTRY)
 
 

@@ -20,6 +20,7 @@ from uavcosim.plants.base import (
     SurfacePlant,
     VehicleState,
 )
+from uavcosim.plants.check import CHECK_RULES, check_plant
 from uavcosim.plants.registry import (
     PlantSpec,
     limits_of,
@@ -36,6 +37,8 @@ register_plant("simplified", "uavcosim.plants.simplified:from_scenario",
                description="the paper's simplified lateral model (Eq. 1-6), the cross-check plant")
 
 __all__ = [
+    "CHECK_RULES",
+    "check_plant",
     "AttitudeCommand",
     "AttitudePlant",
     "Command",

@@ -8,27 +8,17 @@ roll positive right wing down.
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
 from uavcosim.airframe import Airframe
+from uavcosim.errors import PlantDiverged, PlantSetupError, PlantStateError
 
-
-class PlantDiverged(RuntimeError):
-    """Raised by :meth:`Plant.step` when the physics leaves its valid envelope.
-
-    ``reason`` is a short human-readable text (NaN state, ground contact, stall, overspeed, ...).
-    """
-
-    def __init__(self, reason: str):
-        super().__init__(reason)
-        self.reason = reason
-
-
-class PlantSetupError(ValueError):
-    """A plant cannot be built or trimmed for the requested aircraft / condition (bad input)."""
+__all__ = ["InitialCondition", "VehicleState", "Command", "AttitudeCommand", "Limits", "ModelTerms", "CommandLevel",
+           "Plant", "SurfacePlant", "AttitudePlant", "PlantDiverged", "PlantSetupError", "PlantStateError"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,23 +35,39 @@ class InitialCondition:
 class VehicleState(NamedTuple):
     """True vehicle state as the plant reports it after a step (SI, radians).
 
+    Fields (frames as the module docstring: x north, y east, altitude up; angles from +x toward +y):
+
+    - ``t_s``: time since :meth:`Plant.reset` (s); 0 at reset, advanced by each step's ``dt_s``.
+    - ``x_m``, ``y_m``: local position north and east of the scenario's origin (m).
+    - ``altitude_m``: altitude above mean sea level (m).
+    - ``speed_mps``: true airspeed (m/s; no wind is modelled, so also the ground speed).
+    - ``course_rad``: direction of the horizontal velocity (rad), **wrapped to (-pi, pi]**.
+    - ``roll_rad``: bank phi (rad), positive right wing down; ``roll_rate_rps``: d(phi)/dt (rad/s).
+    - ``yaw_rad``: heading psi (rad), **wrapped to (-pi, pi]** on every plant (as
+      :func:`uavcosim.angles.wrap_pi`): it jumps by 2 pi when the vehicle turns through south, so take
+      differences of yaws with ``wrap_pi`` (the controller does) and ``numpy.unwrap`` a logged trace before
+      plotting it; ``yaw_rate_rps``: d(psi)/dt (rad/s), continuous.
+    - ``pitch_rad``: pitch theta (rad), positive nose up; ``pitch_rate_rps``: d(theta)/dt (rad/s); both 0 on a
+      plant that holds altitude by construction.
+    - ``climb_rate_mps``: d(altitude)/dt (m/s), 0 on such a plant.
+
     A NamedTuple rather than a dataclass: one is made per control tick, and its construction is a
     measurable part of the loop's cost.
     """
 
-    t_s: float
-    x_m: float
-    y_m: float
-    altitude_m: float
-    speed_mps: float          # true airspeed (no wind modelled)
-    course_rad: float         # direction of the horizontal velocity, from +x toward +y
-    roll_rad: float
-    roll_rate_rps: float      # d(phi)/dt
-    yaw_rad: float            # heading psi
-    yaw_rate_rps: float       # d(psi)/dt
-    pitch_rad: float = 0.0
-    pitch_rate_rps: float = 0.0
-    climb_rate_mps: float = 0.0
+    t_s: float                # s since reset
+    x_m: float                # m north
+    y_m: float                # m east
+    altitude_m: float         # m up
+    speed_mps: float          # m/s true airspeed (no wind modelled)
+    course_rad: float         # rad, direction of the horizontal velocity, wrapped to (-pi, pi]
+    roll_rad: float           # rad, phi, positive right wing down
+    roll_rate_rps: float      # rad/s, d(phi)/dt
+    yaw_rad: float            # rad, heading psi, wrapped to (-pi, pi]
+    yaw_rate_rps: float       # rad/s, d(psi)/dt
+    pitch_rad: float = 0.0    # rad, theta, positive nose up
+    pitch_rate_rps: float = 0.0   # rad/s, d(theta)/dt
+    climb_rate_mps: float = 0.0   # m/s, d(altitude)/dt
 
     @property
     def velocity_mps(self) -> np.ndarray:
@@ -153,23 +159,78 @@ class ModelTerms:
                 f"input_matrix={self.input_matrix.tolist()})")
 
 
-@runtime_checkable
-class Plant(Protocol):
-    """A vehicle the closed loop can fly.
+class CommandLevel(enum.StrEnum):
+    """What a plant takes each control period.
 
-    Use as a context manager (``with make_plant(...) as p:``) so that resources (JSBSim's static state)
-    are released on every path.
+    ``SURFACE``: a :class:`Command` of surface deflections (aileron and rudder from the PBC of Eq. 42, elevator and
+    throttle from the longitudinal holds); such a plant also gives the Eq. 5 model terms the PBC needs.
+    ``ATTITUDE``: an :class:`AttitudeCommand` of roll and yaw references; the plant closes its own loop (an
+    autopilot), so the loop runs no PBC and no holds for it.
     """
 
-    name: str                 # "jsbsim" or "simplified"
-    aircraft: str             # model name
-    airframe: Airframe | None  # the aircraft's data (mass, inertia, derivatives) when known
-    limits: Limits            # deflection limits the plant enforces
-    trim_command: Command     # trimmed elevator/throttle (feed-forward of the longitudinal holds)
+    SURFACE = "surface"
+    ATTITUDE = "attitude"
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeCommand:
+    """The references an attitude plant (an autopilot) tracks for one control period.
+
+    ``roll_rad`` positive right wing down; ``yaw_rad`` heading from +x toward +y, wrapped to (-pi, pi] as
+    :attr:`VehicleState.yaw_rad`;
+    ``roll_rate_rps`` and ``yaw_rate_rps`` their feed-forward rates; ``altitude_m`` and ``speed_mps`` the
+    scenario's hold values.
+    """
+
+    roll_rad: float
+    yaw_rad: float
+    roll_rate_rps: float
+    yaw_rate_rps: float
+    altitude_m: float
+    speed_mps: float
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """What every plant gives, whatever it takes: a vehicle the closed loop can fly.
+
+    Use as a context manager (``with make_plant(...) as p:``) so that resources (JSBSim's static state, a link)
+    are released on every path. ``step`` before ``reset`` and any call after ``close`` raise
+    :class:`~uavcosim.errors.PlantStateError`; ``close`` is idempotent; the states reported are
+    :class:`VehicleState` with yaw and course wrapped to (-pi, pi]. :func:`uavcosim.plants.check.check_plant`
+    checks the whole contract.
+    """
+
+    name: str                     # the registry name ("jsbsim", "simplified", ...)
+    aircraft: str                 # model name
+    command_level: CommandLevel   # what step() takes
 
     def reset(self, ic: InitialCondition) -> VehicleState:
         """Place (and trim) the vehicle at ``ic``; returns the state at t = 0."""
         ...
+
+    def step(self, cmd: Command | AttitudeCommand, dt_s: float) -> VehicleState:
+        """Hold ``cmd`` for ``dt_s`` seconds (one control period); raises :class:`PlantDiverged`."""
+        ...
+
+    def close(self) -> None: ...
+
+    def __enter__(self) -> Plant: ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+
+@runtime_checkable
+class SurfacePlant(Plant, Protocol):
+    """A plant driven by surface deflections (``command_level = CommandLevel.SURFACE``).
+
+    It enforces its deflection ``limits`` (Eq. 6), gives the trimmed elevator and throttle (feed-forward of the
+    longitudinal holds) and the lateral model terms of Eq. 5 for the PBC.
+    """
+
+    airframe: Airframe | None  # the aircraft's data (mass, inertia, derivatives) when known
+    limits: Limits             # deflection limits the plant enforces
+    trim_command: Command      # trimmed elevator/throttle (feed-forward of the longitudinal holds)
 
     def step(self, cmd: Command, dt_s: float) -> VehicleState:
         """Hold ``cmd`` for ``dt_s`` seconds (one control period); raises :class:`PlantDiverged`."""
@@ -179,8 +240,12 @@ class Plant(Protocol):
         """I, dF/dUpsilon_dot and M of Eq. 5 at ``state`` (for the PBC of Eq. 42)."""
         ...
 
-    def close(self) -> None: ...
 
-    def __enter__(self) -> Plant: ...
+@runtime_checkable
+class AttitudePlant(Plant, Protocol):
+    """A plant that takes roll and yaw references and closes its own loop (``command_level =
+    CommandLevel.ATTITUDE``): an autopilot, in SITL or in the air."""
 
-    def __exit__(self, *exc: object) -> None: ...
+    def step(self, cmd: AttitudeCommand, dt_s: float) -> VehicleState:
+        """Track ``cmd`` for ``dt_s`` seconds (one control period); raises :class:`PlantDiverged`."""
+        ...

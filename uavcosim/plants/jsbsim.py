@@ -37,24 +37,32 @@ import tempfile
 import warnings
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import jsbsim
 import numpy as np
 
 import uavcosim
 from uavcosim.airframe import Airframe
+from uavcosim.angles import wrap_pi
 from uavcosim.plants.base import (
     Command,
+    CommandLevel,
     InitialCondition,
     Limits,
     ModelTerms,
     PlantDiverged,
     PlantSetupError,
+    PlantStateError,
     VehicleState,
 )
 from uavcosim.plants.geo import LocalTangentPlane
 from uavcosim.plants.jsbsim_props import BOOK_PREFIX, FT_M, SLUGFT2_KGM2, P, Prop
 from uavcosim.plants.lateral import lateral_model_terms
+from uavcosim.plants.registry import limits_of
+
+if TYPE_CHECKING:
+    from uavcosim.scenario import Scenario
 
 DEFAULT_AIRCRAFT = "aerosonde"
 """The project's UAV (``aircraft/aerosonde``), Beard & McLain (2012) Appendix E."""
@@ -159,7 +167,17 @@ def surface_norms(cmd: Command, limits: Limits, scale: SurfaceScale) -> tuple[fl
 
 
 def parse_flightgear(spec: str) -> tuple[str, int]:
-    """``"HOST:PORT"``, ``"HOST"`` or ``":PORT"`` -> (host, port); loopback and 5550 by default."""
+    """Parse a FlightGear address.
+
+    Args:
+        spec: ``"HOST:PORT"``, ``"HOST"`` or ``":PORT"``.
+
+    Returns:
+        (host, port); loopback and 5550 by default.
+
+    Raises:
+        PlantSetupError: the port is not an integer in 1..65535 (also a ``ValueError``).
+    """
     host, _, port_s = spec.strip().rpartition(":") if ":" in spec else (spec.strip(), "", "")
     host = host or "127.0.0.1"
     if not port_s:
@@ -167,14 +185,25 @@ def parse_flightgear(spec: str) -> tuple[str, int]:
     try:
         port = int(port_s)
     except ValueError:
-        raise ValueError(f"flightgear {spec!r}: port {port_s!r} is not an integer") from None
+        raise PlantSetupError(f"flightgear {spec!r}: port {port_s!r} is not an integer") from None
     if not 0 < port < 65536:
-        raise ValueError(f"flightgear {spec!r}: port {port} is outside 1..65535")
+        raise PlantSetupError(f"flightgear {spec!r}: port {port} is outside 1..65535")
     return host, port
 
 
 def resolve_aircraft(name: str, aircraft_dir: Path) -> Path:
-    """The aircraft path JSBSim must use for ``name``: ``aircraft_dir`` or JSBSim's own aircraft/."""
+    """The aircraft path JSBSim must use for ``name``: ``aircraft_dir`` or JSBSim's own aircraft/.
+
+    Args:
+        name: the model name (``<name>/<name>.xml``), no path separators.
+        aircraft_dir: the project's aircraft directory, searched first.
+
+    Returns:
+        The directory that holds ``<name>/<name>.xml``.
+
+    Raises:
+        PlantSetupError: not a model name, or no such model in either place.
+    """
     if not name or any(c in name for c in "/\\") or name.startswith("."):
         raise PlantSetupError(f"aircraft {name!r}: not a model name")
     for base in (aircraft_dir, Path(jsbsim.get_default_root_dir()) / "aircraft"):
@@ -192,9 +221,26 @@ class JSBSimPlant:
     ``rate_hz`` is JSBSim's integration rate; :meth:`step` accepts only whole numbers of JSBSim
     steps. Divergence bounds: ``min_altitude_m`` above ground, ``max_alpha_rad``,
     ``max_speed_factor`` times the trim speed, roll beyond 85 deg or pitch beyond 60 deg.
+    ``step``/``model_terms`` before :meth:`reset`, and any call after :meth:`close`, raise
+    :class:`~uavcosim.errors.PlantStateError` (as on every plant). The applied deflections are not read back:
+    commands are saturated at ``limits`` in :func:`surface_norms` before JSBSim sees them.
+
+    Args:
+        aircraft: the model name (:func:`resolve_aircraft`); None for :data:`DEFAULT_AIRCRAFT`.
+        rate_hz: JSBSim's integration rate (Hz), > 0.
+        origin_lat_deg, origin_lon_deg: geodetic origin of the local frame (deg).
+        limits: the deflection limits of Eq. 6 (rad), > 0.
+        aircraft_dir: the project's aircraft directory (default :data:`PROJECT_AIRCRAFT_DIR`).
+        flightgear: ``HOST:PORT`` of a FlightGear native-FDM view, or None.
+        min_altitude_m, max_alpha_rad, max_speed_factor: the divergence bounds above.
+
+    Raises:
+        PlantSetupError: a non-positive rate or limit, an unknown or unloadable aircraft, a bad FlightGear
+            address or one JSBSim refuses.
     """
 
     name = "jsbsim"
+    command_level = CommandLevel.SURFACE
 
     def __init__(
         self,
@@ -211,9 +257,9 @@ class JSBSimPlant:
         max_speed_factor: float = 2.0,
     ):
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
-            raise ValueError(f"rate_hz {rate_hz}: must be a positive number")
-        if limits.max_aileron_rad <= 0.0 or limits.max_rudder_rad <= 0.0:
-            raise ValueError(f"limits {limits}: deflection limits must be positive")
+            raise PlantSetupError(f"jsbsim plant: rate_hz {rate_hz}: must be a positive number")
+        if not (limits.max_aileron_rad > 0.0 and limits.max_rudder_rad > 0.0):
+            raise PlantSetupError(f"jsbsim plant: limits {limits}: deflection limits must be positive")
         self.aircraft = aircraft or DEFAULT_AIRCRAFT
         self.rate_hz = float(rate_hz)
         self.limits = limits
@@ -223,28 +269,37 @@ class JSBSimPlant:
         self.trim_command = Command(0.0, 0.0, 0.0, 0.0)
         self.trim_alpha_rad = math.nan
         self.trim_mode = ""
-        self.geo = LocalTangentPlane(origin_lat_deg, origin_lon_deg)
+        try:
+            self.geo = LocalTangentPlane(origin_lat_deg, origin_lon_deg)
+        except ValueError as exc:
+            raise PlantSetupError(f"jsbsim plant: {exc}") from exc
         self._fdm = None
         self._tmp: tempfile.TemporaryDirectory | None = None
         self._ic: InitialCondition | None = None
         self._dxy = (0.0, 0.0)  # IC round-off correction, set at reset
 
         adir = Path(aircraft_dir) if aircraft_dir is not None else PROJECT_AIRCRAFT_DIR
-        path = resolve_aircraft(self.aircraft, adir)
+        self._path = resolve_aircraft(self.aircraft, adir)
+        self._flightgear_spec = flightgear
+        # the model's own <output> files (c172x opens a CSV even with output disabled) go to a temp dir
+        self._tmp = tempfile.TemporaryDirectory(prefix="uavcosim-jsbsim-")
+        self._used = False  # an FGFDMExec that has been reset once is rebuilt at the next reset (see reset)
+        self._load()
+
+    def _load(self) -> None:
+        """Build the FGFDMExec and load the model (the constructor, and :meth:`reset` after the first one)."""
         _install_log_bridge()
         jsbsim.FGJSBBase().debug_lvl = 0  # JSBSim's static console level: no start-up banner
         fdm = jsbsim.FGFDMExec(jsbsim.get_default_root_dir())
         fdm.set_debug_level(0)
-        fdm.set_aircraft_path(str(path))
-        # the model's own <output> files (c172x opens a CSV even with output disabled) go to a temp dir
-        self._tmp = tempfile.TemporaryDirectory(prefix="uavcosim-jsbsim-")
+        fdm.set_aircraft_path(str(self._path))
         fdm.set_output_path(self._tmp.name)
         try:
             ok = fdm.load_model(self.aircraft)
         except jsbsim.BaseError as exc:
             raise PlantSetupError(f"aircraft {self.aircraft!r}: JSBSim could not load it: {exc}") from exc
         if not ok:
-            raise PlantSetupError(f"aircraft {self.aircraft!r}: JSBSim could not load {path / self.aircraft}")
+            raise PlantSetupError(f"aircraft {self.aircraft!r}: JSBSim could not load {self._path / self.aircraft}")
         self._fdm = fdm
         fdm.set_dt(1.0 / self.rate_hz)
         self._pm = fdm.get_property_manager()
@@ -256,8 +311,8 @@ class JSBSimPlant:
         )
         self.airframe: Airframe | None = self._airframe_from_model()
         self.airframe_source = "model" if self.airframe is not None else "none"
-        if flightgear is not None:
-            self._setup_flightgear(flightgear)
+        if self._flightgear_spec is not None:
+            self._setup_flightgear(self._flightgear_spec)
         else:
             fdm.disable_output()  # no files from the model's own <output> directives
         n = self._node
@@ -290,10 +345,25 @@ class JSBSimPlant:
         """Read ``prop`` in SI."""
         return prop.to_si(self._node(prop).get_double_value())
 
+    def _misuse(self, what: str) -> PlantStateError:
+        """The :class:`PlantStateError` for ``what`` called before reset or after close."""
+        when = "after close() (the plant is closed)" if self._fdm is None else "before reset()"
+        return PlantStateError(f"jsbsim plant ({self.aircraft!r}): {what} {when}")
+
     def read(self, prop: Prop) -> float:
-        """The current value of a catalog property in SI (diagnostics and tests)."""
+        """The current value of a catalog property in SI (diagnostics and tests).
+
+        Args:
+            prop: a property of :mod:`.jsbsim_props`.
+
+        Returns:
+            Its value in SI units.
+
+        Raises:
+            PlantStateError: the plant is closed.
+        """
         if self._fdm is None:
-            raise PlantSetupError(f"aircraft {self.aircraft!r}: plant is closed")
+            raise self._misuse("read()")
         return self._get(prop)
 
     def _set(self, prop: Prop, value_si: float) -> None:
@@ -350,10 +420,29 @@ class JSBSimPlant:
 
         JSBSim's full trim (mode 1) is tried first, then the longitudinal trim (mode 0): a
         symmetric model without propeller torque (the aerosonde) needs only the latter, and JSBSim's
-        full trim does not converge for its very small inertias away from the equator.
+        full trim does not converge for its very small inertias away from the equator. Every reset after the
+        first rebuilds JSBSim's FGFDMExec (a few ms; a shipped model is identified again), so that a reset flies
+        exactly as the first reset of a new plant.
+
+        Args:
+            ic: position (m), heading (rad, any value: the state reports it wrapped), speed (m/s), altitude (m).
+
+        Returns:
+            The state at t = 0.
+
+        Raises:
+            PlantSetupError: the aircraft cannot be trimmed at ``ic`` (the plant then stays un-reset).
+            PlantStateError: the plant is closed.
         """
         if self._fdm is None:
-            raise PlantSetupError(f"aircraft {self.aircraft!r}: plant is closed")
+            raise self._misuse("reset()")
+        self._ic = None  # a failed reset leaves the plant un-reset, not in the half-placed state
+        if self._used:
+            # JSBSim's initial-condition object keeps the last run's velocities (and a round-off wind); trimming
+            # from them lands ~1e-15 away from a fresh model's trim. A rebuilt FGFDMExec (a few ms) makes every
+            # reset fly exactly as the first reset of a new plant (check_plant's determinism rule).
+            self._load()
+        self._used = True
         if not (ic.speed_mps > 0.0 and ic.altitude_m > self.min_altitude_m):
             raise PlantSetupError(
                 f"aircraft {self.aircraft!r}: cannot trim at speed {ic.speed_mps} m/s, altitude "
@@ -391,7 +480,6 @@ class JSBSimPlant:
         self._dxy = (0.0, 0.0)
         x0, y0 = self.geo.to_local(self._r[1].get_double_value(), self._r[2].get_double_value())
         self._dxy = (ic.x_m - x0, ic.y_m - y0)
-        self._yaw_prev = ic.heading_rad
         self._max_speed_mps = self.max_speed_factor * ic.speed_mps
         return self._read_state()
 
@@ -423,7 +511,18 @@ class JSBSimPlant:
         limits) have settled. Control derivatives are per project command radian (they include the
         model's FCS gain), as the PBC's M needs them. Longitudinal values complete the dataclass:
         c_l_0/c_m_0 from the trim point, c_d_p = c_d at trim. See docs/jsbsim-plant.md.
+
+        Args:
+            ic: the condition the plant was just trimmed at.
+
+        Returns:
+            The identified :class:`Airframe`.
+
+        Raises:
+            PlantStateError: the plant is closed.
         """
+        if self._fdm is None:
+            raise self._misuse("identify_airframe()")
         fdm = self._fdm
         lat, lon = self.geo.to_geodetic(ic.x_m, ic.y_m)
         alpha_t = self._get(P.ALPHA)
@@ -536,14 +635,28 @@ class JSBSimPlant:
         return all(math.isfinite(v) for v in vals) and abs(self._get(P.PHI)) < math.radians(5.0)
 
     def step(self, cmd: Command, dt_s: float) -> VehicleState:
-        """Hold ``cmd`` for ``dt_s`` (a whole number of JSBSim steps) and return the new state."""
+        """Hold ``cmd`` for ``dt_s`` and return the new state.
+
+        Args:
+            cmd: the surface commands (rad; aileron and rudder saturated at ``limits``, elevator at its full
+                scale) and throttle (0..1).
+            dt_s: the control period (s), a whole number of JSBSim steps of ``1 / rate_hz``.
+
+        Returns:
+            The state at ``t + dt_s``.
+
+        Raises:
+            PlantDiverged: the vehicle left the envelope (NaN, ground, stall, overspeed, attitude upset).
+            PlantSetupError: ``dt_s`` is not a whole number of JSBSim steps (also a ``ValueError``).
+            PlantStateError: before :meth:`reset` or after :meth:`close`.
+        """
         if self._ic is None:
-            raise PlantSetupError(f"aircraft {self.aircraft!r}: step() before reset()")
+            raise self._misuse("step()")
         steps_f = dt_s * self.rate_hz
         steps = round(steps_f)
         if steps < 1 or abs(steps_f - steps) > 1e-6 * max(1.0, steps_f):
-            raise ValueError(
-                f"dt_s {dt_s} s is not a whole number of JSBSim steps of {1.0 / self.rate_hz:g} s "
+            raise PlantSetupError(
+                f"jsbsim plant: dt_s {dt_s} s is not a whole number of JSBSim steps of {1.0 / self.rate_hz:g} s "
                 f"(rate {self.rate_hz:g} Hz)"
             )
         a, e, r, t = surface_norms(cmd, self.limits, self.scale)
@@ -564,16 +677,19 @@ class JSBSimPlant:
         x, y = self.geo.to_local(lat, lon)
         x += self._dxy[0]
         y += self._dxy[1]
-        # continuous yaw: unwrap JSBSim's psi (0..2 pi) against the previous sample
-        yaw = self._yaw_prev + ((psi - self._yaw_prev + math.pi) % (2.0 * math.pi) - math.pi)
-        self._yaw_prev = yaw
+        # the project's convention (VehicleState): yaw and course wrapped to (-pi, pi]; JSBSim's psi is in
+        # [0, 2 pi), so the common case is exact (no rounding of a value already in range)
+        yaw = psi if -math.pi < psi <= math.pi else wrap_pi(psi)
+        course = math.atan2(ve, vn)
+        if course == -math.pi:  # atan2(-0.0, vn < 0)
+            course = math.pi
         state = VehicleState(
             t_s=t - self._t0,
             x_m=x,
             y_m=y,
             altitude_m=h * FT_M,
             speed_mps=vt * FT_M,
-            course_rad=math.atan2(ve, vn),
+            course_rad=course,
             roll_rad=phi,
             roll_rate_rps=phidot,
             yaw_rad=yaw,
@@ -625,33 +741,62 @@ class JSBSimPlant:
         Zero sideslip is Appendix A's own assumption (beta = 0) and the simplified plant's choice too: if the
         controller also cancelled the weathercock moment C_n_beta*beta, a weaker real weathercock would leave
         the nose unheld (docs/pbc.md). :meth:`exact_model_terms` includes JSBSim's measured sideslip.
+
+        Args:
+            state: the state the terms are evaluated at (roll, rates, speed); q-bar is JSBSim's current one.
+
+        Returns:
+            :class:`ModelTerms`.
+
+        Raises:
+            PlantStateError: before :meth:`reset` or after :meth:`close`.
         """
+        if self._ic is None:
+            raise self._misuse("model_terms()")
         return self._terms(state, 0.0)
 
     def exact_model_terms(self, state: VehicleState) -> ModelTerms:
-        """Eq. 5 terms with the sideslip JSBSim has now (what JSBSim's own accelerations follow)."""
+        """Eq. 5 terms with the sideslip JSBSim has now (what JSBSim's own accelerations follow).
+
+        Args:
+            state: the state the terms are evaluated at.
+
+        Returns:
+            :class:`ModelTerms`.
+
+        Raises:
+            PlantStateError: before :meth:`reset` or after :meth:`close`.
+        """
+        if self._ic is None:
+            raise self._misuse("exact_model_terms()")
         return self._terms(state, self._beta.get_double_value())
 
     def _terms(self, state: VehicleState, sideslip_rad: float) -> ModelTerms:
         """The airframe is the model's own (``aero/book/*``) or, for JSBSim's shipped models, identified at
-        :meth:`reset` (:meth:`identify_airframe`); before that first reset such a plant raises
-        ``NotImplementedError``. See docs/jsbsim-plant.md."""
-        if self.airframe is None:
-            raise NotImplementedError(
-                f"aircraft {self.aircraft!r}: no aero/book/* data in the model and not identified yet "
-                "(call reset first), so no Eq. 5 model terms"
-            )
+        :meth:`reset` (:meth:`identify_airframe`), which the callers have checked. See docs/jsbsim-plant.md."""
+        if self.airframe is None:  # not reachable after a successful reset
+            raise self._misuse("model_terms()")
         return lateral_model_terms(self.airframe, state.roll_rad, state.roll_rate_rps, state.yaw_rate_rps,
                                    sideslip_rad, state.speed_mps, self._rho.get_double_value() * _RHO_SI)
 
     def bare_steps(self, n: int) -> None:
-        """Advance JSBSim ``n`` steps holding the current commands (benchmark of bare stepping)."""
+        """Advance JSBSim ``n`` steps holding the current commands (benchmark of bare stepping).
+
+        Args:
+            n: the number of JSBSim steps.
+
+        Raises:
+            PlantStateError: before :meth:`reset` or after :meth:`close`.
+        """
+        if self._ic is None:
+            raise self._misuse("bare_steps()")
         run = self._fdm.run
         for _ in range(n):
             run()
 
     def close(self) -> None:
-        """Release the FGFDMExec (JSBSim holds static state); safe to call more than once."""
+        """Release the FGFDMExec (JSBSim holds static state); safe to call more than once. Every later call
+        except ``close`` raises :class:`PlantStateError`."""
         self._w_cmd = ()
         self._r = ()
         self._beta = self._rho = None
@@ -681,3 +826,21 @@ def _book_name(field_name: str) -> str:
     head, _, rest = field_name[2:].partition("_")
     head = head.upper() if head in ("l", "d", "y") else head
     return f"C_{head}_{rest}"
+
+
+def from_scenario(sc: Scenario, flightgear: str | None = None) -> JSBSimPlant:
+    """The registry's factory (:func:`uavcosim.plants.make_plant`): the scenario's aircraft at
+    ``sc.plant.rate_hz``, its geodetic origin and its deflection limits.
+
+    Args:
+        sc: the scenario.
+        flightgear: ``HOST:PORT`` of a FlightGear view fed by JSBSim's native output, or None.
+
+    Returns:
+        The plant, not yet reset.
+
+    Raises:
+        PlantSetupError: the aircraft cannot be loaded.
+    """
+    return JSBSimPlant(aircraft=sc.uav.aircraft, rate_hz=sc.plant.rate_hz, origin_lat_deg=sc.plant.origin_lat_deg,
+                       origin_lon_deg=sc.plant.origin_lon_deg, limits=limits_of(sc), flightgear=flightgear)

@@ -39,6 +39,9 @@ class PlantSpec:
     def factory(self) -> PlantFactory:
         """The factory callable (imports the entry point's module the first time).
 
+        Returns:
+            ``factory(scenario, **options) -> Plant``.
+
         Raises:
             SetupError: the entry point cannot be imported or is not callable.
         """
@@ -87,17 +90,31 @@ def register_plant(name: str, entry_point: str | PlantFactory, *, description: s
 
 
 def unregister_plant(name: str) -> None:
-    """Remove a registered kind (a test's toy plant); unknown names are ignored."""
+    """Remove a registered kind (a test's toy plant); unknown names are ignored.
+
+    Args:
+        name: the kind's name.
+    """
     _REGISTRY.pop(name, None)
 
 
 def plant_kinds() -> tuple[str, ...]:
-    """The registered plant kinds, in registration order."""
+    """The registered plant kinds.
+
+    Returns:
+        The names, in registration order.
+    """
     return tuple(_REGISTRY)
 
 
 def plant_spec(name: str) -> PlantSpec:
     """The :class:`PlantSpec` of ``name``.
+
+    Args:
+        name: a plant kind.
+
+    Returns:
+        Its spec.
 
     Raises:
         SetupError: no kind of that name is registered (the message lists the known ones).

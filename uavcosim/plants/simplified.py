@@ -21,22 +21,30 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
 from uavcosim.airframe import AEROSONDE, G_MPS2, Airframe
 from uavcosim.angles import wrap_pi
+from uavcosim.errors import InputError, SetupError
 from uavcosim.plants.base import (
     Command,
+    CommandLevel,
     InitialCondition,
     Limits,
     ModelTerms,
     PlantDiverged,
     PlantSetupError,
+    PlantStateError,
     VehicleState,
 )
 from uavcosim.plants.lateral import airframe_constants, lateral_model_terms, terms_core
+from uavcosim.plants.registry import limits_of
+
+if TYPE_CHECKING:
+    from uavcosim.scenario import Scenario
 
 __all__ = ["SimplifiedParams", "simplified_dynamics", "SimplifiedPlant", "MAX_ROLL_RAD",
            "STATE_NAMES"]
@@ -129,14 +137,26 @@ def simplified_dynamics(t: float, x: np.ndarray, u: np.ndarray, params: Simplifi
 
 
 class SimplifiedPlant:
-    """Fixed-step RK4 integration of :func:`simplified_dynamics`, implementing the ``Plant`` protocol.
+    """Fixed-step RK4 integration of :func:`simplified_dynamics`, implementing the ``SurfacePlant`` protocol.
 
-    ``rate_hz`` is the integration rate: ``step(cmd, dt_s)`` takes ``dt_s * rate_hz`` substeps, which must be
-    an integer (ValueError otherwise, as the integer rate ratios of docs/architecture.md). ``rho_kgpm3`` None uses the
-    airframe's density. The command is held (zero-order hold) over the step and saturated to ``limits``.
+    ``step(cmd, dt_s)`` takes ``dt_s * rate_hz`` substeps, which must be an integer (the integer rate ratios of
+    docs/architecture.md). The command is held (zero-order hold) over the step and saturated to ``limits``.
+    The applied deflections are not observable; saturation shows as identical states for any command beyond the
+    limits. ``step``/``model_terms`` before :meth:`reset`, and any call after :meth:`close`, raise
+    :class:`~uavcosim.errors.PlantStateError` (as on every plant; :func:`uavcosim.plants.check.check_plant`).
+
+    Args:
+        airframe: the aircraft's data (the aerosonde of Beard & McLain by default).
+        rate_hz: the RK4 integration rate (Hz), > 0.
+        limits: the deflection limits of Eq. 6 (rad), > 0.
+        rho_kgpm3: air density (kg/m^3), > 0; None uses the airframe's.
+
+    Raises:
+        PlantSetupError: a non-positive or non-finite rate, a non-positive limit or density.
     """
 
     name = "simplified"
+    command_level = CommandLevel.SURFACE
 
     def __init__(self, airframe: Airframe = AEROSONDE, rate_hz: float = 200.0,
                  limits: Limits = Limits(math.radians(25.0), math.radians(30.0)),  # noqa: B008 (frozen)
@@ -158,10 +178,29 @@ class SimplifiedPlant:
         self._x: np.ndarray | None = None
         self._t = 0.0
         self._altitude = 0.0
+        self._closed = False
+
+    def _misuse(self, what: str) -> PlantStateError:
+        """The :class:`PlantStateError` for ``what`` called before reset or after close."""
+        when = "after close()" if self._closed else "before reset()"
+        return PlantStateError(f"simplified plant ({self.aircraft}): {what} {when}")
 
     # -- protocol ----------------------------------------------------------------------------------------
     def reset(self, ic: InitialCondition) -> VehicleState:
-        """Wings level, no rates, heading = course = ``ic.heading_rad`` at ``ic``'s position; t = 0."""
+        """Wings level, no rates, heading = course = ``ic.heading_rad`` at ``ic``'s position; t = 0.
+
+        Args:
+            ic: the initial condition; speed and altitude are then held constant by construction.
+
+        Returns:
+            The state at t = 0 (yaw and course wrapped to (-pi, pi]).
+
+        Raises:
+            PlantSetupError: a speed below 1 m/s or non-finite.
+            PlantStateError: the plant is closed.
+        """
+        if self._closed:
+            raise self._misuse("reset()")
         if not (math.isfinite(ic.speed_mps) and ic.speed_mps >= 1.0):
             raise PlantSetupError(f"simplified plant: speed must be >= 1 m/s, got {ic.speed_mps!r}")
         self._params = SimplifiedParams(self.airframe, float(ic.speed_mps), self.rho_kgpm3, self.limits)
@@ -172,14 +211,27 @@ class SimplifiedPlant:
         return self._state()
 
     def step(self, cmd: Command, dt_s: float) -> VehicleState:
-        """Hold ``cmd`` (saturated, Eq. 6) for ``dt_s`` seconds with RK4 substeps at ``rate_hz``."""
+        """Hold ``cmd`` (saturated, Eq. 6) for ``dt_s`` seconds with RK4 substeps at ``rate_hz``.
+
+        Args:
+            cmd: aileron and rudder (rad; elevator and throttle are ignored), saturated to ``limits``.
+            dt_s: the control period (s), a whole number of ``1 / rate_hz`` substeps.
+
+        Returns:
+            The state at ``t + dt_s``.
+
+        Raises:
+            PlantDiverged: a non-finite command or state, or |roll| beyond :data:`MAX_ROLL_RAD`.
+            PlantSetupError: ``dt_s`` is not a whole number of substeps (also a ``ValueError``).
+            PlantStateError: before :meth:`reset` or after :meth:`close`.
+        """
         if self._x is None or self._params is None:
-            raise RuntimeError("simplified plant: reset() must be called before step()")
+            raise self._misuse("step()")
         n_f = dt_s * self.rate_hz
         n = int(round(n_f))
         if n < 1 or abs(n_f - n) > 1e-9 * max(1.0, n_f):
-            raise ValueError(f"simplified plant: dt_s={dt_s!r} is not an integer number of {1.0 / self.rate_hz:g} s "
-                             f"substeps (rate {self.rate_hz:g} Hz)")
+            raise PlantSetupError(f"simplified plant: dt_s={dt_s!r} is not an integer number of "
+                                  f"{1.0 / self.rate_hz:g} s substeps (rate {self.rate_hz:g} Hz)")
         da, dr = _saturate(float(cmd.aileron_rad), float(cmd.rudder_rad), self.limits)
         if not (math.isfinite(da) and math.isfinite(dr)):
             raise PlantDiverged(f"non-finite command aileron={cmd.aileron_rad!r} rudder={cmd.rudder_rad!r}")
@@ -202,18 +254,44 @@ class SimplifiedPlant:
         toward the velocity; the controller should not cancel it (cancelling it exactly makes the yaw loop
         depend on knowing C_n_beta precisely: with 30 % error and the default yaw gain the nose diverges from
         the velocity, see ``docs/pbc.md``). :meth:`exact_model_terms` gives the terms the plant integrates.
+
+        Args:
+            state: the state the terms are evaluated at (roll, rates, speed).
+
+        Returns:
+            :class:`ModelTerms`.
+
+        Raises:
+            PlantStateError: before :meth:`reset` or after :meth:`close`.
         """
+        if self._x is None:
+            raise self._misuse("model_terms()")
         return lateral_model_terms(self.airframe, state.roll_rad, state.roll_rate_rps, state.yaw_rate_rps, 0.0,
                                    state.speed_mps, self.rho_kgpm3)
 
     def exact_model_terms(self, state: VehicleState) -> ModelTerms:
-        """Eq. 5 terms exactly as the plant integrates them (sideslip = wrap(course - yaw))."""
+        """Eq. 5 terms exactly as the plant integrates them (sideslip = wrap(course - yaw)).
+
+        Args:
+            state: the state the terms are evaluated at.
+
+        Returns:
+            :class:`ModelTerms`.
+
+        Raises:
+            PlantStateError: before :meth:`reset` or after :meth:`close`.
+        """
+        if self._x is None:
+            raise self._misuse("exact_model_terms()")
         beta = wrap_pi(state.course_rad - state.yaw_rad)
         return lateral_model_terms(self.airframe, state.roll_rad, state.roll_rate_rps, state.yaw_rate_rps, beta,
                                    state.speed_mps, self.rho_kgpm3)
 
     def close(self) -> None:
+        """End the plant: every later call raises :class:`PlantStateError`; closing again does nothing."""
         self._x = None
+        self._params = None
+        self._closed = True
 
     def __enter__(self) -> SimplifiedPlant:
         return self
@@ -224,26 +302,62 @@ class SimplifiedPlant:
     # -- internals ---------------------------------------------------------------------------------------
     @property
     def raw_state(self) -> np.ndarray:
-        """A copy of the 7-state (see :data:`STATE_NAMES`)."""
+        """A copy of the 7-state (see :data:`STATE_NAMES`); yaw and course as integrated (not wrapped).
+
+        Raises:
+            PlantStateError: before :meth:`reset` or after :meth:`close`.
+        """
         if self._x is None:
-            raise RuntimeError("simplified plant: not reset")
+            raise self._misuse("raw_state")
         return self._x.copy()
 
     def set_raw_state(self, x: np.ndarray) -> VehicleState:
-        """Set the 7-state directly (tests and analyses: e.g. start in a steady turn)."""
+        """Set the 7-state directly (tests and analyses: e.g. start in a steady turn).
+
+        Args:
+            x: the 7-state (:data:`STATE_NAMES`; SI, rad).
+
+        Returns:
+            The state it reports (yaw and course wrapped), at the current t.
+
+        Raises:
+            InputError: ``x`` is not 7 finite numbers (also a ``ValueError``).
+            PlantStateError: before :meth:`reset` or after :meth:`close`.
+        """
         if self._params is None:
-            raise RuntimeError("simplified plant: reset() must be called first")
+            raise self._misuse("set_raw_state()")
         x = np.asarray(x, dtype=float)
         if x.shape != (7,) or not np.all(np.isfinite(x)):
-            raise ValueError(f"simplified plant: state must be 7 finite numbers, got {x!r}")
+            raise InputError(f"simplified plant: state must be 7 finite numbers, got {x!r}")
         self._x = x.copy()
         return self._state()
 
     def _state(self) -> VehicleState:
         if self._x is None or self._params is None:
-            raise RuntimeError("simplified plant: not reset")
+            raise self._misuse("state")
         x = self._x
         return VehicleState(t_s=self._t, x_m=float(x[0]), y_m=float(x[1]), altitude_m=self._altitude,
                             speed_mps=self._params.speed_mps, course_rad=wrap_pi(float(x[2])),
                             roll_rad=float(x[3]), roll_rate_rps=float(x[4]), yaw_rad=wrap_pi(float(x[5])),
                             yaw_rate_rps=float(x[6]))
+
+
+def from_scenario(sc: Scenario, **options: object) -> SimplifiedPlant:
+    """The registry's factory (:func:`uavcosim.plants.make_plant`): the simplified plant at ``sc.plant.rate_hz``
+    with the scenario's deflection limits.
+
+    Args:
+        sc: the scenario.
+        **options: none are taken (a FlightGear view needs the JSBSim plant).
+
+    Returns:
+        The plant, not yet reset.
+
+    Raises:
+        SetupError: an option was given.
+    """
+    if options:
+        what = "--flightgear needs the JSBSim plant" if "flightgear" in options else \
+            f"the simplified plant takes no options, got {sorted(options)}"
+        raise SetupError(what)
+    return SimplifiedPlant(rate_hz=sc.plant.rate_hz, limits=limits_of(sc))
