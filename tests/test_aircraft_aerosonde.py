@@ -1,4 +1,4 @@
-"""aircraft/aerosonde/aerosonde.xml describes the same aircraft as uavcosim.airframe.AEROSONDE.
+"""uavcosim/aircraft/aerosonde/aerosonde.xml describes the same aircraft as uavcosim.airframe.AEROSONDE.
 
 The XML is parsed (not loaded through the plant), its JSBSim units converted back to SI with the
 catalog's factors, and compared with the book's numbers; then JSBSim's own view (inertia matrix,
@@ -66,7 +66,7 @@ def test_every_aerodynamic_derivative_matches_the_book(root):
         key = f"aero/book/C_{head.upper() if head in ('l', 'd', 'y') else head}_{rest}"
         assert declared[key] == getattr(AEROSONDE, name), key
     assert declared["aero/book/rho-kgpm3"] == AEROSONDE.rho_kgpm3
-    # book values not in airframe.py (shared/data/aerosonde-beard-mclain.md)
+    # book values not in airframe.py (docs/sources/aerosonde-beard-mclain.md)
     assert declared["aero/book/e"] == 0.9
     assert declared["aero/book/M"] == 50.0 and declared["aero/book/alpha0"] == 0.4712
     for zero in ("C_L_q", "C_D_q", "C_D_delta_e", "C_Y_0", "C_Y_p", "C_Y_r", "C_Y_delta_a", "C_ell_0", "C_n_0"):

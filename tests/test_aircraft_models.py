@@ -1,4 +1,4 @@
-"""Smoke over every model in aircraft/ plus JSBSim's c172x: trims level and flies 60 s straight and
+"""Smoke over every model in uavcosim/aircraft/ plus JSBSim's c172x: trims level and flies 60 s straight and
 level with the longitudinal holds within +-10 m and +-2 m/s (issue acceptance)."""
 
 from __future__ import annotations

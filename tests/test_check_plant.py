@@ -26,7 +26,7 @@ from uavcosim.plants.base import (
 from uavcosim.plants.check import CHECK_RULES, check_plant
 from uavcosim.plants.jsbsim import PROJECT_AIRCRAFT_DIR, JSBSimPlant
 
-SCENARIO = "scenarios/case1_static.toml"
+SCENARIO = "uavcosim/scenarios/case1_static.toml"
 MODELS = sorted(d.name for d in PROJECT_AIRCRAFT_DIR.iterdir() if (d / f"{d.name}.xml").is_file())
 SPEED = {"c172x": 50.0}   # JSBSim's shipped c172x at its own cruise speed (as tests/test_aircraft_models.py)
 

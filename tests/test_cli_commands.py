@@ -26,14 +26,14 @@ def test_version_and_help():
 
 def test_plan_flags_override_the_scenario(tmp_path):
     plain = tmp_path / "plain"
-    r = _run("plan", "scenarios/local_minimum.toml", "--out", str(plain), "--no-backtracking", "--no-plots",
+    r = _run("plan", "uavcosim/scenarios/local_minimum.toml", "--out", str(plain), "--no-backtracking", "--no-plots",
              "--model", "paper")
     assert r.returncode == 0, r.stderr
     doc = json.loads((plain / "plan.json").read_text())
     assert doc["reached_target"] is False and doc["status"] in ("oscillation", "stall")
     ctg = tmp_path / "ctg"
-    r = _run("plan", "scenarios/local_minimum.toml", "--out", str(ctg), "--no-backtracking", "--model", "paper",
-             "--terminal", "cost-to-go", "--solver", "policy-iteration")
+    r = _run("plan", "uavcosim/scenarios/local_minimum.toml", "--out", str(ctg), "--no-backtracking", "--model",
+             "paper", "--terminal", "cost-to-go", "--solver", "policy-iteration")
     assert r.returncode == 0, r.stderr
     doc = json.loads((ctg / "plan.json").read_text())
     assert doc["reached_target"] is True
@@ -46,7 +46,7 @@ def test_compare_writes_table_and_overlays(tmp_path):
     out = tmp_path / "cmp"
     # the paper model: its one plan from the start reaches (the kinematic model's, at this scenario's pinned 20-layer
     # horizon and zero terminal value, does not: it needs the replans; docs/planner.md)
-    r = _run("compare", "scenarios/local_minimum.toml", "--out", str(out), "--model", "paper")
+    r = _run("compare", "uavcosim/scenarios/local_minimum.toml", "--out", str(out), "--model", "paper")
     assert r.returncode == 0, r.stderr
     doc = json.loads((out / "compare.json").read_text())
     # measured 1.07 m, 0.63 deg, 0.06 deg over 32.6 s of common flight: about 2x margin on each
@@ -82,7 +82,7 @@ def test_bench_loop_quick(tmp_path):
 
 @pytest.mark.parametrize("flag", [["--flightgear", "localhost:99999"], ["--flightgear", "nohost"]])
 def test_bad_flightgear_flag_is_bad_input(tmp_path, flag, capsys):
-    rc = main(["run", "scenarios/case1_static.toml", "--out", str(tmp_path / "o"), *flag])
+    rc = main(["run", "uavcosim/scenarios/case1_static.toml", "--out", str(tmp_path / "o"), *flag])
     assert rc == 2
     err = capsys.readouterr().err.strip()
     assert "--flightgear" in err and "\n" not in err
@@ -95,7 +95,7 @@ def test_mavlink_stream_during_a_run(tmp_path):
     rx.settimeout(0.5)
     port = rx.getsockname()[1]
     sc = tmp_path / "short.toml"
-    sc.write_text(open("scenarios/case1_static.toml").read().replace("duration_s = 160.0", "duration_s = 2.0"))
+    sc.write_text(open("uavcosim/scenarios/case1_static.toml").read().replace("duration_s = 160.0", "duration_s = 2.0"))
     rc = main(["run", str(sc), "--plant", "simplified", "--out", str(tmp_path / "o"), "--no-plots", "--quiet",
                "--mavlink", f"udpout:127.0.0.1:{port}", "--mavlink-format", "actuators"])
     assert rc == 1  # 2 s is a timeout, and the outputs are written

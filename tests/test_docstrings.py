@@ -17,7 +17,10 @@ import pytest
 
 PUBLIC_MODULES = ("uavcosim", "uavcosim.sim", "uavcosim.plants", "uavcosim.plants.registry", "uavcosim.planner",
                   "uavcosim.planner.protocol", "uavcosim.planner.solvers", "uavcosim.scenario", "uavcosim.metrics",
-                  "uavcosim.compare", "uavcosim.errors")
+                  "uavcosim.compare", "uavcosim.errors", "uavcosim.resources",
+                  "uavcosim.jitcache", "uavcosim.io.export", "uavcosim.io.plots", "uavcosim.io.atomic",
+                  "uavcosim.io.run_record", "uavcosim.io.scenario_toml", "uavcosim.io.results",
+                  "uavcosim.io.plan_output")
 PROTOCOL_METHODS = {"reset", "step", "close", "model_terms", "plan", "review", "emit", "start", "command"}
 
 

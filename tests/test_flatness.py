@@ -176,7 +176,8 @@ def test_flat_consistency():
     ref = build_reference(w, 3.0, ReferenceStart(0.0, 0.0, 0.3, 0.05, 0.1, -0.05), V, PHI_MAX)
     s = dense(ref, dt=0.02)
     t = s.t_s
-    for f, fd, tol in ((s.roll_rad, s.roll_rate_rps, 2e-3), (s.yaw_rad, s.yaw_rate_rps, 1e-4), (s.yaw_rate_rps, s.yaw_acc_rps2, 2e-3)):
+    for f, fd, tol in ((s.roll_rad, s.roll_rate_rps, 2e-3), (s.yaw_rad, s.yaw_rate_rps, 1e-4),
+                       (s.yaw_rate_rps, s.yaw_acc_rps2, 2e-3)):
         np.testing.assert_allclose(np.gradient(f, t)[2:-2], fd[2:-2], atol=tol)
     # roll_acc_rps2 may jump where the guidance command does (finite, by design): compare forward differences
     np.testing.assert_allclose(np.diff(s.roll_rate_rps) / np.diff(t), s.roll_acc_rps2[:-1], rtol=0.1, atol=1e-2)

@@ -178,7 +178,7 @@ def test_tracker_rejects_bad_input():
 
 
 def test_estimator_on_the_turning_intruder_scenario_sees_the_turn_early():
-    sc = load_scenario("scenarios/turning_intruder.toml")
+    sc = load_scenario("uavcosim/scenarios/turning_intruder.toml")
     spec = sc.intruders[0]
     t_turn = spec.maneuvers[0].at_s
     ts, est, _ = fly(spec, 40.0, course_noise_deg=0.1, pos_noise_m=1.0, seed=sc.seed)
@@ -253,7 +253,7 @@ def test_an_arc_that_rolls_out_continues_on_its_tangent():
 
 
 def test_turning_intruder_scenario_loses_separation_unavoided_and_only_the_arc_sees_it_early():
-    sc = load_scenario("scenarios/turning_intruder.toml")
+    sc = load_scenario("uavcosim/scenarios/turning_intruder.toml")
     spec, t_turn = sc.intruders[0], sc.intruders[0].maneuvers[0].at_s
     u0 = np.asarray(sc.uav.position_m)
     u_vel = sc.uav.speed_mps * np.array([math.cos(sc.uav.heading_rad), math.sin(sc.uav.heading_rad)])

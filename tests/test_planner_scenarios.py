@@ -14,7 +14,7 @@ from uavcosim.planner.backtrack import PlanStatus
 from uavcosim.planner.occupancy import forbidden_margin_m
 from uavcosim.scenario import Solver, TerminalValue, load_scenario, replace
 
-SCEN = Path(__file__).resolve().parents[1] / "scenarios"
+SCEN = Path(__file__).resolve().parents[1] / "uavcosim" / "scenarios"
 
 
 def load(name: str):

@@ -56,7 +56,8 @@ class ToyAttitudePlant:
         x = s.x_m + s.speed_mps * math.cos(yaw) * dt_s
         y = s.y_m + s.speed_mps * math.sin(yaw) * dt_s
         self.steps += 1
-        self._s = VehicleState(s.t_s + dt_s, x, y, s.altitude_m, s.speed_mps, yaw, roll, roll_rate_rps, yaw, yaw_rate_rps)
+        self._s = VehicleState(s.t_s + dt_s, x, y, s.altitude_m, s.speed_mps, yaw, roll, roll_rate_rps, yaw,
+                               yaw_rate_rps)
         return self._s
 
     def close(self) -> None:

@@ -46,9 +46,9 @@ def test_every_scenario_loads_and_round_trips(path):
 
 
 def test_paper_cases_initial_conditions_table_2():
-    c1 = load_scenario("scenarios/case1_static.toml")
-    c2 = load_scenario("scenarios/case2_tracking.toml")
-    c3 = load_scenario("scenarios/case3_cluttered.toml")
+    c1 = load_scenario("uavcosim/scenarios/case1_static.toml")
+    c2 = load_scenario("uavcosim/scenarios/case2_tracking.toml")
+    c3 = load_scenario("uavcosim/scenarios/case3_cluttered.toml")
     assert (c1.uav.position_m, c1.uav.heading_deg, c1.target.position_m) == ((60, 300), 0, (2340, 300))
     assert (c2.uav.position_m, c2.uav.heading_deg) == ((30, 30), 45)
     assert math.hypot(*c2.target.velocity_mps) == pytest.approx(6.0)
@@ -60,7 +60,7 @@ def test_paper_cases_initial_conditions_table_2():
 
 
 def test_case2_intruder_would_pass_within_safety_distance_near_13s():
-    sc = load_scenario("scenarios/case2_tracking.toml")
+    sc = load_scenario("uavcosim/scenarios/case2_tracking.toml")
     h = math.radians(sc.uav.heading_deg)
     best = min((math.dist((sc.uav.position_m[0] + sc.uav.speed_mps * t * math.cos(h),
                            sc.uav.position_m[1] + sc.uav.speed_mps * t * math.sin(h)),
@@ -99,11 +99,15 @@ def test_replace_revalidates_and_supports_dotted_keys():
 
 
 def test_memory_estimate_is_cells_times_layers():
+    """The paper model's fast solver: value (8) + policy (1) + occupancy (4) bytes per cell and layer; the
+    kinematic model holds the new and the previous solution, 8 headings over T + D padded layers (D: the
+    primitives' longest span, 12 at 30 m/s, 25 deg and 30 m cells), and 40 bytes of occupancy and masks."""
     sc = parse_scenario({**MINIMAL, "grid": {"size": [100, 50]}, "planner": {"horizon_steps": 99, "model": "paper"}})
-    assert planner_memory_bytes(sc) == 100 * 50 * 100 * 10
-    # the kinematic model has the heading in the state: 8 times the states
+    assert planner_memory_bytes(sc) == 100 * 50 * 100 * (9 + 4)
     kin = parse_scenario({**MINIMAL, "grid": {"size": [100, 50]}, "planner": {"horizon_steps": 99}})
-    assert planner_memory_bytes(kin) == 100 * 50 * 100 * 10 * 8
+    padded = 116 * 66
+    assert planner_memory_bytes(kin) == (2 * ((99 + 12) * 8 * padded * 8 + 99 * 8 * 100 * 50)
+                                         + 100 * 100 * 50 * 40 + 100 * padded)
 
 
 def test_missing_file_is_a_scenario_error(tmp_path):
@@ -113,7 +117,7 @@ def test_missing_file_is_a_scenario_error(tmp_path):
 
 # ---------------------------------------------------------------- hypothesis: mutations never crash
 
-VALID = tomllib.loads(open("scenarios/case2_tracking.toml").read()) if SCENARIOS else MINIMAL
+VALID = tomllib.loads(open("uavcosim/scenarios/case2_tracking.toml").read()) if SCENARIOS else MINIMAL
 
 _values = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
                     st.text(max_size=8), st.lists(st.floats(-1e4, 1e4), max_size=3),

@@ -21,6 +21,7 @@ from uavcosim.scenario import (
     Rect,
     Scenario,
     ScenarioError,
+    memory_estimate,
     parse_scenario,
     planner_memory_bytes,
     replace,
@@ -44,11 +45,14 @@ EPS = 1e-9
 
 # "just inside/outside" are one ulp or 1e-9 from the bound.
 STRICTLY_POSITIVE = {   # key: the smallest value that is valid in BASE's context (0 < it)
-    "duration_s": EPS, "uav.speed_mps": EPS, "planner.lookahead_s": EPS, "target.capture_radius_m": EPS,
+    "duration_s": EPS, "planner.lookahead_s": EPS, "target.capture_radius_m": EPS,
     "controller.max_aileron_deg": EPS, "controller.max_rudder_deg": EPS,
-    "controller.reference_max_roll_deg": EPS, "controller.roll_natural_freq_rps": EPS,
-    "controller.yaw_natural_freq_rps": EPS, "controller.damping_ratio": EPS, "noise.sample_time_s": EPS,
+    "controller.reference_max_roll_deg": 17.7,    # the kinematic model's turn radius must fit its primitives
+    "controller.roll_natural_freq_rps": EPS,
+    "controller.yaw_natural_freq_rps": EPS, "controller.damping_ratio": EPS,
+    "noise.sample_time_s": 0.02,                  # one control period at 50 Hz
     "uav.altitude_m": EPS,
+    "uav.speed_mps": 0.5,                         # the kinematic primitives' span in layers: memory grows as 1/V
 }
 # key: [(value, True if accepted, False if rejected naming the key, or the key the rejection names)]
 CASES: dict[str, list[tuple[object, bool | str]]] = {
@@ -56,21 +60,40 @@ CASES: dict[str, list[tuple[object, bool | str]]] = {
     for key, small in STRICTLY_POSITIVE.items()
 }
 CASES.update({
+    # upper bounds against hostile input (docs/reliability.md): at the bound, and one ulp beyond
+    **{key: [(hi, True), (up(hi), False), (1e300, False)] for key, hi in (
+("planner.lookahead_s", 86_400.0), ("controller.max_aileron_deg", 90.0),
+        ("controller.max_rudder_deg", 90.0), ("controller.roll_natural_freq_rps", 1000.0),
+        ("controller.yaw_natural_freq_rps", 1000.0), ("controller.damping_ratio", 100.0),
+        ("noise.roll_std_deg", 90.0), ("noise.yaw_std_deg", 90.0), ("noise.position_std_m", 1000.0),
+        ("noise.sample_time_s", 3600.0), ("uav.altitude_m", 20_000.0), ("target.capture_radius_m", 1e7),
+        ("planner.reward_target", 1e6), ("planner.reward_step", 1e6))},
+    # 24 h is the bound; at 50 Hz the per-tick logs and plan records of more than about 12 h exceed the memory limit
+    "duration_s": [(30_000.0, True), (86_400.0, "duration_s"), (up(86_400.0), False), (1e300, False)],
+    "uav.heading_deg": [(-1e300, False), (down(-360.0), False), (-360.0, True), (360.0, True), (up(360.0), False)],
+    "planner.reward_step": [(-1e300, False), (down(-1e6), False), (-1e6, True), (1e6, True), (up(1e6), False)],
+    "target.velocity_mps": [((1000.0, -1000.0), True), ((up(1000.0), 0.0), False), ((0.0, down(-1000.0)), False),
+                            ((1e300, 0.0), False)],
+    "uav.speed_mps": [(1e300, False), (up(1000.0), False)],   # a speed of 1000 m/s refused by the turn radius
     # the integer number of control periods (50 Hz: 0.02 s) of step and replan period
-    "planner.step_s": [(-0.02, False), (0.0, False), (0.01, False), (0.02, True), (0.03, False), (1.0, True)],
+    "planner.step_s": [(-0.02, False), (0.0, False), (0.01, False), (0.02, True), (0.03, False), (1.0, True),
+                       (3600.0, True), (3600.02, False)],
     "planner.replan_period_s": [(-1.0, False), (0.0, False), (0.01, False), (0.02, True), (0.021, False),
-                                (5.0, True)],
+                                (5.0, True), (3600.0, True), (3600.02, False)],
     # controller rate: divides the 200 Hz plant rate, and the 1 s step is a whole number of its periods
-    "controller.rate_hz": [(-50.0, False), (0.0, False), (0.5, "planner.step_s"), (1.0, True), (50.0, True),
-                           (200.0, True), (400.0, "plant.rate_hz"), (49.99, "plant.rate_hz")],
+    # (the noise's 0.1 s sample time must be one control period at least: 10 Hz)
+    "controller.rate_hz": [(-50.0, False), (0.0, False), (0.5, "planner.step_s"), (1.0, "noise.sample_time_s"),
+                           (10.0, True), (50.0, True), (200.0, True), (400.0, "plant.rate_hz"),
+                           (49.99, "plant.rate_hz"), (2000.0, "plant.rate_hz"), (up(2000.0), False)],
     "plant.rate_hz": [(-200.0, False), (0.0, False), (25.0, False), (49.99, False), (50.0, True), (75.0, False),
                       (100.0, True),
                       (up(200.0), True),                       # ratios are integers to 1e-9, never rounded
-                      (200.001, False)],
+                      (200.001, False), (2000.0, True), (2050.0, False), (1e300, False)],
     "controller.max_roll_deg": [(-30.0, False), (0.0, False), (down(25.0), "controller.reference_max_roll_deg"),
                                 (25.0, True), (60.0, True),
                                 (down(90.0), True), (90.0, False), (up(90.0), False), (180.0, False)],
-    "planner.horizon_steps": [(-1, False), (0, False), (1, True), (120, True)],
+    "planner.horizon_steps": [(-1, False), (0, False), (1, True), (120, True), (10_001, False),
+                              (10**400, False)],
     "planner.p_forward": [(-0.5, False), (0.0, False), (EPS, True), (0.9, True), (1.0, True), (up(1.0), False),
                           (2.0, False)],
     "planner.discount": [(-0.5, False), (0.0, False), (EPS, True), (down(1.0), True), (1.0, False),
@@ -83,17 +106,19 @@ CASES.update({
     "noise.roll_std_deg": [(-1.0, False), (-EPS, False), (0.0, True), (EPS, True), (5.0, True)],
     "noise.yaw_std_deg": [(-1.0, False), (-EPS, False), (0.0, True), (EPS, True), (5.0, True)],
     "noise.position_std_m": [(-1.0, False), (-EPS, False), (0.0, True), (EPS, True), (30.0, True)],
-    "plant.origin_lat_deg": [(-100.0, False), (-90.0, False), (up(-90.0), True), (0.0, True), (down(90.0), True),
-                             (90.0, False), (100.0, False)],
+    "plant.origin_lat_deg": [(-100.0, False), (-90.0, False), (down(-89.0), False), (-89.0, True), (0.0, True),
+                             (89.0, True), (up(89.0), False), (90.0, False), (100.0, False)],
     "plant.origin_lon_deg": [(-200.0, False), (down(-180.0), False), (-180.0, True), (0.0, True), (180.0, True),
                              (up(180.0), False), (360.0, False)],
-    "seed": [(-(2**40), False), (-1, False), (0, True), (1, True), (2**63, True)],
+    "seed": [(-(2**40), False), (-1, False), (0, True), (1, True), (2**63 - 1, True), (2**63, False),
+             (10**400, False), (-(10**5000), False)],
     # the grid must hold the target (555, 255) in [0, 20 cell) x [0, 10 cell): cell > 27.75 m
     "grid.cell_m": [(-30.0, False), (0.0, False), (EPS, "target.position_m"), (27.75, "target.position_m"),
-                    (up(27.75), True), (30.0, True)],
+                    (up(27.75), True), (30.0, True), (1000.0, True), (up(1000.0), False)],
     # ... and at least 2 cells a side; 18 x 30 m and 8 x 30 m no longer hold the target
     "grid.size": [((-20, 10), False), ((0, 10), False), ((1, 10), False), ((18, 10), "target.position_m"),
-                  ((19, 10), True), ((20, 8), "target.position_m"), ((20, 9), True), ((400, 400), True)],
+                  ((19, 10), True), ((20, 8), "target.position_m"), ((20, 9), True), ((400, 400), True),
+                  ((5000, 10), True), ((10_001, 10), False), ((20, 10**400), False)],
     # on the grid: [0, W) x [0, H), and outside the block [200, 300] x [100, 200] (closed)
     "uav.position_m": [((-EPS, 45.0), False), ((0.0, 0.0), True), ((45.0, -EPS), False), ((down(W), 45.0), True),
                        ((W, 45.0), False), ((45.0, down(H)), True), ((45.0, H), False),
@@ -137,8 +162,15 @@ def _value(sc: Scenario, key: str):
 ALL = [(k, v, ok) for k, cases in CASES.items() for v, ok in cases]
 
 
+def _id(v) -> str:
+    """A test id for a value (an integer of 400 digits as its size: repr refuses beyond 4300 digits)."""
+    if isinstance(v, int) and abs(v) > 10**20:
+        return f"{'-' if v < 0 else ''}1e{len(str(abs(v))) - 1 if abs(v).bit_length() < 14000 else 'huge'}"
+    return repr(tuple(_id(e) for e in v)) if isinstance(v, tuple) else repr(v)
+
+
 @pytest.mark.parametrize("build", [_api, _file], ids=["api", "file"])
-@pytest.mark.parametrize(("key", "value", "ok"), ALL, ids=[f"{k}={v!r}" for k, v, _ in ALL])
+@pytest.mark.parametrize(("key", "value", "ok"), ALL, ids=[f"{k}={_id(v)}" for k, v, _ in ALL])
 def test_bound(build, key, value, ok):
     if ok is True:
         sc = build(key, value)
@@ -159,13 +191,14 @@ VEC_KEYS = ["uav.position_m", "target.position_m", "target.velocity_mps"]
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf], ids=["nan", "inf", "-inf"])
 @pytest.mark.parametrize("key", FLOAT_KEYS + VEC_KEYS)
 def test_nan_and_infinity_are_rejected_everywhere(key, bad):
-    """Every number of a scenario, including those with no range (heading, reward_step, the rewards, the
-    origin): a NaN or an infinity is an error that names the key, through the API and through a file."""
+    """Every number of a scenario (every one has a range now, against hostile input): a NaN or an infinity is an
+    error that names the key and says it is not finite (not merely out of range), through the API and a file."""
     value = (bad, 1.0) if key in VEC_KEYS else bad
     for build in (_api, _file):
         with pytest.raises(ScenarioError) as info:
             build(key, value)
         assert key in _keys(info.value), (build.__name__, info.value)
+        assert any(k == key and "must be finite" in m for k, m in info.value.problems), (build.__name__, info.value)
 
 
 def test_float_keys_cover_the_checked_sections():
@@ -256,11 +289,22 @@ def test_maneuver_times_bounds(times, ok):
 
 
 def test_memory_limit_bound():
-    """The planner tables' estimate may reach the limit, not exceed it (no tables are built to check)."""
-    per_layer = planner_memory_bytes(BASE) // (BASE.planner.horizon_steps + 1)
-    layers_at_limit = MEMORY_LIMIT_BYTES // per_layer
-    at = replace(BASE, **{"planner.horizon_steps": layers_at_limit - 1})
+    """The memory estimate may reach the limit, not exceed it (nothing is allocated to check): the largest
+    horizon within the limit is accepted, one layer more is refused naming grid.size with the estimate."""
+    big = replace(BASE, **{"grid.size": (300, 300)})   # 16 MB a layer: the limit falls near 250 layers
+
+    def total(steps: int) -> float:
+        sc = dataclasses.replace(big, planner=dataclasses.replace(big.planner, horizon_steps=steps))
+        return sum(t.bytes for t in memory_estimate(sc))
+
+    lo, hi = 1, 10_000
+    assert total(lo) <= MEMORY_LIMIT_BYTES < total(hi)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if total(mid) <= MEMORY_LIMIT_BYTES else (lo, mid)
+    assert 150 < lo < 400
+    at = replace(big, **{"planner.horizon_steps": lo})
     assert planner_memory_bytes(at) <= MEMORY_LIMIT_BYTES
     with pytest.raises(ScenarioError) as info:
-        replace(BASE, **{"planner.horizon_steps": layers_at_limit})
-    assert "grid.size" in _keys(info.value)
+        replace(big, **{"planner.horizon_steps": hi})
+    assert "grid.size" in _keys(info.value) and "GiB" in str(info.value)

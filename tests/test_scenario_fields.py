@@ -4,9 +4,10 @@ The known keys, the type conversion and the bound checks of the loader, of :func
 :func:`replace` are all derived from those declarations; these tests pin that, and that the values loaded are
 bit for bit the values loaded before the declarations moved.
 
-``tests/data/scenario_values.json`` holds the values of every ``scenarios/*.toml`` and ``tests/data/*.toml``
-file (and of a few :func:`replace` calls the package makes), as the module loaded them before this refactor. It
-was written by running this file as a script with the original ``uavcosim/scenario.py``::
+``tests/data/scenario_values.json`` holds the values of every ``uavcosim/scenarios/*.toml`` and
+``tests/data/*.toml`` file (and of a few :func:`replace` calls the package makes), as the module loaded them
+before this refactor. It was written by running this file as a script with the original
+``uavcosim/scenario.py``::
 
     /work/venv/bin/python tests/test_scenario_fields.py   # writes tests/data/scenario_values.json
 
@@ -43,7 +44,7 @@ from uavcosim.scenario import (  # noqa: E402
 )
 
 FIXTURE = ROOT / "tests" / "data" / "scenario_values.json"
-FILES = sorted((ROOT / "scenarios").glob("*.toml")) + sorted((ROOT / "tests" / "data").glob("*.toml"))
+FILES = sorted((ROOT / "uavcosim" / "scenarios").glob("*.toml")) + sorted((ROOT / "tests" / "data").glob("*.toml"))
 MINIMAL = {"uav": {"position_m": [60.0, 300.0]}, "target": {"position_m": [2340.0, 300.0]}}
 
 
@@ -85,7 +86,7 @@ def current_values() -> dict[str, object]:
     }
     for name, changes in calls.items():
         enc = encode(replace(case1, **changes))
-        enc["source"] = "scenarios/case1_static.toml"
+        enc["source"] = "uavcosim/scenarios/case1_static.toml"
         out[f"replace:{name}"] = enc
     return out
 
@@ -189,8 +190,9 @@ def test_every_default_passes_its_own_converter_and_bounds(key, cls, f):
     raw = raw.value if isinstance(raw, enum.Enum) else raw
     assert f.metadata["convert"](raw, key, _Pr()) == f.default and not problems, problems
     lo, hi = f.metadata["lo"], f.metadata["hi"]
-    assert lo is None or (f.default > lo if f.metadata["lo_open"] else f.default >= lo)
-    assert hi is None or (f.default < hi if f.metadata["hi_open"] else f.default <= hi)
+    for v in f.default if isinstance(f.default, tuple) else (f.default,):   # a vector's bounds: per component
+        assert lo is None or (v > lo if f.metadata["lo_open"] else v >= lo)
+        assert hi is None or (v < hi if f.metadata["hi_open"] else v <= hi)
     assert f.metadata["allowed"] is None or f.default in f.metadata["allowed"]
 
 
@@ -294,12 +296,17 @@ def test_replace_refuses_a_value_just_beyond_each_declared_bound(key, cls, f, ba
     """Derived from the declarations: every bound of every top-level or section field is enforced by
     replace(), naming the field."""
     meta = f.metadata
-    conv = float if meta["convert"].__name__ == "_float" else int
+    conv = float if meta["convert"].__name__ in ("_float", "_vec2") else int
+    vector = isinstance(f.default, tuple) or meta["convert"].__name__ in ("_vec2", "_size2")
     for bound, is_open, toward in ((meta["lo"], meta["lo_open"], -math.inf), (meta["hi"], meta["hi_open"], math.inf)):
         if bound is None:
             continue
         bad = conv(bound) if is_open else (math.nextafter(bound, toward) if conv is float else bound + (
             1 if toward > 0 else -1))
+        if vector:   # the bound of a vector holds for each component: one component beyond it
+            ok = getattr(base, key.split(".")[0]) if "." in key else base
+            good = list(getattr(ok, key.split(".")[-1]))
+            bad = (bad, good[1])
         with pytest.raises(ScenarioError) as info:
             replace(base, **{key: bad})
         assert key in [k for k, _ in info.value.problems], (key, bad, info.value)

@@ -48,7 +48,7 @@ def test_every_plan_of_cases_1_to_3_is_flown_on_its_clock_on_jsbsim(runs, name):
 
 
 def test_local_minimum_without_backtracking_fails_on_jsbsim():
-    sc = replace(load_scenario("scenarios/local_minimum.toml"),
+    sc = replace(load_scenario("uavcosim/scenarios/local_minimum.toml"),
                  **{"planner.backtracking": False, "planner.model": "paper"})   # Fig. 13, the paper model
     r = simulate(sc, plant="jsbsim", progress=False)
     assert_invariants(r)
@@ -60,7 +60,7 @@ def test_local_minimum_without_backtracking_fails_on_jsbsim():
 
 
 def test_c172x_flies_case1_by_name():
-    sc = load_scenario("scenarios/case1_static.toml")
+    sc = load_scenario("uavcosim/scenarios/case1_static.toml")
     sc = replace(sc, duration_s=30.0, **{"uav.aircraft": "c172x"})
     r = simulate(sc, plant="jsbsim", progress=False)
     assert r.summary.aircraft == "c172x"

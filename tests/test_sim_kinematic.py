@@ -29,11 +29,11 @@ def test_a_target_inside_the_turn_circle_is_captured(plant):
 
 @pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
 def test_the_turning_intruder_is_avoided_without_dithering(plant):
-    """scenarios/turning_intruder.toml: the intruder turns toward the UAV 14 s before the encounter. Separation
+    """uavcosim/scenarios/turning_intruder.toml: the intruder turns toward the UAV 14 s before the encounter. Separation
     recomputed from the true tracks >= the safety distance, and at most two sign reversals of the roll reference
     while the intruder is in conflict (measured: 156.4 m and 0 on the simplified plant, 156.2 m and 0 on JSBSim;
     the paper model, 69 m)."""
-    sc = load_scenario("scenarios/turning_intruder.toml")
+    sc = load_scenario("uavcosim/scenarios/turning_intruder.toml")
     r = simulate(sc, plant=plant, progress=False)
     assert_invariants(r)
     clear, sep, free = expected_verdict(sc, r["t_s"], r["x_m"], r["y_m"])
@@ -63,7 +63,7 @@ def test_with_no_free_path_the_least_risk_fallback_turns_away():
 def test_kinematic_plans_are_recorded_with_their_true_times():
     """Each plan the loop flies carries its dense curve and the true time at every point: consecutive points are
     V dt apart (the plan's clock is the aircraft's), and the first plan starts at the run's start."""
-    sc = load_scenario("scenarios/case1_static.toml")
+    sc = load_scenario("uavcosim/scenarios/case1_static.toml")
     r = simulate(sc, plant="simplified", progress=False)
     timed = [p for p in r.plans if p.timed]
     assert len(timed) >= 0.9 * len(r.plans)

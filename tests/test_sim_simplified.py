@@ -69,7 +69,7 @@ def test_every_plan_of_cases_1_to_3_is_flown_on_its_clock(runs, name):
 
 
 def test_local_minimum_needs_backtracking_in_closed_loop():
-    sc = replace(load_scenario("scenarios/local_minimum.toml"), **{"planner.model": "paper"})   # Fig. 13
+    sc = replace(load_scenario("uavcosim/scenarios/local_minimum.toml"), **{"planner.model": "paper"})   # Fig. 13
     plain = simulate(replace(sc, **{"planner.backtracking": False}), plant="simplified", progress=False)
     assert_invariants(plain)
     # without backtracking the plain MDP leads into the U and the vehicle is carried into it, then circles
@@ -103,7 +103,7 @@ def test_outputs_as_design_fixes_them(tmp_path, runs):
 
 
 def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path):
-    sc = replace(load_scenario("scenarios/case1_static.toml"), duration_s=20.0)
+    sc = replace(load_scenario("uavcosim/scenarios/case1_static.toml"), duration_s=20.0)
     a = simulate(sc, plant="simplified", progress=False).to_csv(tmp_path / "a.csv").read_bytes()
     b = simulate(sc, plant="simplified", progress=False).to_csv(tmp_path / "b.csv").read_bytes()
     c = simulate(replace(sc, seed=99), plant="simplified", progress=False).to_csv(tmp_path / "c.csv").read_bytes()
@@ -112,12 +112,13 @@ def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path):
 
 
 def test_run_cli_exit_codes(tmp_path):
-    ok = subprocess.run([sys.executable, "-m", "uavcosim", "run", "scenarios/case1_static.toml", "--plant",
+    ok = subprocess.run([sys.executable, "-m", "uavcosim", "run", "uavcosim/scenarios/case1_static.toml", "--plant",
                          "simplified", "--out", str(tmp_path / "ok"), "--no-plots"], capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
     assert (tmp_path / "ok" / "summary.json").exists()
     short = tmp_path / "short.toml"
-    short.write_text(open("scenarios/case1_static.toml").read().replace("duration_s = 160.0", "duration_s = 5.0"))
+    short.write_text(open("uavcosim/scenarios/case1_static.toml").read().replace("duration_s = 160.0",
+                                                                                 "duration_s = 5.0"))
     to = subprocess.run([sys.executable, "-m", "uavcosim", "run", str(short), "--plant", "simplified", "--out",
                          str(tmp_path / "to"), "--no-plots"], capture_output=True, text=True)
     assert to.returncode == 1, to.stderr
@@ -175,7 +176,7 @@ def test_realtime_pacing_never_runs_ahead_of_the_wall_clock(monkeypatch, cost_s,
     clock, and not at all when it is slower than real time. (Wall-clock timings live in ``uavcosim bench``.)"""
     import uavcosim.sim as sim_module
 
-    sc = replace(load_scenario("scenarios/case1_static.toml"), duration_s=1.0)
+    sc = replace(load_scenario("uavcosim/scenarios/case1_static.toml"), duration_s=1.0)
     clock = _FakeClock(cost_s)
     monkeypatch.setattr(sim_module, "time", clock)
     r = simulate(sc, plant="simplified", progress=False, realtime=True)
@@ -208,7 +209,7 @@ def test_case3_first_replans_agree_and_the_roll_reference_does_not_dither():
     10 s), and the roll reference changes sign at most once in those seconds (the connector onto the lattice may
     be an S-curve; the paper-era loop swung -5, +13, -22 deg from replans that disagreed)."""
     from uavcosim.sim import roll_reversals
-    r = simulate(load_scenario("scenarios/case3_cluttered.toml"), plant="simplified", progress=False)
+    r = simulate(load_scenario("uavcosim/scenarios/case3_cluttered.toml"), plant="simplified", progress=False)
     first = r.plans[0]
     lay = np.arange(0.0, 10.0 + 1e-9, 1.0)
     px = np.interp(lay, first.plan_times_s, first.plan_points_m[:, 0])
@@ -273,7 +274,7 @@ def test_divergence_ends_the_run_with_its_reason_and_complete_outputs(tmp_path):
                 raise PlantDiverged(f"stall: alpha 20.0 deg > 15.0 deg at t = {state.t_s:.2f} s")
             return state
 
-    sc = replace(load_scenario("scenarios/case1_static.toml"), duration_s=20.0)
+    sc = replace(load_scenario("uavcosim/scenarios/case1_static.toml"), duration_s=20.0)
     r = simulate(sc, plant="simplified", progress=False, plant_factory=lambda s: StallsAfterTwoSeconds())
     assert r.summary.outcome == "diverged" and r.summary.reason.startswith("stall")
     assert not r.success
@@ -307,7 +308,7 @@ def test_a_flipped_surface_sign_fails_the_tracking_bound(monkeypatch, surface, p
     sign flipped, Case 1 no longer tracks within 3 deg, although the run may still reach the target."""
     from uavcosim.control import pbc
 
-    sc = load_scenario("scenarios/case1_static.toml")
+    sc = load_scenario("uavcosim/scenarios/case1_static.toml")
     good = simulate(sc, plant=plant, progress=False)
     assert tracks_within(good)
     original = pbc.PBCController.command

@@ -1,7 +1,7 @@
 """Identify the Eq. 5 aerodynamic derivatives of a JSBSim aircraft at a trim point and print them.
 
 Usage: python tools/identify_airframe.py [AIRCRAFT] [SPEED_MPS] [ALTITUDE_M]
-(default: c172x 50 300). For a model with book data (aircraft/aerosonde) the book's value is shown
+(default: c172x 50 300). For a model with book data (uavcosim/aircraft/aerosonde) the book's value is shown
 beside the identified one, which validates the method (uavcosim.plants.jsbsim.JSBSimPlant.identify_airframe).
 """
 

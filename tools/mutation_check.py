@@ -47,7 +47,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-IGNORE = shutil.ignore_patterns(".git", "runs", ".pytest_cache", ".hypothesis", ".ruff_cache", "*.egg-info",
+IGNORE = shutil.ignore_patterns(".git", ".venv", "runs", ".pytest_cache", ".hypothesis", ".ruff_cache", "*.egg-info",
                                 "build", "dist")
 TIMEOUT_S = 900
 
@@ -166,6 +166,20 @@ MUTATIONS: tuple[Mutation, ...] = (
              "        if ci < 0 or ci >= nx or cj < 0 or cj >= ny or blocked[lay, ci, cj]:\n            return 1",
              "        if ci < 0 or ci >= nx or cj < 0 or cj >= ny:\n            return 1",
              ("tests/test_planner_kinematic.py",)),
+    # --- issue 9 (the loop as parts) and issue 11 (outputs)
+    Mutation("sim-attitude-plant-gets-pbc", "uavcosim/sim.py",
+             "the loop runs the PBC for every plant, attitude plants included (no command levels)",
+             "else _CONTROLLERS[CommandLevel(plant.command_level)](sc))", "else SurfaceController(sc))",
+             ("tests/test_plugins.py",)),
+    Mutation("sim-run-failure-escapes", "uavcosim/sim.py",
+             "a reference or controller failure mid-run escapes the loop and loses the outputs",
+             "                except RunFailure as e:", "                except PlantDiverged as e:",
+             ("tests/test_plugins.py",)),
+    Mutation("atomic-drops-user-files", "uavcosim/io/atomic.py",
+             "a new run's output set drops the user's own files from the directory",
+             "                if p.name not in owned and not (tmp / p.name).exists():",
+             "                if False:",
+             ("tests/test_outputs.py::test_a_new_run_replaces_the_previous_set_and_keeps_the_users_files",)),
 )
 
 @dataclass

@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import argparse
 import itertools
-from pathlib import Path
 
 import numpy as np
 
 from uavcosim import load_scenario, replace, simulate
+from uavcosim.resources import scenario_path
 
-ROOT = Path(__file__).resolve().parents[1]
 CASES = ("case1_static", "case2_tracking", "case3_cluttered", "local_minimum", "turning_intruder")
 MODELS = ("paper", "kinematic")
 
@@ -33,7 +32,7 @@ def summary_rows(models=MODELS) -> list[str]:
             "|" + "---|" * 17]
     for plant, model, case in itertools.product(("simplified", "jsbsim"), models, CASES):
         if True:   # one level, as before the model loop
-            sc = replace(load_scenario(ROOT / "scenarios" / f"{case}.toml"), **{"planner.model": model})
+            sc = replace(load_scenario(scenario_path(case)), **{"planner.model": model})
             variants = [(case, sc)]
             if case == "local_minimum":
                 variants.append((f"{case}, no backtracking", replace(sc, **{"planner.backtracking": False})))
@@ -61,7 +60,7 @@ def seed_rows(n: int, models=MODELS) -> list[str]:
             "|---|---|---|---|---|---|---|---|"]
     for plant, model, case in itertools.product(("simplified", "jsbsim"), models, CASES):
         if True:   # one level, as before the model loop
-            sc = replace(load_scenario(ROOT / "scenarios" / f"{case}.toml"), **{"planner.model": model})
+            sc = replace(load_scenario(scenario_path(case)), **{"planner.model": model})
             res = [simulate(replace(sc, seed=k), plant=plant, progress=False) for k in range(1, n + 1)]
             ok = sum(r.success for r in res)
             clears = [c for c in (r.summary.min_forbidden_clearance_m for r in res) if c is not None]

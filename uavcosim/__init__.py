@@ -3,7 +3,7 @@
 The top level offers the Python API of ``docs/architecture.md``, the same path the CLI takes::
 
     import uavcosim
-    sc = uavcosim.load_scenario("scenarios/case2_tracking.toml")   # frozen dataclasses, validated
+    sc = uavcosim.load_scenario(uavcosim.scenario_path("case2_tracking"))   # a shipped scenario, validated
     sc = uavcosim.replace(sc, seed=7)
     plan = uavcosim.plan(sc)                                        # PlanResult: grid path, waypoints
     result = uavcosim.simulate(sc, plant="jsbsim")                  # SimResult: summary, channels
@@ -14,11 +14,13 @@ from __future__ import annotations
 
 from typing import Any
 
+from uavcosim.resources import scenario_names, scenario_path
 from uavcosim.scenario import Scenario, ScenarioError, load_scenario, replace
 
 __version__ = "0.1.0"
 
-__all__ = ["Scenario", "ScenarioError", "load_scenario", "replace", "plan", "simulate", "__version__"]
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "replace", "plan", "simulate", "scenario_names",
+           "scenario_path", "__version__"]
 
 
 def plan(sc: Scenario) -> Any:

@@ -1,7 +1,7 @@
 """Published airframe data of the Aerosonde-class small UAV used by both plants.
 
 Source: R. W. Beard and T. W. McLain, *Small Unmanned Aircraft: Theory and Practice*, Princeton
-University Press, 2012, Appendix E (Aerosonde UAV); copied in ``shared/data/aerosonde-beard-mclain.md``.
+University Press, 2012, Appendix E (Aerosonde UAV); copied in ``docs/sources/aerosonde-beard-mclain.md``.
 Axes are the book's: body x forward, y right, z down. Rate derivatives multiply the non-dimensional
 rates p*b/(2V), q*c/(2V), r*b/(2V). Control derivatives are per radian.
 
@@ -11,7 +11,7 @@ moments as printed (``C_n_delta_r = -0.032``: nose left, ``C_ell_delta_r = +0.10
 JSBSim plant maps these to JSBSim's own deflection signs in one place, and a test checks that a positive
 command moves both plants the same way.
 
-The same numbers are written, with their source, in ``aircraft/aerosonde/aerosonde.xml``; a test checks
+The same numbers are written, with their source, in ``uavcosim/aircraft/aerosonde/aerosonde.xml``; a test checks
 that the two agree, so the simplified plant and the JSBSim model describe one aircraft.
 """
 

@@ -7,6 +7,8 @@ written; a run that flew but did not reach its target collision-free exits 1; su
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -20,11 +22,14 @@ from uavcosim.scenario import Solver, TerminalValue, load_scenario
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 EPILOG = """examples:
-  uavcosim validate scenarios/*.toml
-  uavcosim plan scenarios/local_minimum.toml --out runs/lm --no-backtracking
-  uavcosim run scenarios/case3_cluttered.toml --out runs/case3            # JSBSim plant
-  uavcosim run scenarios/case2_tracking.toml --plant simplified --out runs/case2 --seed 7
-  uavcosim compare scenarios/case1_static.toml --out runs/cmp1
+  uavcosim scenarios                                       # the shipped scenarios, by name
+  uavcosim validate case1_static my_scenario.toml
+  uavcosim plan local_minimum --out runs/lm --no-backtracking
+  uavcosim run case3_cluttered --out runs/case3            # JSBSim plant
+  uavcosim run case2_tracking --plant simplified --out runs/case2 --seed 7
+  uavcosim run my_scenario.toml --out runs/mine --aircraft-dir ./my_aircraft
+  uavcosim compare case1_static --out runs/cmp1
+  uavcosim export runs/case3 --geojson --kml                 # tracks for QGIS / Google Earth
   uavcosim bench planner --out runs/bench_planner.json
 """
 
@@ -33,16 +38,102 @@ def _err(msg: str) -> None:
     print(f"uavcosim: error: {' '.join(str(msg).split())}", file=sys.stderr)
 
 
+def _say(text: str) -> None:
+    """Print ``text`` on stdout; a closed or full stdout is not an error (the outputs are already written)."""
+    try:
+        print(text, flush=True)
+    except (BrokenPipeError, OSError):
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # and no error again at exit
+        except (OSError, ValueError):
+            pass
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors on one line, pointing to ``--help`` (exit 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        _err(f"{message} (see '{self.prog} --help')")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _out_dir(value: str) -> Path:
+    """``--out``: a directory path; an empty one is refused (it would write into the current directory)."""
+    if not value.strip():
+        raise argparse.ArgumentTypeError("an output directory is required (got an empty path)")
+    return Path(value)
+
+
+SCENARIO_HELP = "a scenario file, or the name of a shipped scenario (uavcosim scenarios); an existing file wins"
+
+
+def _scenario_file(arg: str | Path) -> Path:
+    """A scenario argument: an existing file (it always wins), else the name of a shipped scenario."""
+    p = Path(arg)
+    if p.exists():
+        return p
+    from uavcosim.resources import scenario_names, scenario_path
+
+    if len(p.parts) == 1:
+        return scenario_path(str(p))   # an unknown name: ScenarioError listing the shipped names
+    raise ScenarioError(f"{arg}: no such file (a shipped scenario is given by its name alone: "
+                        f"{', '.join(scenario_names())})")
+
+
+def _one_line(text: str, width: int = 72) -> str:
+    """The first clause of a description, cut at a word boundary to ``width`` characters."""
+    import re
+
+    text = re.split(r";\s|\.\s+(?=[A-Z])", " ".join(text.split()), maxsplit=1)[0]   # not at "Sec. 5.2"
+    return text if len(text) <= width else text[: width - 3].rsplit(" ", 1)[0] + "..."
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    from uavcosim.resources import SHIPPED_SCENARIO_DIR, scenario_names, scenario_path
+
+    _say(f"{'name':<18}{'grid (cells, cell)':<20}{'forbidden':>9}{'intruders':>10}  description")
+    for name in scenario_names():
+        sc = load_scenario(scenario_path(name))
+        grid = f"{sc.grid.size[0]}x{sc.grid.size[1]}, {sc.grid.cell_m:g} m"
+        _say(f"{name:<18}{grid:<20}{len(sc.forbidden):>9}{len(sc.intruders):>10}  "
+              f"{_one_line(sc.description or sc.name)}")
+    _say(f"(fly one with: uavcosim run NAME --out DIR; the files are in {SHIPPED_SCENARIO_DIR})")
+    return EXIT_OK
+
+
+def _compile_notice(sc, plants: Sequence[str] = (), fly: bool = True) -> None:
+    """One line on stderr when numba is about to compile the kernels (its on-disk cache is cold)."""
+    from uavcosim.jitcache import COMPILE_NOTICE, kernels_cold
+
+    model = sc.planner.model
+    if kernels_cold(str(getattr(model, "value", model)), plants, fly):
+        print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+
+
+def _aircraft_dirs(args: argparse.Namespace) -> list[Path] | None:
+    """``--aircraft-dir`` entries, each an existing directory; None when none was given."""
+    dirs = list(getattr(args, "aircraft_dir", None) or [])
+    for d in dirs:
+        if not d.is_dir():
+            raise UsageError(f"--aircraft-dir {d}: not a directory")
+    return dirs or None
+
+
+def _plant_options(args: argparse.Namespace, fg: str | None) -> dict[str, object]:
+    """The plant options the flags give (``--flightgear``, ``--aircraft-dir``), None where not given."""
+    return {"flightgear": fg, "aircraft_dirs": _aircraft_dirs(args)}
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     worst = EXIT_OK
     for f in args.files:
         try:
-            sc = load_scenario(f)
+            sc = load_scenario(_scenario_file(f))
         except ScenarioError as e:
-            print(f"{f}: error: {' '.join(str(e).removeprefix(f'{f}: ').split())}")
+            _say(f"{f}: error: {' '.join(str(e).removeprefix(f'{f}: ').split())}")
             worst = EXIT_BAD_INPUT
         else:
-            print(f"{f}: ok ({sc.name}: grid {sc.grid.size[0]}x{sc.grid.size[1]}, {len(sc.forbidden)} forbidden, "
+            _say(f"{f}: ok ({sc.name}: grid {sc.grid.size[0]}x{sc.grid.size[1]}, {len(sc.forbidden)} forbidden, "
                   f"{len(sc.intruders)} intruders)")
     return worst
 
@@ -51,7 +142,7 @@ def _load_with_overrides(args: argparse.Namespace):
     """Load the scenario and apply the planner flags common to ``plan`` and ``run``."""
     from uavcosim.scenario import replace
 
-    sc = load_scenario(args.scenario)
+    sc = load_scenario(_scenario_file(args.scenario))
     changes: dict[str, object] = {}
     if getattr(args, "no_backtracking", False):
         changes["planner.backtracking"] = False
@@ -67,8 +158,10 @@ def _load_with_overrides(args: argparse.Namespace):
 
 
 def _check_out(out: Path) -> None:
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a directory")
+    """``--out`` can receive the outputs: checked before anything is flown (exit 2, one line)."""
+    from uavcosim.io.atomic import check_output_dir
+
+    check_output_dir(out)
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -77,9 +170,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from uavcosim.io.plan_output import write_plan
     from uavcosim.planner.api import plan_scenario
 
+    _compile_notice(sc, fly=False)
     result = plan_scenario(sc)
-    write_plan(sc, result, args.out, plots=not args.no_plots)
-    print(f"{sc.name}: plan {result.status} ({len(result.grid_path)} steps, reached_target="
+    write_plan(sc, result, args.out, plots=not args.no_plots, figure_format=args.figure_format)
+    _say(f"{sc.name}: plan {result.status} ({len(result.grid_path)} steps, reached_target="
           f"{str(result.reached_target).lower()}, solve {result.solve_ms:.2f} ms) -> {args.out / 'plan.json'}")
     return EXIT_OK
 
@@ -90,6 +184,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     from uavcosim.sim import simulate
 
     fg = _flightgear(args.flightgear)
+    options = _plant_options(args, fg)
+    spec = plant_spec(args.plant)
+    try:
+        spec.refuse_others(options)   # --plant simplified --flightgear: a usage error, before anything flies
+    except InputError as e:
+        raise UsageError(str(e)) from None
     shim = None
     if args.mavlink:
         from uavcosim.mavlink import MavlinkShim
@@ -98,18 +198,21 @@ def cmd_run(args: argparse.Namespace) -> int:
             shim = MavlinkShim(args.mavlink, args.mavlink_format)
         except ValueError as e:
             raise UsageError(f"--mavlink: {e}") from None
+    if not args.quiet:
+        _compile_notice(sc, (args.plant,))
     try:
-        result = simulate(sc, plant=args.plant, flightgear=fg, mavlink=shim,
+        result = simulate(sc, plant=args.plant, plant_options=spec.options_for(options), mavlink=shim,
                           progress=None if args.quiet else sys.stderr.isatty(),
                           realtime=args.realtime or fg is not None)
     finally:
         if shim is not None:
             shim.close()
-    result.write(args.out, plots=not args.no_plots)
+    result.write(args.out, plots=not args.no_plots, figure_format=args.figure_format)
     s = result.summary
-    print(f"{sc.name} on {s.plant}: {s.outcome}{' (' + s.reason + ')' if s.reason else ''}, collision_free="
+    _say(f"{sc.name} on {s.plant}: {s.outcome}{' (' + s.reason + ')' if s.reason else ''}, collision_free="
           f"{str(s.collision_free).lower()}, {s.sim_time_s:.1f} s simulated in {s.wall_time_s:.2f} s "
-          f"({s.realtime_factor:.0f}x real time) -> {args.out}")
+          f"of plant set-up and flight loop ({s.realtime_factor:.0f}x real time; compiling, writing outputs and "
+          f"figures not counted) -> {args.out}")
     return EXIT_OK if result.success else EXIT_FAILED
 
 
@@ -118,10 +221,28 @@ def cmd_compare(args: argparse.Namespace) -> int:
     _check_out(args.out)
     from uavcosim.compare import compare_plants
 
-    report = compare_plants(sc)
-    report.write(args.out, plots=not args.no_plots)
-    print(report.to_markdown())
+    given = _plant_options(args, None)
+    plants = ("simplified", "jsbsim")
+    _compile_notice(sc, plants)
+    report = compare_plants(sc, plants, plant_options={k: plant_spec(k).options_for(given) for k in plants})
+    report.write(args.out, plots=not args.no_plots, figure_format=args.figure_format)
+    _say(report.to_markdown())
     return EXIT_OK if report.all_success else EXIT_FAILED
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from uavcosim.io.export import write_geojson, write_kml
+
+    if args.every is not None and not args.every > 0:
+        raise UsageError(f"--every {args.every:g}: must be a positive number of seconds")
+    both = args.geojson is None and args.kml is None   # neither flag: both files, at their default paths
+    written = []
+    if both or args.geojson is not None:
+        written.append(write_geojson(args.run_dir, args.geojson or None, every_s=args.every))
+    if both or args.kml is not None:
+        written.append(write_kml(args.run_dir, args.kml or None, every_s=args.every))
+    _say(f"{args.run_dir}: exported -> {', '.join(str(p) for p in written)}")
+    return EXIT_OK
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -142,13 +263,51 @@ def _flightgear(value: str | None) -> str | None:
         return None
     from uavcosim.plants.jsbsim import parse_flightgear
 
+    if ":" not in value:
+        raise UsageError(f"--flightgear {value!r}: expected HOST:PORT with a port in 1..65535")
     try:
-        if ":" not in value:
-            raise PlantSetupError("no port")
         host, port = parse_flightgear(value)
-    except PlantSetupError:
-        raise UsageError(f"--flightgear {value!r}: expected HOST:PORT with a port in 1..65535") from None
+    except PlantSetupError as e:
+        raise UsageError(f"--flightgear: {e}; expected HOST:PORT with a port in 1..65535") from None
     return f"{host}:{port}"
+
+
+LOG_LEVELS = {"debug": 10, "info": 20, "warning": 30, "error": 40}
+
+
+def _configure_logging(args: argparse.Namespace):
+    """``-v`` / ``--log-level``: a stderr handler on the ``uavcosim`` logger for this command; returns the function
+    that restores the logger as it was (``main`` calls it at the end, so in-process calls do not stack)."""
+    import logging
+
+    class _Stderr(logging.StreamHandler):
+        """Writes to the current ``sys.stderr`` (a test's capture, or the real one)."""
+
+        @property
+        def stream(self):  # type: ignore[override]
+            return sys.stderr
+
+        @stream.setter
+        def stream(self, value) -> None:
+            pass
+
+    name = args.log_level or ("debug" if args.verbose >= 2 else "info" if args.verbose == 1 else "warning")
+    log = logging.getLogger("uavcosim")
+    level, handler = log.level, _Stderr()
+    handler.setFormatter(logging.Formatter("uavcosim: %(levelname)s: %(name)s: %(message)s"))
+    log.addHandler(handler)
+    log.setLevel(LOG_LEVELS[name])
+
+    def restore() -> None:
+        log.removeHandler(handler)
+        log.setLevel(level)
+
+    return restore
+
+
+def _add_figure_format(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--figure-format", choices=["png", "svg", "pdf"], default="png",
+                   help="the figures' file format (default png)")
 
 
 def _add_planner_flags(s: argparse.ArgumentParser) -> None:
@@ -160,34 +319,47 @@ def _add_planner_flags(s: argparse.ArgumentParser) -> None:
                    help="override planner.model: the kinematic MDP (default) or the paper's grid MDP")
 
 
+AIRCRAFT_DIR_HELP = ("a directory of JSBSim models (NAME/NAME.xml) searched first for the scenario's uav.aircraft "
+                     "(repeatable); then the directories of UAVCOSIM_AIRCRAFT_PATH, the shipped models, JSBSim's own")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="uavcosim",
         description="MDP collision avoidance for fixed-wing UAVs, flown on JSBSim (or the paper's simplified "
                     "lateral model) with a flatness reference and a passivity-based lateral controller.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"uavcosim {__version__}")
+    p.add_argument("-v", "--verbose", action="count", default=0,
+                   help="more log messages: -v info, -vv debug (default: warnings and errors)")
+    p.add_argument("--log-level", choices=list(LOG_LEVELS), help="the level of the 'uavcosim' logger (wins over -v)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     v = sub.add_parser("validate", help="check scenario files (one line per file)")
-    v.add_argument("files", nargs="+", metavar="FILE")
+    v.add_argument("files", nargs="+", metavar="SCENARIO", help=SCENARIO_HELP)
     v.set_defaults(func=cmd_validate)
 
+    sl = sub.add_parser("scenarios", help="list the shipped scenarios (fly one by name: uavcosim run NAME ...)")
+    sl.set_defaults(func=cmd_scenarios)
+
     pl = sub.add_parser("plan", help="plan once from the start state; write plan.json and figures")
-    pl.add_argument("scenario", type=Path)
-    pl.add_argument("--out", type=Path, required=True)
+    pl.add_argument("scenario", type=Path, help=SCENARIO_HELP)
+    pl.add_argument("--out", type=_out_dir, required=True)
     pl.add_argument("--no-plots", action="store_true")
+    _add_figure_format(pl)
     _add_planner_flags(pl)
     pl.set_defaults(func=cmd_plan)
 
     r = sub.add_parser("run", help="fly a scenario in closed loop; write summary.json, timeseries.csv, figures")
-    r.add_argument("scenario", type=Path)
-    r.add_argument("--out", type=Path, required=True)
+    r.add_argument("scenario", type=Path, help=SCENARIO_HELP)
+    r.add_argument("--out", type=_out_dir, required=True)
     r.add_argument("--plant", choices=plant_kinds(), default="jsbsim",
                    help="the plant to fly (the plant registry): " + "; ".join(
                        f"{k}: {plant_spec(k).description}" for k in plant_kinds()))
     r.add_argument("--seed", type=int, help="override the scenario's seed")
+    r.add_argument("--aircraft-dir", type=Path, action="append", metavar="DIR", help=AIRCRAFT_DIR_HELP)
     r.add_argument("--no-plots", action="store_true")
+    _add_figure_format(r)
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--flightgear", nargs="?", const="127.0.0.1:5550", metavar="HOST:PORT",
                    help="live view: stream JSBSim's FlightGear native-FDM output over UDP (default 127.0.0.1:5550); "
@@ -201,18 +373,29 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_run)
 
     c = sub.add_parser("compare", help="fly a scenario on both plants; write the gap table and overlays")
-    c.add_argument("scenario", type=Path)
-    c.add_argument("--out", type=Path, required=True)
+    c.add_argument("scenario", type=Path, help=SCENARIO_HELP)
+    c.add_argument("--out", type=_out_dir, required=True)
     c.add_argument("--no-plots", action="store_true")
+    _add_figure_format(c)
+    c.add_argument("--aircraft-dir", type=Path, action="append", metavar="DIR", help=AIRCRAFT_DIR_HELP)
     c.add_argument("--model", choices=planner_models(),
                    help="override planner.model: the kinematic MDP (default) or the paper's grid MDP")
     c.set_defaults(func=cmd_compare)
 
     b = sub.add_parser("bench", help="benchmarks: planner solvers, or the closed loop against bare JSBSim")
     b.add_argument("what", choices=["planner", "loop"])
-    b.add_argument("--out", type=Path, required=True, help="JSON file for the rows")
+    b.add_argument("--out", type=_out_dir, required=True, help="JSON file for the rows")
     b.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
     b.set_defaults(func=cmd_bench)
+
+    ex = sub.add_parser("export", help="a run directory's tracks, target and forbidden regions as GeoJSON and/or KML")
+    ex.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a directory written by 'uavcosim run'")
+    ex.add_argument("--geojson", nargs="?", const="", metavar="FILE",
+                    help="write GeoJSON (RFC 7946), to FILE or RUN_DIR/track.geojson")
+    ex.add_argument("--kml", nargs="?", const="", metavar="FILE", help="write KML 2.2, to FILE or RUN_DIR/track.kml")
+    ex.add_argument("--every", type=float, metavar="SECONDS",
+                    help="keep one track sample per SECONDS (default: every control tick)")
+    ex.set_defaults(func=cmd_export)
 
     cp = sub.add_parser("campaign", help="Monte Carlo encounter campaigns (not available yet)")
     cp.add_argument("rest", nargs=argparse.REMAINDER)
@@ -220,17 +403,45 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _terminate(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt   # SIGTERM as SIGINT: the plant closes, its temporary files go, no partial outputs
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """The ``uavcosim`` command.
+
+    Args:
+        argv: the arguments (default ``sys.argv[1:]``).
+
+    Returns:
+        The exit code: 0 success, 1 a run that did not reach its target collision-free, 2 bad input, 130
+        interrupted (SIGINT or SIGTERM; the previous outputs are left as they were).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
+    restore_logging = _configure_logging(args)
+    previous = signal.signal(signal.SIGTERM, _terminate) if hasattr(signal, "SIGTERM") else None
     try:
-        return int(args.func(args))
+        code = int(args.func(args))
     except InputError as e:   # scenario, usage and set-up errors (an unknown aircraft, an untrimmable condition)
         _err(e)
-        return EXIT_BAD_INPUT
+        code = EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        _err("interrupted")
-        return 130
+        _err("interrupted: nothing new written (the previous outputs, if any, are as they were)")
+        code = 130
+    finally:
+        restore_logging()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    try:
+        sys.stdout.flush()
+    except (BrokenPipeError, OSError):   # stdout closed or full: the outputs are written, the exit code stands
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -8,6 +8,7 @@ taken tick by tick over the time both runs last: horizontal position, heading (w
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -95,36 +96,44 @@ class CompareReport:
                             f"{r.summary.max_abs_yaw_error_deg:.2f} deg" for k, r in self.runs.items())
         return head + "\n" + "\n".join(rows) + "\n\n" + outcome + "\n"
 
-    def write(self, out_dir: str | Path, plots: bool = True) -> list[Path]:
+    def write(self, out_dir: str | Path, plots: bool = True, figure_format: str = "png") -> list[Path]:
         """Write ``compare.json``, ``compare.md``, each run's time series and (with ``plots``) the overlays.
 
         Args:
-            out_dir: the output directory (created).
-            plots: also draw the overlay figures.
+            out_dir: the output directory; written as one set (:func:`uavcosim.io.atomic.output_dir`).
+            plots: also draw the overlay figures (skipped with one warning line if they fail).
+            figure_format: their format, ``png``, ``svg`` or ``pdf``.
 
         Returns:
             The files written.
+
+        Raises:
+            UsageError: ``out_dir`` cannot receive outputs.
         """
+        from uavcosim.io.atomic import draw_figures, output_dir
+
         out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        written = [out / "compare.json", out / "compare.md"]
-        written[0].write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        written[1].write_text(self.to_markdown())
-        for name, r in self.runs.items():
-            r.to_csv(out / f"timeseries_{name}.csv")
-            written.append(out / f"timeseries_{name}.csv")
-        if plots:
-            written += _plot_overlay(self, out)
-        return written
+        with output_dir(out) as tmp:
+            names = ["compare.json", "compare.md"]
+            (tmp / names[0]).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+            (tmp / names[1]).write_text(self.to_markdown())
+            for name, r in self.runs.items():
+                names.append(r.to_csv(tmp / f"timeseries_{name}.csv").name)
+            if plots:
+                names += draw_figures(tmp, lambda: _plot_overlay(self, tmp, figure_format))
+        return [out / n for n in names]
 
 
-def compare_plants(sc: Scenario, plants: tuple[str, str] = ("simplified", "jsbsim")) -> CompareReport:
+def compare_plants(sc: Scenario, plants: tuple[str, str] = ("simplified", "jsbsim"), *,
+                   plant_options: Mapping[str, Mapping[str, Any]] | None = None) -> CompareReport:
     """Fly ``sc``'s first plan, without noise, on two registered plants; returns the gap report.
 
     Args:
         sc: the scenario.
         plants: the two plant kinds (``uavcosim.plants.plant_kinds()``), the reference plant first: the paper's
             simplified model against JSBSim by default.
+        plant_options: options for a kind's factory, by kind (``{"jsbsim": {"aircraft_dirs": [...]}}``); None for
+            none.
 
     Returns:
         The :class:`CompareReport` (both runs and their :class:`PlantGap`).
@@ -138,17 +147,25 @@ def compare_plants(sc: Scenario, plants: tuple[str, str] = ("simplified", "jsbsi
     for k in plants:
         plant_spec(k)
     quiet = replace(sc, **{"noise.enabled": False})
-    runs = {k: simulate(quiet, plant=k, replan=False, progress=False) for k in plants}
+    options = plant_options or {}
+    runs = {k: simulate(quiet, plant=k, replan=False, progress=False,
+                        plant_factory=_factory(k, options[k]) if options.get(k) else None) for k in plants}
     return CompareReport(sc, runs, plant_gap(runs[plants[0]], runs[plants[1]]))
 
 
-def _plot_overlay(report: CompareReport, out: Path) -> list[Path]:
+def _factory(kind: str, options: Mapping[str, Any]):
+    from uavcosim.plants import make_plant
+
+    return lambda s: make_plant(kind, s, **options)
+
+
+def _plot_overlay(report: CompareReport, out: Path, figure_format: str = "png") -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from uavcosim.io.plots import draw_world, save_figure
+    from uavcosim.io.plots import draw_world, escape_mathtext, save_figure
 
     paths = []
     fig, ax = plt.subplots(figsize=(10, 6))
@@ -158,8 +175,8 @@ def _plot_overlay(report: CompareReport, out: Path) -> list[Path]:
     for (name, r), c in zip(report.runs.items(), ("b", "r"), strict=False):
         ax.plot(r["x_m"], r["y_m"], c, lw=1.2, label=name)
     ax.legend(fontsize=8)
-    ax.set_title(f"{report.scenario.name}: max position gap {report.gap.max_position_m:.1f} m")
-    paths.append(save_figure(fig, out / "overlay_trajectory.png"))
+    ax.set_title(f"{escape_mathtext(report.scenario.name)}: max position gap {report.gap.max_position_m:.1f} m")
+    paths.append(save_figure(fig, out / "overlay_trajectory.png", figure_format))
 
     fig, axs = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     for (name, r), c in zip(report.runs.items(), ("b", "r"), strict=False):
@@ -175,5 +192,6 @@ def _plot_overlay(report: CompareReport, out: Path) -> list[Path]:
     for a in axs:
         a.legend(fontsize=7)
         a.grid(True, alpha=0.3)
-    paths.append(save_figure(fig, out / "overlay_attitude.png"))
+    axs[0].set_title(f"{escape_mathtext(report.scenario.name)}: attitude and deflections, both plants")
+    paths.append(save_figure(fig, out / "overlay_attitude.png", figure_format))
     return paths

@@ -68,9 +68,14 @@ def summarise(sc: Scenario, ch: dict[str, np.ndarray], outcome: Outcome, reason:
     xy = np.column_stack([ch["x_m"], ch["y_m"]])
     min_sep = None
     if n_intr:
-        seps = [np.hypot(ch[f"intruder{j}_x_m"] - ch["x_m"], ch[f"intruder{j}_y_m"] - ch["y_m"]) for j in range(n_intr)]
+        seps = [ch.get(f"intruder{j}_separation_m") for j in range(n_intr)]
+        seps = [np.hypot(ch[f"intruder{j}_x_m"] - ch["x_m"], ch[f"intruder{j}_y_m"] - ch["y_m"]) if d is None else d
+                for j, d in enumerate(seps)]
         min_sep = float(np.min(np.concatenate(seps)))
-    min_clear = float(np.min(rect_clearance(sc.forbidden, xy))) if sc.forbidden else None
+    clear = ch.get("forbidden_clearance_m")
+    if clear is None and sc.forbidden:
+        clear = rect_clearance(sc.forbidden, xy)
+    min_clear = float(np.min(clear)) if sc.forbidden else None
     collision_free = (min_clear is None or min_clear >= 0.0) and (min_sep is None or
                                                                   min_sep >= sc.planner.safety_distance_m)
     roll_err = ch["roll_deg"] - ch["roll_ref_deg"]

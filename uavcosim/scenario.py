@@ -10,15 +10,24 @@ Each key is declared once, as a field of its section's dataclass, with :func:`sp
 :func:`section` (a table or an array of tables): the field's metadata holds its converter, its bounds and its
 doc. The known keys of a table, the conversion of a file's values, the bound checks of :func:`validate` and the
 overrides of :func:`replace` are all derived from ``dataclasses.fields()``; :func:`validate` adds only the
-checks that involve more than one field (rates, geometry, memory).
+checks that involve more than one field (rates, geometry, the kinematic turn radius, memory).
+
+Hostile and careless input is refused here too, before anything is built (``docs/reliability.md``): every number
+has a range, texts a length, arrays of tables a count; a document nested deeper than :data:`MAX_NESTING` or a
+file larger than :data:`MAX_FILE_BYTES` is refused before it is walked; :func:`memory_estimate` sums every large
+array a run allocates against :data:`MEMORY_LIMIT_BYTES`; messages show values shortened.
 """
 
 from __future__ import annotations
 
+import builtins
 import dataclasses
 import difflib
 import enum
 import math
+import re
+import reprlib
+import sys
 import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import MISSING, dataclass, field
@@ -26,6 +35,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
+from uavcosim.airframe import G_MPS2
 from uavcosim.errors import ScenarioError
 
 __all__ = [
@@ -52,22 +62,115 @@ __all__ = [
     "validate",
     "to_document",
     "planner_memory_bytes",
+    "memory_estimate",
+    "MemoryTerm",
     "MEMORY_LIMIT_BYTES",
 ]
 
 MEMORY_LIMIT_BYTES = 4 * 1024**3
-"""Refuse planner problems whose tables would need more than this (bytes)."""
+"""Refuse scenarios whose run would need more than this (bytes): :func:`memory_estimate`, every large array."""
 
-BYTES_PER_STATE = 10
-"""Planner bytes per (cell, layer): value float64 + policy int8 + occupancy bool."""
+# --------------------------------------------------------------------------- bounds against hostile input
+#
+# Each bound keeps a value far from where the code stops working (float overflow, int64 cell indices, arrays
+# that do not fit, loops that do not end) while leaving every sensible scenario valid; docs/reliability.md
+# gives the reasons. A value beyond one is refused naming its key, before anything is built.
+
+MAX_FILE_BYTES = 16 * 1024**2
+"""Largest scenario file read: the largest valid scenario (1000 rectangles, 100 intruders of 1000 maneuvers)
+is about 9 MB of TOML and loads in about 3.5 s."""
+
+MAX_NESTING = 16
+"""Deepest nesting of tables and arrays in a document (a scenario nests at most 6 deep:
+``intruders[0].maneuvers[0].velocity_mps[0]``); checked before the document is walked."""
+
+MAX_NAME_CHARS = 200
+"""Longest ``name`` and ``uav.aircraft`` (they appear in figure titles, file headers and messages)."""
+
+MAX_TEXT_CHARS = 10_000
+"""Longest ``description``."""
+
+MAX_SOURCE_CHARS = 4096
+"""Longest ``source`` (a path: Linux's PATH_MAX)."""
+
+SEED_LIMIT = 2**63
+"""Seeds are in [0, 2**63): non-negative for numpy, and within int64 for the summary and ``--seed``."""
+
+MAX_DURATION_S = 86_400.0
+"""Longest ``duration_s`` (24 h, beyond any small UAV's endurance); also bounds ``lookahead_s`` and maneuver
+times. The memory estimate may refuse less (the per-tick logs of a long run at a high control rate)."""
+
+MAX_RATE_HZ = 2000.0
+"""Highest ``plant.rate_hz`` (and so ``controller.rate_hz``, which divides it): JSBSim's usual rates are 60 to
+1200 Hz; a faster step only multiplies the work."""
+
+MAX_PERIOD_S = 3600.0
+"""Longest ``planner.step_s``, ``planner.replan_period_s`` and ``noise.sample_time_s``."""
+
+MAX_GRID_CELLS = 10_000
+"""Most cells along a grid axis (the memory estimate refuses much less for a full square grid)."""
+
+MAX_CELL_M = 1000.0
+"""Largest ``grid.cell_m``: with :data:`MAX_GRID_CELLS` a grid spans at most :data:`MAX_COORD_M`."""
+
+MAX_HORIZON_STEPS = 10_000
+"""Most ``planner.horizon_steps`` (the memory estimate refuses much less on a large grid)."""
+
+MAX_COORD_M = 1e7
+"""Largest magnitude of a coordinate (m): 10 000 km, the largest grid; keeps cell indices within int64."""
+
+MAX_SPEED_MPS = 1000.0
+"""Largest speed and velocity component (m/s), about Mach 3: faster than anything that shares a small UAV's
+airspace; with :data:`MAX_DURATION_S` a track stays within float and cell-index range."""
+
+MAX_ALTITUDE_M = 20_000.0
+"""Highest ``uav.altitude_m``: above any small UAV's ceiling (the JSBSim plant refuses an altitude its
+aircraft cannot be trimmed at, lower than this, as a set-up error)."""
+
+MAX_REWARD = 1e6
+"""Largest magnitude of an MDP reward: only the rewards' ratios matter, and a few summed must stay finite."""
+
+MAX_SAFETY_DISTANCE_M = 10_000.0
+"""Largest ``planner.safety_distance_m``."""
+
+MAX_FORBIDDEN = 1000
+"""Most forbidden rectangles: the occupancy, the clearance checks of every replan and the summary's clearance
+take time in proportion to rectangles x points."""
+
+MAX_INTRUDERS = 100
+"""Most intruders: conflict prediction and occupancy stamping run per intruder at every replan, the per-tick
+logs hold 2 columns per intruder."""
+
+MAX_MANEUVERS = 1000
+"""Most maneuvers of one intruder (its track is evaluated per maneuver at every tick)."""
+
+MAX_LATITUDE_DEG = 89.0
+"""Largest |plant.origin_lat_deg|: the tangent plane's east axis degenerates at a pole."""
+
+MAX_TURN_RADIUS_CELLS = 9.65
+"""The kinematic model's largest minimum turn radius, in cells of ``grid.cell_m``: up to it every motion
+primitive ends within 7 cells of its start, which the compiled solver's padding of 8 cells
+(``uavcosim.planner.kinematic.PAD``: the landing cell plus one sideward cell) holds; beyond it (measured:
+4 (1 + sqrt 2) = 9.657 cells) a primitive ends 8 cells away and the solver would read outside its arrays."""
+
+
+MAX_PROBLEMS_SHOWN = 20
+"""Most problems written in an error's message (all are kept in its ``problems``)."""
+
+
+def _clip(text: str, n: int = 200) -> str:
+    """``text`` shortened to about ``n`` characters for a message."""
+    return text if len(text) <= n else f"{text[:n // 2]}...({len(text)} characters)"
 
 
 def _error(source: str, problems: list[tuple[str, str]]) -> ScenarioError:
     """One :class:`ScenarioError` for all ``problems`` (``(key_path, message)``) of ``source``: the message is
     ``"<source>: <key>: <message>; ..."``; ``source`` and ``problems`` are kept as attributes."""
     problems = list(problems)
-    text = "; ".join(f"{k}: {m}" if k else m for k, m in problems)
-    err = ScenarioError(f"{source}: {text}")
+    text = "; ".join(f"{k}: {m}" if k else m for k, m in problems[:MAX_PROBLEMS_SHOWN])
+    if len(problems) > MAX_PROBLEMS_SHOWN:
+        text += f"; and {len(problems) - MAX_PROBLEMS_SHOWN} more problems"
+    err = ScenarioError(f"{_clip(str(source))}: {text}")
     err.source = source
     err.problems = problems
     return err
@@ -119,6 +222,36 @@ class _Problems:
 _Conv = Callable[[Any, str, _Problems], Any]
 
 
+class _Shown(reprlib.Repr):
+    """``repr`` for messages: short whatever the value (a 2 MB string, a list of 20 000 items, a list nested 5000
+    deep, an integer of 5000 digits, which ``repr`` itself refuses beyond 4300 digits)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.maxlevel, self.maxlist, self.maxtuple, self.maxdict = 3, 6, 6, 6
+        self.maxstring, self.maxother, self.maxlong = 60, 80, 40
+
+    def repr_int(self, x: int, level: int) -> str:
+        if x.bit_length() > 128:
+            return f"an integer of {_digits(x)} digits"
+        return super().repr_int(x, level)
+
+    def repr_str(self, x: str, level: int) -> str:
+        if len(x) > self.maxstring:
+            return f"{builtins.repr(x[:40])}... ({len(x)} characters)"
+        return builtins.repr(x)
+
+
+def _digits(x: int) -> int:
+    """The number of decimal digits of ``x`` (without converting it to a string)."""
+    x = abs(x)
+    d = max(1, math.floor((x.bit_length() - 1) * math.log10(2)) + 1)   # exact or one short
+    return d + 1 if x >= 10**d else d
+
+
+_show = _Shown().repr
+
+
 def _typename(v: Any) -> str:
     return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "a list",
             dict: "a table"}.get(type(v), type(v).__name__)
@@ -128,44 +261,71 @@ def _is_num(v: Any) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
 
 
+def _too_large(v: Any) -> bool:
+    """An integer beyond any float (``float(v)`` would raise OverflowError); far beyond every bound anyway."""
+    return isinstance(v, int) and v.bit_length() > 1000
+
+
 def _float(v: Any, key: str, pr: _Problems) -> float | None:
     if not _is_num(v):
-        pr.add(key, f"expected a number, got {_typename(v)} {v!r}")
+        pr.add(key, f"expected a number, got {_typename(v)} {_show(v)}")
+        return None
+    if _too_large(v):
+        pr.add(key, f"must be finite, got {_show(v)}")
         return None
     f = float(v)
     if not math.isfinite(f):
-        pr.add(key, f"must be finite, got {v!r}")
+        pr.add(key, f"must be finite, got {_show(v)}")
         return None
     return f
 
 
 def _int(v: Any, key: str, pr: _Problems) -> int | None:
     if isinstance(v, bool) or not isinstance(v, int):
-        pr.add(key, f"expected an integer, got {_typename(v)} {v!r}")
+        pr.add(key, f"expected an integer, got {_typename(v)} {_show(v)}")
         return None
     return v
 
 
 def _bool(v: Any, key: str, pr: _Problems) -> bool | None:
     if not isinstance(v, bool):
-        pr.add(key, f"expected true or false, got {_typename(v)} {v!r}")
+        pr.add(key, f"expected true or false, got {_typename(v)} {_show(v)}")
         return None
     return v
 
 
 def _str(v: Any, key: str, pr: _Problems) -> str | None:
     if not isinstance(v, str):
-        pr.add(key, f"expected a string, got {_typename(v)} {v!r}")
+        pr.add(key, f"expected a string, got {_typename(v)} {_show(v)}")
         return None
     return v
 
 
+def _text(max_chars: int, *, lines: bool = False, printable: bool = True) -> _Conv:
+    """A converter to a string of at most ``max_chars`` characters; ``printable``: every character printable
+    (``str.isprintable``; ``lines`` also allows newlines and tabs)."""
+    def conv(v: Any, key: str, pr: _Problems) -> str | None:
+        s = _str(v, key, pr)
+        if s is None:
+            return None
+        if len(s) > max_chars:
+            pr.add(key, f"must be at most {max_chars} characters, got {len(s)}")
+            return None
+        if printable:
+            bad = next((n for n, ch in enumerate(s) if not (ch.isprintable() or (lines and ch in "\n\t"))), None)
+            if bad is not None:
+                pr.add(key, f"must be printable text, got the character U+{ord(s[bad]):04X} at position {bad}")
+                return None
+        return s
+    return conv
+
+
 def _vec2(v: Any, key: str, pr: _Problems) -> tuple[float, float] | None:
     if not isinstance(v, list) or len(v) != 2 or not all(_is_num(e) for e in v):
-        pr.add(key, f"expected a list of two numbers [x, y], got {v!r}")
+        pr.add(key, f"expected a list of two numbers [x, y], got {_show(v)}")
         return None
-    if not all(math.isfinite(float(e)) for e in v):
-        pr.add(key, f"must be finite, got {v!r}")
+    if not all(not _too_large(e) and math.isfinite(float(e)) for e in v):
+        pr.add(key, f"must be finite, got {_show(v)}")
         return None
     return (float(v[0]), float(v[1]))
 
@@ -173,10 +333,13 @@ def _vec2(v: Any, key: str, pr: _Problems) -> tuple[float, float] | None:
 def _size2(v: Any, key: str, pr: _Problems) -> tuple[int, int] | None:
     if (not isinstance(v, list) or len(v) != 2
             or not all(isinstance(e, int) and not isinstance(e, bool) for e in v)):
-        pr.add(key, f"expected a list of two integers [nx, ny], got {v!r}")
+        pr.add(key, f"expected a list of two integers [nx, ny], got {_show(v)}")
+        return None
+    if not all(e <= MAX_GRID_CELLS for e in v):   # before any arithmetic: an integer beyond any float
+        pr.add(key, f"must be at most {MAX_GRID_CELLS} cells along each axis, got {_show(v)}")
         return None
     if v[0] < 2 or v[1] < 2:
-        pr.add(key, f"grid needs at least 2 cells along each axis, got {v!r}")
+        pr.add(key, f"grid needs at least 2 cells along each axis, got {_show(v)}")
         return None
     return (v[0], v[1])
 
@@ -188,7 +351,7 @@ def _enum(cls: type[enum.Enum]) -> _Conv:
             return v
         names = [m.value for m in cls]
         if not isinstance(v, str) or v not in names:
-            pr.add(key, f"expected one of {', '.join(repr(n) for n in names)}, got {v!r}")
+            pr.add(key, f"expected one of {', '.join(repr(n) for n in names)}, got {_show(v)}")
             return None
         return cls(v)
     return conv
@@ -207,7 +370,8 @@ def spec(default: Any = MISSING, *, convert: _Conv, lo: float | None = None, hi:
             lets a built scenario hold ``None`` (no such value; the file cannot write it).
         convert: The converter ``(value, key_path, problems) -> value or None`` applied to a file's value and to
             a :func:`replace` override, and by :func:`validate` to a built scenario's value.
-        lo: Lower bound checked by :func:`validate` (None: none); ``lo_open`` makes it strict (``> lo``).
+        lo: Lower bound checked by :func:`validate` (None: none); ``lo_open`` makes it strict (``> lo``). The
+            bounds of a vector (a tuple) hold for each of its components.
         hi: Upper bound checked by :func:`validate` (None: none); ``hi_open`` makes it strict (``< hi``).
         lo_open: See ``lo``.
         hi_open: See ``hi``.
@@ -220,34 +384,40 @@ def spec(default: Any = MISSING, *, convert: _Conv, lo: float | None = None, hi:
 
     Returns:
         A ``dataclasses.field`` whose read-only ``metadata`` holds ``convert``, ``lo``, ``hi``, ``lo_open``,
-        ``hi_open``, ``allowed``, ``rule``, ``note``, ``doc``, ``in_file`` and ``section`` (None).
+        ``hi_open``, ``allowed``, ``rule``, ``note``, ``doc``, ``in_file``, ``section`` (None), ``array`` (False)
+        and ``max_items`` (None).
     """
     meta = {"convert": convert, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "allowed": allowed,
-            "rule": rule, "note": note, "doc": doc, "in_file": in_file, "section": None, "array": False}
+            "rule": rule, "note": note, "doc": doc, "in_file": in_file, "section": None, "array": False,
+            "max_items": None}
     return field(default=default, metadata=MappingProxyType(meta))
 
 
-def section(cls: type, *, array: bool = False, required: bool = False, doc: str = "") -> Any:
+def section(cls: type, *, array: bool = False, required: bool = False, max_items: int | None = None,
+            note: str = "", doc: str = "") -> Any:
     """Declare a nested section: a table (``[grid]``) or an array of tables (``[[forbidden]]``) of ``cls``.
 
     Args:
         cls: The section's dataclass, itself declared with :func:`spec` and :func:`section`.
         array: An array of tables (a tuple of ``cls`` in code; default empty) instead of one table.
         required: The section must be given; else one table takes ``cls()``'s defaults.
+        max_items: The most tables an array may hold (checked before they are converted); None: no limit.
+        note: Why ``max_items`` holds, appended to the error in parentheses.
         doc: What the section holds.
 
     Returns:
         A ``dataclasses.field`` whose metadata holds the table converter (``convert``), ``section`` (``cls``),
-        ``array``, ``doc`` and ``in_file`` (True), with no bounds.
+        ``array``, ``max_items``, ``note``, ``doc`` and ``in_file`` (True), with no bounds.
     """
     if array:
         def convert(v: Any, key: str, pr: _Problems) -> Any:
-            return _convert_array(cls, v, key, pr)
+            return _convert_array(cls, v, key, pr, max_items, note)
     else:
         def convert(v: Any, key: str, pr: _Problems) -> Any:
             return _convert_table(cls, v, key, pr)
     meta = {"convert": convert, "lo": None, "hi": None, "lo_open": False, "hi_open": False, "allowed": None,
-            "rule": None, "note": "", "doc": doc, "in_file": True, "section": cls, "array": array}
+            "rule": None, "note": note, "doc": doc, "in_file": True, "section": cls, "array": array,
+            "max_items": max_items}
     if required:
         return field(metadata=MappingProxyType(meta))
     if array:
@@ -255,8 +425,27 @@ def section(cls: type, *, array: bool = False, required: bool = False, doc: str 
     return field(default_factory=cls, metadata=MappingProxyType(meta))
 
 
-def _positive(default: float, doc: str, note: str = "") -> Any:
-    return spec(default, convert=_float, lo=0.0, lo_open=True, note=note, doc=doc)
+def _positive(default: float, doc: str, note: str = "", *, hi: float) -> Any:
+    """A number > 0 and <= ``hi``."""
+    return spec(default, convert=_float, lo=0.0, lo_open=True, hi=hi, rule=f"> 0 and <= {hi:g}", note=note,
+                doc=doc)
+
+
+def _nonnegative(default: float, doc: str, note: str = "", *, hi: float) -> Any:
+    """A number >= 0 and <= ``hi``."""
+    return spec(default, convert=_float, lo=0.0, hi=hi, rule=f">= 0 and <= {hi:g}", note=note, doc=doc)
+
+
+def _point(doc: str) -> Any:
+    """A required position (m), each coordinate within :data:`MAX_COORD_M`."""
+    return spec(convert=_vec2, lo=-MAX_COORD_M, hi=MAX_COORD_M,
+                rule=f"within [-{MAX_COORD_M:g}, {MAX_COORD_M:g}] m on each axis", doc=doc)
+
+
+def _velocity(default: Any, doc: str) -> Any:
+    """A velocity (m/s), each component within :data:`MAX_SPEED_MPS`."""
+    return spec(default, convert=_vec2, lo=-MAX_SPEED_MPS, hi=MAX_SPEED_MPS,
+                rule=f"within [-{MAX_SPEED_MPS:g}, {MAX_SPEED_MPS:g}] m/s on each axis", doc=doc)
 
 
 # --------------------------------------------------------------------------- the sections
@@ -266,8 +455,10 @@ def _positive(default: float, doc: str, note: str = "") -> Any:
 class GridSpec:
     """Planner grid: cell (i, j) covers [i, i+1)*cell_m along x times [j, j+1)*cell_m along y."""
 
-    cell_m: float = _positive(30.0, "side of a square cell")
-    size: tuple[int, int] = spec((80, 40), convert=_size2, doc="cells along x and y, at least 2 each")
+    cell_m: float = _positive(30.0, "side of a square cell", hi=MAX_CELL_M)
+    size: tuple[int, int] = spec((80, 40), convert=_size2, hi=MAX_GRID_CELLS,
+                                 rule=f"at most {MAX_GRID_CELLS} cells along each axis",
+                                 doc="cells along x and y, at least 2 each")
 
     @property
     def extent_m(self) -> tuple[float, float]:
@@ -279,11 +470,12 @@ class GridSpec:
 class UavSpec:
     """The UAV's initial state and its aircraft model."""
 
-    position_m: tuple[float, float] = spec(convert=_vec2, doc="start position, on the grid")
-    heading_deg: float = spec(0.0, convert=_float, doc="initial heading, from +x toward +y")
-    speed_mps: float = _positive(30.0, "airspeed")
-    altitude_m: float = _positive(300.0, "flight altitude", note="above ground")
-    aircraft: str | None = spec(None, convert=_str, doc="aircraft model; None: the project's default model")
+    position_m: tuple[float, float] = _point("start position, on the grid")
+    heading_deg: float = spec(0.0, convert=_float, lo=-360.0, hi=360.0, doc="initial heading, from +x toward +y")
+    speed_mps: float = _positive(30.0, "airspeed", hi=MAX_SPEED_MPS)
+    altitude_m: float = _positive(300.0, "flight altitude", note="above ground", hi=MAX_ALTITUDE_M)
+    aircraft: str | None = spec(None, convert=_text(MAX_NAME_CHARS),
+                                doc="aircraft model; None: the project's default model")
 
     @property
     def heading_rad(self) -> float:
@@ -295,9 +487,9 @@ class UavSpec:
 class TargetSpec:
     """The target: a point, or one moving at constant velocity."""
 
-    position_m: tuple[float, float] = spec(convert=_vec2, doc="initial position, on the grid")
-    velocity_mps: tuple[float, float] = spec((0.0, 0.0), convert=_vec2, doc="constant velocity")
-    capture_radius_m: float = _positive(30.0, "reached within this distance")
+    position_m: tuple[float, float] = _point("initial position, on the grid")
+    velocity_mps: tuple[float, float] = _velocity((0.0, 0.0), "constant velocity")
+    capture_radius_m: float = _positive(30.0, "reached within this distance", hi=MAX_COORD_M)
 
     @property
     def moving(self) -> bool:
@@ -309,8 +501,8 @@ class TargetSpec:
 class Rect:
     """Axis-aligned forbidden rectangle (m)."""
 
-    min_m: tuple[float, float] = spec(convert=_vec2, doc="lower-left corner")
-    max_m: tuple[float, float] = spec(convert=_vec2, doc="upper-right corner, beyond min_m on both axes")
+    min_m: tuple[float, float] = _point("lower-left corner")
+    max_m: tuple[float, float] = _point("upper-right corner, beyond min_m on both axes")
 
     def contains(self, x: float, y: float) -> bool:
         """Whether the point ``(x, y)`` (m) lies in the closed rectangle.
@@ -335,9 +527,9 @@ class Maneuver:
     """From ``at_s`` on: velocity ``velocity_mps`` (None: keep the current one), then a coordinated turn at
     constant speed at ``turn_rate_deg_s`` (deg/s, positive from +x toward +y; 0: straight) until the next one."""
 
-    at_s: float = spec(convert=_float, lo=0.0, doc="start time; the maneuvers of an intruder are increasing")
-    velocity_mps: tuple[float, float] | None = spec(None, convert=_vec2,
-                                                    doc="new velocity; None: keep the current one")
+    at_s: float = spec(convert=_float, lo=0.0, hi=MAX_DURATION_S,
+                       doc="start time; the maneuvers of an intruder are increasing")
+    velocity_mps: tuple[float, float] | None = _velocity(None, "new velocity; None: keep the current one")
     turn_rate_deg_s: float = spec(0.0, convert=_float, lo=-MAX_INTRUDER_TURN_RATE_DEG_S,
                                   hi=MAX_INTRUDER_TURN_RATE_DEG_S,
                                   rule=f"finite with magnitude <= {MAX_INTRUDER_TURN_RATE_DEG_S:g} deg/s",
@@ -357,30 +549,36 @@ _ONE_OF: dict[type, tuple[str, ...]] = {Maneuver: ("velocity_mps", "turn_rate_de
 class IntruderSpec:
     """An intruder flying at constant velocity, changing velocity and turn rate at its maneuver times."""
 
-    position_m: tuple[float, float] = spec(convert=_vec2, doc="initial position, outside the safety distance")
-    velocity_mps: tuple[float, float] = spec(convert=_vec2, doc="initial velocity")
-    maneuvers: tuple[Maneuver, ...] = section(Maneuver, array=True, doc="velocity and turn-rate changes")
+    position_m: tuple[float, float] = _point("initial position, outside the safety distance")
+    velocity_mps: tuple[float, float] = _velocity(MISSING, "initial velocity")
+    maneuvers: tuple[Maneuver, ...] = section(Maneuver, array=True, max_items=MAX_MANEUVERS,
+                                              note="the track is evaluated per maneuver at every tick",
+                                              doc="velocity and turn-rate changes")
 
 
 @dataclass(frozen=True, slots=True)
 class PlannerSpec:
     """Planner settings (paper Table 1 and Sec. 3.2 as defaults)."""
 
-    step_s: float = _positive(1.0, "time of one layer; an integer number of control periods")
-    horizon_steps: int = spec(120, convert=_int, lo=1, doc="layers after the first")
+    step_s: float = _positive(1.0, "time of one layer; an integer number of control periods", hi=MAX_PERIOD_S)
+    horizon_steps: int = spec(120, convert=_int, lo=1, hi=MAX_HORIZON_STEPS, doc="layers after the first")
     discount: float = spec(0.6, convert=_float, lo=0.0, hi=1.0, lo_open=True, hi_open=True, doc="MDP discount")
     p_forward: float = spec(0.9, convert=_float, lo=0.0, hi=1.0, lo_open=True,
                             doc="probability that a move goes where it is meant to")
-    reward_target: float = spec(20.0, convert=_float, lo=0.0, lo_open=True, doc="reward at the target")
-    reward_obstacle: float = spec(-20.0, convert=_float, hi=0.0, hi_open=True, doc="reward in an obstacle")
-    reward_step: float = spec(-1e-10, convert=_float, doc="reward of every other step")
-    safety_distance_m: float = spec(50.0, convert=_float, lo=0.0, doc="separation kept from intruders")
+    reward_target: float = _positive(20.0, "reward at the target", hi=MAX_REWARD)
+    reward_obstacle: float = spec(-20.0, convert=_float, lo=-MAX_REWARD, hi=0.0, hi_open=True,
+                                  rule=f"< 0 and >= -{MAX_REWARD:g}", doc="reward in an obstacle")
+    reward_step: float = spec(-1e-10, convert=_float, lo=-MAX_REWARD, hi=MAX_REWARD,
+                              doc="reward of every other step")
+    safety_distance_m: float = _nonnegative(50.0, "separation kept from intruders", hi=MAX_SAFETY_DISTANCE_M)
     backtracking: bool = spec(True, convert=_bool, doc="moves that go back are allowed")
     terminal_value: TerminalValue = spec(TerminalValue.COST_TO_GO, convert=_enum(TerminalValue),
                                          doc="value at the horizon")
-    replan_period_s: float = _positive(1.0, "time between replans; an integer number of control periods")
+    replan_period_s: float = _positive(1.0, "time between replans; an integer number of control periods",
+                                       hi=MAX_PERIOD_S)
     solver: Solver = spec(Solver.FAST, convert=_enum(Solver), doc="MDP solver")
-    lookahead_s: float = _positive(60.0, "conflict prediction window (t_cpa in [0, lookahead_s])")
+    lookahead_s: float = _positive(60.0, "conflict prediction window (t_cpa in [0, lookahead_s])",
+                                   hi=MAX_DURATION_S)
     heading_in_state: bool = spec(False, convert=_bool,
                                   doc="state (cell, heading, t): heading continuity by construction")
     model: PlannerModel = spec(PlannerModel.KINEMATIC, convert=_enum(PlannerModel), doc="motion model")
@@ -397,23 +595,26 @@ class PlannerSpec:
 class ControllerSpec:
     """Lateral controller (Sec. 4) and the limits of Eq. 6 and Table 1."""
 
-    rate_hz: float = _positive(50.0, "control rate; divides plant.rate_hz")
+    rate_hz: float = _positive(50.0, "control rate; divides plant.rate_hz", hi=MAX_RATE_HZ)
     max_roll_deg: float = spec(30.0, convert=_float, lo=0.0, hi=90.0, lo_open=True, hi_open=True,
                                doc="roll limit")
-    reference_max_roll_deg: float = _positive(25.0, "the flatness reference keeps this margin below max_roll_deg")
-    max_aileron_deg: float = _positive(25.0, "aileron limit")
-    max_rudder_deg: float = _positive(30.0, "rudder limit")
-    roll_natural_freq_rps: float = _positive(10.0, "roll loop natural frequency")
-    yaw_natural_freq_rps: float = _positive(4.0, "yaw loop natural frequency")
-    damping_ratio: float = _positive(1.0, "damping ratio of both loops")
+    reference_max_roll_deg: float = _positive(25.0, "the flatness reference keeps this margin below max_roll_deg",
+                                              hi=90.0)
+    max_aileron_deg: float = _positive(25.0, "aileron limit", hi=90.0)
+    max_rudder_deg: float = _positive(30.0, "rudder limit", hi=90.0)
+    roll_natural_freq_rps: float = _positive(10.0, "roll loop natural frequency", hi=1000.0)
+    yaw_natural_freq_rps: float = _positive(4.0, "yaw loop natural frequency", hi=1000.0)
+    damping_ratio: float = _positive(1.0, "damping ratio of both loops", hi=100.0)
 
 
 @dataclass(frozen=True, slots=True)
 class PlantSpec:
     """Plant integration rate and the tangent-plane origin for JSBSim's latitude/longitude."""
 
-    rate_hz: float = _positive(200.0, "integration rate; an integer multiple of controller.rate_hz")
-    origin_lat_deg: float = spec(37.4, convert=_float, lo=-90.0, hi=90.0, lo_open=True, hi_open=True,
+    rate_hz: float = _positive(200.0, "integration rate; an integer multiple of controller.rate_hz",
+                               hi=MAX_RATE_HZ)
+    origin_lat_deg: float = spec(37.4, convert=_float, lo=-MAX_LATITUDE_DEG, hi=MAX_LATITUDE_DEG,
+                                 note="the tangent plane degenerates at a pole",
                                  doc="latitude of the grid's origin")
     origin_lon_deg: float = spec(-122.1, convert=_float, lo=-180.0, hi=180.0, doc="longitude of the grid's origin")
 
@@ -423,10 +624,11 @@ class NoiseSpec:
     """Band-limited white noise on the measured roll, yaw and position (Sec. 5.1)."""
 
     enabled: bool = spec(True, convert=_bool, doc="noise on")
-    roll_std_deg: float = spec(0.1, convert=_float, lo=0.0, doc="roll standard deviation")
-    yaw_std_deg: float = spec(0.1, convert=_float, lo=0.0, doc="yaw standard deviation")
-    position_std_m: float = spec(1.0, convert=_float, lo=0.0, doc="position standard deviation")
-    sample_time_s: float = _positive(0.1, "zero-order-held samples, as Simulink's band-limited white noise")
+    roll_std_deg: float = _nonnegative(0.1, "roll standard deviation", hi=90.0)
+    yaw_std_deg: float = _nonnegative(0.1, "yaw standard deviation", hi=90.0)
+    position_std_m: float = _nonnegative(1.0, "position standard deviation", hi=1000.0)
+    sample_time_s: float = _positive(0.1, "zero-order-held samples, as Simulink's band-limited white noise; at "
+                                          "least one control period", hi=MAX_PERIOD_S)
 
 
 @dataclass(frozen=True, slots=True)
@@ -435,18 +637,25 @@ class Scenario:
 
     uav: UavSpec = section(UavSpec, required=True, doc="the UAV")
     target: TargetSpec = section(TargetSpec, required=True, doc="the target")
-    name: str = spec("scenario", convert=_str, doc="name; a file's default is its stem")
-    description: str = spec("", convert=_str, doc="what the scenario exercises")
-    duration_s: float = _positive(300.0, "simulated time")
-    seed: int = spec(1, convert=_int, lo=0, note="numpy's seed", doc="seed of the noise")
+    name: str = spec("scenario", convert=_text(MAX_NAME_CHARS),
+                     doc="name (printable); a file's default is its stem")
+    description: str = spec("", convert=_text(MAX_TEXT_CHARS, lines=True), doc="what the scenario exercises")
+    duration_s: float = _positive(300.0, "simulated time", hi=MAX_DURATION_S)
+    seed: int = spec(1, convert=_int, lo=0, hi=SEED_LIMIT, hi_open=True, rule=">= 0 and < 2**63",
+                     note="numpy's seed, an int64", doc="seed of the noise")
     grid: GridSpec = section(GridSpec, doc="the planner grid")
-    forbidden: tuple[Rect, ...] = section(Rect, array=True, doc="forbidden rectangles")
-    intruders: tuple[IntruderSpec, ...] = section(IntruderSpec, array=True, doc="intruders")
+    forbidden: tuple[Rect, ...] = section(Rect, array=True, max_items=MAX_FORBIDDEN,
+                                          note="occupancy and clearance take time per rectangle and point",
+                                          doc="forbidden rectangles")
+    intruders: tuple[IntruderSpec, ...] = section(IntruderSpec, array=True, max_items=MAX_INTRUDERS,
+                                                  note="prediction and occupancy run per intruder at every replan",
+                                                  doc="intruders")
     planner: PlannerSpec = section(PlannerSpec, doc="planner settings")
     controller: ControllerSpec = section(ControllerSpec, doc="controller settings")
     plant: PlantSpec = section(PlantSpec, doc="plant settings")
     noise: NoiseSpec = section(NoiseSpec, doc="sensor noise")
-    source: str = spec("<scenario>", convert=_str, in_file=False, doc="the file read, or a label")
+    source: str = spec("<scenario>", convert=_text(MAX_SOURCE_CHARS, printable=False), in_file=False,
+                       doc="the file read, or a label")
 
 
 # --------------------------------------------------------------------------- derived from the declarations
@@ -466,7 +675,7 @@ def _join(path: str, key: str) -> str:
 
 
 def _unknown(key: str, allowed: list[str]) -> str:
-    close = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
+    close = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6) if len(key) <= 100 else []
     hint = f" (did you mean {close[0]!r}?)" if close else f" (known keys: {', '.join(sorted(allowed))})"
     return f"unknown key{hint}"
 
@@ -489,6 +698,8 @@ def _rule(meta: Mapping[str, Any]) -> str:
 
 
 def _in_bounds(meta: Mapping[str, Any], v: Any) -> bool:
+    if isinstance(v, tuple):   # a vector: the bounds hold for each component
+        return all(_in_bounds(meta, e) for e in v)
     lo, hi = meta["lo"], meta["hi"]
     if meta["allowed"] is not None and v not in meta["allowed"]:
         return False
@@ -505,7 +716,7 @@ def _check_field(f: dataclasses.Field, v: Any, key: str, types: _Problems, bound
     n = len(types.items)
     c = f.metadata["convert"](list(v) if isinstance(v, tuple) else v, key, types)
     if len(types.items) == n and c is not None and not _in_bounds(f.metadata, c):
-        bounds.add(key, f"must be {_rule(f.metadata)}, got {v!r}")
+        bounds.add(key, f"must be {_rule(f.metadata)}, got {_show(v)}")
 
 
 def _check_section(obj: Any, path: str, types: _Problems, bounds: _Problems) -> None:
@@ -516,17 +727,34 @@ def _check_section(obj: Any, path: str, types: _Problems, bounds: _Problems) -> 
             _check_field(f, v, key, types, bounds)
         elif f.metadata["array"]:
             if not isinstance(v, tuple) or not all(isinstance(e, cls) for e in v):
-                types.add(key, f"expected a tuple of {cls.__name__}, got {v!r}")
+                types.add(key, f"expected a tuple of {cls.__name__}, got {_show(v)}")
+                continue
+            if _too_many(f.metadata, v, key, bounds):
                 continue
             for n, e in enumerate(v):
                 _check_section(e, f"{key}[{n}]", types, bounds)
         elif not isinstance(v, cls):
-            types.add(key, f"expected a {cls.__name__}, got {_typename(v)} {v!r}")
+            types.add(key, f"expected a {cls.__name__}, got {_typename(v)} {_show(v)}")
         else:
             _check_section(v, key, types, bounds)
 
 
 # --------------------------------------------------------------------------- parsing
+
+
+def _too_many(meta: Mapping[str, Any], items: Any, key: str, pr: _Problems) -> bool:
+    """Whether an array of tables holds more than its declared ``max_items`` (recorded as a problem)."""
+    most = meta["max_items"]
+    if most is None or len(items) <= most:
+        return False
+    note = f" ({meta['note']})" if meta["note"] else ""
+    pr.add(key, f"at most {most} are allowed{note}, got {len(items)}")
+    return True
+
+
+def _key_text(k: Any) -> str:
+    """A key of a document as a message shows it: itself when short and printable, else its short repr."""
+    return k if isinstance(k, str) and len(k) <= 60 and k.isprintable() else _show(k)
 
 
 def _convert_table(cls: type, raw: Any, path: str, pr: _Problems,
@@ -539,9 +767,10 @@ def _convert_table(cls: type, raw: Any, path: str, pr: _Problems,
     n = len(pr.items)
     vals: dict[str, Any] = dict(defaults or {})
     for k, v in raw.items():
-        f = fields.get(k)
+        f = fields.get(k) if isinstance(k, str) else None
         if f is None:
-            pr.add(_join(path, k), _unknown(k, list(fields)))
+            pr.add(_join(path, _key_text(k)),
+                   _unknown(k, list(fields)) if isinstance(k, str) else "keys must be strings")
             continue
         c = f.metadata["convert"](v, _join(path, k), pr)
         if c is not None:
@@ -555,13 +784,51 @@ def _convert_table(cls: type, raw: Any, path: str, pr: _Problems,
     return cls(**vals) if len(pr.items) == n else None
 
 
-def _convert_array(cls: type, raw: Any, path: str, pr: _Problems) -> tuple[Any, ...] | None:
-    """Convert an array of tables of a file into a tuple of ``cls``; None after recording problems."""
+def _convert_array(cls: type, raw: Any, path: str, pr: _Problems, max_items: int | None = None,
+                   note: str = "") -> tuple[Any, ...] | None:
+    """Convert an array of tables of a file into a tuple of ``cls``; None after recording problems (an array
+    longer than ``max_items`` is refused before its tables are converted)."""
     if not isinstance(raw, list):
         pr.add(path, f"expected an array of tables ([[{path}]]), got {_typename(raw)}")
         return None
+    if _too_many({"max_items": max_items, "note": note}, raw, path, pr):
+        return None
     items = [_convert_table(cls, item, f"{path}[{n}]", pr) for n, item in enumerate(raw)]
     return None if any(it is None for it in items) else tuple(items)
+
+
+def _too_deep(doc: Any) -> str | None:
+    """The key path of the first table or array of ``doc`` nested deeper than :data:`MAX_NESTING`, or None.
+
+    Iterative, with one iterator per level: memory in proportion to the depth walked (at most the bound), whatever
+    the document's size, and no recursion (a cyclic document is refused as too deep)."""
+    def children(node: Any) -> Any:
+        return iter(node.items()) if isinstance(node, dict) else iter(enumerate(node))
+
+    keys: list[Any] = []
+    stack = [children(doc)]
+    while stack:
+        for k, v in stack[-1]:
+            if isinstance(v, dict | list | tuple):
+                keys.append(k)
+                if len(stack) >= MAX_NESTING:
+                    path = ""
+                    for key in keys[:MAX_NESTING + 1]:
+                        path = f"{path}[{key}]" if isinstance(key, int) else _join(path, _key_text(key))
+                    return path
+                stack.append(children(v))
+                break
+        else:
+            stack.pop()
+            if keys:
+                keys.pop()
+    return None
+
+
+def _default_name(stem: str) -> str:
+    """A file's stem as a default ``name``: non-printable characters replaced by ``_``, at most
+    :data:`MAX_NAME_CHARS`."""
+    return "".join(ch if ch.isprintable() else "_" for ch in stem[:MAX_NAME_CHARS]) or "scenario"
 
 
 def parse_scenario(doc: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
@@ -577,11 +844,20 @@ def parse_scenario(doc: Mapping[str, Any], source: str = "<scenario>") -> Scenar
 
     Raises:
         ScenarioError: Every problem found (an unknown key, a value of the wrong type, a missing required key or
-            section, a bound or cross-check of :func:`validate`), each naming its key path.
+            section, a bound or cross-check of :func:`validate`), each naming its key path; a document nested
+            deeper than :data:`MAX_NESTING` is refused before it is walked.
     """
+    source = str(source)
+    if not isinstance(doc, Mapping):
+        raise _error(source, [("", f"expected a table of keys and values, got {_typename(doc)}")])
+    doc = dict(doc)
+    deep = _too_deep(doc)
+    if deep is not None:
+        raise _error(source, [(deep, f"tables and arrays nested deeper than {MAX_NESTING} levels (a scenario "
+                                     f"nests at most 6)")])
     pr = _Problems()
-    name = Path(source).stem if source and not source.startswith("<") else "scenario"
-    sc = _convert_table(Scenario, dict(doc), "", pr, defaults={"source": source, "name": name})
+    name = _default_name(Path(source).stem) if source and not source.startswith("<") else "scenario"
+    sc = _convert_table(Scenario, doc, "", pr, defaults={"source": source, "name": name})
     if pr.items or sc is None:
         if not pr.items:  # pragma: no cover - every incomplete path records a problem
             pr.add("", "incomplete scenario")
@@ -603,16 +879,36 @@ def load_scenario(path: str | Path) -> Scenario:
     """
     p = Path(path)
     try:
-        data = p.read_bytes()
+        with p.open("rb") as fh:
+            data = fh.read(MAX_FILE_BYTES + 1)
     except OSError as e:
         raise _error(str(path), [("", f"cannot read file: {e.strerror or e}")]) from None
+    if len(data) > MAX_FILE_BYTES:
+        raise _error(str(path), [("", f"larger than {MAX_FILE_BYTES // 1024**2} MiB: not a scenario file")])
     try:
-        doc = tomllib.loads(data.decode("utf-8"))
+        text = data.decode("utf-8")
+        doc = tomllib.loads(text)
     except UnicodeDecodeError as e:
         raise _error(str(path), [("", f"not UTF-8 text: {e.reason} at byte {e.start}")]) from None
     except tomllib.TOMLDecodeError as e:
         raise _error(str(path), [("", f"TOML syntax error: {e}")]) from None
+    except RecursionError:   # tomllib parses nested arrays and inline tables recursively
+        raise _error(str(path), [("", f"arrays or inline tables nested too deeply for the TOML parser (a "
+                                      f"scenario nests at most 6 levels, {MAX_NESTING} are allowed)")]) from None
+    except ValueError as e:   # an integer longer than Python converts (sys.get_int_max_str_digits)
+        raise _error(str(path), [("", _parse_failure(text, e))]) from None
     return parse_scenario(doc, source=str(path))
+
+
+def _parse_failure(text: str, e: ValueError) -> str:
+    """The message of a value the TOML parser could not convert (``tomllib`` raises a bare ValueError for an
+    integer longer than ``sys.get_int_max_str_digits()``): the line of the first such integer."""
+    limit = sys.get_int_max_str_digits()
+    m = re.search(rf"[0-9][0-9_]{{{max(limit - 1, 1)},}}", text) if limit else None
+    if m is not None:
+        line = text.count("\n", 0, m.start()) + 1
+        return f"line {line}: an integer of {len(m.group().replace('_', ''))} digits (at most {limit} are read)"
+    return f"cannot read a value: {_clip(' '.join(str(e).split()))}"
 
 
 # --------------------------------------------------------------------------- semantic checks
@@ -620,34 +916,177 @@ def load_scenario(path: str | Path) -> Scenario:
 
 def _is_integer_ratio(a: float, b: float) -> bool:
     r = a / b
+    if not math.isfinite(r):   # bounded values never get here; they are refused besides
+        return False
     return abs(r - round(r)) <= 1e-9 * max(1.0, abs(r)) and round(r) >= 1
 
 
-BYTES_PER_STATE_PI = 700
-"""Policy iteration's bytes per state of the flattened MDP: successors and probabilities per action (int64 and
-float64), rewards, and the sparse matrices built from them (measured about 600 on the paper model)."""
+# Bytes of each large array a run allocates, measured with tracemalloc and the process's peak RSS on the
+# planner at several grid sizes and horizons and on simplified-plant runs of several durations (docs/reliability.md
+# gives the measurements). The estimate is their sum against MEMORY_LIMIT_BYTES.
+
+GRID_FAST_BYTES_PER_CELL_LAYER = 9
+"""The paper model's fast solver: the value (float64) and policy (int8) tables, preallocated once and reused."""
+
+GRID_HEADING_BYTES_PER_CELL_LAYER = 156
+"""The paper model with ``heading_in_state``: value (float64) and policy (int8) tables of 8 headings, allocated
+per solve: the new and the previous solution are held together, and the solver's temporaries (measured 156 to
+157 with the occupancy)."""
+
+BYTES_PER_STATE_PI = 1150
+"""Policy iteration on the paper model, per state of the flattened MDP: successors (int64) and probabilities
+(float64) of 3 outcomes for each of 8 actions, the rewards, 8 sparse transition matrices, the policy's matrix and
+the Q table, and the flattening's temporaries (measured 1021 with tracemalloc, 1096 as peak RSS)."""
+
+BYTES_PER_STATE_KINEMATIC_PI = 1300
+"""Policy iteration on the kinematic model, per state (cell x heading x layer, the primitives' extra layers
+included): 6 outcomes for each of 5 primitives (measured 1210 to 1250)."""
+
+GRID_OCCUPANCY_BYTES_PER_CELL_LAYER = 4
+"""The paper model's occupancy: the blocked layers of the new plan and of the one held, and their temporaries."""
+
+KINEMATIC_OCCUPANCY_BYTES_PER_CELL_LAYER = 40
+"""The kinematic model's occupancy: blocked layers (bool) and the per-layer move masks of the dynamic obstacles
+and of the target (two uint64 arrays), for the new model and the one held for reuse, and their temporaries."""
+
+KINEMATIC_PAD_CELLS = 8
+"""Cells of padding on each side of the kinematic solver's value and occupancy arrays."""
+
+BYTES_PER_TICK = 1300
+"""Per control tick: the logged state, reference, command and flag rows, the time and the target's track, the
+channels built from them, the summary's temporaries and the CSV written (measured 1100 to 1260)."""
+
+BYTES_PER_TICK_INTRUDER = 150
+"""Per control tick and intruder: the ground-truth track (position and velocity, 2 x 2 float64), its channels,
+the separation computed for the summary and its CSV columns (measured 135)."""
+
+BYTES_PER_PLAN_POINT = 40
+"""Per point of a plan kept in the run's plan records: the waypoint and the timed curve's point and time."""
+
+CLEARANCE_CHUNK_BYTES = 16 * 1024**2
+"""The summary's forbidden clearance is computed in chunks of points (``uavcosim.world.rect_clearance``): its
+temporaries stay below about this whatever the number of ticks and rectangles."""
+
+
+@dataclass(frozen=True, slots=True)
+class MemoryTerm:
+    """One part of :func:`memory_estimate`: what it is, its bytes, the key to change to shrink it, the sizes it
+    follows and what to change."""
+
+    name: str
+    bytes: float
+    key: str
+    detail: str
+    advice: str
+
+
+def _kinematic_extra_layers(sc: Scenario) -> float:
+    """An upper bound of the kinematic primitives' longest span in layers (``PrimitiveSet.max_layers``).
+
+    Below :data:`MAX_TURN_RADIUS_CELLS` no primitive is longer than 4 + R_min/cell_m cells (measured over the
+    turn radii up to the bound: at most 8.6 cells, 7.3 at the defaults); it lasts that length over the speed,
+    in layers of ``planner.step_s``, plus one layer for the fractional landing."""
+    rho = _turn_radius_m(sc) / sc.grid.cell_m
+    layers = (4.0 + min(rho, MAX_TURN_RADIUS_CELLS)) * sc.grid.cell_m / (sc.uav.speed_mps * sc.planner.step_s)
+    return math.ceil(layers) + 1.0 if layers < 1e15 else layers
+
+
+def _turn_radius_m(sc: Scenario) -> float:
+    """The kinematic model's minimum turn radius V^2 / (g tan phi_ref) (m; inf for a vanishing roll)."""
+    tan = math.tan(math.radians(sc.controller.reference_max_roll_deg))
+    return sc.uav.speed_mps**2 / (G_MPS2 * tan) if tan > 0 else math.inf
+
+
+def memory_estimate(sc: Scenario) -> tuple[MemoryTerm, ...]:
+    """Estimated bytes of every large array a run of ``sc`` allocates, as terms.
+
+    The planner's tables (per solver and model: values and policies, or policy iteration's flattened MDP), the
+    occupancy layers (T+1, nx, ny) with the kinematic model's move masks, the per-tick logs with each intruder's
+    ground truth (ticks x intruders x 2 x 2 floats) and the summary's clearance, and the plan records (one per
+    replan). The constants are measured (see their docs).
+
+    Args:
+        sc: The scenario.
+
+    Returns:
+        The terms, largest first (bytes as floats: a hostile scenario may need more than any integer type).
+    """
+    nx, ny = sc.grid.size
+    p = sc.planner
+    T = float(p.horizon_steps)
+    L = T + 1.0
+    N = float(nx) * float(ny)
+    shape = f"grid {nx}x{ny} x {p.horizon_steps + 1} layers"
+    grid_advice = "reduce grid.size or planner.horizon_steps"
+    pi = p.solver is Solver.POLICY_ITERATION
+    terms = []
+    if p.model is PlannerModel.KINEMATIC:
+        H = float(p.headings)
+        D = _kinematic_extra_layers(sc)
+        padded = (nx + 2.0 * KINEMATIC_PAD_CELLS) * (ny + 2.0 * KINEMATIC_PAD_CELLS)
+        key, advice, span = "grid.size", grid_advice, ""
+        if D > L:   # a slow aircraft on large cells: a primitive spans more layers than the horizon
+            key, advice = "uav.speed_mps", "raise uav.speed_mps or planner.step_s, or lower grid.cell_m"
+            span = f" + {D:.3g} layers a primitive spans at {sc.uav.speed_mps:g} m/s"
+        if pi:
+            states = (T + D) * H * N
+            terms.append(MemoryTerm("policy iteration's flattened MDP", states * BYTES_PER_STATE_KINEMATIC_PI,
+                                    key, f"{shape}{span} x {p.headings} headings: {states:.3g} states",
+                                    advice + ', or planner.solver = "fast"'))
+        else:   # the new and the held solution: padded values over T + D layers, policies over T
+            tables = 2.0 * ((T + D) * H * padded * 8.0 + T * H * N)
+            terms.append(MemoryTerm("kinematic value and policy tables", tables, key,
+                                    f"{shape}{span} x {p.headings} headings, new and held", advice))
+        occ = L * N * KINEMATIC_OCCUPANCY_BYTES_PER_CELL_LAYER + L * padded
+        terms.append(MemoryTerm("occupancy layers and move masks", occ, "grid.size", shape, grid_advice))
+    else:
+        if p.heading_in_state:   # the heading-in-state grid has only the fast solver
+            terms.append(MemoryTerm("value and policy tables of 8 headings", L * N * GRID_HEADING_BYTES_PER_CELL_LAYER,
+                                    "grid.size", f"{shape} x 8 headings, new and held", grid_advice))
+        elif pi:
+            states = L * N
+            terms.append(MemoryTerm("policy iteration's flattened MDP", states * BYTES_PER_STATE_PI, "grid.size",
+                                    f"{shape}: {states:.3g} states", grid_advice + ', or planner.solver = "fast"'))
+        else:
+            terms.append(MemoryTerm("value and policy tables", L * N * GRID_FAST_BYTES_PER_CELL_LAYER, "grid.size",
+                                    shape, grid_advice))
+        terms.append(MemoryTerm("occupancy layers", L * N * GRID_OCCUPANCY_BYTES_PER_CELL_LAYER, "grid.size", shape,
+                                grid_advice))
+    ticks = math.floor(sc.duration_s * sc.controller.rate_hz) + 2.0
+    k = len(sc.intruders)
+    terms.append(MemoryTerm("per-tick logs and ground truth",
+                            ticks * (BYTES_PER_TICK + k * BYTES_PER_TICK_INTRUDER) + CLEARANCE_CHUNK_BYTES,
+                            "duration_s", f"{ticks:.0f} ticks at {sc.controller.rate_hz:g} Hz, {k} intruders",
+                            "reduce duration_s or controller.rate_hz"))
+    replans = math.floor(sc.duration_s / p.replan_period_s) + 1.0
+    points = T + 2.0   # the paper model: the grid path's cells
+    if p.model is PlannerModel.KINEMATIC:   # the timed curve every 5 m, at most T primitives of the horizon's time
+        rho = min(_turn_radius_m(sc) / sc.grid.cell_m, MAX_TURN_RADIUS_CELLS)
+        points += min(T * p.step_s * sc.uav.speed_mps, T * (4.0 + rho) * sc.grid.cell_m) / 5.0
+    terms.append(MemoryTerm("plan records", replans * points * BYTES_PER_PLAN_POINT, "duration_s",
+                            f"{replans:.0f} replans of up to {points:.0f} points",
+                            "reduce duration_s or raise planner.replan_period_s"))
+    return tuple(sorted(terms, key=lambda t: -t.bytes))
 
 
 def planner_memory_bytes(sc: Scenario) -> int:
-    """Estimated bytes of the planner's tables.
-
-    Cells x layers (x headings when the heading is in the state), times the bytes per state of the solver
-    (policy iteration flattens the MDP: :data:`BYTES_PER_STATE_PI`).
+    """Estimated bytes of the planner: its tables and its occupancy (the planner's terms of
+    :func:`memory_estimate`).
 
     Args:
-        sc: The scenario (its grid size, horizon, solver and model are used).
+        sc: The scenario (its grid size, horizon, solver, model, speed, step and roll limit are used).
 
     Returns:
-        The estimate in bytes.
+        The estimate in bytes (``sys.maxsize`` beyond it).
     """
-    nx, ny = sc.grid.size
-    layers = sc.planner.horizon_steps + 1
-    per_state = BYTES_PER_STATE_PI if sc.planner.solver is Solver.POLICY_ITERATION else BYTES_PER_STATE
-    if sc.planner.model is PlannerModel.KINEMATIC:
-        mult = sc.planner.headings
-    else:
-        mult = 8 if sc.planner.heading_in_state else 1
-    return nx * ny * layers * mult * per_state
+    total = sum(t.bytes for t in memory_estimate(sc) if t.key in ("grid.size", "uav.speed_mps"))
+    return int(total) if total < sys.maxsize else sys.maxsize
+
+
+def _gib(b: float) -> str:
+    """``b`` bytes in GiB for a message: ``about 9.0``, ``about 4.94e+298``, ``more than 1e+300``."""
+    g = b / 1024**3
+    return f"about {g:.1f}" if g < 1e5 else f"about {g:.3g}" if g < 1e300 else "more than 1e+300"
 
 
 def validate(sc: Scenario) -> Scenario:
@@ -655,8 +1094,9 @@ def validate(sc: Scenario) -> Scenario:
 
     A scenario built in code or by :func:`replace` has not been through the file parser, so every field's
     converter is applied again (types, shapes, finiteness: these problems alone are reported if any), then its
-    declared bounds, then the checks across fields (the reference roll limit, integer rate ratios, the start,
-    the target, the rectangles, the intruders and their maneuvers, the planner's memory).
+    declared bounds, then the checks across fields (the reference roll limit, integer rate ratios, the noise's
+    sample time, the start, the target, the rectangles, the intruders and their maneuvers), and, when every value
+    is within its bounds, the kinematic model's turn radius and the run's memory (:func:`memory_estimate`).
 
     Args:
         sc: The scenario.
@@ -672,6 +1112,7 @@ def validate(sc: Scenario) -> Scenario:
     _check_section(sc, "", types, pr)
     if types.items:  # the checks below would misreport a wrong type, a NaN or an infinity
         raise _error(str(sc.source), types.items)
+    bounded = not pr.items   # the turn-radius and memory checks divide by, and multiply, bounded values
 
     c = sc.controller
     if c.reference_max_roll_deg > c.max_roll_deg:
@@ -686,6 +1127,9 @@ def validate(sc: Scenario) -> Scenario:
                                                              sc.planner.replan_period_s)):
         if period > 0 and c.rate_hz > 0 and not _is_integer_ratio(period * c.rate_hz, 1.0):
             pr.add(k, f"must be an integer number of control periods (1/{c.rate_hz:g} s), got {period:g} s")
+    if c.rate_hz > 0 and sc.noise.sample_time_s * c.rate_hz < 1.0 - 1e-9:
+        pr.add("noise.sample_time_s", f"must be at least one control period (1/{c.rate_hz:g} Hz = "
+                                      f"{1.0 / c.rate_hz:g} s), got {sc.noise.sample_time_s:g} s")
 
     # geometry
     w, h = sc.grid.extent_m
@@ -718,12 +1162,27 @@ def validate(sc: Scenario) -> Scenario:
                 pr.add(f"intruders[{n}].maneuvers[{m}].at_s",
                        f"must be after the previous maneuver's ({before:g} s), got {at:g}")
 
-    mem = planner_memory_bytes(sc)
-    if mem > MEMORY_LIMIT_BYTES:
-        pr.add("grid.size", f"grid {sc.grid.size[0]}x{sc.grid.size[1]} x {sc.planner.horizon_steps + 1} layers "
-                            f"needs about {mem / 1024**3:.1f} GiB of planner tables, more than the "
-                            f"{MEMORY_LIMIT_BYTES / 1024**3:.0f} GiB limit; reduce grid.size or "
-                            f"planner.horizon_steps")
+    if not bounded:
+        raise _error(str(sc.source), pr.items)
+
+    # the kinematic model's primitives must fit the solver's padding (MAX_TURN_RADIUS_CELLS)
+    if sc.planner.model is PlannerModel.KINEMATIC:
+        r_min = _turn_radius_m(sc)
+        if not r_min <= MAX_TURN_RADIUS_CELLS * sc.grid.cell_m:
+            pr.add("uav.speed_mps",
+                   f"the kinematic planner turns on R_min = V^2 / (g tan(controller.reference_max_roll_deg)) = "
+                   f"{r_min:.4g} m at {sc.uav.speed_mps:g} m/s, {r_min / sc.grid.cell_m:.3g} cells of "
+                   f"{sc.grid.cell_m:g} m; its motion primitives fit only up to {MAX_TURN_RADIUS_CELLS:g} cells: "
+                   f"lower uav.speed_mps, raise controller.reference_max_roll_deg or grid.cell_m, or use "
+                   f'planner.model = "paper"')
+
+    terms = memory_estimate(sc)
+    total = sum(t.bytes for t in terms)
+    if not total <= MEMORY_LIMIT_BYTES:
+        big = terms[0]
+        pr.add(big.key, f"the run needs {_gib(total)} GiB of memory, more than the "
+                        f"{MEMORY_LIMIT_BYTES / 1024**3:.0f} GiB limit; the largest part is {big.name}, "
+                        f"{_gib(big.bytes)} GiB ({big.detail}); {big.advice}")
     if pr.items:
         raise _error(str(sc.source), pr.items)
     return sc
@@ -737,11 +1196,11 @@ def _override(f: dataclasses.Field, v: Any, key: str, pr: _Problems) -> tuple[bo
         if f.metadata["array"]:
             if isinstance(v, tuple | list) and all(isinstance(e, cls) for e in v):
                 return True, tuple(v)
-            pr.add(key, f"expected a tuple of {cls.__name__}, got {v!r}")
+            pr.add(key, f"expected a tuple of {cls.__name__}, got {_show(v)}")
         elif isinstance(v, cls):
             return True, v
         else:
-            pr.add(key, f"expected a {cls.__name__}, got {_typename(v)} {v!r}")
+            pr.add(key, f"expected a {cls.__name__}, got {_typename(v)} {_show(v)}")
         return False, None
     if v is None and f.default is None:
         return True, None
@@ -780,18 +1239,18 @@ def replace(sc: Scenario, **changes: Any) -> Scenario:
         sec, dot, key = k.partition(".")
         if not dot:
             if k not in fields:
-                pr.add(k, _unknown(k, list(fields)))
+                pr.add(_key_text(k), _unknown(k, list(fields)))
                 continue
             ok, c = _override(fields[k], v, k, pr)
             if ok:
                 top[k] = c
             continue
         if sec not in sections:
-            pr.add(k, _unknown(sec, sections))
+            pr.add(_key_text(k), _unknown(sec, sections))
             continue
         sub = {f.name: f for f in dataclasses.fields(fields[sec].metadata["section"]) if not f.metadata["section"]}
         if key not in sub:
-            pr.add(k, _unknown(key, list(sub)))
+            pr.add(_key_text(k), _unknown(key, list(sub)))
             continue
         ok, c = _override(sub[key], v, k, pr)
         if ok:

@@ -38,7 +38,7 @@ from uavcosim.angles import wrap_pi
 from uavcosim.control.holds import HoldGains, LongitudinalHolds
 from uavcosim.control.noise import SensorNoise
 from uavcosim.control.pbc import Measurement, PBCController
-from uavcosim.errors import RunFailure
+from uavcosim.errors import PlantDiverged, RunFailure
 from uavcosim.io.results import Outcome, SimResult
 from uavcosim.mavlink.shim import Setpoint
 from uavcosim.metrics import ROLL_REVERSAL_DEADBAND_DEG, roll_reversals, summarise
@@ -48,10 +48,11 @@ from uavcosim.planner.intruders import IntruderTracker
 from uavcosim.planner.predict import predict_conflicts
 from uavcosim.planner.protocol import Plan, ReplanningPlanner, Sensed, WorldView, make_planner
 from uavcosim.plants.base import AttitudeCommand, Command, CommandLevel, InitialCondition, Limits, Plant, VehicleState
+from uavcosim.plants.geo import LocalTangentPlane
 from uavcosim.plants.registry import limits_of
 from uavcosim.plants.registry import make_plant as _make_registered_plant
 from uavcosim.scenario import Scenario
-from uavcosim.world import World, intruder_state
+from uavcosim.world import World, intruder_state, rect_clearance
 
 __all__ = ["ClosedLoop", "simulate", "make_plant", "limits_of", "plan_origin", "roll_reversals",
            "default_reference_builder", "SurfaceController", "AttitudeController", "MavlinkOutput", "Terminate",
@@ -173,8 +174,8 @@ class AttitudeController:
     def command(self, meas: Measured, state: VehicleState, ref: RefSample, plant: Plant):
         """The :class:`~uavcosim.plants.base.AttitudeCommand` of ``ref``; no deflections to record."""
         sc = self.scenario
-        return (AttitudeCommand(ref.roll_rad, wrap_pi(ref.yaw_rad), ref.roll_rate_rps, ref.yaw_rate_rps, sc.uav.altitude_m,
-                                sc.uav.speed_mps), self._NAN4)
+        return (AttitudeCommand(ref.roll_rad, wrap_pi(ref.yaw_rad), ref.roll_rate_rps, ref.yaw_rate_rps,
+                                sc.uav.altitude_m, sc.uav.speed_mps), self._NAN4)
 
 
 _CONTROLLERS: dict[CommandLevel, type] = {CommandLevel.SURFACE: SurfaceController,
@@ -243,6 +244,137 @@ class _Log:
     wall: dict
 
 
+class GroundTruth:
+    """The moving parts' true states (intruders, target), computed in chunks of :data:`CHUNK_TICKS` ticks as the
+    flight reaches them: memory follows the flight, not ``duration_s`` (a 1e6 s duration for an 18 s flight
+    allocates one chunk). Each chunk is vectorised (:func:`~uavcosim.world.intruder_state`), elementwise identical to
+    computing every tick at once.
+
+    Args:
+        sc: the scenario.
+        dt_s: the control period (s).
+        n_ticks: the last tick index (``duration_s`` / ``dt_s``).
+    """
+
+    CHUNK_TICKS = 3000
+
+    def __init__(self, sc: Scenario, dt_s: float, n_ticks: int):
+        self.sc, self.dt, self.n_ticks = sc, dt_s, n_ticks
+        self.world = World(sc)
+        self.n_intr = len(sc.intruders)
+        self.target_vel = self.world.target_velocity()
+        self.first_bad_tick, self.bad_reason = sys.maxsize, ""
+        self._done: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._k0 = self._k1 = 0
+        self._next()
+
+    def _next(self) -> None:
+        k0 = self._k1
+        k1 = min(k0 + self.CHUNK_TICKS, self.n_ticks + 1)
+        t = np.arange(k0, k1) * self.dt
+        if self.n_intr:
+            tracks = [intruder_state(it, t) for it in self.sc.intruders]
+            pos = np.stack([tr[0] for tr in tracks], axis=1)   # (ticks, K, 2)
+            vel = np.stack([tr[1] for tr in tracks], axis=1)
+        else:
+            pos = vel = np.zeros((len(t), 0, 2))
+        target = self.world.target_at(t)
+        bad = ~(np.isfinite(pos).all(axis=(1, 2)) & np.isfinite(vel).all(axis=(1, 2)) & np.isfinite(target).all(1))
+        if bad.any() and self.first_bad_tick == sys.maxsize:
+            i = int(np.argmax(bad))
+            self.first_bad_tick = k0 + i
+            self.bad_reason = f"an intruder's or the target's state is not finite at t = {t[i]:g} s"
+        self._done.append((t, pos, vel, target))
+        self._k0, self._k1 = k0, k1
+        self._pos, self._vel = pos, vel
+        self._tx, self._ty = target[:, 0].tolist(), target[:, 1].tolist()
+        self._target = target
+
+    def reach(self, k: int) -> None:
+        """Make tick ``k`` available (ticks are reached in order).
+
+        Args:
+            k: the tick index.
+        """
+        if k >= self._k1:
+            self._next()
+
+    def intruders(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(positions (K, 2) m, velocities (K, 2) m/s) of the intruders at tick ``k``.
+
+        Args:
+            k: a tick of the current chunk.
+
+        Returns:
+            The positions and velocities.
+        """
+        return self._pos[k - self._k0], self._vel[k - self._k0]
+
+    def target(self, k: int) -> np.ndarray:
+        """(2,) the target's position (m) at tick ``k``.
+
+        Args:
+            k: a tick of the current chunk.
+
+        Returns:
+            The position.
+        """
+        return self._target[k - self._k0]
+
+    def target_xy(self, k: int) -> tuple[float, float]:
+        """The target's position (m) at tick ``k`` as two floats (the per-tick capture test).
+
+        Args:
+            k: a tick of the current chunk.
+
+        Returns:
+            (x_m, y_m).
+        """
+        i = k - self._k0
+        return self._tx[i], self._ty[i]
+
+    def first(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The times (s), intruder positions (n, K, 2) m and target positions (n, 2) m of the first ``n`` ticks.
+
+        Args:
+            n: how many ticks.
+
+        Returns:
+            (t_s, intruder positions, target positions).
+        """
+        t = np.concatenate([c[0] for c in self._done])[:n]
+        pos = np.concatenate([c[1] for c in self._done])[:n]
+        target = np.concatenate([c[3] for c in self._done])[:n]
+        return t, pos, target
+
+
+def derived_channels(sc: Scenario, ch: dict[str, np.ndarray], pitch_rad: np.ndarray) -> dict[str, np.ndarray]:
+    """The channels computed from the logged ones: geodetic position, pitch, the separation to each intruder and the
+    clearance to the forbidden regions (``timeseries.csv``; the summary reads them).
+
+    Args:
+        sc: the scenario (its geodetic origin, forbidden regions).
+        ch: the run's channels so far (``x_m``, ``y_m``, ``intruder{j}_x_m`` ...).
+        pitch_rad: (n,) pitch (rad).
+
+    Returns:
+        ``lat_deg``, ``lon_deg`` (on the scenario's local tangent plane), ``pitch_deg``,
+        ``intruder{j}_separation_m`` per intruder, and ``forbidden_clearance_m`` (signed, negative inside) when there
+        are forbidden regions.
+    """
+    ltp = LocalTangentPlane(sc.plant.origin_lat_deg, sc.plant.origin_lon_deg)
+    lat_rad, lon_rad = ltp.to_geodetic(ch["x_m"], ch["y_m"])
+    lon_deg = (np.degrees(lon_rad) + 180.0) % 360.0 - 180.0
+    out = {"lat_deg": np.degrees(lat_rad), "lon_deg": lon_deg,
+           "pitch_deg": np.degrees(pitch_rad)}
+    for j in range(len(sc.intruders)):
+        out[f"intruder{j}_separation_m"] = np.hypot(ch[f"intruder{j}_x_m"] - ch["x_m"],
+                                                    ch[f"intruder{j}_y_m"] - ch["y_m"])
+    if sc.forbidden:
+        out["forbidden_clearance_m"] = rect_clearance(sc.forbidden, np.column_stack([ch["x_m"], ch["y_m"]]))
+    return out
+
+
 class ClosedLoop:
     """One closed-loop run of a scenario, as parts (after BlueSky's ``Traffic.update`` and rotorpy's
     ``Environment``): every part comes in as an argument, with the scenario's defaults.
@@ -300,20 +432,9 @@ class ClosedLoop:
 
     # -- set-up --------------------------------------------------------------------------------------------
     def _world_truth(self) -> None:
-        """Ground truth of the moving parts at every tick, computed once (vectorised)."""
-        sc = self.sc
-        self.world = World(sc)
-        self.t_grid = np.arange(self.n_ticks + 1) * self.dt
-        self.n_intr = len(sc.intruders)
-        if self.n_intr:
-            tracks = [intruder_state(it, self.t_grid) for it in sc.intruders]
-            self.intr_pos = np.stack([tr[0] for tr in tracks], axis=1)   # (ticks, K, 2)
-            self.intr_vel = np.stack([tr[1] for tr in tracks], axis=1)
-        else:
-            self.intr_pos = self.intr_vel = np.zeros((self.n_ticks + 1, 0, 2))
-        self.target = self.world.target_at(self.t_grid)
-        self.target_vel = self.world.target_velocity()
-        self.target_xy_list = (self.target[:, 0].tolist(), self.target[:, 1].tolist())
+        self.truth = GroundTruth(self.sc, self.dt, self.n_ticks)
+        self.n_intr = self.truth.n_intr
+        self.target_vel = self.truth.target_vel
 
     def _open_plant(self) -> Plant:
         p = self._plant_arg
@@ -365,6 +486,7 @@ class ClosedLoop:
             k = 0
             for k in range(self.n_ticks + 1):
                 t = k * self.dt
+                self.truth.reach(k)
                 self.record_state(state)
                 if self.ended(k, t, state):
                     break
@@ -380,6 +502,9 @@ class ClosedLoop:
                 self.pace(t)
             self.k_last = k
             self.aircraft, self.plant_name = plant.aircraft, plant.name
+            self.run_info = {"plant": plant.name, "aircraft": plant.aircraft,
+                             "command_level": str(CommandLevel(plant.command_level)),
+                             "aircraft_file": getattr(plant, "aircraft_file", None)}
         bar.close()
         return self.result(time.perf_counter() - t_wall0)
 
@@ -390,7 +515,7 @@ class ClosedLoop:
             state: the plant's state.
         """
         self.log.state_rows.append((state.x_m, state.y_m, state.altitude_m, state.speed_mps, state.roll_rad,
-                                    state.yaw_rad))
+                                    state.yaw_rad, state.pitch_rad))
 
     def ended(self, k: int, t: float, state: VehicleState) -> bool:
         """The end conditions: capture, the user's ``terminate``, the last tick (timeout).
@@ -403,8 +528,12 @@ class ClosedLoop:
         Returns:
             True when the run ends at this tick (``outcome`` and ``reason`` are set).
         """
-        tx, ty = self.target_xy_list
-        if math.hypot(state.x_m - tx[k], state.y_m - ty[k]) <= self.sc.target.capture_radius_m:
+        truth = self.truth
+        if k >= truth.first_bad_tick:   # a state that is not finite never counts as a capture
+            self.outcome, self.reason = Outcome.DIVERGED, truth.bad_reason
+            return True
+        tx, ty = truth.target_xy(k)
+        if math.hypot(state.x_m - tx, state.y_m - ty) <= self.sc.target.capture_radius_m:
             self.outcome, self.reason, self.t_reached = Outcome.REACHED, "", t
             return True
         if self.terminate is not None:
@@ -445,10 +574,11 @@ class ClosedLoop:
         t0 = time.perf_counter()
         new_conflict = False
         if self.n_intr and k % self.check_every == 0:
+            intr_pos, intr_vel = self.truth.intruders(k)
             if self.tracker is not None:
-                self.tracker.observe(t, self.intr_pos[k], self.intr_vel[k])
-            pred = predict_conflicts(np.array([meas.x_m, meas.y_m]), state.velocity_mps, self.intr_pos[k],
-                                     self.intr_vel[k], sc.planner.safety_distance_m, sc.planner.lookahead_s)
+                self.tracker.observe(t, intr_pos, intr_vel)
+            pred = predict_conflicts(np.array([meas.x_m, meas.y_m]), state.velocity_mps, intr_pos, intr_vel,
+                                     sc.planner.safety_distance_m, sc.planner.lookahead_s)
             new_conflict = bool(np.any(pred.conflict & ~self.in_conflict))
             self.in_conflict = pred.conflict
         if not (self.reference is None or (self.replan and (k % self.replan_every == 0 or new_conflict))):
@@ -458,9 +588,9 @@ class ClosedLoop:
             meas = Measured(x, y, yaw, 0.0)
         sensed = Sensed(t, np.array([meas.x_m, meas.y_m]), meas.yaw_rad, meas.roll_rad, state.yaw_rate_rps,
                         state.roll_rate_rps, state.velocity_mps)
-        world = WorldView(t, self.intr_pos[k], self.intr_vel[k],
-                          self.tracker.turn_rates_rps() if self.tracker is not None else None, self.target[k],
-                          self.target_vel)
+        intr_pos, intr_vel = self.truth.intruders(k)
+        world = WorldView(t, intr_pos, intr_vel, self.tracker.turn_rates_rps() if self.tracker is not None else None,
+                          self.truth.target(k), self.target_vel)
         plan = self.planner.plan(sensed, world)
         t1 = time.perf_counter()
         self.log.replan_ms.append((t1 - t0) * 1e3)
@@ -511,8 +641,8 @@ class ClosedLoop:
         self.log.flag_rows.append((bool(self.in_conflict.any()), self.on_fallback))
         for out in self.outputs:
             out.emit(t, ref, cmd)
-        self.t3 = time.perf_counter()
-        self.log.wall["controller"] += self.t3 - t2
+        self._t_commanded = time.perf_counter()   # the plant's wall time runs from here (advance)
+        self.log.wall["controller"] += self._t_commanded - t2
         return cmd
 
     def advance(self, cmd: Command | AttitudeCommand) -> VehicleState:
@@ -528,9 +658,12 @@ class ClosedLoop:
             PlantDiverged: the plant left its envelope.
         """
         try:
-            return self.plant.step(cmd, self.dt)
+            s = self.plant.step(cmd, self.dt)
+            if not math.isfinite(s.x_m + s.y_m + s.altitude_m + s.speed_mps + s.roll_rad + s.yaw_rad):
+                raise PlantDiverged(f"the vehicle's state is not finite at t = {s.t_s:g} s")
+            return s
         finally:
-            self.log.wall["plant"] += time.perf_counter() - self.t3
+            self.log.wall["plant"] += time.perf_counter() - self._t_commanded
 
     def pace(self, t: float) -> None:
         """With ``realtime``, sleep until the wall clock catches up with simulated time.
@@ -555,29 +688,31 @@ class ClosedLoop:
         """
         sc, log = self.sc, self.log
         n = self.k_last + 1
-        st = np.array(log.state_rows, dtype=float).reshape(n, 6)
+        st = np.array(log.state_rows, dtype=float).reshape(n, 7)
+        t_s, intr_pos, target = self.truth.first(n)
         cm = np.array(log.cmd_rows, dtype=float).reshape(-1, 8)
         if len(cm) < n:  # the last row has no command when the run ended on it: the previous one is held
             cm = np.vstack([cm, cm[-1:] if len(cm) else np.full((1, 8), np.nan)])
         deg = np.degrees
-        ch = {"t_s": self.t_grid[:n], "x_m": st[:, 0], "y_m": st[:, 1], "altitude_m": st[:, 2],
+        ch = {"t_s": t_s, "x_m": st[:, 0], "y_m": st[:, 1], "altitude_m": st[:, 2],
               "speed_mps": st[:, 3], "roll_deg": deg(st[:, 4]), "roll_ref_deg": deg(cm[:, 0]),
               "yaw_deg": deg(st[:, 5]), "yaw_ref_deg": deg(cm[:, 1]), "aileron_deg": deg(cm[:, 4]),
               "rudder_deg": deg(cm[:, 5]), "elevator_deg": deg(cm[:, 6]), "throttle": cm[:, 7], "x_ref_m": cm[:, 2],
-              "y_ref_m": cm[:, 3], "target_x_m": self.target[:n, 0], "target_y_m": self.target[:n, 1]}
+              "y_ref_m": cm[:, 3], "target_x_m": target[:, 0], "target_y_m": target[:, 1]}
         for j in range(self.n_intr):
-            ch[f"intruder{j}_x_m"] = self.intr_pos[:n, j, 0]
-            ch[f"intruder{j}_y_m"] = self.intr_pos[:n, j, 1]
+            ch[f"intruder{j}_x_m"] = intr_pos[:, j, 0]
+            ch[f"intruder{j}_y_m"] = intr_pos[:, j, 1]
+        ch.update(derived_channels(sc, ch, st[:, 6]))
         flags = np.array(log.flag_rows, dtype=bool).reshape(-1, 2)
         summary = summarise(sc, ch, self.outcome, self.reason, self.t_reached, self.plant_name, self.aircraft,
                             log.replan_ms, log.wall, wall_s, self.failures, self.n_intr, flags)
-        return SimResult(summary=summary, channels=ch, scenario=sc, plans=tuple(log.plans))
+        return SimResult(summary=summary, channels=ch, scenario=sc, plans=tuple(log.plans), run_info=self.run_info)
 
 
 def simulate(sc: Scenario, plant: str = "jsbsim", *, flightgear: str | None = None, progress: bool | None = None,
              plant_factory: Callable[[Scenario], Plant] | None = None, replan: bool = True, mavlink: Any | None = None,
              realtime: bool = False, planner: str | ReplanningPlanner | None = None,
-             terminate: Terminate | None = None) -> SimResult:
+             terminate: Terminate | None = None, plant_options: dict[str, Any] | None = None) -> SimResult:
     """Fly ``sc`` in closed loop on ``plant``: the one-call API over :class:`ClosedLoop`.
 
     Args:
@@ -591,6 +726,8 @@ def simulate(sc: Scenario, plant: str = "jsbsim", *, flightgear: str | None = No
         realtime: pace the loop to the wall clock.
         planner: a registered planner model name or a planner (None: ``sc.planner.model``).
         terminate: a user end condition ``terminate(t_s, state) -> bool | str``.
+        plant_options: options for the registered plant's factory (``{"aircraft_dirs": [...]}``; ``flightgear``
+            is one too).
 
     Returns:
         The :class:`~uavcosim.io.results.SimResult` (outputs complete on every path).
@@ -602,7 +739,8 @@ def simulate(sc: Scenario, plant: str = "jsbsim", *, flightgear: str | None = No
     outputs = (MavlinkOutput(mavlink, limits_of(sc)),) if mavlink is not None else ()
     loop = ClosedLoop(sc, plant_factory if plant_factory is not None else str(getattr(plant, "value", plant)),
                       planner=planner, outputs=outputs, terminate=terminate,
-                      plant_options={"flightgear": flightgear} if flightgear else None, replan=replan,
+                      plant_options={**(plant_options or {}), **({"flightgear": flightgear} if flightgear else {})},
+                      replan=replan,
                       realtime=realtime, progress=progress)
     return loop.run()
 

@@ -85,19 +85,32 @@ def _piecewise_linear_state(spec: IntruderSpec, t: np.ndarray) -> tuple[np.ndarr
     return pos, vel
 
 
+CLEARANCE_CHUNK_PAIRS = 1 << 16
+"""(point, rectangle) pairs evaluated at once by :func:`rect_clearance`: its temporaries stay at a few MB (about
+150 bytes a pair) whatever the number of points (a run's ticks) and rectangles."""
+
+
 def rect_clearance(rects: tuple[Rect, ...], xy: np.ndarray) -> np.ndarray:
-    """Signed distance (m) from points ``xy`` (..., 2) to the nearest rectangle; negative inside."""
+    """Signed distance (m) from points ``xy`` (..., 2) to the nearest rectangle; negative inside.
+
+    Evaluated over chunks of points (:data:`CLEARANCE_CHUNK_PAIRS`), so memory stays linear in the points; each
+    value is computed by the same operations as at once, bit for bit."""
     xy = np.asarray(xy, dtype=float)
     if not rects:
         return np.full(xy.shape[:-1], np.inf)
     lo = np.array([r.min_m for r in rects])   # (R, 2)
     hi = np.array([r.max_m for r in rects])
-    p = xy[..., None, :]                      # (..., 1, 2)
-    d_out = np.maximum(np.maximum(lo - p, p - hi), 0.0)
-    outside = np.hypot(d_out[..., 0], d_out[..., 1])
-    inside = np.minimum(np.minimum(p - lo, hi - p)[..., 0], np.minimum(p - lo, hi - p)[..., 1])
-    signed = np.where(outside > 0, outside, -inside)
-    return signed.min(axis=-1)
+    flat = xy.reshape(-1, 2)
+    out = np.empty(flat.shape[0])
+    step = max(1, CLEARANCE_CHUNK_PAIRS // len(rects))
+    for k in range(0, flat.shape[0], step):
+        p = flat[k:k + step, None, :]         # (n, 1, 2)
+        d_out = np.maximum(np.maximum(lo - p, p - hi), 0.0)
+        outside = np.hypot(d_out[..., 0], d_out[..., 1])
+        inside = np.minimum(np.minimum(p - lo, hi - p)[..., 0], np.minimum(p - lo, hi - p)[..., 1])
+        signed = np.where(outside > 0, outside, -inside)
+        out[k:k + step] = signed.min(axis=-1)
+    return out.reshape(xy.shape[:-1]) if xy.ndim > 1 else out[0]
 
 
 @dataclass(frozen=True)

@@ -17,11 +17,11 @@ import time
 from pathlib import Path
 
 from uavcosim.plants.base import InitialCondition
+from uavcosim.resources import scenario_path
 from uavcosim.scenario import load_scenario, replace
 
 __all__ = ["run_loop_bench", "reference_timing", "LOOP_CASES"]
 
-ROOT = Path(__file__).resolve().parents[2]
 LOOP_CASES = ("case1_static", "case2_tracking", "case3_cluttered", "local_minimum")
 
 
@@ -83,7 +83,7 @@ def run_loop_bench(out_json: str | Path, quick: bool = False, repeats: int = 5) 
 
     rows = []
     for case in LOOP_CASES:
-        sc = load_scenario(ROOT / "scenarios" / f"{case}.toml")
+        sc = load_scenario(scenario_path(case))
         if quick:
             sc = replace(sc, duration_s=5.0)
         loops, bares, results = [], [], []

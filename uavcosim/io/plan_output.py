@@ -11,7 +11,15 @@ __all__ = ["write_plan", "plan_to_dict"]
 
 
 def plan_to_dict(scenario, result) -> dict:
-    """The JSON document of a plan: path (cells and metres), outcome, timings and the settings used."""
+    """The JSON document of a plan (``plan.json``).
+
+    Args:
+        scenario: the scenario planned.
+        result: the :class:`~uavcosim.planner.api.PlanResult`.
+
+    Returns:
+        The path (cells and metres), outcome, timings and the settings used, JSON-ready.
+    """
     return {
         "scenario": scenario.name,
         "status": str(result.status),
@@ -31,15 +39,28 @@ def plan_to_dict(scenario, result) -> dict:
     }
 
 
-def write_plan(scenario, result, out_dir: str | Path, plots: bool = True) -> list[Path]:
-    """Write ``out_dir/plan.json`` (and ``policy.png``, ``path.png`` unless ``plots`` is false)."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    p = out / "plan.json"
-    p.write_text(json.dumps(plan_to_dict(scenario, result), indent=1) + "\n")
-    written = [p]
-    if plots:
-        from uavcosim.io.plan_plots import plot_plan
+def write_plan(scenario, result, out_dir: str | Path, plots: bool = True, figure_format: str = "png") -> list[Path]:
+    """Write ``out_dir/plan.json`` and, unless ``plots`` is false, the figures ``policy`` and ``path``.
 
-        written += plot_plan(scenario, result, out)
-    return written
+    Args:
+        scenario: the scenario planned.
+        result: the :class:`~uavcosim.planner.api.PlanResult`.
+        out_dir: the directory; written as one set (:func:`uavcosim.io.atomic.output_dir`).
+        plots: draw the figures.
+        figure_format: their format, ``png``, ``svg`` or ``pdf``. A figure that fails is skipped with one
+            warning line on stderr; ``plan.json`` is kept.
+
+    Returns:
+        The files written.
+    """
+    from uavcosim.io.atomic import draw_figures, output_dir
+
+    out = Path(out_dir)
+    with output_dir(out) as tmp:
+        (tmp / "plan.json").write_text(json.dumps(plan_to_dict(scenario, result), indent=1) + "\n")
+        names = ["plan.json"]
+        if plots:
+            from uavcosim.io import plan_plots
+
+            names += draw_figures(tmp, lambda: plan_plots.plot_plan(scenario, result, tmp, figure_format=figure_format))
+    return [out / n for n in names]

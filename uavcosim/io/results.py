@@ -72,6 +72,11 @@ class Summary:
     wall_time_breakdown_s: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
+        """``summary.json``: every field, floats rounded to 6 decimals and non-finite ones as null.
+
+        Returns:
+            A JSON-ready dict.
+        """
         def clean(v: Any) -> Any:
             if isinstance(v, float):
                 return None if not math.isfinite(v) else round(v, 6)
@@ -79,6 +84,9 @@ class Summary:
                 return {k: clean(x) for k, x in v.items()}
             return v
         return {k: clean(v) for k, v in dataclasses.asdict(self).items()}
+
+
+_CSV_FORMATS = {"lat_deg": ".12g", "lon_deg": ".12g"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,6 +121,7 @@ class SimResult:
     channels: dict[str, np.ndarray]
     scenario: Scenario
     plans: tuple[PlanRecord, ...] = ()
+    run_info: dict[str, Any] = field(default_factory=dict)   # plant kind, aircraft, aircraft file (run.json)
 
     @property
     def success(self) -> bool:
@@ -123,26 +132,61 @@ class SimResult:
         return self.channels[name]
 
     def to_csv(self, path: str | Path) -> Path:
-        """One row per control tick; floats printed with 9 significant digits (byte-stable for a seed)."""
+        """One row per control tick; floats printed with 9 significant digits (byte-stable for a seed), 12 for
+        latitude and longitude (9 would round a longitude to about 10 cm).
+
+        Args:
+            path: the CSV file.
+
+        Returns:
+            ``path``.
+        """
         path = Path(path)
         names = list(self.channels)
         cols = [self.channels[n] for n in names]
+        fmts = [_CSV_FORMATS.get(n, ".9g") for n in names]
         lines = [",".join(names)]
         for row in zip(*cols, strict=True):
-            lines.append(",".join(format(float(v), ".9g") for v in row))
+            lines.append(",".join(format(float(v), f) for v, f in zip(row, fmts, strict=True)))
         path.write_text("\n".join(lines) + "\n")
         return path
 
-    def write(self, out_dir: str | Path, plots: bool = True) -> list[Path]:
-        """Write ``summary.json``, ``timeseries.csv`` and (unless ``plots=False``) the figures."""
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        written = [self.to_csv(out / "timeseries.csv")]
-        summary = out / "summary.json"
-        summary.write_text(json.dumps(self.summary.to_dict(), indent=2) + "\n")
-        written.append(summary)
-        if plots:
-            from uavcosim.io.plots import plot_run
+    def write(self, out_dir: str | Path, plots: bool = True, *, figure_format: str = "png",
+              argv: list[str] | None = None) -> list[Path]:
+        """Write the run's outputs as one set (:func:`uavcosim.io.atomic.output_dir`).
 
-            written += plot_run(self, out)
-        return written
+        ``summary.json``, ``timeseries.csv``, ``scenario.toml`` (the resolved scenario: flying it again reproduces
+        the run), ``run.json`` (:func:`uavcosim.io.run_record.run_record`) and, unless ``plots=False``, the
+        figures. If plotting fails, the figures are skipped with one warning line on stderr and the rest is
+        written: the run is not lost.
+
+        Args:
+            out_dir: the output directory; the files a previous run wrote there are replaced as a set, the
+                user's other files are kept.
+            plots: draw the figures.
+            figure_format: ``png``, ``svg`` or ``pdf``.
+            argv: the command line to record (default ``sys.argv``).
+
+        Returns:
+            The files written (in ``out_dir``).
+
+        Raises:
+            UsageError: ``out_dir`` cannot receive outputs.
+            OSError: the outputs could not be written (the previous set is then untouched).
+        """
+        from uavcosim.io.atomic import draw_figures, output_dir
+        from uavcosim.io.run_record import run_record
+        from uavcosim.io.scenario_toml import dump_scenario
+
+        out = Path(out_dir)
+        with output_dir(out) as tmp:
+            names = [self.to_csv(tmp / "timeseries.csv").name]
+            (tmp / "summary.json").write_text(json.dumps(self.summary.to_dict(), indent=2) + "\n")
+            (tmp / "scenario.toml").write_text(dump_scenario(self.scenario))
+            (tmp / "run.json").write_text(json.dumps(run_record(self.run_info, argv), indent=2) + "\n")
+            names += ["summary.json", "scenario.toml", "run.json"]
+            if plots:
+                from uavcosim.io import plots as _plots
+
+                names += draw_figures(tmp, lambda: _plots.plot_run(self, tmp, figure_format=figure_format))
+        return [out / n for n in names]

@@ -31,7 +31,7 @@ from uavcosim.plants.registry import (
     unregister_plant,
 )
 
-register_plant("jsbsim", "uavcosim.plants.jsbsim:from_scenario",
+register_plant("jsbsim", "uavcosim.plants.jsbsim:from_scenario", options=("flightgear", "aircraft_dirs"),
                description="a JSBSim fixed-wing model (the scenario's uav.aircraft), in process")
 register_plant("simplified", "uavcosim.plants.simplified:from_scenario",
                description="the paper's simplified lateral model (Eq. 1-6), the cross-check plant")

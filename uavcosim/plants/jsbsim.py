@@ -4,8 +4,9 @@ The PBC of Sec. 4 (Eq. 42) drives aileron and rudder of a full nonlinear JSBSim 
 the simplified lateral model of Sec. 2.2 (Eq. 1-6); elevator and throttle come from the
 longitudinal holds (:mod:`uavcosim.control.holds`). What this module does:
 
-- resolves the aircraft by name: the project's ``aircraft/<name>/<name>.xml`` first (the package's
-  parent directory, overridable by ``aircraft_dir``), then JSBSim's own data root
+- resolves the aircraft by name, ``<dir>/<name>/<name>.xml`` in the first directory of
+  :func:`uavcosim.resources.aircraft_dirs` that has it (the ``aircraft_dirs`` option / ``--aircraft-dir``, then
+  ``UAVCOSIM_AIRCRAFT_PATH``, then the models shipped in ``uavcosim/aircraft``), then JSBSim's own data root
   (:func:`jsbsim.get_default_root_dir`), so ``"c172x"`` flies by name; never a home directory;
 - places the vehicle through a WGS-84 tangent plane at a configurable origin (:mod:`.geo`) and trims
   it with JSBSim's trim (full trim, else longitudinal trim; a failure is a
@@ -16,7 +17,7 @@ longitudinal holds (:mod:`uavcosim.control.holds`). What this module does:
 - detects divergence (NaN, ground proximity, stall alpha, overspeed, attitude upset) and raises
   :class:`~uavcosim.plants.base.PlantDiverged` with the reason;
 - gives the lateral model terms of Eq. 5 at the current dynamic pressure from the aircraft's own
-  data (:meth:`JSBSimPlant.model_terms`): the book constants a model in ``aircraft/`` declares
+  data (:meth:`JSBSimPlant.model_terms`): the book constants a model in ``uavcosim/aircraft/`` declares
   (``aero/book/*``), or, for JSBSim's shipped models, derivatives identified from JSBSim's own
   aerodynamics at the trim point (:meth:`JSBSimPlant.identify_airframe`);
 - routes JSBSim's console messages into Python logging (:class:`JSBSimLogBridge`) and can stream
@@ -31,10 +32,14 @@ elevator is commanded in absolute terms and ``trim_command.elevator_rad`` is its
 
 from __future__ import annotations
 
+import contextlib
+import ipaddress
 import logging
 import math
+import re
 import tempfile
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -42,7 +47,6 @@ from typing import TYPE_CHECKING
 import jsbsim
 import numpy as np
 
-import uavcosim
 from uavcosim.airframe import Airframe
 from uavcosim.angles import wrap_pi
 from uavcosim.plants.base import (
@@ -60,15 +64,17 @@ from uavcosim.plants.geo import LocalTangentPlane
 from uavcosim.plants.jsbsim_props import BOOK_PREFIX, FT_M, SLUGFT2_KGM2, P, Prop
 from uavcosim.plants.lateral import lateral_model_terms
 from uavcosim.plants.registry import limits_of
+from uavcosim.resources import SHIPPED_AIRCRAFT_DIR
+from uavcosim.resources import aircraft_dirs as _aircraft_search
 
 if TYPE_CHECKING:
     from uavcosim.scenario import Scenario
 
 DEFAULT_AIRCRAFT = "aerosonde"
-"""The project's UAV (``aircraft/aerosonde``), Beard & McLain (2012) Appendix E."""
+"""The project's UAV (``uavcosim/aircraft/aerosonde``), Beard & McLain (2012) Appendix E."""
 
-PROJECT_AIRCRAFT_DIR = Path(uavcosim.__file__).resolve().parents[1] / "aircraft"
-"""``aircraft/`` of this repository, found from the package location."""
+PROJECT_AIRCRAFT_DIR = SHIPPED_AIRCRAFT_DIR
+"""The aircraft models shipped in the package: :data:`uavcosim.resources.SHIPPED_AIRCRAFT_DIR`."""
 
 # Sign of each JSBSim fcs/*-cmd-norm per positive project command. JSBSim's convention is the
 # book's (verified on JSBSim's c172x: +aileron-cmd-norm -> p > 0, right wing down; +rudder-cmd-norm
@@ -84,6 +90,7 @@ _LOG = logging.getLogger("uavcosim.jsbsim")
 _JSBSIM_LEVELS = {0: logging.DEBUG, 1: logging.DEBUG, 2: logging.INFO, 3: logging.WARNING, 4: logging.ERROR,
                   5: logging.CRITICAL, 6: logging.INFO}
 _BENIGN = ("unable to open the file", "Output to this file is disabled")
+_SOCKET_ERROR = "Socket error"   # JSBSim's FGfdmSocket, on every packet nothing receives
 
 
 class JSBSimLogBridge(jsbsim.FGLogger):
@@ -92,12 +99,36 @@ class JSBSimLogBridge(jsbsim.FGLogger):
     JSBSim prints to stdout by default; the closed loop's outputs must stay clean. One known benign
     record is demoted to DEBUG: JSBSim re-opens a model's own CSV output on every ``run_ic`` and
     reports that it cannot (c172x declares one), although output is disabled.
+
+    A record is logged the first time its text is seen; its repeats are counted, not logged, and
+    :meth:`report_repeats` (called when the plant closes) logs each repeated record once with its count.
+    Streaming to FlightGear when nothing listens makes JSBSim report a socket error on every packet
+    (60 a second): the log shows it once, at WARNING with a hint, and its count at the end.
     """
+
+    MAX_TRACKED = 256
+    """Distinct texts counted at most (beyond them, a new text is logged every time)."""
 
     def __init__(self) -> None:
         super().__init__()
         self._level = logging.INFO
         self._parts: list[str] = []
+        self._seen: dict[str, list[int]] = {}   # text -> [level, times seen]
+        self._captured: list[str] | None = None   # while capturing (a trim attempt), records go here
+
+    @contextlib.contextmanager
+    def capture(self):
+        """Collect the records instead of logging them, for the duration of the block.
+
+        Yields:
+            The list the records' texts are appended to (a failed trim puts them into its error; a trim that
+            succeeds at the second attempt logs the first attempt's at DEBUG).
+        """
+        previous, self._captured = self._captured, []
+        try:
+            yield self._captured
+        finally:
+            self._captured = previous
 
     def set_level(self, level) -> None:
         self._level = _JSBSIM_LEVELS.get(int(level), logging.INFO)
@@ -115,9 +146,35 @@ class JSBSimLogBridge(jsbsim.FGLogger):
     def flush(self) -> None:
         text = "".join(self._parts).strip()
         self._parts = []
-        if text:
-            level = logging.DEBUG if any(b in text for b in _BENIGN) else self._level
-            _LOG.log(level, "%s", text)
+        if not text:
+            return
+        if self._captured is not None:
+            self._captured.append(text)
+            return
+        level = logging.DEBUG if any(b in text for b in _BENIGN) else self._level
+        seen = self._seen.get(text)
+        if seen is not None:
+            seen[1] += 1
+            return
+        hint = ""
+        if _SOCKET_ERROR in text:
+            level = min(level, logging.WARNING)
+            hint = " (is FlightGear running and listening? repeats are counted, not shown)"
+        if len(self._seen) < self.MAX_TRACKED:
+            self._seen[text] = [level, 1]
+        _LOG.log(level, "%s%s", text, hint)
+
+    def report_repeats(self) -> int:
+        """Log each record that repeated since the last report once, with its count, and forget the counts.
+
+        Returns:
+            The number of distinct records that repeated.
+        """
+        repeated = [(text, level, n) for text, (level, n) in self._seen.items() if n > 1]
+        self._seen = {}
+        for text, level, n in repeated:
+            _LOG.log(level, "%s (%d times in all)", text, n)
+        return len(repeated)
 
 
 def _install_log_bridge() -> None:
@@ -126,11 +183,18 @@ def _install_log_bridge() -> None:
         jsbsim.set_logger(JSBSimLogBridge())
 
 
+def _report_log_repeats() -> None:
+    """Log the counts of the JSBSim records that repeated (:meth:`JSBSimLogBridge.report_repeats`)."""
+    bridge = jsbsim.get_logger()
+    if isinstance(bridge, JSBSimLogBridge):
+        bridge.report_repeats()
+
+
 @dataclass(frozen=True, slots=True)
 class SurfaceScale:
     """Deflection (rad) that a normalised command of 1 produces, per surface.
 
-    Models in ``aircraft/`` declare theirs (``fcs/<surface>-max-rad``); for JSBSim's shipped
+    Models in ``uavcosim/aircraft/`` declare theirs (``fcs/<surface>-max-rad``); for JSBSim's shipped
     aircraft the nominal scale is used, so a command there is a servo command normalised by 25 deg
     (aileron, elevator) or 30 deg (rudder), not the true deflection of that airframe.
     """
@@ -166,6 +230,19 @@ def surface_norms(cmd: Command, limits: Limits, scale: SurfaceScale) -> tuple[fl
     )
 
 
+_HOST_LABEL = re.compile(r"^[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?$")
+
+
+def _is_host(host: str) -> bool:
+    """``host`` is an IPv4 address or a host name (RFC 1123 labels), 253 characters at most."""
+    try:
+        ipaddress.IPv4Address(host)
+        return True
+    except ValueError:
+        pass
+    return 0 < len(host) <= 253 and all(_HOST_LABEL.match(label) for label in host.split("."))
+
+
 def parse_flightgear(spec: str) -> tuple[str, int]:
     """Parse a FlightGear address.
 
@@ -176,10 +253,13 @@ def parse_flightgear(spec: str) -> tuple[str, int]:
         (host, port); loopback and 5550 by default.
 
     Raises:
-        PlantSetupError: the port is not an integer in 1..65535 (also a ``ValueError``).
+        PlantSetupError: the host is not a host name or an IPv4 address, or the port is not an integer in
+            1..65535 (also a ``ValueError``).
     """
     host, _, port_s = spec.strip().rpartition(":") if ":" in spec else (spec.strip(), "", "")
     host = host or "127.0.0.1"
+    if not _is_host(host):   # it is written into JSBSim's output directive: a host name or an address, nothing else
+        raise PlantSetupError(f"flightgear {spec!r}: {host!r} is not a host name or an IP address")
     if not port_s:
         return host, 5550
     try:
@@ -191,27 +271,32 @@ def parse_flightgear(spec: str) -> tuple[str, int]:
     return host, port
 
 
-def resolve_aircraft(name: str, aircraft_dir: Path) -> Path:
-    """The aircraft path JSBSim must use for ``name``: ``aircraft_dir`` or JSBSim's own aircraft/.
+def resolve_aircraft(name: str, search: Path | Sequence[Path] | None = None) -> Path:
+    """The aircraft path JSBSim must use for ``name``: the first search directory holding the model, else
+    JSBSim's own ``aircraft/``.
 
     Args:
         name: the model name (``<name>/<name>.xml``), no path separators.
-        aircraft_dir: the project's aircraft directory, searched first.
+        search: the directories searched first, in order (one directory or several); None for
+            :func:`uavcosim.resources.aircraft_dirs` (``UAVCOSIM_AIRCRAFT_PATH``, then the shipped models).
 
     Returns:
         The directory that holds ``<name>/<name>.xml``.
 
     Raises:
-        PlantSetupError: not a model name, or no such model in either place.
+        PlantSetupError: not a model name, or no such model in any of the directories nor in JSBSim's.
     """
     if not name or any(c in name for c in "/\\") or name.startswith("."):
         raise PlantSetupError(f"aircraft {name!r}: not a model name")
-    for base in (aircraft_dir, Path(jsbsim.get_default_root_dir()) / "aircraft"):
+    dirs = _aircraft_search() if search is None else (Path(search),) if isinstance(search, str | Path) else tuple(
+        Path(d) for d in search)
+    jsbsim_dir = Path(jsbsim.get_default_root_dir()) / "aircraft"
+    for base in (*dirs, jsbsim_dir):
         if (base / name / f"{name}.xml").is_file():
-            return base
+            return base.absolute()   # JSBSim reads a relative path from its own root directory
     raise PlantSetupError(
-        f"aircraft {name!r}: no {name}/{name}.xml in the project's {aircraft_dir} "
-        f"nor in JSBSim's {Path(jsbsim.get_default_root_dir()) / 'aircraft'}"
+        f"aircraft {name!r}: no {name}/{name}.xml in {', '.join(str(d) for d in dirs)} "
+        f"nor in JSBSim's {jsbsim_dir} (add a directory with --aircraft-dir or UAVCOSIM_AIRCRAFT_PATH)"
     )
 
 
@@ -230,9 +315,11 @@ class JSBSimPlant:
         rate_hz: JSBSim's integration rate (Hz), > 0.
         origin_lat_deg, origin_lon_deg: geodetic origin of the local frame (deg).
         limits: the deflection limits of Eq. 6 (rad), > 0.
-        aircraft_dir: the project's aircraft directory (default :data:`PROJECT_AIRCRAFT_DIR`).
+        aircraft_dir: one more directory searched first for the model (before ``aircraft_dirs``), or None.
         flightgear: ``HOST:PORT`` of a FlightGear native-FDM view, or None.
         min_altitude_m, max_alpha_rad, max_speed_factor: the divergence bounds above.
+        aircraft_dirs: directories searched for the model before ``UAVCOSIM_AIRCRAFT_PATH`` and the shipped models
+            (:func:`uavcosim.resources.aircraft_dirs`); JSBSim's own aircraft are searched last.
 
     Raises:
         PlantSetupError: a non-positive rate or limit, an unknown or unloadable aircraft, a bad FlightGear
@@ -241,6 +328,11 @@ class JSBSimPlant:
 
     name = "jsbsim"
     command_level = CommandLevel.SURFACE
+
+    @property
+    def aircraft_file(self) -> Path:
+        """The aircraft's JSBSim XML file that is flown (``run.json`` records its sha256)."""
+        return Path(self._path) / self.aircraft / f"{self.aircraft}.xml"
 
     def __init__(
         self,
@@ -255,6 +347,7 @@ class JSBSimPlant:
         min_altitude_m: float = 10.0,
         max_alpha_rad: float = math.radians(20.0),
         max_speed_factor: float = 2.0,
+        aircraft_dirs: Sequence[str | Path] | None = None,
     ):
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise PlantSetupError(f"jsbsim plant: rate_hz {rate_hz}: must be a positive number")
@@ -278,8 +371,8 @@ class JSBSimPlant:
         self._ic: InitialCondition | None = None
         self._dxy = (0.0, 0.0)  # IC round-off correction, set at reset
 
-        adir = Path(aircraft_dir) if aircraft_dir is not None else PROJECT_AIRCRAFT_DIR
-        self._path = resolve_aircraft(self.aircraft, adir)
+        first = [aircraft_dir] if aircraft_dir is not None else []
+        self._path = resolve_aircraft(self.aircraft, _aircraft_search([*first, *(aircraft_dirs or ())]))
         self._flightgear_spec = flightgear
         # the model's own <output> files (c172x opens a CSV even with output disabled) go to a temp dir
         self._tmp = tempfile.TemporaryDirectory(prefix="uavcosim-jsbsim-")
@@ -485,13 +578,18 @@ class JSBSimPlant:
 
     def _trim(self, ic: InitialCondition) -> None:
         errors = []
+        bridge = jsbsim.get_logger()
         for mode, label in ((1, "full"), (0, "longitudinal")):
             self._apply_ic(ic)
-            try:
-                self._fdm.do_trim(mode)
-            except jsbsim.BaseError as exc:
-                errors.append(f"{label}: {exc}")
-                continue
+            capture = bridge.capture() if isinstance(bridge, JSBSimLogBridge) else contextlib.nullcontext([])
+            with capture as said:   # JSBSim's own trim messages go into the error, not onto the console
+                try:
+                    self._fdm.do_trim(mode)
+                except jsbsim.BaseError as exc:
+                    errors.append(f"{label}: {exc}" + (f" [JSBSim: {' / '.join(said)}]" if said else ""))
+                    continue
+            for text in said:
+                _LOG.debug("trim (%s): %s", label, text)
             if self._trimmed_state_ok():
                 self.trim_mode = label
                 return
@@ -804,6 +902,7 @@ class JSBSimPlant:
         self._pm = None
         self._fdm = None
         self._ic = None
+        _report_log_repeats()
         if self._tmp is not None:
             self._tmp.cleanup()
             self._tmp = None
@@ -828,13 +927,16 @@ def _book_name(field_name: str) -> str:
     return f"C_{head}_{rest}"
 
 
-def from_scenario(sc: Scenario, flightgear: str | None = None) -> JSBSimPlant:
+def from_scenario(sc: Scenario, flightgear: str | None = None,
+                  aircraft_dirs: Sequence[str | Path] | None = None) -> JSBSimPlant:
     """The registry's factory (:func:`uavcosim.plants.make_plant`): the scenario's aircraft at
     ``sc.plant.rate_hz``, its geodetic origin and its deflection limits.
 
     Args:
         sc: the scenario.
         flightgear: ``HOST:PORT`` of a FlightGear view fed by JSBSim's native output, or None.
+        aircraft_dirs: directories searched first for the scenario's aircraft (``--aircraft-dir``), before
+            ``UAVCOSIM_AIRCRAFT_PATH``, the shipped models and JSBSim's own; None for none.
 
     Returns:
         The plant, not yet reset.
@@ -843,4 +945,5 @@ def from_scenario(sc: Scenario, flightgear: str | None = None) -> JSBSimPlant:
         PlantSetupError: the aircraft cannot be loaded.
     """
     return JSBSimPlant(aircraft=sc.uav.aircraft, rate_hz=sc.plant.rate_hz, origin_lat_deg=sc.plant.origin_lat_deg,
-                       origin_lon_deg=sc.plant.origin_lon_deg, limits=limits_of(sc), flightgear=flightgear)
+                       origin_lon_deg=sc.plant.origin_lon_deg, limits=limits_of(sc), flightgear=flightgear,
+                       aircraft_dirs=aircraft_dirs)

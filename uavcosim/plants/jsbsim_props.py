@@ -138,7 +138,7 @@ class P:
     AILERON_POS = Prop("fcs/aileron-pos-rad", Unit.RAD)
     ELEVATOR_POS = Prop("fcs/elevator-pos-rad", Unit.RAD)
     RUDDER_POS = Prop("fcs/rudder-pos-rad", Unit.RAD)
-    AILERON_MAX = Prop("fcs/aileron-max-rad", Unit.RAD)     # declared by models in aircraft/
+    AILERON_MAX = Prop("fcs/aileron-max-rad", Unit.RAD)     # declared by models in uavcosim/aircraft/
     ELEVATOR_MAX = Prop("fcs/elevator-max-rad", Unit.RAD)
     RUDDER_MAX = Prop("fcs/rudder-max-rad", Unit.RAD)
     SET_RUNNING = Prop("propulsion/set-running", Unit.NONE)
@@ -147,4 +147,4 @@ class P:
 
 
 BOOK_PREFIX = "aero/book/"
-"""Models in ``aircraft/`` declare their book constants as ``aero/book/<Airframe field>`` properties."""
+"""Models in ``uavcosim/aircraft/`` declare their book constants as ``aero/book/<Airframe field>`` properties."""

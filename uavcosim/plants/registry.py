@@ -28,13 +28,40 @@ PlantFactory = Callable[..., "Plant"]
 @dataclass(frozen=True)
 class PlantSpec:
     """One registered plant kind: its ``name``, its ``entry_point`` (a factory or ``"module:attribute"``), a
-    one-line ``description`` for ``--help``, and ``cross_check`` (True for a plant that
-    ``uavcosim compare`` flies by default)."""
+    one-line ``description`` for ``--help``, ``cross_check`` (True for a plant that ``uavcosim compare`` flies by
+    default), and the ``options`` its factory takes (``"flightgear"``, ``"aircraft_dirs"``, ...)."""
 
     name: str
     entry_point: str | PlantFactory
     description: str = ""
     cross_check: bool = True
+    options: tuple[str, ...] = ()
+
+    def options_for(self, given: dict[str, Any]) -> dict[str, Any]:
+        """The options in ``given`` (None values dropped) that this kind takes.
+
+        Args:
+            given: option name -> value.
+
+        Returns:
+            The subset this kind's factory takes.
+        """
+        return {k: v for k, v in given.items() if v is not None and k in self.options}
+
+    def refuse_others(self, given: dict[str, Any]) -> None:
+        """Refuse the options in ``given`` (None values ignored) that this kind does not take.
+
+        Args:
+            given: option name -> value.
+
+        Raises:
+            SetupError: an option this kind does not take (the message names the kinds that do).
+        """
+        for k, v in given.items():
+            if v is not None and k not in self.options:
+                takers = [n for n, s in _REGISTRY.items() if k in s.options]
+                raise SetupError(f"the {self.name} plant does not take {k!r}"
+                                 + (f" (only {', '.join(takers)} does)" if takers else ""))
 
     def factory(self) -> PlantFactory:
         """The factory callable (imports the entry point's module the first time).
@@ -62,7 +89,7 @@ _REGISTRY: dict[str, PlantSpec] = {}
 
 
 def register_plant(name: str, entry_point: str | PlantFactory, *, description: str = "", cross_check: bool = True,
-                   replace: bool = False) -> PlantSpec:
+                   options: tuple[str, ...] = (), replace: bool = False) -> PlantSpec:
     """Register a plant kind under ``name``.
 
     Args:
@@ -72,6 +99,7 @@ def register_plant(name: str, entry_point: str | PlantFactory, *, description: s
             address for a plant without a view) raise :class:`~uavcosim.errors.SetupError`.
         description: one line for ``--help``.
         cross_check: whether ``uavcosim compare`` flies this kind by default.
+        options: the keyword options the factory takes (the CLI refuses the others for this kind).
         replace: allow replacing an existing kind of the same name.
 
     Returns:
@@ -84,7 +112,7 @@ def register_plant(name: str, entry_point: str | PlantFactory, *, description: s
         raise SetupError(f"plant name {name!r}: use lower case letters, digits, '-' and '_'")
     if name in _REGISTRY and not replace:
         raise SetupError(f"plant {name!r} is already registered")
-    spec = PlantSpec(name, entry_point, description, cross_check)
+    spec = PlantSpec(name, entry_point, description, cross_check, tuple(options))
     _REGISTRY[name] = spec
     return spec
 

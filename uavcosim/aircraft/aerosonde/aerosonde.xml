@@ -5,7 +5,7 @@
   Data source (every number below names its source):
     [BM]  R. W. Beard and T. W. McLain, "Small Unmanned Aircraft: Theory and Practice",
           Princeton University Press, 2012, Appendix E (Aerosonde UAV); the same numbers are in
-          uavcosim/airframe.py (AEROSONDE) and shared/data/aerosonde-beard-mclain.md, and
+          uavcosim/airframe.py (AEROSONDE) and docs/sources/aerosonde-beard-mclain.md, and
           tests/test_aircraft_aerosonde.py checks that this file and airframe.py agree.
     [BM-4] the book's Chapter 4 force and moment model (lift with the sigmoid stall blending,
           quadratic drag polar, rate derivatives on p b/(2V), q c/(2V), r b/(2V)).

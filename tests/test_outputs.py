@@ -1,0 +1,291 @@
+"""Outputs that never lie, and runs that record themselves (issue 11 items 4 and 5).
+
+- ``scenario.toml`` in a run directory reproduces the run byte for byte; ``run.json`` says what produced it.
+- A run's files appear as one set: the previous run's set is replaced whole, the user's other files are kept, and an
+  interruption while writing (or flying) leaves the previous set as it was.
+- ``--out`` is checked before flying; a figure that fails does not lose the run.
+- The ground truth is computed as the flight reaches it (memory follows the flight, not ``duration_s``), and a
+  state that is not finite ends the run as ``diverged``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.conftest import ROOT
+from uavcosim import simulate
+from uavcosim.io.atomic import MANIFEST
+from uavcosim.scenario import IntruderSpec, parse_scenario
+
+SHORT = {"name": "short", "duration_s": 12.0, "grid": {"size": [40, 20]},
+         "uav": {"position_m": [100.0, 300.0], "heading_deg": 0.0}, "target": {"position_m": [1000.0, 420.0]},
+         "forbidden": [{"min_m": [400.0, 400.0], "max_m": [500.0, 500.0]}],
+         "intruders": [{"position_m": [900.0, 300.0], "velocity_mps": [-20.0, 0.0]}], "seed": 3}
+RUN_FILES = {"timeseries.csv", "summary.json", "scenario.toml", "run.json", MANIFEST}
+
+
+def _cli(*args: str, **kw) -> subprocess.CompletedProcess:
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run([sys.executable, "-m", "uavcosim", *args], capture_output=True, text=True, env=env,
+                          timeout=300, **kw)
+
+
+def _complete_set(d: Path) -> dict:
+    """The run directory holds one complete set: every file of its manifest, a summary that parses and a time
+    series whose last row is the summary's last time."""
+    names = set(json.loads((d / MANIFEST).read_text())["files"])
+    assert RUN_FILES - {MANIFEST} <= names
+    for n in names:
+        assert (d / n).is_file(), n
+    summary = json.loads((d / "summary.json").read_text())
+    rows = (d / "timeseries.csv").read_text().splitlines()
+    assert float(rows[-1].split(",")[0]) == pytest.approx(summary["sim_time_s"], abs=1e-6)
+    return summary
+
+
+@pytest.fixture(scope="module")
+def short_file(tmp_path_factory) -> Path:
+    from uavcosim.io.scenario_toml import dump_scenario
+
+    f = tmp_path_factory.mktemp("sc") / "short.toml"
+    f.write_text(dump_scenario(parse_scenario(SHORT, "short")))
+    return f
+
+
+def test_scenario_toml_reproduces_the_run_byte_for_byte(tmp_path, short_file):
+    a, b = tmp_path / "a", tmp_path / "b"
+    r1 = _cli("run", str(short_file), "--plant", "simplified", "--out", str(a), "--no-plots", "--quiet",
+              "--seed", "11")
+    assert r1.returncode in (0, 1), r1.stderr
+    # the resolved scenario holds the --seed override: flying it again needs no flag
+    r2 = _cli("run", str(a / "scenario.toml"), "--plant", "simplified", "--out", str(b), "--no-plots", "--quiet")
+    assert r2.returncode == r1.returncode, r2.stderr
+    assert (a / "timeseries.csv").read_bytes() == (b / "timeseries.csv").read_bytes()
+    assert (a / "scenario.toml").read_text().split("\n", 1)[1] == (b / "scenario.toml").read_text().split("\n", 1)[1]
+    assert json.loads((a / "summary.json").read_text())["seed"] == 11
+
+
+def test_every_shipped_scenario_round_trips_through_its_toml(tmp_path):
+    import tomllib
+
+    from tests.conftest import SCENARIOS
+    from uavcosim.io.scenario_toml import dump_scenario
+    from uavcosim.scenario import load_scenario
+
+    assert SCENARIOS
+    for f in SCENARIOS:
+        sc = load_scenario(f)
+        back = parse_scenario(tomllib.loads(dump_scenario(sc)), str(f))
+        assert dataclasses.replace(back, source=sc.source) == sc, f
+
+
+def test_run_json_records_version_commit_command_libraries_and_aircraft(tmp_path):
+    from uavcosim import __version__
+
+    sc = parse_scenario(SHORT, "short")
+    r = simulate(sc, plant="jsbsim", progress=False)
+    r.write(tmp_path, plots=False, argv=["uavcosim", "run", "short.toml"])
+    rec = json.loads((tmp_path / "run.json").read_text())
+    assert rec["uavcosim_version"] == __version__ and rec["command"] == ["uavcosim", "run", "short.toml"]
+    assert set(rec["libraries"]) >= {"jsbsim", "numpy", "numba", "scipy", "pymavlink", "python"}
+    import jsbsim
+    import numpy
+
+    assert rec["libraries"]["numpy"] == numpy.__version__ and rec["libraries"]["jsbsim"] == jsbsim.__version__
+    if (ROOT / ".git").exists():
+        assert len(rec["git"]["commit"]) == 40 and isinstance(rec["git"]["dirty"], bool)
+    import hashlib
+
+    assert rec["plant"] == "jsbsim" and rec["aircraft"] == "aerosonde"   # the default aircraft
+    assert Path(rec["aircraft_file"]).name == "aerosonde.xml"
+    assert rec["aircraft_sha256"] == hashlib.sha256(Path(rec["aircraft_file"]).read_bytes()).hexdigest()
+
+
+def test_a_new_run_replaces_the_previous_set_and_keeps_the_users_files(tmp_path):
+    sc = parse_scenario(SHORT, "short")
+    out = tmp_path / "run"
+    simulate(sc, plant="simplified", progress=False).write(out, plots=True)
+    figs = {p.name for p in out.glob("*.png")}
+    assert figs
+    (out / "notes.txt").write_text("mine")
+    (out / "mine").mkdir()
+    (out / "mine" / "data.csv").write_text("1,2\n")
+    sc2 = dataclasses.replace(sc, duration_s=6.0)
+    simulate(sc2, plant="simplified", progress=False).write(out, plots=False)
+    summary = _complete_set(out)
+    assert summary["sim_time_s"] == pytest.approx(6.0)
+    assert not list(out.glob("*.png"))                       # the old figures went with the old set
+    assert (out / "notes.txt").read_text() == "mine" and (out / "mine" / "data.csv").read_text() == "1,2\n"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".uavcosim-tmp-")]
+
+
+@pytest.mark.parametrize("where", ["uavcosim.io.results.SimResult.to_csv", "uavcosim.io.plots.plot_run",
+                                   "uavcosim.io.scenario_toml.dump_scenario"])
+def test_an_interrupt_while_writing_leaves_the_previous_set(tmp_path, monkeypatch, where):
+    sc = parse_scenario(SHORT, "short")
+    out = tmp_path / "run"
+    simulate(sc, plant="simplified", progress=False).write(out, plots=False)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    second = simulate(dataclasses.replace(sc, duration_s=6.0), plant="simplified", progress=False)
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    mod, _, attr = where.rpartition(".")
+    import importlib
+
+    try:
+        target = importlib.import_module(mod)
+    except ImportError:
+        mod, _, cls = mod.rpartition(".")
+        target = getattr(importlib.import_module(mod), cls)
+    monkeypatch.setattr(target, attr, interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        second.write(out, plots=True)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".uavcosim-tmp-")]
+
+
+@pytest.mark.parametrize(("sig", "delay_s", "plant"), [(signal.SIGTERM, 0.0, "simplified"),
+                                                       (signal.SIGTERM, 4.0, "simplified"),
+                                                       (signal.SIGINT, 6.0, "simplified"),
+                                                       (signal.SIGTERM, 8.0, "simplified"),
+                                                       (signal.SIGTERM, 5.0, "jsbsim")])
+def test_a_signal_at_any_time_leaves_a_complete_set(tmp_path, short_file, sig, delay_s, plant):
+    """A real ``uavcosim run`` killed by SIGTERM or SIGINT at several moments (import, set-up and compile, flight,
+    writing): the directory then holds the previous complete set (a first run made beforehand) or a complete new
+    one, never a mix; no temporary directory or JSBSim scratch directory is left."""
+    out = tmp_path / "run"
+    first = _cli("run", str(short_file), "--plant", "simplified", "--out", str(out), "--quiet")
+    assert first.returncode in (0, 1), first.stderr
+    prev = (out / "summary.json").read_bytes()
+    env = dict(os.environ, MPLBACKEND="Agg", TMPDIR=str(tmp_path))
+    proc = subprocess.Popen([sys.executable, "-m", "uavcosim", "run", str(short_file), "--out", str(out), "--quiet",
+                             "--seed", "5", "--plant", plant], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)
+    time.sleep(delay_s)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert "Traceback" not in err, err
+    _complete_set(out)
+    summary = (out / "summary.json").read_bytes()
+    if proc.returncode in (130, -sig):   # interrupted (or killed during start-up, before the CLI's handler)
+        assert summary == prev
+    else:   # it finished before the signal
+        assert proc.returncode in (0, 1), (proc.returncode, err)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith((".uavcosim-tmp-", "uavcosim-jsbsim-"))]
+
+
+def test_a_failing_figure_does_not_lose_the_run(tmp_path, monkeypatch, capsys):
+    import uavcosim.io.plots as plots
+
+    def broken(*a, **k):
+        (Path(a[1]) / "half.png").write_bytes(b"\x89PNG")   # a figure half written before the failure
+        raise RuntimeError("mathtext\nparse error")
+
+    monkeypatch.setattr(plots, "plot_run", broken)
+    r = simulate(parse_scenario(SHORT, "short"), plant="simplified", progress=False)
+    written = r.write(tmp_path / "run", plots=True)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("uavcosim: warning: figures skipped") and "mathtext parse" in err[0]
+    assert not (tmp_path / "run" / "half.png").exists()
+    assert {p.name for p in written} == RUN_FILES - {MANIFEST}
+    _complete_set(tmp_path / "run")
+
+
+@pytest.mark.parametrize("out", ["", "   "])
+def test_an_empty_out_is_refused_in_one_line(tmp_path, short_file, out):
+    r = _cli("run", str(short_file), "--plant", "simplified", "--out", out, cwd=tmp_path)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--out" in r.stderr, r.stderr
+    assert not list(tmp_path.iterdir())
+
+
+def test_an_out_under_a_file_is_refused_before_flying(tmp_path, short_file):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    t0 = time.perf_counter()
+    r = _cli("run", str(short_file), "--plant", "simplified", "--out", str(f / "sub"))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "is a file" in r.stderr, r.stderr
+    assert time.perf_counter() - t0 < 30.0   # refused at once, not after the flight
+    assert f.read_text() == "x"
+
+
+@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root writes everywhere")
+def test_an_unwritable_out_is_refused_in_one_line(tmp_path, short_file):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        r = _cli("run", str(short_file), "--plant", "simplified", "--out", str(ro / "run"))
+    finally:
+        ro.chmod(0o700)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "not writable" in r.stderr, r.stderr
+
+
+def test_argparse_errors_fit_on_one_line():
+    r = _cli("run", "--bogus")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--help" in r.stderr, r.stderr
+
+
+def test_a_full_stdout_is_no_traceback(short_file):
+    with open(os.devnull if not Path("/dev/full").exists() else "/dev/full", "w") as full:
+        r = subprocess.run([sys.executable, "-m", "uavcosim", "validate", str(short_file)], stdout=full,
+                           stderr=subprocess.PIPE, text=True, timeout=120)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+
+
+def test_the_ground_truth_is_computed_as_the_flight_reaches_it(monkeypatch):
+    """Chunks of 7 ticks give the same channels, bit for bit, as the default chunks; and a duration 1000 times the
+    flight does not make the run allocate for the duration."""
+    from uavcosim.sim import GroundTruth
+
+    sc = parse_scenario(dict(SHORT, duration_s=300.0), "short")
+    ref = simulate(sc, plant="simplified", progress=False)
+    assert ref.summary.outcome == "reached_target"
+    monkeypatch.setattr(GroundTruth, "CHUNK_TICKS", 7)
+    small = simulate(sc, plant="simplified", progress=False)
+    for k, v in ref.channels.items():
+        np.testing.assert_array_equal(small[k], v, err_msg=k)
+    monkeypatch.undo()
+
+    def peak(duration_s: float) -> int:
+        tracemalloc.start()
+        simulate(dataclasses.replace(sc, duration_s=duration_s), plant="simplified", progress=False)
+        _, p = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        return p
+
+    short, long = peak(300.0), peak(300_000.0)
+    assert long < 1.5 * short, (short, long)   # before: the per-tick arrays of 15e6 ticks, ~1 GB
+
+
+def test_a_state_that_is_not_finite_ends_the_run_as_diverged():
+    sc = parse_scenario(SHORT, "short")
+    # built in code past validation: an intruder so fast that its position overflows after 1 s
+    fast = dataclasses.replace(sc, intruders=(IntruderSpec((900.0, 300.0), (-1.7e308, 0.0)),))
+    with np.errstate(over="ignore", invalid="ignore"):
+        r = simulate(fast, plant="simplified", progress=False)
+    assert r.summary.outcome == "diverged" and "not finite" in r.summary.reason, r.summary
+    assert not r.success
+
+    from uavcosim.plants.simplified import SimplifiedPlant
+
+    class GoesNaN(SimplifiedPlant):
+        def step(self, cmd, dt_s):
+            s = super().step(cmd, dt_s)
+            return s._replace(x_m=float("nan")) if s.t_s > 2.0 else s
+
+    r = simulate(sc, plant="simplified", progress=False, plant_factory=lambda s: GoesNaN())
+    assert r.summary.outcome == "diverged" and "not finite" in r.summary.reason
+    assert 1.9 <= r.summary.sim_time_s <= 2.1   # the last logged tick is the one whose step gave the NaN

@@ -1,0 +1,164 @@
+"""Output directories that never lie: a run's files appear as one complete set, or not at all.
+
+:func:`output_dir` writes into a temporary sibling of the output directory and then swaps it into place. The files
+a previous run wrote there (listed in its manifest, :data:`MANIFEST`) are replaced as a set; every other file the
+user keeps in the directory survives (hard-linked into the new set before the swap). On Linux the swap is one
+``renameat2(RENAME_EXCHANGE)``: at every instant the directory holds either the previous complete set or the new
+one. Elsewhere it is two renames, with the previous set kept aside until the new one is in place. An exception (an
+interrupt, a full disk) while the set is written leaves the previous set untouched and removes the temporary one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import ctypes.util
+import json
+import os
+import shutil
+import sys
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+
+from uavcosim.errors import UsageError
+
+__all__ = ["MANIFEST", "output_dir", "check_output_dir", "draw_figures"]
+
+MANIFEST = ".uavcosim-outputs.json"
+"""The file, in an output directory, that lists the files the last run wrote there (and so owns)."""
+_TMP_PREFIX = ".uavcosim-tmp-"
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def check_output_dir(out: str | Path) -> Path:
+    """Check, before anything is flown, that ``out`` can receive a run's outputs.
+
+    Args:
+        out: the output directory (created if missing, with its parents, when the outputs are written).
+
+    Returns:
+        ``out`` as an absolute path.
+
+    Raises:
+        UsageError: ``out`` is empty, is (or is under) a file, or its nearest existing ancestor is not writable.
+    """
+    if not str(out).strip():
+        raise UsageError("--out: an output directory is required (got an empty path)")
+    p = Path(out).expanduser().absolute()
+    if p.exists() and not p.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory")
+    anc = p if p.exists() else p.parent
+    while not anc.exists():
+        anc = anc.parent
+    if not anc.is_dir():
+        raise UsageError(f"--out {out}: {anc} is a file, not a directory")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise UsageError(f"--out {out}: {anc} is not writable")
+    if p.exists() and not os.access(p.parent, os.W_OK | os.X_OK):
+        raise UsageError(f"--out {out}: its parent {p.parent} is not writable (the outputs are swapped in there)")
+    return p
+
+
+def _owned(out: Path) -> set[str]:
+    """The names the previous run wrote in ``out`` (from its manifest)."""
+    try:
+        names = json.loads((out / MANIFEST).read_text()).get("files", [])
+        return {str(n) for n in names if isinstance(n, str) and "/" not in n} | {MANIFEST}
+    except (OSError, ValueError, AttributeError):
+        return {MANIFEST}
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap two paths (Linux ``renameat2``); False where that is not available."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    rc = fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE)
+    return rc == 0
+
+
+def _link_or_copy(src: Path, dst: Path) -> None:
+    if src.is_dir() and not src.is_symlink():
+        shutil.copytree(src, dst, symlinks=True, copy_function=_link_file)
+    elif src.is_symlink():
+        os.symlink(os.readlink(src), dst)
+    else:
+        _link_file(src, dst)
+
+
+def _link_file(src: str | Path, dst: str | Path) -> None:
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
+
+
+@contextlib.contextmanager
+def output_dir(out: str | Path) -> Iterator[Path]:
+    """Write a run's outputs as one set: yields a temporary directory to write into, then swaps it into ``out``.
+
+    Args:
+        out: the output directory.
+
+    Yields:
+        The temporary directory (a sibling of ``out``); every file written there is part of the new set.
+
+    Raises:
+        UsageError: ``out`` cannot receive outputs (:func:`check_output_dir`).
+        OSError: the set could not be written or swapped in (the previous set is then untouched).
+    """
+    out = check_output_dir(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for stale in out.parent.glob(f"{_TMP_PREFIX}{out.name}-*"):   # left by a killed run
+        shutil.rmtree(stale, ignore_errors=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f"{_TMP_PREFIX}{out.name}-", dir=out.parent))
+    try:
+        yield tmp
+        new = sorted(p.name for p in tmp.iterdir())
+        (tmp / MANIFEST).write_text(json.dumps({"files": new}, indent=1) + "\n")
+        if out.exists():
+            owned = _owned(out)
+            for p in out.iterdir():   # the user's own files stay
+                if p.name not in owned and not (tmp / p.name).exists():
+                    _link_or_copy(p, tmp / p.name)
+            if not _exchange(tmp, out):
+                aside = Path(tempfile.mkdtemp(prefix=f"{_TMP_PREFIX}{out.name}-old-", dir=out.parent))
+                aside.rmdir()
+                os.rename(out, aside)
+                os.rename(tmp, out)
+                tmp = aside
+        else:
+            os.rename(tmp, out)
+            tmp = None
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def draw_figures(tmp: Path, draw: Callable[[], Sequence[str | Path]]) -> list[str]:
+    """Draw a run's figures into the set being written; a figure that fails must not lose the run.
+
+    Args:
+        tmp: the directory of the set being written (:func:`output_dir`).
+        draw: draws the figures into ``tmp`` and returns their paths.
+
+    Returns:
+        The names of the figures written; none when drawing failed: then the figures already drawn are removed
+        (no half set) and one warning line is printed on stderr.
+    """
+    before = set(tmp.iterdir())
+    try:
+        return [Path(f).name for f in draw()]
+    except Exception as e:   # noqa: BLE001 -- any failure in plotting
+        for f in set(tmp.iterdir()) - before:
+            f.unlink(missing_ok=True)
+        print(f"uavcosim: warning: figures skipped ({type(e).__name__}: {' '.join(str(e).split())})",
+              file=sys.stderr)
+        return []
