@@ -325,7 +325,9 @@ def _plan_peak_bytes(sc, warm) -> int:
     """tracemalloc's peak over building the planner and two plans that solve afresh (an intruder moved)."""
     from uavcosim.planner.api import Planner
 
-    Planner(warm)   # load the kernels outside the measurement
+    w = Planner(warm)   # compile (or load) every kernel the plans use outside the measurement: a cold numba cache
+    wi = np.array([warm.intruders[0].position_m]), np.array([warm.intruders[0].velocity_mps])   # compiles in it
+    w.plan(0.0, np.array(warm.uav.position_m), 0.0, *wi, np.array(warm.target.position_m), np.zeros(2))
     tracemalloc.start()
     try:
         pl = Planner(sc)

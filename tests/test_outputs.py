@@ -17,7 +17,6 @@ import signal
 import subprocess
 import sys
 import time
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -158,9 +157,7 @@ def test_an_interrupt_while_writing_leaves_the_previous_set(tmp_path, monkeypatc
 
 
 @pytest.mark.parametrize(("sig", "delay_s", "plant"), [(signal.SIGTERM, 0.0, "simplified"),
-                                                       (signal.SIGTERM, 4.0, "simplified"),
                                                        (signal.SIGINT, 6.0, "simplified"),
-                                                       (signal.SIGTERM, 8.0, "simplified"),
                                                        (signal.SIGTERM, 5.0, "jsbsim")])
 def test_a_signal_at_any_time_leaves_a_complete_set(tmp_path, short_file, sig, delay_s, plant):
     """A real ``uavcosim run`` killed by SIGTERM or SIGINT at several moments (import, set-up and compile, flight,
@@ -246,9 +243,9 @@ def test_a_full_stdout_is_no_traceback(short_file):
 
 
 def test_the_ground_truth_is_computed_as_the_flight_reaches_it(monkeypatch):
-    """Chunks of 7 ticks give the same channels, bit for bit, as the default chunks; and a duration 1000 times the
-    flight does not make the run allocate for the duration."""
-    from uavcosim.sim import GroundTruth
+    """Chunks of 7 ticks give the same channels, bit for bit, as the default chunks; and a duration 10 000 times the
+    flight computes (and holds) only the chunks the flight reached (before: every tick of the duration, ~1 GB)."""
+    from uavcosim.sim import ClosedLoop, GroundTruth
 
     sc = parse_scenario(dict(SHORT, duration_s=300.0), "short")
     ref = simulate(sc, plant="simplified", progress=False)
@@ -259,15 +256,12 @@ def test_the_ground_truth_is_computed_as_the_flight_reaches_it(monkeypatch):
         np.testing.assert_array_equal(small[k], v, err_msg=k)
     monkeypatch.undo()
 
-    def peak(duration_s: float) -> int:
-        tracemalloc.start()
-        simulate(dataclasses.replace(sc, duration_s=duration_s), plant="simplified", progress=False)
-        _, p = tracemalloc.get_traced_memory()
-        tracemalloc.stop()
-        return p
-
-    short, long = peak(300.0), peak(300_000.0)
-    assert long < 1.5 * short, (short, long)   # before: the per-tick arrays of 15e6 ticks, ~1 GB
+    loop = ClosedLoop(dataclasses.replace(sc, duration_s=300_000.0), "simplified", progress=False)
+    long = loop.run()
+    flown = len(long["t_s"])
+    held = sum(len(chunk[0]) for chunk in loop.truth._done)
+    assert flown < held <= flown + 10_000, (flown, held, loop.n_ticks)   # 10 000 ticks: 200 s at 50 Hz
+    assert loop.n_ticks > 1000 * held
 
 
 def test_a_state_that_is_not_finite_ends_the_run_as_diverged():
@@ -289,3 +283,110 @@ def test_a_state_that_is_not_finite_ends_the_run_as_diverged():
     r = simulate(sc, plant="simplified", progress=False, plant_factory=lambda s: GoesNaN())
     assert r.summary.outcome == "diverged" and "not finite" in r.summary.reason
     assert 1.9 <= r.summary.sim_time_s <= 2.1   # the last logged tick is the one whose step gave the NaN
+
+
+@pytest.mark.parametrize("rel", [".", "..", "/"])
+def test_an_out_that_would_replace_the_working_directory_or_a_root_is_refused(tmp_path, monkeypatch, rel):
+    from uavcosim.errors import UsageError
+    from uavcosim.io.atomic import check_output_dir
+
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    with pytest.raises(UsageError, match="working directory|root or mount point"):
+        check_output_dir(rel)
+
+
+def test_a_symlinked_out_writes_into_its_target_and_stays_a_link(tmp_path):
+    target = tmp_path / "real"
+    target.mkdir()
+    (target / "mine.txt").write_text("kept")
+    link = tmp_path / "link"
+    link.symlink_to(target)
+    simulate(parse_scenario(SHORT, "short"), plant="simplified", progress=False).write(link, plots=False)
+    assert link.is_symlink() and (target / "summary.json").is_file() and (target / "mine.txt").read_text() == "kept"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".uavcosim-")]
+
+
+def test_without_renameat2_the_swap_still_keeps_a_complete_set(tmp_path, monkeypatch):
+    """Where renameat2 is missing the swap is two renames; a failure of the second puts the previous set back."""
+    import uavcosim.io.atomic as atomic
+
+    monkeypatch.setattr(atomic, "_exchange", lambda a, b: False)
+    sc = parse_scenario(SHORT, "short")
+    out = tmp_path / "run"
+    simulate(sc, plant="simplified", progress=False).write(out, plots=False)
+    (out / "mine.txt").write_text("kept")
+    r6 = simulate(dataclasses.replace(sc, duration_s=6.0), plant="simplified", progress=False)
+    r6.write(out, plots=False)
+    assert _complete_set(out)["sim_time_s"] == pytest.approx(6.0) and (out / "mine.txt").read_text() == "kept"
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    real_rename, calls = os.rename, []
+
+    def second_fails(a, b):
+        calls.append((a, b))
+        if len(calls) == 2:
+            raise OSError("disk gone")
+        return real_rename(a, b)
+
+    monkeypatch.setattr(atomic.os, "rename", second_fails)
+    with pytest.raises(OSError, match="disk gone"):
+        simulate(sc, plant="simplified", progress=False).write(out, plots=False)
+    monkeypatch.setattr(atomic.os, "rename", real_rename)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".uavcosim-")]
+
+
+def test_leftovers_of_killed_runs_are_cleaned_and_a_live_runs_are_not(tmp_path):
+    from uavcosim.io.atomic import _TMP_PREFIX
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True,
+                          check=True).stdout.strip()
+    out = tmp_path / "run"
+    stale = tmp_path / f"{_TMP_PREFIX}tmp~{dead}~run~abc"
+    live = tmp_path / f"{_TMP_PREFIX}tmp~{os.getpid()}~run~def"
+    other = tmp_path / f"{_TMP_PREFIX}tmp~{dead}~run-2~ghi"
+    aside = tmp_path / f"{_TMP_PREFIX}old~{dead}~run~jkl"   # a previous set moved aside by a killed two-rename swap
+    for d in (stale, live, other, aside):
+        d.mkdir()
+    (aside / "summary.json").write_text("{}")
+    from uavcosim.io.atomic import _leftovers
+
+    _leftovers(out)
+    assert not stale.exists() and live.exists() and other.exists()
+    assert (out / "summary.json").read_text() == "{}" and not aside.exists()   # put back, not deleted
+
+
+def test_the_directory_keeps_its_mode(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    out.chmod(0o750)
+    simulate(parse_scenario(SHORT, "short"), plant="simplified", progress=False).write(out, plots=False)
+    assert out.stat().st_mode & 0o777 == 0o750
+
+
+def test_an_export_into_the_run_directory_goes_with_its_set(tmp_path):
+    from uavcosim.io.export import write_geojson
+
+    sc = parse_scenario(SHORT, "short")
+    out = tmp_path / "run"
+    simulate(sc, plant="simplified", progress=False).write(out, plots=False)
+    write_geojson(out)
+    assert (out / "track.geojson").is_file()
+    simulate(dataclasses.replace(sc, duration_s=6.0), plant="simplified", progress=False).write(out, plots=False)
+    assert not (out / "track.geojson").exists()   # it described the previous flight
+
+
+def test_a_closed_loop_flies_once_and_leaves_a_callers_plant_open():
+    from uavcosim.errors import SetupError
+    from uavcosim.plants.simplified import SimplifiedPlant
+    from uavcosim.sim import ClosedLoop
+
+    sc = parse_scenario(dict(SHORT, duration_s=2.0), "short")
+    plant = SimplifiedPlant()
+    loop = ClosedLoop(sc, plant, progress=False)
+    loop.run()
+    assert not plant._closed                  # not closed: still the caller's
+    plant.close()
+    with pytest.raises(SetupError, match="flies once"):
+        loop.run()

@@ -38,10 +38,28 @@ def _err(msg: str) -> None:
     print(f"uavcosim: error: {' '.join(str(msg).split())}", file=sys.stderr)
 
 
+def _written(out: Path, write) -> bool:
+    """Run ``write()``; a failure to write the outputs (after the work was done) is one line and False.
+
+    The previous outputs in ``out`` are then as they were (:mod:`uavcosim.io.atomic`); the exit code is 1, as for a
+    run that did not succeed, not 2 (the input was good: the flight happened)."""
+    try:
+        write()
+    except (OSError, ValueError) as e:   # a full disk, a directory removed meanwhile, an unencodable name
+        _err(f"the outputs could not be written to {out} ({type(e).__name__}: {e}); the previous ones, if any, "
+             f"are as they were")
+        return False
+    return True
+
+
 def _say(text: str) -> None:
     """Print ``text`` on stdout; a closed or full stdout is not an error (the outputs are already written)."""
     try:
-        print(text, flush=True)
+        try:
+            print(text, flush=True)
+        except UnicodeEncodeError:   # a terminal that cannot show the name: shown with replacements
+            enc = sys.stdout.encoding or "ascii"
+            print(text.encode(enc, "replace").decode(enc), flush=True)
     except (BrokenPipeError, OSError):
         try:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # and no error again at exit
@@ -172,7 +190,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     _compile_notice(sc, fly=False)
     result = plan_scenario(sc)
-    write_plan(sc, result, args.out, plots=not args.no_plots, figure_format=args.figure_format)
+    if not _written(args.out, lambda: write_plan(sc, result, args.out, plots=not args.no_plots,
+                                                 figure_format=args.figure_format)):
+        return EXIT_FAILED
     _say(f"{sc.name}: plan {result.status} ({len(result.grid_path)} steps, reached_target="
           f"{str(result.reached_target).lower()}, solve {result.solve_ms:.2f} ms) -> {args.out / 'plan.json'}")
     return EXIT_OK
@@ -207,7 +227,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         if shim is not None:
             shim.close()
-    result.write(args.out, plots=not args.no_plots, figure_format=args.figure_format)
+    if not _written(args.out, lambda: result.write(args.out, plots=not args.no_plots,
+                                                   figure_format=args.figure_format)):
+        return EXIT_FAILED
     s = result.summary
     _say(f"{sc.name} on {s.plant}: {s.outcome}{' (' + s.reason + ')' if s.reason else ''}, collision_free="
           f"{str(s.collision_free).lower()}, {s.sim_time_s:.1f} s simulated in {s.wall_time_s:.2f} s "
@@ -225,7 +247,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
     plants = ("simplified", "jsbsim")
     _compile_notice(sc, plants)
     report = compare_plants(sc, plants, plant_options={k: plant_spec(k).options_for(given) for k in plants})
-    report.write(args.out, plots=not args.no_plots, figure_format=args.figure_format)
+    if not _written(args.out, lambda: report.write(args.out, plots=not args.no_plots,
+                                                   figure_format=args.figure_format)):
+        return EXIT_FAILED
     _say(report.to_markdown())
     return EXIT_OK if report.all_success else EXIT_FAILED
 
@@ -427,7 +451,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _err(e)
         code = EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        _err("interrupted: nothing new written (the previous outputs, if any, are as they were)")
+        _err("interrupted (outputs are written as one set: the directory holds the previous set or the new one)")
         code = 130
     finally:
         restore_logging()

@@ -115,8 +115,8 @@ class CompareReport:
         out = Path(out_dir)
         with output_dir(out) as tmp:
             names = ["compare.json", "compare.md"]
-            (tmp / names[0]).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-            (tmp / names[1]).write_text(self.to_markdown())
+            (tmp / names[0]).write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
+            (tmp / names[1]).write_text(self.to_markdown(), encoding="utf-8")
             for name, r in self.runs.items():
                 names.append(r.to_csv(tmp / f"timeseries_{name}.csv").name)
             if plots:

@@ -25,6 +25,7 @@ outputs are complete in every case.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 import time
@@ -38,7 +39,7 @@ from uavcosim.angles import wrap_pi
 from uavcosim.control.holds import HoldGains, LongitudinalHolds
 from uavcosim.control.noise import SensorNoise
 from uavcosim.control.pbc import Measurement, PBCController
-from uavcosim.errors import PlantDiverged, RunFailure
+from uavcosim.errors import PlantDiverged, RunFailure, SetupError
 from uavcosim.io.results import Outcome, SimResult
 from uavcosim.mavlink.shim import Setpoint
 from uavcosim.metrics import ROLL_REVERSAL_DEADBAND_DEG, roll_reversals, summarise
@@ -428,6 +429,7 @@ class ClosedLoop:
         self.outputs = tuple(outputs)
         self.terminate = terminate
         self._progress = progress
+        self._ran = False
         self._world_truth()
 
     # -- set-up --------------------------------------------------------------------------------------------
@@ -477,9 +479,15 @@ class ClosedLoop:
             SetupError: the plant cannot be built (an option it does not take); PlantSetupError: it cannot be
                 trimmed for the scenario. (Failures while flying end the run instead.)
         """
+        if self._ran:
+            raise SetupError("a ClosedLoop flies once (its planner, noise and ground truth have moved on): build a new "
+                             "one to fly again")
+        self._ran = True
         bar = _Progress(self.n_ticks, sys.stderr.isatty() if self._progress is None else self._progress)
         t_wall0 = time.perf_counter()
-        with self._open_plant() as plant:
+        plant = self._open_plant()
+        owned = plant is not self._plant_arg   # a plant passed in is the caller's to close
+        with plant if owned else contextlib.nullcontext(plant):
             state = self._start(plant)
             self.t_loop0 = time.perf_counter()
             self.log.wall["setup"] = self.t_loop0 - t_wall0  # building the plant, initial conditions, trim
@@ -490,13 +498,14 @@ class ClosedLoop:
                 self.record_state(state)
                 if self.ended(k, t, state):
                     break
-                meas = self.sense(t, state)
                 try:
+                    meas = self.sense(t, state)
                     meas = self.replan_if_due(k, t, meas, state)
                     cmd = self.control(t, meas, state)
                     state = self.advance(cmd)
                 except RunFailure as e:
-                    self.outcome, self.reason = Outcome(e.outcome), e.reason
+                    self.outcome = Outcome.DIVERGED if e.outcome == Outcome.DIVERGED.value else Outcome.FAILED
+                    self.reason = e.reason
                     break
                 bar.update(k)
                 self.pace(t)

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from uavcosim.errors import UsageError
 
-__all__ = ["MANIFEST", "output_dir", "check_output_dir", "draw_figures"]
+__all__ = ["MANIFEST", "output_dir", "check_output_dir", "draw_figures", "own"]
 
 MANIFEST = ".uavcosim-outputs.json"
 """The file, in an output directory, that lists the files the last run wrote there (and so owns)."""
@@ -36,19 +36,30 @@ def check_output_dir(out: str | Path) -> Path:
     """Check, before anything is flown, that ``out`` can receive a run's outputs.
 
     Args:
-        out: the output directory (created if missing, with its parents, when the outputs are written).
+        out: the output directory (created if missing, with its parents, when the outputs are written). A
+            symbolic link is followed: the outputs go to its target.
 
     Returns:
-        ``out`` as an absolute path.
+        ``out`` as an absolute, normalised path (symbolic links resolved).
 
     Raises:
-        UsageError: ``out`` is empty, is (or is under) a file, or its nearest existing ancestor is not writable.
+        UsageError: ``out`` is empty, is (or is under) a file, is ``/``, a mount point, the working directory or
+            one of its ancestors (a run replaces its directory as a whole), or its nearest existing ancestor is not
+            writable.
     """
     if not str(out).strip():
         raise UsageError("--out: an output directory is required (got an empty path)")
-    p = Path(out).expanduser().absolute()
+    p = Path(os.path.realpath(Path(out).expanduser()))
     if p.exists() and not p.is_dir():
         raise UsageError(f"--out {out}: exists and is not a directory")
+    if p == p.parent or (p.exists() and os.path.ismount(p)):
+        raise UsageError(f"--out {out}: is a file system root or mount point; give a directory inside it")
+    try:
+        cwd = Path(os.path.realpath(os.getcwd()))
+    except OSError:
+        cwd = None
+    if cwd is not None and (p == cwd or p in cwd.parents):
+        raise UsageError(f"--out {out}: is the working directory or one of its ancestors; give a subdirectory")
     anc = p if p.exists() else p.parent
     while not anc.exists():
         anc = anc.parent
@@ -64,10 +75,32 @@ def check_output_dir(out: str | Path) -> Path:
 def _owned(out: Path) -> set[str]:
     """The names the previous run wrote in ``out`` (from its manifest)."""
     try:
-        names = json.loads((out / MANIFEST).read_text()).get("files", [])
+        names = json.loads((out / MANIFEST).read_text(encoding="utf-8")).get("files", [])
         return {str(n) for n in names if isinstance(n, str) and "/" not in n} | {MANIFEST}
     except (OSError, ValueError, AttributeError):
         return {MANIFEST}
+
+
+def own(out: str | Path, name: str) -> None:
+    """Add ``name`` (a file written into the output directory ``out`` after its run, such as an export) to the
+    manifest, so that the next run replaces it with its set instead of keeping it as the user's.
+
+    Args:
+        out: the output directory.
+        name: the file's name in it.
+    """
+    m = Path(out) / MANIFEST
+    if not m.is_file():
+        return
+    try:
+        doc = json.loads(m.read_text(encoding="utf-8"))
+        files = [f for f in doc.get("files", []) if isinstance(f, str)]
+    except (OSError, ValueError, AttributeError):
+        return
+    if name not in files:
+        tmp = m.with_name(m.name + ".tmp")
+        tmp.write_text(json.dumps({"files": sorted([*files, name])}, indent=1) + "\n", encoding="utf-8")
+        os.replace(tmp, m)
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -100,6 +133,39 @@ def _link_file(src: str | Path, dst: str | Path) -> None:
         shutil.copy2(src, dst)
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True
+    return True
+
+
+def _leftovers(out: Path) -> None:
+    """Clean up after runs into ``out`` that were killed: their temporary sets are removed; a previous set a killed
+    run had moved aside (the two-rename swap, where ``renameat2`` is missing) is put back when ``out`` is gone.
+    Only directories of dead processes are touched, never a live run's."""
+    for kind in ("tmp", "old"):
+        prefix = f"{_TMP_PREFIX}{kind}~"
+        for d in out.parent.iterdir():
+            name = d.name
+            if not name.startswith(prefix):
+                continue
+            pid_s, sep, rest = name[len(prefix):].partition("~")
+            if not sep or not pid_s.isdigit() or not rest.startswith(out.name + "~") or _alive(int(pid_s)):
+                continue
+            if kind == "old" and not out.exists():
+                os.rename(d, out)
+            else:
+                shutil.rmtree(d, ignore_errors=True)
+
+
+def _mkdir_beside(out: Path, kind: str) -> Path:
+    return Path(tempfile.mkdtemp(prefix=f"{_TMP_PREFIX}{kind}~{os.getpid()}~{out.name}~", dir=out.parent))
+
+
 @contextlib.contextmanager
 def output_dir(out: str | Path) -> Iterator[Path]:
     """Write a run's outputs as one set: yields a temporary directory to write into, then swaps it into ``out``.
@@ -112,32 +178,52 @@ def output_dir(out: str | Path) -> Iterator[Path]:
 
     Raises:
         UsageError: ``out`` cannot receive outputs (:func:`check_output_dir`).
-        OSError: the set could not be written or swapped in (the previous set is then untouched).
+        OSError: the set could not be written or swapped in (the previous set is then as it was).
     """
     out = check_output_dir(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    for stale in out.parent.glob(f"{_TMP_PREFIX}{out.name}-*"):   # left by a killed run
-        shutil.rmtree(stale, ignore_errors=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f"{_TMP_PREFIX}{out.name}-", dir=out.parent))
+    _leftovers(out)
+    tmp: Path | None = _mkdir_beside(out, "tmp")
+    moved: list[str] = []   # user files that could not be linked or copied: moved into the new set instead
+    swapped = False
     try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, (out.stat().st_mode & 0o7777) if out.exists() else 0o777 & ~umask)
         yield tmp
         new = sorted(p.name for p in tmp.iterdir())
-        (tmp / MANIFEST).write_text(json.dumps({"files": new}, indent=1) + "\n")
+        (tmp / MANIFEST).write_text(json.dumps({"files": new}, indent=1) + "\n", encoding="utf-8")
         if out.exists():
             owned = _owned(out)
             for p in out.iterdir():   # the user's own files stay
                 if p.name not in owned and not (tmp / p.name).exists():
-                    _link_or_copy(p, tmp / p.name)
-            if not _exchange(tmp, out):
-                aside = Path(tempfile.mkdtemp(prefix=f"{_TMP_PREFIX}{out.name}-old-", dir=out.parent))
+                    try:
+                        _link_or_copy(p, tmp / p.name)
+                    except OSError:   # unreadable by us (someone else's file): moved, and moved back on failure
+                        shutil.rmtree(tmp / p.name, ignore_errors=True)
+                        os.rename(p, tmp / p.name)
+                        moved.append(p.name)
+            if _exchange(tmp, out):
+                swapped = True
+            else:
+                aside = _mkdir_beside(out, "old")
                 aside.rmdir()
                 os.rename(out, aside)
-                os.rename(tmp, out)
+                try:
+                    os.rename(tmp, out)
+                except BaseException:
+                    os.rename(aside, out)   # the previous set back in place
+                    raise
+                swapped = True
                 tmp = aside
         else:
             os.rename(tmp, out)
-            tmp = None
+            swapped, tmp = True, None
     finally:
+        if not swapped and tmp is not None:
+            for name in moved:   # the user's files go back where they were
+                with contextlib.suppress(OSError):
+                    os.rename(tmp / name, out / name)
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
 

@@ -306,6 +306,14 @@ def _target(run_dir: Path, path: str | Path | None, default: str) -> Path:
     return run_dir / default if path in (None, "") else Path(path)
 
 
+def _owned_by_run(run_dir: Path, out: Path) -> None:
+    """An export written into the run directory belongs to the run's set: the next run there replaces it."""
+    from uavcosim.io.atomic import own
+
+    if out.resolve().parent == run_dir.resolve():
+        own(run_dir, out.name)
+
+
 def write_geojson(run_dir: str | Path, path: str | Path | None = None, every_s: float | None = None) -> Path:
     """Write a run directory's features as GeoJSON.
 
@@ -324,6 +332,7 @@ def write_geojson(run_dir: str | Path, path: str | Path | None = None, every_s: 
     out = _target(run.path, path, "track.geojson")
     doc = to_geojson(run_features(run.scenario, run.channels, every_s), run.scenario.name)
     out.write_text(json.dumps(doc, separators=(",", ":"), ensure_ascii=False, allow_nan=False) + "\n", encoding="utf-8")
+    _owned_by_run(run.path, out)
     return out
 
 
@@ -345,4 +354,5 @@ def write_kml(run_dir: str | Path, path: str | Path | None = None, every_s: floa
     out = _target(run.path, path, "track.kml")
     to_kml(run_features(run.scenario, run.channels, every_s), run.scenario.name).write(
         out, encoding="utf-8", xml_declaration=True)
+    _owned_by_run(run.path, out)
     return out

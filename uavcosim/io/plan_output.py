@@ -57,7 +57,8 @@ def write_plan(scenario, result, out_dir: str | Path, plots: bool = True, figure
 
     out = Path(out_dir)
     with output_dir(out) as tmp:
-        (tmp / "plan.json").write_text(json.dumps(plan_to_dict(scenario, result), indent=1) + "\n")
+        (tmp / "plan.json").write_text(json.dumps(plan_to_dict(scenario, result), indent=1) + "\n",
+                                       encoding="utf-8")
         names = ["plan.json"]
         if plots:
             from uavcosim.io import plan_plots

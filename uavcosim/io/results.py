@@ -148,7 +148,7 @@ class SimResult:
         lines = [",".join(names)]
         for row in zip(*cols, strict=True):
             lines.append(",".join(format(float(v), f) for v, f in zip(row, fmts, strict=True)))
-        path.write_text("\n".join(lines) + "\n")
+        path.write_text("\n".join(lines) + "\n", encoding="utf-8")
         return path
 
     def write(self, out_dir: str | Path, plots: bool = True, *, figure_format: str = "png",
@@ -181,9 +181,11 @@ class SimResult:
         out = Path(out_dir)
         with output_dir(out) as tmp:
             names = [self.to_csv(tmp / "timeseries.csv").name]
-            (tmp / "summary.json").write_text(json.dumps(self.summary.to_dict(), indent=2) + "\n")
-            (tmp / "scenario.toml").write_text(dump_scenario(self.scenario))
-            (tmp / "run.json").write_text(json.dumps(run_record(self.run_info, argv), indent=2) + "\n")
+            (tmp / "summary.json").write_text(json.dumps(self.summary.to_dict(), indent=2) + "\n",
+                                              encoding="utf-8")
+            (tmp / "scenario.toml").write_text(dump_scenario(self.scenario), encoding="utf-8")
+            (tmp / "run.json").write_text(json.dumps(run_record(self.run_info, argv), indent=2) + "\n",
+                                          encoding="utf-8")
             names += ["summary.json", "scenario.toml", "run.json"]
             if plots:
                 from uavcosim.io import plots as _plots

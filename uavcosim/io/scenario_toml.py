@@ -77,6 +77,7 @@ def dump_scenario(sc: Scenario) -> str:
         ValueError: a value a TOML file cannot hold (a non-finite number).
         TypeError: a value of a type the writer does not know.
     """
-    lines = [f"# uavcosim scenario {sc.name!r}, resolved (every default filled in) from {sc.source}"]
+    src = sc.source.encode("unicode_escape", "backslashreplace").decode("ascii")   # one line, whatever the path
+    lines = [f"# uavcosim scenario, resolved (every default filled in) from {src}"]
     _table(sc, "", lines)
     return "\n".join(lines) + "\n"

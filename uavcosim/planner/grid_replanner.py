@@ -122,12 +122,12 @@ class GridReplanner:
         self._origin = origin
         result = self.core.plan(sensed.t_s, origin, sensed.yaw_rad, world.intruder_pos_m, world.intruder_vel_mps,
                                 world.target_xy_m, world.target_vel_mps)
-        wp = np.asarray(result.waypoints_m, dtype=float)
-        failed = len(wp) < 2
-        wp, hold = recovery_waypoints(wp, result.status is PlanStatus.OFF_GRID, sensed.xy_m, sensed.yaw_rad,
+        raw = np.asarray(result.waypoints_m, dtype=float)
+        failed = len(raw) < 2
+        wp, hold = recovery_waypoints(raw, result.status is PlanStatus.OFF_GRID, sensed.xy_m, sensed.yaw_rad,
                                       self._free_centres)
         return Plan(t_s=sensed.t_s, waypoints_m=wp, status=result.status, failed=failed, hold=hold,
-                    times_s=np.asarray(result.times_s), result=result)
+                    times_s=np.asarray(result.times_s) if wp is raw else None, result=result)
 
     def review(self, plan: Plan, reference, start, world: WorldView, build: ReferenceBuilder):
         """Plan-check-repair: the grid path may turn faster than the aircraft can, and its smoothed reference

@@ -91,11 +91,14 @@ class Plan:
         failed: the planner found no path it would fly (counted in ``summary.planner_failures``).
         hold: no new path at all: the loop keeps the reference it flies, and flies ``waypoints_m`` (a heading hold)
             only when it has none yet.
-        fallback: the path is a fallback (least-risk, hold, or the way back onto the grid), flown because no
-            free path was found (counted in ``summary.fallback_s``).
+        fallback: the path is a fallback flown because no free path was found (counted in
+            ``summary.fallback_s``). The kinematic model sets it (least-risk path, or the reference held); the
+            paper model flies its deepest partial path, a heading hold or the way back onto the grid without
+            setting it, as it always has.
         curvature_feedforward: build the reference with the path's curvature feed-forward (a flyable, timed path)
             rather than the look-ahead law (``build_reference``).
-        times_s: (N,) the plan's own clock at each point (s), or None when the path is untimed.
+        times_s: (N,) the plan's own clock at each point of ``waypoints_m`` (s), or None when the path is untimed
+            (or is a recovery path).
         timed_points_m: (M, 2) the timed curve the plan's clock refers to (m), or None (recorded for the
             plan-timing figures and tests).
         timed_times_s: (M,) its times (s), or None.

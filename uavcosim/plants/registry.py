@@ -108,7 +108,7 @@ def register_plant(name: str, entry_point: str | PlantFactory, *, description: s
     Raises:
         SetupError: a bad name, or the name is taken and ``replace`` is False.
     """
-    if not name or not all(c.isalnum() or c in "-_" for c in name) or name != name.lower():
+    if not name or not name.isascii() or not all(c.isalnum() or c in "-_" for c in name) or name != name.lower():
         raise SetupError(f"plant name {name!r}: use lower case letters, digits, '-' and '_'")
     if name in _REGISTRY and not replace:
         raise SetupError(f"plant {name!r} is already registered")
