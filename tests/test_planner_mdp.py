@@ -186,3 +186,25 @@ def test_heading_in_state(seed):
             assert np.allclose(hs.value[t, h][ok], free.value[t][ok], rtol=1e-12, atol=0)
     d = np.abs(((hs.policy.astype(int) - np.arange(8)[None, :, None, None] + 4) % 8) - 4)
     assert d.max() <= 1
+
+
+def test_integer_rewards_give_the_same_values_as_floats():
+    """A Model built in code with integer rewards (TOML input is always float) used to make the compiled solvers
+    truncate (V off by 1.38 on this 7x7 grid); the rewards, probability and discount are stored as floats now."""
+    from uavcosim.planner.kinematic import KinematicModel
+    from uavcosim.planner.mdp import solve_fast_heading, solve_fast_numpy
+
+    T, n = 6, 7
+    blocked = np.zeros((T + 1, n, n), dtype=bool)
+    blocked[:, 3, 2:5] = True
+    tij = np.tile(np.array([[6, 6]]), (T + 1, 1))
+    term = np.zeros((n, n))
+    real = Model(blocked, tij, term, p_forward=0.9, discount=0.6, reward_target=20.0, reward_obstacle=-20.0,
+                 reward_step=-1.0)
+    ints = Model(blocked, tij, term, p_forward=0.9, discount=0.6, reward_target=20, reward_obstacle=-20,
+                 reward_step=-1)
+    for solve in (solve_fast, solve_fast_numpy, solve_fast_heading, solve_policy_iteration):
+        np.testing.assert_array_equal(solve(ints).value, solve(real).value, err_msg=solve.__name__)
+    km = KinematicModel(blocked, blocked[0], tij, term, None, reward_target=20, reward_obstacle=-20, reward_step=-1)
+    assert all(type(getattr(km, f)) is float for f in ("reward_target", "reward_obstacle", "reward_step",
+                                                       "p_forward", "discount"))

@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit
 
 from uavcosim.planner.backtrack import PlanStatus
-from uavcosim.planner.mdp import FlatMDP, Solution, policy_iteration_flat
+from uavcosim.planner.mdp import FlatMDP, Solution, as_floats, policy_iteration_flat
 from uavcosim.planner.primitives import N_PRIMITIVES, TIE_ORDER, PrimitiveSet
 from uavcosim.scenario import PlannerSpec, TerminalValue
 
@@ -182,6 +182,9 @@ class KinematicModel:
     reward_step: float = -1e-10
     static_mask: np.ndarray | None = None   # precomputed static_masks(static, prims), optional
     _masks: list = field(default_factory=list, repr=False)   # cache of masks()
+
+    def __post_init__(self) -> None:
+        as_floats(self)
 
     @property
     def horizon(self) -> int:

@@ -68,6 +68,22 @@ def heading_to_action(heading_rad: float) -> int:
     return int(round(heading_rad / (math.pi / 4.0))) % N_ACTIONS
 
 
+_REAL_FIELDS = ("p_forward", "discount", "reward_target", "reward_obstacle", "reward_step")
+
+
+def as_floats(model: object) -> None:
+    """Store a model's probability, discount and rewards as floats (a frozen dataclass, in place).
+
+    Built with integer rewards, the compiled solvers were specialised on integers and their value arithmetic
+    truncated (up to 1.4 in V on a 7x7 grid); as floats every solver computes the same values.
+
+    Args:
+        model: a :class:`Model` or a kinematic model.
+    """
+    for name in _REAL_FIELDS:
+        object.__setattr__(model, name, float(getattr(model, name)))
+
+
 @dataclass(frozen=True, eq=False)
 class Model:
     """One time-expanded MDP: occupancy per layer, the target cell per layer, terminal values, rewards."""
@@ -80,6 +96,9 @@ class Model:
     reward_target: float = 20.0
     reward_obstacle: float = -20.0
     reward_step: float = -1e-10
+
+    def __post_init__(self) -> None:
+        as_floats(self)
 
     @property
     def horizon(self) -> int:
