@@ -175,12 +175,18 @@ def test_a_signal_at_any_time_leaves_a_complete_set(tmp_path, short_file, sig, d
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
     assert "Traceback" not in err, err
-    _complete_set(out)
-    summary = (out / "summary.json").read_bytes()
-    if proc.returncode in (130, -sig):   # interrupted (or killed during start-up, before the CLI's handler)
-        assert summary == prev
-    else:   # it finished before the signal
-        assert proc.returncode in (0, 1), (proc.returncode, err)
+    summary = _complete_set(out)
+    # one run's set, never a mix: the summary, the resolved scenario and the record agree on the seed
+    import tomllib
+
+    seed = tomllib.loads((out / "scenario.toml").read_text())["seed"]
+    command = json.loads((out / "run.json").read_text())["command"]
+    assert summary["seed"] == seed == (5 if "5" in command else 3), (summary["seed"], seed, command)
+    if seed == 3:   # the previous set, untouched
+        assert (out / "summary.json").read_bytes() == prev
+    assert proc.returncode in (0, 1, 130, -sig), (proc.returncode, err)   # -sig: killed before the CLI's handler
+    if proc.returncode in (0, 1):   # it finished: the new set is in place
+        assert seed == 5
     assert not [p for p in tmp_path.iterdir() if p.name.startswith((".uavcosim-tmp-", "uavcosim-jsbsim-"))]
 
 
