@@ -16,13 +16,13 @@ registry, :mod:`uavcosim.planner.solvers`.
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from uavcosim.entry_points import load_entry_point
 from uavcosim.errors import SetupError
 
 if TYPE_CHECKING:
@@ -162,14 +162,7 @@ class _Entry:
     description: str
 
     def factory(self) -> PlannerFactory:
-        ep = self.entry_point
-        if callable(ep):
-            return ep
-        mod_name, _, attr = ep.partition(":")
-        try:
-            return getattr(importlib.import_module(mod_name), attr)
-        except (ImportError, AttributeError) as e:
-            raise SetupError(f"planner model {self.name!r}: entry point {ep!r} cannot be loaded: {e}") from e
+        return load_entry_point(self.entry_point, f"planner model {self.name!r}")
 
 
 _REGISTRY: dict[str, _Entry] = {}

@@ -9,11 +9,11 @@ choices, ``compare`` and the tools read :func:`plant_kinds`; adding a plant is o
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from uavcosim.entry_points import load_entry_point
 from uavcosim.errors import SetupError
 
 if TYPE_CHECKING:
@@ -72,17 +72,7 @@ class PlantSpec:
         Raises:
             SetupError: the entry point cannot be imported or is not callable.
         """
-        ep = self.entry_point
-        if callable(ep):
-            return ep
-        mod_name, _, attr = ep.partition(":")
-        try:
-            fn = getattr(importlib.import_module(mod_name), attr)
-        except (ImportError, AttributeError) as e:
-            raise SetupError(f"plant {self.name!r}: entry point {ep!r} cannot be loaded: {e}") from e
-        if not callable(fn):
-            raise SetupError(f"plant {self.name!r}: entry point {ep!r} is not callable")
-        return fn
+        return load_entry_point(self.entry_point, f"plant {self.name!r}")
 
 
 _REGISTRY: dict[str, PlantSpec] = {}
