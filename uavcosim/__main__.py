@@ -1,7 +1,5 @@
 """``python -m uavcosim`` runs the command line."""
 
-import sys
+from uavcosim.cli import console
 
-from uavcosim.cli import main
-
-sys.exit(main())
+console()

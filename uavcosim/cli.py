@@ -468,5 +468,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     return code
 
 
+def console() -> None:
+    """The ``uavcosim`` program: :func:`main`, then exit with its code. Once main has returned the outputs are
+    written (or refused); a SIGINT or SIGTERM during the interpreter's shutdown is then ignored, instead of a
+    traceback from whatever teardown code it lands in."""
+    code = main()
+    for sig in (getattr(signal, "SIGINT", None), getattr(signal, "SIGTERM", None)):
+        if sig is not None:
+            signal.signal(sig, signal.SIG_IGN)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console()
