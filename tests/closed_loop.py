@@ -102,20 +102,37 @@ def expected_verdict(sc, t_s, x_m, y_m) -> tuple[float | None, float | None, boo
     return clear, sep, free
 
 
-def plan_timing_errors_m(result, horizon_s: float = 20.0) -> np.ndarray:
+def plan_timing_errors_m(result, horizon_s: float = 20.0, surprises_s: tuple[float, ...] = ()) -> np.ndarray:
     """For each kinematic plan the loop flew: the largest distance (m) between the flown position and the plan's
     position at each whole second (a layer time) over the plan's first ``horizon_s``, both read from the records
-    (``plan_points_m`` / ``plan_times_s``) and the logged channels, not from the planner."""
+    (``plan_points_m`` / ``plan_times_s``) and the logged channels, not from the planner. A plan made before one of
+    the ``surprises_s`` (s; an intruder first detected, ``planner.detection_range_m``) is compared only up to it:
+    from then on the vehicle flies plans made for a world its plan did not know."""
     t, x, y = result["t_s"], result["x_m"], result["y_m"]
     out = []
     for p in result.plans:
         if not p.timed:
             continue
         pt, pp = p.plan_times_s, p.plan_points_m
-        lay = np.arange(math.ceil(p.t_s), min(p.t_s + horizon_s, t[-1], pt[-1]) + 1e-9, 1.0)
+        end_s = min([p.t_s + horizon_s, t[-1], pt[-1]] + [s for s in surprises_s if s > p.t_s])
+        lay = np.arange(math.ceil(p.t_s), end_s + 1e-9, 1.0)
         if not len(lay):
             continue
         d = np.hypot(np.interp(lay, pt, pp[:, 0]) - np.interp(lay, t, x),
                      np.interp(lay, pt, pp[:, 1]) - np.interp(lay, t, y))
         out.append(float(d.max()))
     return np.asarray(out)
+
+
+def detection_times_s(result) -> tuple[float, ...]:
+    """When each intruder first came within ``planner.detection_range_m`` of the true position (s); () with an
+    unlimited range. The loop detects from the measured position, within the noise (~1 m) of these."""
+    rng = result.scenario.planner.detection_range_m
+    if rng is None:
+        return ()
+    t, out = result["t_s"], []
+    for i in range(len(result.scenario.intruders)):
+        near = np.hypot(result[f"intruder{i}_x_m"] - result["x_m"], result[f"intruder{i}_y_m"] - result["y_m"]) <= rng
+        if near.any():
+            out.append(float(t[int(np.argmax(near))]))
+    return tuple(out)

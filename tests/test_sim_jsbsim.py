@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.closed_loop import expected_verdict, plan_timing_errors_m
+from tests.closed_loop import detection_times_s, expected_verdict, plan_timing_errors_m
 from tests.conftest import SCENARIOS
 from tests.test_sim_simplified import assert_invariants
 from uavcosim import load_scenario, replace, simulate
@@ -42,7 +42,7 @@ def test_every_plan_of_cases_1_to_3_is_flown_on_its_clock_on_jsbsim(runs, name):
     """As on the simplified plant (``test_sim_simplified``): within one cell of every plan over its first 20 s
     (measured at most 4.7, 3.4 and 5.9 m)."""
     r = runs[name]
-    err = plan_timing_errors_m(r)
+    err = plan_timing_errors_m(r, surprises_s=detection_times_s(r))
     assert len(err) >= 0.9 * r.summary.replans, (len(err), r.summary.replans)
     assert err.max() <= r.scenario.grid.cell_m, err.max()
 

@@ -14,6 +14,7 @@ from tests.closed_loop import (
     assert_closed_loop_bounds,
     expected_verdict,
     intruder_xy,
+    detection_times_s,
     plan_timing_errors_m,
     tracking_errors_deg,
     tracks_within,
@@ -63,7 +64,7 @@ def test_every_plan_of_cases_1_to_3_is_flown_on_its_clock(runs, name):
     position at each layer time is within one cell of the plan (measured at most 3.7, 2.8 and 2.5 m; the plans
     started at the cell centre and followed by the look-ahead law were up to 62, 49 and 53 m off)."""
     r = runs[name]
-    err = plan_timing_errors_m(r)
+    err = plan_timing_errors_m(r, surprises_s=detection_times_s(r))
     assert len(err) >= 0.9 * r.summary.replans, (len(err), r.summary.replans)
     assert err.max() <= r.scenario.grid.cell_m, err.max()
 
@@ -209,7 +210,9 @@ def test_case3_first_replans_agree_and_the_roll_reference_does_not_dither():
     10 s), and the roll reference changes sign at most once in those seconds (the connector onto the lattice may
     be an S-curve; the paper-era loop swung -5, +13, -22 deg from replans that disagreed)."""
     from uavcosim.sim import roll_reversals
-    r = simulate(load_scenario("uavcosim/scenarios/case3_cluttered.toml"), plant="simplified", progress=False)
+    # with the intruder known from t = 0, as when the dither was seen (the shipped 600 m range changes the route)
+    sc = replace(load_scenario("uavcosim/scenarios/case3_cluttered.toml"), **{"planner.detection_range_m": None})
+    r = simulate(sc, plant="simplified", progress=False)
     first = r.plans[0]
     lay = np.arange(0.0, 10.0 + 1e-9, 1.0)
     px = np.interp(lay, first.plan_times_s, first.plan_points_m[:, 0])

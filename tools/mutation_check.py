@@ -98,7 +98,7 @@ MUTATIONS: tuple[Mutation, ...] = (
              "v = p * r4 + q * (r3 + r5)", "v = p * r4 + q * (r3 + r3)",
              ("tests/test_planner_mdp.py",)),
     Mutation("backtrack-revisits-cells", "uavcosim/planner/backtrack.py",
-             "backtracking may revisit a cell already on the path (Remark 4 check dropped)",
+             "backtracking may revisit a cell already on the path (the no-revisit check dropped)",
              "if blocked[tn, ci, cj] or (on_path[ci, cj] and not is_target) or tried[ci, cj, a]:",
              "if blocked[tn, ci, cj] or tried[ci, cj, a]:",
              ("tests/test_planner_backtrack.py",)),

@@ -29,7 +29,7 @@ TOLERANCES = {"t_s": 1e-9, "x_m": 0.5, "y_m": 0.5, "altitude_m": 0.5, "speed_mps
 floating-point differences across numpy/JSBSim builds."""
 
 GOLDEN_CASES = {"heading_step": "tests/data/heading_step.toml", "case1": "uavcosim/scenarios/case1_static.toml",
-                "case3": "uavcosim/scenarios/case3_cluttered.toml"}
+                "case3": "tests/data/golden_case3.toml"}
 GOLDEN_DURATION_S = 60.0
 CLOSED_LOOP_CASES = {"replan": "tests/data/golden_replan.toml"}
 """Closed-loop golden cases (replanning and noise on), flown on both plants: ``golden_<case>_<plant>.csv``."""

@@ -56,6 +56,8 @@ __all__ = [
     "Solver",
     "PlannerModel",
     "Fallback",
+    "ReferenceKind",
+    "MAX_DETECTION_RANGE_M",
     "load_scenario",
     "parse_scenario",
     "replace",
@@ -179,7 +181,7 @@ def _error(source: str, problems: list[tuple[str, str]]) -> ScenarioError:
 class TerminalValue(enum.Enum):
     """Value assigned to states at the planning horizon."""
 
-    ZERO = "zero"              # the paper
+    ZERO = "zero"              # zero at the horizon (the paper's horizon is infinite: it has no terminal value)
     EUCLIDEAN = "euclidean"    # reward_target * discount ** (straight-line distance in cells)
     COST_TO_GO = "cost-to-go"  # reward_target * discount ** (shortest obstacle-free path length)
 
@@ -196,6 +198,13 @@ class Fallback(enum.Enum):
 
     LEAST_RISK = "least-risk"  # the plan that maximises the smallest predicted separation and clearance
     HOLD = "hold"              # the deepest partial path, else the previous reference (before least-risk existed)
+
+
+class ReferenceKind(enum.Enum):
+    """How the flatness stage turns a plan into the controller's roll and yaw references (Sec. 3.4)."""
+
+    GUIDANCE = "guidance"      # a look-ahead guidance law (curvature feed-forward on kinematic plans), simulated
+    PAPER = "paper"            # the paper's Eq. 27-39: Eq. 27 heading transitions timed by Eq. 35, Eq. 37 positions
 
 
 class Solver(enum.Enum):
@@ -517,6 +526,9 @@ class Rect:
         return self.min_m[0] <= x <= self.max_m[0] and self.min_m[1] <= y <= self.max_m[1]
 
 
+MAX_DETECTION_RANGE_M = 1e6
+"""Largest ``planner.detection_range_m`` (m); beyond any grid (omit the key for an unlimited range)."""
+
 MAX_INTRUDER_TURN_RATE_DEG_S = 30.0
 """Largest |turn_rate_deg_s| of an intruder maneuver (deg/s); a small fixed wing at 30 m/s and 60 deg of bank
 turns at about 33 deg/s."""
@@ -571,7 +583,7 @@ class PlannerSpec:
     reward_step: float = spec(-1e-10, convert=_float, lo=-MAX_REWARD, hi=MAX_REWARD,
                               doc="reward of every other step")
     safety_distance_m: float = _nonnegative(50.0, "separation kept from intruders", hi=MAX_SAFETY_DISTANCE_M)
-    backtracking: bool = spec(True, convert=_bool, doc="moves that go back are allowed")
+    backtracking: bool = spec(True, convert=_bool, doc="the backtracking path search (Remark 4's checks); false: greedy rollout")
     terminal_value: TerminalValue = spec(TerminalValue.COST_TO_GO, convert=_enum(TerminalValue),
                                          doc="value at the horizon")
     replan_period_s: float = _positive(1.0, "time between replans; an integer number of control periods",
@@ -589,6 +601,10 @@ class PlannerSpec:
     keep_side: bool = spec(True, convert=_bool,
                            doc="keep the side an intruder is passed on unless the other is clearly better")
     fallback: Fallback = spec(Fallback.LEAST_RISK, convert=_enum(Fallback), doc="what to fly with no free path")
+    detection_range_m: float | None = spec(None, convert=_float, lo=0.0, lo_open=True, hi=MAX_DETECTION_RANGE_M,
+                                           rule=f"> 0 and <= {MAX_DETECTION_RANGE_M:g}",
+                                           doc="an intruder is known to the planner only while it is within "
+                                               "this distance of the UAV; omitted: unlimited")
 
 
 @dataclass(frozen=True, slots=True)
@@ -605,6 +621,8 @@ class ControllerSpec:
     roll_natural_freq_rps: float = _positive(10.0, "roll loop natural frequency", hi=1000.0)
     yaw_natural_freq_rps: float = _positive(4.0, "yaw loop natural frequency", hi=1000.0)
     damping_ratio: float = _positive(1.0, "damping ratio of both loops", hi=100.0)
+    reference: ReferenceKind = spec(ReferenceKind.GUIDANCE, convert=_enum(ReferenceKind),
+                                    doc="the flatness reference: a guidance law, or the paper's Eq. 27-39")
 
 
 @dataclass(frozen=True, slots=True)

@@ -10,7 +10,8 @@ outputs and end conditions. Nothing here branches on which plant or planner mode
 1. record the true state; end on capture (``target.capture_radius_m``) or a user ``terminate`` condition;
 2. sense: the plant's true state plus band-limited noise on roll, yaw and position (Sec. 5.1);
 3. predict conflicts with every intruder from its current state (Eq. 7-10, checked at 10 Hz) and observe the
-   intruders' turn rates; replan every ``planner.replan_period_s`` and at once when a new conflict appears;
+   intruders' turn rates; replan every ``planner.replan_period_s`` and at once when a new conflict appears (a conflict only
+   triggers the replan: every known intruder is planned around);
 4. build the reference of a new plan (Sec. 3.4), starting from the vehicle's current state, and let the planner
    review it (the paper model's plan-check-repair);
 5. control: for a surface plant the PBC (Eq. 42) turns the reference into aileron and rudder, saturated to
@@ -44,6 +45,7 @@ from uavcosim.io.results import Outcome, SimResult
 from uavcosim.mavlink.shim import Setpoint
 from uavcosim.metrics import ROLL_REVERSAL_DEADBAND_DEG, roll_reversals, summarise
 from uavcosim.planner.flatness import ReferenceStart, RefSample, build_reference
+from uavcosim.planner.references import reference_builder
 from uavcosim.planner.grid_replanner import plan_origin
 from uavcosim.planner.intruders import IntruderTracker
 from uavcosim.planner.predict import predict_conflicts
@@ -84,8 +86,8 @@ def make_plant(kind: str, sc: Scenario, flightgear: str | None = None) -> Plant:
 
 
 def default_reference_builder(sc: Scenario, replan: bool = True) -> Callable[..., Any]:
-    """The reference builder of :class:`ClosedLoop` for ``sc``: :func:`~uavcosim.planner.flatness.build_reference`
-    at the scenario's speed and reference roll limit.
+    """The reference builder of :class:`ClosedLoop` for ``sc``: the builder registered as ``controller.reference``
+    (:mod:`uavcosim.planner.references`) at the scenario's speed and reference roll limit.
 
     Args:
         sc: the scenario.
@@ -98,10 +100,11 @@ def default_reference_builder(sc: Scenario, replan: bool = True) -> Callable[...
     """
     speed, roll_max = sc.uav.speed_mps, math.radians(sc.controller.reference_max_roll_deg)
     horizon_s = max(REFERENCE_HORIZON_S, 10.0 * sc.planner.replan_period_s) if replan else None
+    builder = reference_builder(sc.controller.reference.value)
 
     def build(waypoints_m: np.ndarray, t_s: float, start: ReferenceStart, *, curvature_feedforward: bool = False):
-        return build_reference(waypoints_m, t_s, start, speed, roll_max, horizon_s=horizon_s,
-                               curvature_feedforward=curvature_feedforward)
+        return builder(waypoints_m, t_s, start, speed, roll_max, horizon_s=horizon_s,
+                       curvature_feedforward=curvature_feedforward)
 
     return build
 
@@ -584,12 +587,15 @@ class ClosedLoop:
         new_conflict = False
         if self.n_intr and k % self.check_every == 0:
             intr_pos, intr_vel = self.truth.intruders(k)
+            known = self.known_intruders(meas, intr_pos)
             if self.tracker is not None:
-                self.tracker.observe(t, intr_pos, intr_vel)
-            pred = predict_conflicts(np.array([meas.x_m, meas.y_m]), state.velocity_mps, intr_pos, intr_vel,
-                                     sc.planner.safety_distance_m, sc.planner.lookahead_s)
-            new_conflict = bool(np.any(pred.conflict & ~self.in_conflict))
-            self.in_conflict = pred.conflict
+                self.tracker.observe(t, intr_pos, intr_vel, seen=known)
+            pred = predict_conflicts(np.array([meas.x_m, meas.y_m]), state.velocity_mps, intr_pos[known],
+                                     intr_vel[known], sc.planner.safety_distance_m, sc.planner.lookahead_s)
+            conflict = np.zeros(self.n_intr, dtype=bool)
+            conflict[known] = pred.conflict
+            new_conflict = bool(np.any(conflict & ~self.in_conflict))
+            self.in_conflict = conflict
         if not (self.reference is None or (self.replan and (k % self.replan_every == 0 or new_conflict))):
             return meas
         if not self.replan:
@@ -598,7 +604,9 @@ class ClosedLoop:
         sensed = Sensed(t, np.array([meas.x_m, meas.y_m]), meas.yaw_rad, meas.roll_rad, state.yaw_rate_rps,
                         state.roll_rate_rps, state.velocity_mps)
         intr_pos, intr_vel = self.truth.intruders(k)
-        world = WorldView(t, intr_pos, intr_vel, self.tracker.turn_rates_rps() if self.tracker is not None else None,
+        known = self.known_intruders(meas, intr_pos)
+        world = WorldView(t, intr_pos[known], intr_vel[known],
+                          self.tracker.turn_rates_rps()[known] if self.tracker is not None else None,
                           self.truth.target(k), self.target_vel)
         plan = self.planner.plan(sensed, world)
         t1 = time.perf_counter()
@@ -610,6 +618,22 @@ class ClosedLoop:
             self.reference = self.make_reference(plan, sensed, world)
         self.log.wall["reference"] += time.perf_counter() - t1
         return meas
+
+    def known_intruders(self, meas: Measured, intr_pos: np.ndarray) -> np.ndarray:
+        """The intruders the planner knows of: those within ``planner.detection_range_m`` of the measured position
+        (all of them when the range is unlimited). The true tracks are logged whatever the range.
+
+        Args:
+            meas: this tick's measurement.
+            intr_pos: (K, 2) the intruders' positions (m).
+
+        Returns:
+            (K,) bool.
+        """
+        rng = self.sc.planner.detection_range_m
+        if rng is None:
+            return np.ones(len(intr_pos), dtype=bool)
+        return np.hypot(intr_pos[:, 0] - meas.x_m, intr_pos[:, 1] - meas.y_m) <= rng
 
     def make_reference(self, plan: Plan, sensed: Sensed, world: WorldView):
         """The reference of ``plan`` from the vehicle's current state (Sec. 3.4), as the planner reviews it; the

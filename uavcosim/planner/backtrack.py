@@ -1,8 +1,9 @@
-"""Path extraction from the MDP policy: plain greedy rollout, or backtracking (Remark 4, Fig. 16, App. C).
+"""Path extraction from the MDP policy: plain greedy rollout, or backtracking (our search, built from Remark 4's two conditions;
+the paper's Appendix C is only the caption of Fig. 16).
 
 Both start at the current state (cell, layer 0). Step n goes from layer n to layer n + 1.
 
-Backtracking (Remark 4): before each step the candidate action must satisfy
+Backtracking (Remark 4's conditions 1 and 2, plus check 3 of ours): before each step the candidate action must satisfy
 
 1. heading continuity: it differs from the previous action by at most one 45 deg step, cyclically (the first
    step: within one step of the action nearest to the vehicle's current heading);
@@ -10,7 +11,8 @@ Backtracking (Remark 4): before each step the candidate action must satisfy
 3. the cell was not visited before on the path (no revisits).
 
 The candidates are tried in order of Q (recomputed from V of the next layer; no Q table is stored), ties
-broken by the Euclidean distance from the entered cell to the target and then by the smaller turn. When no
+broken by the Euclidean distance from the entered cell to the target and then by the smaller turn (a
+tie-break Remark 4 does not have). When no
 candidate is admissible the search backs up one step and tries that step's next candidate (depth-first,
 recursive in effect). A global set of tried (cell entered, action) pairs bounds the search to at most
 8 nx ny expansions, so it stays linear in the grid. When the search backs up past the start, no admissible
@@ -295,7 +297,8 @@ def _shortcut(blocked, target_ij, cells_i, cells_j, acts, n, a0, reached, out_i,
     is within one 45 deg step of the action before k and of the action leaving m; every run cell is on the
     grid, free at the layer it is now entered, and on no other kept or later cell of the path; every later
     cell, now entered L - (m - k) layers earlier, is still free then; and the target is still entered at its
-    layer. All three checks of Remark 4 therefore hold on the result. Returns the new length.
+    layer. Checks (1)-(3) (Remark 4's two and the no-revisit check) therefore hold
+    on the result. Returns the new length.
     """
     T = blocked.shape[0] - 1
     nx = blocked.shape[1]

@@ -1,7 +1,7 @@
 """The planner's belief about intruders: a turn-rate estimate from the observed track, and arc prediction.
 
-The paper predicts every intruder along its constant-velocity line (Sec. 3.1, Eq. 7-10; ``predict.py``), which
-stays the conflict test. An intruder that is turning leaves that line within seconds, so the planner also keeps
+The paper's conflict test (Sec. 3.1, Eq. 7-10; ``predict.py``) assumes constant velocity, and the planner puts
+every known intruder in the grid along that line; Eq. 7-10 stay the conflict test. An intruder that is turning leaves that line within seconds, so the planner also keeps
 clear of the arc it would fly if it kept its current turn rate:
 
 - :class:`IntruderTracker` is fed the loop's measured intruder states (10 Hz) and estimates each intruder's
@@ -118,7 +118,7 @@ class IntruderTracker:
         """(K,) time (s) of the first sample each intruder's fit may use (inf: no valid sample yet)."""
         return np.array([tr.start_s for tr in self._tracks], dtype=float)
 
-    def observe(self, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray) -> None:
+    def observe(self, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray, seen: np.ndarray | None = None) -> None:
         """Add the measured states of all K intruders at time ``t_s``.
 
         Args:
@@ -126,6 +126,8 @@ class IntruderTracker:
             pos_m: (K, 2) measured positions (m). Not used by the course fit; checked for shape so that a
                 caller mixing up intruders fails here.
             vel_mps: (K, 2) measured velocities (m/s).
+            seen: (K,) bool, the intruders measured at this time (None: all). An intruder not seen has no track:
+                its window restarts at the next sample that sees it (``planner.detection_range_m``).
 
         Raises:
             ValueError: for arrays that are not (K, 2), or a time not after the previous one.
@@ -140,8 +142,9 @@ class IntruderTracker:
             raise ValueError(f"t_s must increase: got {t!r} after {self._t_last!r}")
         self._t_last = t
         min_v2 = self.min_speed_mps**2
-        for tr, (vx, vy) in zip(self._tracks, vel.tolist(), strict=True):
-            if vx * vx + vy * vy < min_v2:
+        seen_l = [True] * k if seen is None else np.asarray(seen, dtype=bool).reshape(k).tolist()
+        for tr, (vx, vy), s in zip(self._tracks, vel.tolist(), seen_l, strict=True):
+            if not s or vx * vx + vy * vy < min_v2:
                 tr.clear()   # no course: the window restarts at the next sample that has one
             else:
                 tr.add(t, math.atan2(vy, vx), self)

@@ -6,7 +6,7 @@ This is the paper's time-space MDP (Sec. 3.2, Eq. 11-21) with a motion model the
 * state (i, j, h, t): cell (i, j), heading h * 45 deg, layer t (t * step_s after the plan's start);
 * actions: the five primitives of heading h (:mod:`uavcosim.planner.primitives`): R (+45 deg turn), SR
   (sidestep one cell toward +psi), S (straight), SL, L (-45 deg turn), all on radii >= R_min;
-* stochastic transitions as the paper's (Fig. 6: "the UAV moves toward the front grid with 0.9 probability ...
+* stochastic transitions adapted from the paper's (Fig. 6: "the UAV moves toward the front grid with 0.9 probability ...
   the movement may lead to the UAV stepping into both sideward grids"): the primitive lands in its end cell with
   probability ``p_forward`` and in each of that cell's two sideward neighbours (perpendicular to the end heading:
   (0, +-1) on an axis heading, (-+1, +-1) on a diagonal) with (1 - p_forward) / 2, with the same heading; a
@@ -535,8 +535,8 @@ def _copy_path(si, sj, sh, stau, sb, di, dj, dh, dtau, db, n):
 def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, lat_i, lat_j, tie, i0, j0, h0,
              tau0, step, cell, p, q,
              r_tgt, r_obs, r_step, gamma, max_steps, backtrack, path_i, path_j, path_h, path_b, path_tau):
-    """Greedy (backtrack False) or depth-first backtracking (Remark 4's checks on the true clock: the primitive's
-    curve free at the layers it passes them, no landing cell revisited) from (i0, j0, h0) at tau = 0.
+    """Greedy (backtrack False) or depth-first backtracking (Remark 4's collision check on the true clock: the
+    primitive's curve free at the layers it passes them; and the paper model's no-revisit check, not in Remark 4) from (i0, j0, h0) at tau = 0.
     Returns (status code, length, expansions); status 0 reached, 1 oscillation, 2 stall, 3 no admissible path,
     4 step limit. On failure of the search the deepest admissible partial path is returned."""
     nx = blocked.shape[1]
@@ -701,7 +701,7 @@ def extract_kinematic(model: KinematicModel, V: np.ndarray, start_ij: tuple[int,
     Each step recomputes Q on the true clock (:func:`_q_true`) instead of reading the policy table at a rounded
     layer: both agree at integer times. With ``backtracking`` the candidates are tried in order of Q and a
     candidate is admissible when its swept curve is free at the layers it passes (rounded true time) and its
-    landing cell is new to the path (Remark 4's checks, on primitives). ``max_steps`` bounds the primitives
+    landing cell is new to the path (Remark 4's collision check and our no-revisit check, on primitives). ``max_steps`` bounds the primitives
     (default: 3 horizons' worth of straight steps).
     """
     ps = model.prims

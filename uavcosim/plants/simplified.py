@@ -1,4 +1,5 @@
-"""The paper's simplified lateral model (Sec. 2.2, Eq. 1-6) as a pure ODE and a fixed-step RK4 plant.
+"""A simplified lateral model in the form of the paper's Sec. 2.2 (Eq. 1-6; terms derived from the Aerosonde
+data, course and heading separate: docs/simplified-model.md) as a pure ODE and a fixed-step RK4 plant.
 
 State ``x = [x_m, y_m, course_rad, roll_rad, roll_rate_rps, yaw_rad, yaw_rate_rps]`` (x north, y east):
 
@@ -252,8 +253,8 @@ class SimplifiedPlant:
 
         The sideslip (weathercock) moment C_n_beta beta is a passive restoring moment that turns the nose
         toward the velocity; the controller should not cancel it (cancelling it exactly makes the yaw loop
-        depend on knowing C_n_beta precisely: with 30 % error and the default yaw gain the nose diverges from
-        the velocity, see ``docs/pbc.md``). :meth:`exact_model_terms` gives the terms the plant integrates.
+        depend on knowing C_n_beta precisely: with 30 % error the uncancelled moment exceeds the yaw stiffness k2
+        (measured at the first default, omega_yaw = 2) and the nose diverges from the velocity, see ``docs/pbc.md``). :meth:`exact_model_terms` gives the terms the plant integrates.
 
         Args:
             state: the state the terms are evaluated at (roll, rates, speed).
