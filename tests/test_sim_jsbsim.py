@@ -72,11 +72,11 @@ def test_c172x_flies_case1_by_name():
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
 @pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
 def test_outcome_is_robust_to_the_noise_seed(path, plant):
-    """Five other noise seeds: the same outcome (reached, collision-free by the recomputed verdict, tracked within
-    3 deg). 20 seeds each were checked by hand:
-    all 160 runs reached collision-free (docs/reproduction.md)."""
+    """Three other noise seeds: the same outcome (reached, collision-free by the recomputed verdict, tracked within
+    3 deg). The broad check is ``tools/reproduce.py --seeds 20`` (docs/reproduction.md); three seeds keep the
+    suite's time (five took 50 runs, about a quarter of it)."""
     sc = load_scenario(path)
-    for seed in (101, 202, 303, 404, 505):
+    for seed in (101, 303, 505):
         r = simulate(replace(sc, seed=seed), plant=plant, progress=False)
         assert r.success, (seed, r.summary.outcome, r.summary.reason, r.summary.min_forbidden_clearance_m)
         clear, sep, free = expected_verdict(r.scenario, r["t_s"], r["x_m"], r["y_m"])

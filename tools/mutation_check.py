@@ -180,6 +180,12 @@ MUTATIONS: tuple[Mutation, ...] = (
              "                if p.name not in owned and not (tmp / p.name).exists():",
              "                if False:",
              ("tests/test_outputs.py::test_a_new_run_replaces_the_previous_set_and_keeps_the_users_files",)),
+    # --- issue 14
+    Mutation("detection-range-ignored", "uavcosim/sim.py",
+             "planner.detection_range_m is ignored: every intruder is known from t = 0",
+             "        if rng is None:\n            return np.ones(len(intr_pos), dtype=bool)",
+             "        if True:\n            return np.ones(len(intr_pos), dtype=bool)",
+             ("tests/test_detection_range.py",)),
 )
 
 @dataclass
