@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The local minimum of Fig. 13, honestly (issue 14, item 5): when does the plain rollout of the paper's MDP fail?
 
-    python tools/local_minimum_study.py            # every table (markdown), about 15 s
+    python tools/local_minimum_study.py            # every table (markdown), about 7 s
     python tools/local_minimum_study.py --no-loop  # without the closed-loop table
 
 "Plain rollout" = ``extract_path(..., backtracking=False)``: follow pi(cell, n) from the policy table for n < T
@@ -112,7 +112,8 @@ def rollout_trace(model: Model, sol, ext) -> dict:
                      for k, c in enumerate(cells)])
     gain = v - vb    # the target's share of the value: 0 on a blind cell
     return {"steps": n, "value": v, "blind": v == vb, "tied": tied, "actions": np.asarray(ext.actions[:n]),
-            "increasing": bool(np.all(np.diff(v) > 0)), "gain_increasing": bool(gain[0] > 0 and np.all(np.diff(gain) > 0))}
+            "increasing": bool(np.all(np.diff(v) > 0)),
+            "gain_increasing": bool(gain[0] > 0 and np.all(np.diff(gain) > 0))}
 
 
 def rotate(static: np.ndarray, s: tuple[int, int], t: tuple[int, int], to: str):
@@ -182,7 +183,8 @@ def float64_row(dist: int, to: str, T: int, tv: TerminalValue) -> tuple[bool, bo
 
 
 def md(header: list[str], rows: list[list[str]]) -> list[str]:
-    return ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)] + ["| " + " | ".join(r) + " |" for r in rows]
+    lines = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    return lines + ["| " + " | ".join(r) + " |" for r in rows]
 
 
 def table_scenario(path: Path, horizons: tuple[int, ...]) -> list[str]:
