@@ -243,3 +243,38 @@ def test_cli_figure_format(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["plan", "local_minimum", "--out", str(tmp_path / "q"), "--figure-format", "jpg"])
     assert e.value.code == 2 and "invalid choice: 'jpg'" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def case2():
+    """Paper Case 2 (Fig. 11) on the simplified plant with the paper model (a fraction of a second)."""
+    from uavcosim import load_scenario
+    from uavcosim.resources import scenario_path
+
+    sc = replace(load_scenario(scenario_path("case2_tracking")), **{"planner.model": "paper"})
+    return simulate(sc, plant="simplified", progress=False)
+
+
+def test_case2_separation_figure_has_the_fig11_curves_and_marks_the_minimum(case2):
+    ch = case2.channels
+    t = ch["t_s"]
+    top = plots.separation_figure(case2).axes[0]
+    lines = {ln.get_label(): ln for ln in top.get_lines()}
+    # the distance to the moving target against time (Fig. 11's second curve)
+    target = lines["distance to moving target"]
+    assert np.allclose(target.get_xdata(), t)
+    assert np.allclose(target.get_ydata(), np.hypot(ch["target_x_m"] - ch["x_m"], ch["target_y_m"] - ch["y_m"]))
+    # the separation curve and its minimum, marked where and when it is
+    sep = np.hypot(ch["intruder0_x_m"] - ch["x_m"], ch["intruder0_y_m"] - ch["y_m"])
+    assert np.allclose(lines["separation to intruder 0"].get_ydata(), sep)
+    k = int(np.argmin(sep))
+    marks = [ln for label, ln in lines.items() if label.startswith("min separation")]
+    assert len(marks) == 1
+    assert marks[0].get_xdata()[0] == pytest.approx(t[k]) and marks[0].get_ydata()[0] == pytest.approx(sep[k])
+    assert marks[0].get_label() == f"min separation {sep[k]:.1f} m at {t[k]:.1f} s"
+    assert 10.0 < t[k] < 13.0   # the paper's "before the 13th second"
+    vlines = [ln for ln in top.get_lines() if ln.get_linestyle() == ":" and np.allclose(ln.get_xdata(), t[k])]
+    assert len(vlines) == 1
+    # the capture is marked on the target curve
+    reached = [ln for label, ln in lines.items() if label.startswith("target reached at")]
+    assert len(reached) == 1 and reached[0].get_xdata()[0] == pytest.approx(case2.summary.time_to_target_s)

@@ -23,9 +23,9 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Circle, Polygon, Rectangle  # noqa: E402
 
 __all__ = ["FIGURE_FORMATS", "escape_mathtext", "planner_margin_m", "inflated_outline", "intruder_separation_m",
-           "forbidden_clearance_m", "tick_interval_s", "draw_world", "draw_time_ticks", "save_figure",
-           "trajectory_figure", "separation_figure", "attitude_figure", "deflections_figure", "RUN_FIGURES",
-           "plot_run"]
+           "forbidden_clearance_m", "target_distance_m", "tick_interval_s", "draw_world", "draw_time_ticks",
+           "save_figure", "trajectory_figure", "separation_figure", "attitude_figure", "deflections_figure",
+           "RUN_FIGURES", "plot_run"]
 
 FIGURE_FORMATS = ("png", "svg", "pdf")
 """The formats figures are written in (``--figure-format``); png is the default."""
@@ -318,9 +318,26 @@ def _safety_line(ax, value: float, text: str, colour: str = "r", above: bool = T
                 textcoords="offset points", ha="right", va="bottom" if above else "top", fontsize=7, color=colour)
 
 
+def target_distance_m(channels) -> np.ndarray:
+    """Horizontal distance from the UAV to the target per tick (the target may move).
+
+    Args:
+        channels: the run's channels (``target_x_m``, ``target_y_m``, ``x_m``, ``y_m``).
+
+    Returns:
+        The distance (m).
+    """
+    return np.hypot(np.asarray(channels["target_x_m"], dtype=float) - channels["x_m"],
+                    np.asarray(channels["target_y_m"], dtype=float) - channels["y_m"])
+
+
 def separation_figure(result) -> Figure:
-    """Separation to each intruder and distance to the target (paper Fig. 11), and the clearance to the forbidden
-    regions, each with its limit drawn and labelled.
+    """Separation to each intruder and distance to the target against time (paper Fig. 11), and the clearance to
+    the forbidden regions, each with its limit drawn and labelled.
+
+    Each intruder's minimum separation is marked (a dot, a dotted vertical line at its time, and the distance and
+    time in the legend and beside the dot); the target's distance is drawn for every run (labelled "moving target"
+    when the target moves), with the capture time marked when the run reached it.
 
     Args:
         result: a :class:`~uavcosim.io.results.SimResult`.
@@ -329,23 +346,38 @@ def separation_figure(result) -> Figure:
         The figure (two panels sharing the time axis).
     """
     sc, ch = result.scenario, result.channels
-    t = ch["t_s"]
+    t = np.asarray(ch["t_s"], dtype=float)
     safety = sc.planner.safety_distance_m
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
     floor = 0.1   # m: the log axis' floor, so that a contact still shows
     for j in range(len(sc.intruders)):
-        ax.plot(t, np.maximum(intruder_separation_m(ch, j), floor), color=_INTRUDER_COLOURS[j % 6],
-                label=f"separation to intruder {j}")
-    ax.plot(t, np.maximum(np.hypot(ch["target_x_m"] - ch["x_m"], ch["target_y_m"] - ch["y_m"]), floor), "k:",
-            lw=1, label="distance to target")
+        c = _INTRUDER_COLOURS[j % len(_INTRUDER_COLOURS)]
+        sep = intruder_separation_m(ch, j)
+        ax.plot(t, np.maximum(sep, floor), color=c, label=f"separation to intruder {j}")
+        if np.isfinite(sep).any():
+            k = int(np.nanargmin(sep))
+            text = f"min separation {sep[k]:.1f} m at {t[k]:.1f} s"
+            ax.plot([t[k]], [max(sep[k], floor)], "o", color="r" if sep[k] < safety else c, ms=6, zorder=5,
+                    label=text + (f" (intruder {j})" if len(sc.intruders) > 1 else ""))
+            ax.axvline(t[k], color=c, ls=":", lw=0.8)
+            ax.annotate(f"{sep[k]:.0f} m at {t[k]:.1f} s", (t[k], max(sep[k], floor)), xytext=(5, -12),
+                        textcoords="offset points", fontsize=7, color=c)
+    moving = any(v != 0.0 for v in sc.target.velocity_mps)
+    dist = target_distance_m(ch)
+    ax.plot(t, np.maximum(dist, floor), "k:", lw=1.2,
+            label="distance to moving target" if moving else "distance to target")
+    if result.summary.time_to_target_s is not None and len(t):
+        k = int(np.argmin(np.abs(t - result.summary.time_to_target_s)))
+        ax.plot([t[k]], [max(dist[k], floor)], "k*", ms=8, zorder=5,
+                label=f"target reached at {t[k]:.1f} s ({dist[k]:.0f} m)")
     _safety_line(ax, safety, f"safety distance {safety:g} m")
     ax.set_ylabel("distance (m)")
     ax.set_yscale("log")
     if not sc.intruders:
         ax.text(0.02, 0.05, "no intruders", transform=ax.transAxes, fontsize=8, color="0.4")
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="best")
     ax.grid(True, alpha=0.3, which="both")
-    ax.set_title(_title(sc, "separation and clearance"), fontsize=10)
+    ax.set_title(_title(sc, "separation, distance to target and clearance"), fontsize=10)
 
     if sc.forbidden:
         clear = forbidden_clearance_m(ch, sc)

@@ -36,7 +36,11 @@ def register_reference(name: str, builder: str | Callable[..., Any], *, replace:
 
 
 def reference_kinds() -> tuple[str, ...]:
-    """The registered reference names."""
+    """The registered reference names.
+
+    Returns:
+        The names, in registration order.
+    """
     return tuple(_REGISTRY)
 
 
