@@ -186,6 +186,15 @@ MUTATIONS: tuple[Mutation, ...] = (
              "        if rng is None:\n            return np.ones(len(intr_pos), dtype=bool)",
              "        if True:\n            return np.ones(len(intr_pos), dtype=bool)",
              ("tests/test_detection_range.py",)),
+    Mutation("paper-reference-settling-below-eq35", "uavcosim/planner/paper_reference.py",
+             "the paper reference's corner transitions settle in 0.9 x Eq. 35's t_s (their roll peaks beyond the limit)",
+             "        return np.maximum(eq35, self.floor), eq35",
+             "        return np.maximum(0.9 * eq35, self.floor), eq35",
+             ("tests/test_paper_reference.py",)),
+    Mutation("plan-check-tests-the-polynomial", "uavcosim/planner/grid_replanner.py",
+             "the paper model's plan-check tests the reference's Eq. 37 positions instead of where the aircraft flies",
+             "xy = reference.flown_xy_many(", "xy = reference.xy_many(",
+             ("tests/test_paper_reference.py::test_the_paper_models_plan_check_tests_where_the_aircraft_flies",)),
 )
 
 @dataclass

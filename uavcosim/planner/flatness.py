@@ -163,6 +163,12 @@ class Reference:
             xy[after, 1] = last[1] + d * math.sin(last[2])
         return xy
 
+    def flown_xy_many(self, ts: np.ndarray) -> np.ndarray:
+        """Where the aircraft flies (m) at the times ``ts`` (s) when it tracks this reference's heading at V, shape
+        (n, 2): the plan-check tests these points. Here the reference's positions are that integral already, so it
+        is :meth:`xy_many`; a reference whose positions are not (the paper's Eq. 37 polynomials) overrides it."""
+        return self.xy_many(ts)
+
     def sample_many(self, ts: np.ndarray) -> RefSamples:
         """Vectorised :meth:`sample` for an array of times (s)."""
         ts = np.asarray(ts, dtype=float)
