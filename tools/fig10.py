@@ -32,8 +32,7 @@ import numpy as np  # noqa: E402
 
 from uavcosim import load_scenario, replace, simulate  # noqa: E402
 from uavcosim.airframe import G_MPS2  # noqa: E402
-from uavcosim.planner.flatness import ReferenceStart, build_reference  # noqa: E402
-from uavcosim.planner.paper_reference import build_paper_reference  # noqa: E402
+from uavcosim.claims import fig10_histories  # noqa: E402
 from uavcosim.resources import scenario_path  # noqa: E402
 
 CASES = ("case1_static", "case2_tracking")
@@ -45,38 +44,6 @@ def first_plan(case: str):
     sc = replace(load_scenario(scenario_path(case)), **{"planner.model": "paper"})
     r = simulate(replace(sc, duration_s=1.0), plant="simplified", progress=False)
     return sc, np.asarray(r.plans[0].waypoints_m, dtype=float)
-
-
-def raw_path(wp: np.ndarray, speed: float, layer_s: float, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(roll rad, yaw rate rad/s) at times ``t`` of the polyline flown at ``speed``, each corner's heading change
-    spread evenly over one layer centred on the corner."""
-    d = np.diff(wp, axis=0)
-    seg = np.hypot(d[:, 0], d[:, 1])
-    keep = seg > 1e-9
-    d, seg = d[keep], seg[keep]
-    th = np.arctan2(d[:, 1], d[:, 0])
-    dpsi = (np.diff(th) + math.pi) % (2 * math.pi) - math.pi
-    t_corner = np.cumsum(seg)[:-1] / speed
-    rate = np.zeros_like(t)
-    for tc, dp in zip(t_corner, dpsi, strict=True):
-        rate[np.abs(t - tc) < 0.5 * layer_s] += dp / layer_s
-    return np.arctan(speed * rate / G_MPS2), rate
-
-
-def histories(sc, wp: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """{name: (t s, roll rad, yaw rate rad/s)} for the raw path and both references."""
-    V = sc.uav.speed_mps
-    lim = math.radians(sc.controller.reference_max_roll_deg)
-    (x0, y0), h0 = sc.uav.position_m, sc.uav.heading_rad
-    start = ReferenceStart(float(x0), float(y0), float(h0), 0.0, 0.0, 0.0)
-    t_path = float(np.sum(np.hypot(*np.diff(wp, axis=0).T))) / V
-    t = np.arange(0.0, t_path + 10.0, DT)
-    out = {"raw grid path": (t, *raw_path(wp, V, sc.planner.step_s, t))}
-    for name, ref in (("paper reference", build_paper_reference(wp, 0.0, start, V, lim)),
-                      ("guidance reference", build_reference(wp, 0.0, start, V, lim))):
-        s = ref.sample_many(t)
-        out[name] = (t, s.roll_rad, s.yaw_rate_rps)
-    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -94,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
         roll_lim = math.radians(sc.controller.max_roll_deg)
         rate_lim = G_MPS2 * math.tan(roll_lim) / V
         ax_r, ax_y = axes[0, c], axes[1, c]
-        for name, (t, roll, rate) in histories(sc, wp).items():
+        for name, (t, roll, rate) in fig10_histories(sc, wp, DT).items():
             ax_r.plot(t, np.degrees(roll), label=name, **style[name])
             ax_y.plot(t, np.degrees(rate), label=name, **style[name])
             pr, py = float(np.max(np.abs(roll))), float(np.max(np.abs(rate)))

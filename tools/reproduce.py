@@ -129,6 +129,27 @@ def _ref_limits(plant: str, model: str) -> str:
             "all runs")
 
 
+def _fig10_grid(plant: str, model: str) -> str:
+    if model != "paper":
+        sc = run("case1_static", plant, model).scenario
+        v, lim = sc.uav.speed_mps, sc.controller.reference_max_roll_deg
+        r_min = v * v / (claims.G_MPS2 * math.tan(math.radians(lim)))
+        return (f"no grid path: the kinematic plan's arcs have R ≥ V²/(g tan {lim:g}°) = {r_min:.0f} m, "
+                f"i.e. ≤ {lim:g}° of roll by construction")
+    cells = []
+    for case in ("case1_static", "case2_tracking"):
+        r = run(case, plant, model)
+        h = claims.fig10_histories(r.scenario, np.asarray(r.plans[0].waypoints_m, dtype=float))
+        peak = {k: (math.degrees(float(np.max(np.abs(v[1])))), math.degrees(float(np.max(np.abs(v[2])))))
+                for k, v in h.items()}
+        (gr, gy), (pr, py), (ur, uy) = peak["raw grid path"], peak["paper reference"], peak["guidance reference"]
+        cells.append(f"Case {case[4]}: raw {gr:.1f}°, {gy:.1f}°/s; paper reference {pr:.1f}°, {py:.1f}°/s; "
+                     f"guidance {ur:.1f}°, {uy:.1f}°/s")
+    sc = run("case1_static", plant, model).scenario
+    lim = claims.yaw_rate_limit_deg_s(sc.uav.speed_mps, sc.controller.max_roll_deg)
+    return "; ".join(cells) + f" (first plan; limits 30°, {lim:.1f}°/s; `tools/fig10.py`)"
+
+
 def _tracking(plant: str, model: str) -> str:
     s2 = run("case2_tracking", plant, model).summary
     rs = _all(plant, model)
@@ -299,7 +320,7 @@ CLAIMS: list[tuple[str, str, Callable[[str, str], str] | _Once]] = [
     ("Sec. 5.2.1 on Fig. 10: \"arriving at the same horizontal line to continue tracking the moving target\"",
      "on the target's line", _same_line),
     ("Fig. 10: the grid path (black) exceeds the roll and yaw-rate limits", "exceeds them",
-     _fixed("see tools/fig10.py")),
+     _fig10_grid),
     ("Fig. 10, Sec. 3.4: the flatness reference (red) respects them", "within ±30°", _ref_limits),
     ("Fig. 11: the UAV approaches the intruder before the 13th second, then the distance increases",
      "falls until 13 s, then rises", _fig11_sep),

@@ -30,16 +30,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uavcosim.airframe import G_MPS2
 from uavcosim.world import Rect, rect_clearance
 
 __all__ = ["G_MPS2", "Extremum", "ApproachProfile", "SameLine", "TurnAway", "Case3Story", "minimum_at",
            "largest_rise_m", "largest_fall_m", "approach_profile", "same_horizontal_line", "first_within",
            "blocks_passed", "path_deviation_m", "turn_away", "case3_story", "back_and_forth", "closest_approach",
            "rectangles_crossed", "intercept_time_s", "max_abs_rate_per_s", "yaw_rate_limit_deg_s", "loglog_slope",
-           "solver_times_ms"]
+           "solver_times_ms", "grid_path_demand", "fig10_histories"]
 
-G_MPS2 = 9.81
-"""Gravity (m/s²) of the coordinated turn, Eq. 25 (φ = atan(V ψ̇ / g))."""
 
 
 @dataclass(frozen=True)
@@ -605,4 +604,65 @@ def solver_times_ms(model: str, sides: Sequence[int] = (25, 50, 100), repeats: i
             solve()
             best = min(best, (time.perf_counter() - t0) * 1e3)
         out.append((side * side * layers, best))
+    return out
+
+
+def grid_path_demand(waypoints_m: np.ndarray, speed_mps: float, layer_s: float, t_s: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The roll and yaw rate a raw grid path demands (Fig. 10's black line): the polyline flown at ``speed_mps``,
+    each corner's heading change spread evenly over one layer (``layer_s``, the paper's basic action) centred on
+    the corner, roll atan(V ψ̇ / g) (Eq. 25).
+
+    Args:
+        waypoints_m: (N, 2) the path's points (m), from its start.
+        speed_mps: V (m/s).
+        layer_s: the time of one layer (s).
+        t_s: (n,) times from the path's start (s).
+
+    Returns:
+        (roll rad, yaw rate rad/s), each (n,).
+    """
+    d = np.diff(np.asarray(waypoints_m, dtype=float), axis=0)
+    seg = np.hypot(d[:, 0], d[:, 1])
+    keep = seg > 1e-9
+    d, seg = d[keep], seg[keep]
+    th = np.arctan2(d[:, 1], d[:, 0])
+    dpsi = (np.diff(th) + math.pi) % (2 * math.pi) - math.pi
+    t_corner = np.cumsum(seg)[:-1] / speed_mps
+    t_s = np.asarray(t_s, dtype=float)
+    rate = np.zeros_like(t_s)
+    for tc, dp in zip(t_corner, dpsi, strict=True):
+        rate[np.abs(t_s - tc) < 0.5 * layer_s] += dp / layer_s
+    return np.arctan(speed_mps * rate / G_MPS2), rate
+
+
+def fig10_histories(sc, waypoints_m: np.ndarray, dt_s: float = 0.01
+                    ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Fig. 10's three histories along one plan from the scenario's start (level): the raw grid path
+    (:func:`grid_path_demand`), the paper reference and the guidance reference, both built at the reference roll
+    limit (``controller.reference_max_roll_deg``).
+
+    Args:
+        sc: the scenario (its speed, start, layer time and reference roll limit).
+        waypoints_m: (N, 2) the plan's points (m).
+        dt_s: sample time (s).
+
+    Returns:
+        ``{"raw grid path" | "paper reference" | "guidance reference": (t s, roll rad, yaw rate rad/s)}``.
+    """
+    from uavcosim.planner.flatness import ReferenceStart, build_reference
+    from uavcosim.planner.paper_reference import build_paper_reference
+
+    V = sc.uav.speed_mps
+    lim = math.radians(sc.controller.reference_max_roll_deg)
+    (x0, y0), h0 = sc.uav.position_m, sc.uav.heading_rad
+    start = ReferenceStart(float(x0), float(y0), float(h0), 0.0, 0.0, 0.0)
+    wp = np.asarray(waypoints_m, dtype=float)
+    t_path = float(np.sum(np.hypot(*np.diff(wp, axis=0).T))) / V
+    t = np.arange(0.0, t_path + 10.0, dt_s)
+    out = {"raw grid path": (t, *grid_path_demand(wp, V, sc.planner.step_s, t))}
+    for name, ref in (("paper reference", build_paper_reference(wp, 0.0, start, V, lim)),
+                      ("guidance reference", build_reference(wp, 0.0, start, V, lim))):
+        s = ref.sample_many(t)
+        out[name] = (t, s.roll_rad, s.yaw_rate_rps)
     return out
