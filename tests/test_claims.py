@@ -173,3 +173,16 @@ def test_case3_story_on_the_kinematic_model():
     assert s.min_separation.value >= sc.planner.safety_distance_m
     assert s.min_separation.t_s > s.turn.t_s
     assert s.time_to_target_s is not None and s.min_clearance_m > 0.0
+
+
+def test_a_grid_corner_demands_its_heading_change_within_one_layer():
+    """Fig. 10's raw grid path: a 45-deg corner flown in one 1-s layer is 45 deg/s of yaw rate for that second,
+    centred on the corner (30 m at 30 m/s: t = 1 s), and atan(V psi_dot / g) = 67.4 deg of roll; zero elsewhere."""
+    wp = np.array([[0.0, 0.0], [30.0, 0.0], [60.0, 30.0], [90.0, 60.0]])
+    t = np.arange(0.0, 4.0, 0.01)
+    roll, rate = claims.grid_path_demand(wp, 30.0, 1.0, t)
+    on = np.abs(t - 1.0) < 0.5
+    np.testing.assert_allclose(np.degrees(rate[on]), 45.0)
+    np.testing.assert_allclose(rate[~on], 0.0)
+    assert math.degrees(roll.max()) == pytest.approx(math.degrees(math.atan(30.0 * math.radians(45.0) / 9.80665)))
+    assert math.degrees(roll.max()) == pytest.approx(67.4, abs=0.05)
