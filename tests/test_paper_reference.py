@@ -12,6 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.test_flatness import grid_path  # the cell-centre polyline of the flatness tests
 from uavcosim.airframe import G_MPS2
 from uavcosim.planner.flatness import (
     EQ31_CONSTANT,
@@ -25,20 +26,8 @@ from uavcosim.planner.paper_reference import MAX_STRETCH, MAX_TAIL_S, MIN_SETTLI
 
 V = 30.0
 PHI_MAX = math.radians(30.0)
-CELL = 30.0
-DIRS = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)]
+CELL = 30.0   # tests.test_flatness.grid_path's cell
 LEVEL = ReferenceStart(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-
-
-def grid_path(h0: int, legs: list[tuple[int, int]]) -> np.ndarray:
-    """Cell-centre polyline: each leg is (cells, turn in 45-deg units applied after it)."""
-    h, p, pts = h0, np.zeros(2), [np.zeros(2)]
-    for n, turn in legs:
-        for _ in range(n):
-            p = p + CELL * np.array(DIRS[h % 8], dtype=float)
-            pts.append(p.copy())
-        h += turn
-    return np.array(pts)
 
 
 CORNER90 = np.array([[0.0, 0.0], [600.0, 0.0], [600.0, 600.0]])
@@ -410,9 +399,9 @@ def test_the_paper_models_plan_check_tests_where_the_aircraft_flies():
 
 def test_a_path_the_stretch_cannot_fix_gives_a_bounded_reference_with_the_roll_clipped():
     """Found by a search like the property test's: a start banked at 30 deg against a 20 deg limit, on a path of
-    90-deg corners one to two legs apart, is a sum the stretch does not bring within the limit. Uncapped, the settling times grew to hours and the build
-    asked for gigabytes. Now the stretch stops at MAX_STRETCH, the flag says so, the roll is clipped to the limit
-    and the reference stays short (it is built in well under a second)."""
+    90-deg corners one to two legs apart, is a sum the stretch does not bring within the limit. Uncapped, the
+    settling times grew to hours and the build asked for gigabytes. Now the stretch stops at MAX_STRETCH, the flag
+    says so, the roll is clipped to the limit and the reference stays short (it is built in well under a second)."""
     w = grid_path(6, [(6, 1), (4, 1), (4, 2), (6, 2), (6, 1), (3, -2)])
     start = ReferenceStart(14.6, 5.4, -2.3107963267948968, 0.0, 0.52, 0.0)
     lim = math.radians(20.0)

@@ -199,7 +199,8 @@ def test_target_in_the_start_cell_can_be_re_entered():
 def test_a_walled_off_target_gives_a_partial_path_that_never_revisits_a_cell():
     """Deterministic companion of the property test above: the target is sealed off, so the search explores the
     open pocket around the start exhaustively and returns its deepest partial path. Heading-continuous moves can
-    close a loop (an octagon returns to its first cell); the no-revisit check (ours, not Remark 4's) must keep it out."""
+    close a loop (an octagon returns to its first cell); the no-revisit check (ours, not Remark 4's) must keep it
+    out."""
     nx = ny = 12
     T = 40
     blocked = np.zeros((T + 1, nx, ny), dtype=bool)

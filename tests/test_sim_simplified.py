@@ -12,9 +12,9 @@ import pytest
 
 from tests.closed_loop import (
     assert_closed_loop_bounds,
+    detection_times_s,
     expected_verdict,
     intruder_xy,
-    detection_times_s,
     plan_timing_errors_m,
     tracking_errors_deg,
     tracks_within,

@@ -187,7 +187,7 @@ MUTATIONS: tuple[Mutation, ...] = (
              "        if True:\n            return np.ones(len(intr_pos), dtype=bool)",
              ("tests/test_detection_range.py",)),
     Mutation("paper-reference-settling-below-eq35", "uavcosim/planner/paper_reference.py",
-             "the paper reference's corner transitions settle in 0.9 x Eq. 35's t_s (their roll peaks beyond the limit)",
+             "the paper reference's corner transitions settle in 0.9 x Eq. 35's t_s (roll peaks beyond the limit)",
              "        return np.maximum(eq35, self.floor), eq35",
              "        return np.maximum(0.9 * eq35, self.floor), eq35",
              ("tests/test_paper_reference.py",)),

@@ -583,7 +583,8 @@ class PlannerSpec:
     reward_step: float = spec(-1e-10, convert=_float, lo=-MAX_REWARD, hi=MAX_REWARD,
                               doc="reward of every other step")
     safety_distance_m: float = _nonnegative(50.0, "separation kept from intruders", hi=MAX_SAFETY_DISTANCE_M)
-    backtracking: bool = spec(True, convert=_bool, doc="the backtracking path search (Remark 4's checks); false: greedy rollout")
+    backtracking: bool = spec(True, convert=_bool,
+                              doc="the backtracking path search (Remark 4's checks); false: greedy rollout")
     terminal_value: TerminalValue = spec(TerminalValue.COST_TO_GO, convert=_enum(TerminalValue),
                                          doc="value at the horizon")
     replan_period_s: float = _positive(1.0, "time between replans; an integer number of control periods",

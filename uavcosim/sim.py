@@ -10,8 +10,8 @@ outputs and end conditions. Nothing here branches on which plant or planner mode
 1. record the true state; end on capture (``target.capture_radius_m``) or a user ``terminate`` condition;
 2. sense: the plant's true state plus band-limited noise on roll, yaw and position (Sec. 5.1);
 3. predict conflicts with every intruder from its current state (Eq. 7-10, checked at 10 Hz) and observe the
-   intruders' turn rates; replan every ``planner.replan_period_s`` and at once when a new conflict appears (a conflict only
-   triggers the replan: every known intruder is planned around);
+   intruders' turn rates; replan every ``planner.replan_period_s`` and at once when a new conflict appears (a
+   conflict only triggers the replan: every known intruder is planned around);
 4. build the reference of a new plan (Sec. 3.4), starting from the vehicle's current state, and let the planner
    review it (the paper model's plan-check-repair);
 5. control: for a surface plant the PBC (Eq. 42) turns the reference into aileron and rudder, saturated to
@@ -45,11 +45,11 @@ from uavcosim.io.results import Outcome, SimResult
 from uavcosim.mavlink.shim import Setpoint
 from uavcosim.metrics import ROLL_REVERSAL_DEADBAND_DEG, roll_reversals, summarise
 from uavcosim.planner.flatness import ReferenceStart, RefSample, build_reference
-from uavcosim.planner.references import reference_builder
 from uavcosim.planner.grid_replanner import plan_origin
 from uavcosim.planner.intruders import IntruderTracker
 from uavcosim.planner.predict import predict_conflicts
 from uavcosim.planner.protocol import Plan, ReplanningPlanner, Sensed, WorldView, make_planner
+from uavcosim.planner.references import reference_builder
 from uavcosim.plants.base import AttitudeCommand, Command, CommandLevel, InitialCondition, Limits, Plant, VehicleState
 from uavcosim.plants.geo import LocalTangentPlane
 from uavcosim.plants.registry import limits_of

@@ -1,5 +1,5 @@
-"""Path extraction from the MDP policy: plain greedy rollout, or backtracking (our search, built from Remark 4's two conditions;
-the paper's Appendix C is only the caption of Fig. 16).
+"""Path extraction from the MDP policy: plain greedy rollout, or backtracking (our search, built from Remark 4's
+two conditions; the paper's Appendix C is only the caption of Fig. 16).
 
 Both start at the current state (cell, layer 0). Step n goes from layer n to layer n + 1.
 

@@ -473,7 +473,12 @@ def _simulate_ff(wx, wy, kv, hv, x0, y0, psi0, phi0, phid0, c0, v, phi_max, omeg
     return rows, i_end
 
 
-def _clean_waypoints(waypoints_m: np.ndarray) -> np.ndarray:
+def clean_waypoints(waypoints_m: np.ndarray) -> np.ndarray:
+    """``waypoints_m`` as an (N, 2) float array without repeated points (closer than 1e-6 m to the previous one).
+
+    Raises:
+        FlatnessError: not an (N >= 1, 2) array, or a non-finite value.
+    """
     w = np.asarray(waypoints_m, dtype=float)
     if w.ndim != 2 or w.shape[1] != 2 or w.shape[0] < 1:
         raise FlatnessError(f"waypoints_m must be an (N, 2) array with N >= 1, got shape {w.shape}")
@@ -552,7 +557,7 @@ def build_reference(waypoints_m: np.ndarray, t0_s: float, start: ReferenceStart,
           else float(lookahead_m))
     if not (math.isfinite(la) and la > 0):
         raise FlatnessError(f"build_reference: lookahead_m must be > 0, got {lookahead_m!r}")
-    w = _clean_waypoints(waypoints_m)
+    w = clean_waypoints(waypoints_m)
     if len(w) == 1:  # nothing to follow: straight on from the start along its heading
         p0 = np.array([start.x_m, start.y_m])
         w = np.vstack([p0, p0 + 10.0 * la * np.array([math.cos(start.yaw_rad), math.sin(start.yaw_rad)])])

@@ -146,9 +146,9 @@ class GridReplanner:
         return plan, reference
 
     def _violation(self, reference, t_s: float) -> np.ndarray | None:
-        """The first point the aircraft flies on ``reference`` (:meth:`~uavcosim.planner.flatness.Reference.flown_xy_many`)
-        within :data:`REPAIR_CHECK_S` that comes closer than :data:`REPAIR_CLEARANCE_M` to a forbidden rectangle, or
-        None."""
+        """The first point the aircraft flies on ``reference``
+        (:meth:`~uavcosim.planner.flatness.Reference.flown_xy_many`) within :data:`REPAIR_CHECK_S` that comes
+        closer than :data:`REPAIR_CLEARANCE_M` to a forbidden rectangle, or None."""
         xy = reference.flown_xy_many(t_s + np.arange(0.0, REPAIR_CHECK_S, 0.25))
         bad = np.flatnonzero(rect_clearance(self.scenario.forbidden, xy) < REPAIR_CLEARANCE_M)
         return xy[bad[0]] if bad.size else None

@@ -1,8 +1,9 @@
 """The planner's belief about intruders: a turn-rate estimate from the observed track, and arc prediction.
 
 The paper's conflict test (Sec. 3.1, Eq. 7-10; ``predict.py``) assumes constant velocity, and the planner puts
-every known intruder in the grid along that line; Eq. 7-10 stay the conflict test. An intruder that is turning leaves that line within seconds, so the planner also keeps
-clear of the arc it would fly if it kept its current turn rate:
+every known intruder in the grid along that line; Eq. 7-10 stay the conflict test. An intruder that is turning
+leaves that line within seconds, so the planner also keeps clear of the arc it would fly if it kept its current
+turn rate:
 
 - :class:`IntruderTracker` is fed the loop's measured intruder states (10 Hz) and estimates each intruder's
   turn rate ω as the least-squares slope of its unwrapped course ψ = atan2(v_y, v_x) against time over the last

@@ -536,7 +536,8 @@ def _extract(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t,
              tau0, step, cell, p, q,
              r_tgt, r_obs, r_step, gamma, max_steps, backtrack, path_i, path_j, path_h, path_b, path_tau):
     """Greedy (backtrack False) or depth-first backtracking (Remark 4's collision check on the true clock: the
-    primitive's curve free at the layers it passes them; and the paper model's no-revisit check, not in Remark 4) from (i0, j0, h0) at tau = 0.
+    primitive's curve free at the layers it passes them; and the paper model's no-revisit check, not in Remark 4)
+    from (i0, j0, h0) at tau = 0.
     Returns (status code, length, expansions); status 0 reached, 1 oscillation, 2 stall, 3 no admissible path,
     4 step limit. On failure of the search the deepest admissible partial path is returned."""
     nx = blocked.shape[1]
@@ -701,8 +702,8 @@ def extract_kinematic(model: KinematicModel, V: np.ndarray, start_ij: tuple[int,
     Each step recomputes Q on the true clock (:func:`_q_true`) instead of reading the policy table at a rounded
     layer: both agree at integer times. With ``backtracking`` the candidates are tried in order of Q and a
     candidate is admissible when its swept curve is free at the layers it passes (rounded true time) and its
-    landing cell is new to the path (Remark 4's collision check and our no-revisit check, on primitives). ``max_steps`` bounds the primitives
-    (default: 3 horizons' worth of straight steps).
+    landing cell is new to the path (Remark 4's collision check and our no-revisit check, on primitives).
+    ``max_steps`` bounds the primitives (default: 3 horizons' worth of straight steps).
     """
     ps = model.prims
     key = id(ps)

@@ -6,11 +6,13 @@ to the neighbour in its heading with probability ``p_forward`` and into the neig
 headings with (1 - p_forward) / 2 each (Fig. 6), and always advances one layer. The reward is collected on
 entering the cell at layer t + 1:
 
-* off the grid or a blocked (cell, t + 1): ``reward_obstacle`` (-U), absorbing (the episode ends; absorbing obstacles and the grid edge as an obstacle are not in the paper: docs/design-notes.md);
+* off the grid or a blocked (cell, t + 1): ``reward_obstacle`` (-U), absorbing (the episode ends; absorbing
+  obstacles and the grid edge as an obstacle are not in the paper: docs/design-notes.md);
 * the target's cell at layer t + 1: ``reward_target`` (+U), absorbing;
 * otherwise ``reward_step`` and the episode continues from (cell', t + 1), discounted by ``discount``.
 
-At the horizon layer T the value is a selectable terminal value (:class:`TerminalValue`): zero (zero value at the finite horizon; the paper's horizon is infinite, it has none),
+At the horizon layer T the value is a selectable terminal value (:class:`TerminalValue`): zero (zero value at the
+finite horizon; the paper's horizon is infinite, it has none),
 U * discount ** (Euclidean distance to the target in cells), or U * discount ** (shortest 8-connected path
 length over the static grid), which has no local minima by construction.
 

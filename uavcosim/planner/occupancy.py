@@ -5,8 +5,8 @@ Layer t = 0..T lies t * step_s after the plan's start time. For each layer the b
 * forbidden rectangles inflated by :func:`forbidden_margin_m` (static, computed once per scenario): a cell is
   blocked when the cell square comes closer than the margin to a rectangle, so every point of the cell is
   outside the inflated region when the cell is free;
-* each intruder's predicted position (constant velocity from its CURRENT state: Sec. 3.1's assumption; the paper does not say how
-  intruders enter the grid), every known intruder, in conflict or not, inflated
+* each intruder's predicted position (constant velocity from its CURRENT state: Sec. 3.1's assumption; the
+  paper does not say how intruders enter the grid), every known intruder, in conflict or not, inflated
   by ``planner.safety_distance_m`` plus half a cell diagonal, tested at the cell centre (the half diagonal
   makes the centre test conservative for every point of the cell);
 * everything off the grid (handled by the solvers as a blocked neighbour).

@@ -57,6 +57,7 @@ from uavcosim.planner.flatness import (
     EQ31_CONSTANT,
     Reference,
     ReferenceStart,
+    clean_waypoints,
     eq33_peak_roll,
     eq35_min_settling_time,
     thin_polyline,
@@ -242,17 +243,6 @@ def _positions(T: np.ndarray, P: np.ndarray, tp: np.ndarray, coef: np.ndarray, s
 
 
 # -------------------------------------------------------------------------------------------- the path
-def _clean(waypoints_m: np.ndarray) -> np.ndarray:
-    w = np.asarray(waypoints_m, dtype=float)
-    if w.ndim != 2 or w.shape[1] != 2 or w.shape[0] < 1:
-        raise FlatnessError(f"waypoints_m must be an (N, 2) array with N >= 1, got shape {w.shape}")
-    if not np.all(np.isfinite(w)):
-        raise FlatnessError("waypoints_m contains non-finite values")
-    keep = np.ones(len(w), dtype=bool)
-    keep[1:] = np.hypot(*(w[1:] - w[:-1]).T) > 1e-6
-    return w[keep]
-
-
 def _project(w: np.ndarray, p0: np.ndarray) -> tuple[float, float, float]:
     """The start's projection on the closest of the path's first three segments (the last one extended beyond the
     path's end): (arc length s_p (m), signed lateral offset e (m, > 0 left of the path), the segment's heading)."""
@@ -375,7 +365,7 @@ def build_paper_reference(waypoints_m: np.ndarray, t0_s: float, start: Reference
     V, t0, psi0 = float(speed_mps), float(t0_s), float(start.yaw_rad)
     L = join_s * V
     p0 = np.array([start.x_m, start.y_m], dtype=float)
-    w = _clean(waypoints_m)
+    w = clean_waypoints(waypoints_m)
     if len(w) > 1:
         w = thin_polyline(w, MIN_CHORD_M)
     if len(w) == 1 or (len(w) == 2 and np.hypot(*(w[1] - w[0])) < MIN_CHORD_M):

@@ -1,7 +1,8 @@
 """The registry of MDP solvers: each planner model's state layout and the solvers that solve it exactly.
 
 ``solve(layout, name, model, buffers)`` replaces an if/elif chain: a layout is how the MDP's states are laid out
-(``"grid"``, the paper's cells x time; ``"grid-heading"``, with the heading in the state (ours: Remark 4's condition 1 by construction);
+(``"grid"``, the paper's cells x time; ``"grid-heading"``, with the heading in the state (ours: Remark 4's
+condition 1 by construction);
 ``"lattice"``, the kinematic model's cells x headings x time), and each registers the solvers it has under the
 ``planner.solver`` names. Adding a solver is one function plus one :func:`register_solver` line.
 """

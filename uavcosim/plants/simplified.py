@@ -254,7 +254,8 @@ class SimplifiedPlant:
         The sideslip (weathercock) moment C_n_beta beta is a passive restoring moment that turns the nose
         toward the velocity; the controller should not cancel it (cancelling it exactly makes the yaw loop
         depend on knowing C_n_beta precisely: with 30 % error the uncancelled moment exceeds the yaw stiffness k2
-        (measured at the first default, omega_yaw = 2) and the nose diverges from the velocity, see ``docs/pbc.md``). :meth:`exact_model_terms` gives the terms the plant integrates.
+        (measured at the first default, omega_yaw = 2) and the nose diverges from the velocity, see
+        ``docs/pbc.md``). :meth:`exact_model_terms` gives the terms the plant integrates.
 
         Args:
             state: the state the terms are evaluated at (roll, rates, speed).
