@@ -9,6 +9,7 @@ import pytest
 
 from uavcosim.planner.kinematic import (
     KinematicModel,
+    TailSolver,
     extract_kinematic,
     kinematic_terminal_values,
     q_kinematic,
@@ -171,3 +172,96 @@ def test_a_target_beside_a_block_is_reachable_though_its_cell_overlaps_the_margi
     pts = res.waypoints_m
     before = np.hypot(pts[:, 0] - 687.0, pts[:, 1] - 724.0) > sc.target.capture_radius_m
     assert np.min(rect_clearance(sc.forbidden, pts[before])) >= pl.margin_m
+
+
+def _tail_world(rng, nx=14, ny=12, T=16):
+    ps = build_primitives(30.0, 30.0, 1.0, min_turn_radius_m(30.0, math.radians(25.0)))
+    static = rng.random((nx, ny)) < 0.08
+    tgt = (int(rng.integers(nx // 2, nx)), int(rng.integers(0, ny)))
+    static[tgt] = False
+    term = kinematic_terminal_values(TerminalValue.COST_TO_GO, static, tgt, 20.0, 0.6, 1.0)
+    return ps, static, tgt, term
+
+
+def _tail_model(rng, world, first, last, moving=False, on_target=False):
+    """The world with an "intruder" (a 2x2 block at a random cell, shifting each layer) at layers [first, last]."""
+    ps, static, tgt, term = world
+    nx, ny = static.shape
+    T = 16
+    blocked = np.repeat(static[None], T + 1, axis=0)
+    ci, cj = int(rng.integers(0, nx - 1)), int(rng.integers(0, ny - 1))
+    for t in range(first, last + 1):
+        i = (ci + t - first) % (nx - 1)
+        blocked[t, i:i + 2, cj:cj + 2] = True
+    if on_target and last >= first:
+        blocked[last, tgt[0], tgt[1]] = True      # the target's cell occupied at one layer: tm differs there
+    tij = np.tile(np.array(tgt), (T + 1, 1))
+    if moving:
+        tij[:, 1] = np.clip(tgt[1] - np.arange(T + 1) // 4, 0, ny - 1)
+        tij[-4:] = tgt       # the moving target ends in the static target's cell (same terminal)
+    return KinematicModel(blocked, static, tij.astype(np.int64), term, ps)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_tail_solver_equals_the_full_solve_bit_for_bit(seed):
+    """TailSolver (the planner's kinematic solver) reuses the intruder-free layers above the last intruder
+    layer across solves: on one static world, with the intruders' last layer growing and shrinking, none, on the
+    target's cell, a moving target, another static world and back, every layer of V and the policy equals a full
+    solve exactly."""
+    rng = np.random.default_rng(100 + seed)
+    world = _tail_world(rng)
+    other = _tail_world(rng)
+    ts = TailSolver()
+    # (world, first intruder layer, last, moving target, intruder on the target's cell)
+    seq = [(world, 2, 6, False, False), (world, 0, 9, False, False), (world, 1, 3, False, False),
+           (world, 0, -1, False, False), (world, 4, 12, False, True), (world, 0, 2, False, False),
+           (world, 0, 16, False, False), (world, 3, 5, False, False), (world, 0, 5, True, False),
+           (world, 2, 4, False, False), (other, 1, 7, False, False), (other, 0, 3, False, False),
+           (world, 5, 8, False, False), (world, 0, 1, False, False), (world, 6, 10, False, False),
+           (world, 0, 0, False, False)]
+    tails = []
+    for wd, first, last, moving, on_target in seq:
+        m = _tail_model(rng, wd, first, last, moving, on_target)
+        full, tail = solve_kinematic(m), ts.solve(m)
+        assert np.array_equal(full.value, tail.value), (first, last, ts.last_tail_layer)
+        assert np.array_equal(full.policy, tail.policy), (first, last, ts.last_tail_layer)
+        tails.append(ts.last_tail_layer)
+    # the sequence exercises what it should: no intruder (L = 0), up to the horizon (L = T), L rising and falling
+    T = 16
+    assert 0 in tails and T in tails
+    steps = np.diff(tails)
+    assert np.any(steps > 0) and np.any(steps < 0)
+    assert ts.last_layers_computed < T
+
+
+def test_planner_tail_solves_equal_full_solves_over_a_replan_sequence():
+    """A Planner with the tail reuse and one without re-solve the same replans (intruders whose velocity changes
+    every plan, so nothing is reused; one leaves, one appears) to identical values, policies and plans."""
+    from uavcosim.bench.planner import _replan_scenario
+    from uavcosim.planner.api import Planner
+    from uavcosim.scenario import replace
+
+    side, T = 20, 40
+    sc = replace(_replan_scenario(side, T, "kinematic"), **{"target.velocity_mps": (0.0, 0.0)})
+    ext = side * 30.0
+    a, b = Planner(sc), Planner(sc, tail_solve=False)
+    assert a._tail is not None and b._tail is None
+    uav, tgt, zero = np.array(sc.uav.position_m), np.array(sc.target.position_m), np.zeros(2)
+    tails = []
+    for k in range(10):
+        t = float(k)
+        ip = np.array([[0.9 * ext - 30.0 * t, 0.5 * ext], [0.3 * ext, (0.95 - 0.1 * (k % 3)) * ext]])
+        iv = np.array([[-30.0, 0.5 * (-1) ** k], [0.0, -15.0 - 5.0 * (k % 4)]])
+        if k in (4, 5):
+            ip, iv = ip[:1], iv[:1]
+        if k == 7:
+            ip, iv = ip[:0], iv[:0]
+        ra = a.plan(t, uav + [20.0 * t, 0.0], 0.0, ip, iv, tgt, zero)
+        rb = b.plan(t, uav + [20.0 * t, 0.0], 0.0, ip, iv, tgt, zero)
+        sa, sb = a._kin_last["sol"], b._kin_last["sol"]
+        assert np.array_equal(sa.value, sb.value) and np.array_equal(sa.policy, sb.policy), k
+        assert np.array_equal(ra.waypoints_m, rb.waypoints_m) and np.array_equal(ra.times_s, rb.times_s), k
+        assert ra.reused_solution == rb.reused_solution
+        tails.append(a._tail.last_tail_layer)
+    assert min(tails) < max(tails) < T or max(tails) == T
+    assert np.any(np.diff(tails) < 0) and np.any(np.diff(tails) > 0)

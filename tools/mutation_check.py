@@ -195,6 +195,11 @@ MUTATIONS: tuple[Mutation, ...] = (
              "the paper model's plan-check tests the reference's Eq. 37 positions instead of where the aircraft flies",
              "xy = reference.flown_xy_many(", "xy = reference.xy_many(",
              ("tests/test_paper_reference.py::test_the_paper_models_plan_check_tests_where_the_aircraft_flies",)),
+    # --- issue 10 (speed)
+    Mutation("tail-solver-reuses-a-dynamic-layer", "uavcosim/planner/kinematic.py",
+             "the tail solver takes the static world's values one layer too low (the last intruder mask's layer)",
+             "int(d[-1]) + 1 if d.size else 0", "int(d[-1]) if d.size else 0",
+             ("tests/test_planner_kinematic.py::test_tail_solver_equals_the_full_solve_bit_for_bit",)),
 )
 
 @dataclass

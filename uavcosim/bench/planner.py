@@ -239,7 +239,7 @@ def _bench_size(side: int, layers: int, quick: bool) -> list[dict[str, Any]]:
     return rows
 
 
-def _replan_scenario(side: int, layers: int, model: str):
+def _replan_scenario(side: int, layers: int, model: str, target_vel: tuple[float, float] = (0.0, 6.0)):
     from uavcosim.scenario import (
         GridSpec,
         IntruderSpec,
@@ -254,7 +254,7 @@ def _replan_scenario(side: int, layers: int, model: str):
     ext = side * CELL_M
     return validate(Scenario(
         uav=UavSpec(position_m=(0.05 * ext, 0.5 * ext)), target=TargetSpec(position_m=(0.92 * ext, 0.45 * ext),
-                                                                          velocity_mps=(0.0, 6.0)),
+                                                                          velocity_mps=target_vel),
         grid=GridSpec(cell_m=CELL_M, size=(side, side)),
         forbidden=tuple(Rect((fx * ext, fy * ext), ((fx + w) * ext, (fy + h) * ext)) for fx, fy, w, h in
                         ((0.30, 0.10, 0.08, 0.35), (0.30, 0.55, 0.08, 0.30), (0.55, 0.30, 0.10, 0.40))),
@@ -262,22 +262,26 @@ def _replan_scenario(side: int, layers: int, model: str):
         planner=PlannerSpec(horizon_steps=layers, model=PlannerModel(model))))
 
 
-def _bench_replan(side: int, layers: int, reps: int, model: str = "paper", reuse: bool = False) -> dict[str, Any]:
+def _bench_replan(side: int, layers: int, reps: int, model: str = "paper", reuse: bool = False,
+                  static_target: bool = False, tail: bool = True) -> dict[str, Any]:
     """A whole replan (occupancy, solve, path extraction) through :class:`Planner` on a scenario.
 
     ``reuse`` False: the intruder's velocity changes a little at every replan (more than the kinematic model's
     reuse tolerance), so every plan re-solves; True (kinematic): the world moves as predicted, so the solution
-    is reused and a replan is occupancy-free path extraction."""
+    is reused and a replan is occupancy-free path extraction. ``static_target``: the target holds still (the
+    kinematic solver then reuses the layers above the intruder's, :class:`~uavcosim.planner.kinematic.TailSolver`;
+    ``tail`` False turns that off)."""
     from uavcosim.planner.api import Planner
 
     ext = side * CELL_M
-    sc = _replan_scenario(side, layers, model)
-    planner = Planner(sc)
+    tv = np.zeros(2) if static_target else np.array([0.0, 6.0])
+    sc = _replan_scenario(side, layers, model, (float(tv[0]), float(tv[1])))
+    planner = Planner(sc, tail_solve=tail)
     ip = np.array([[0.9 * ext, 0.5 * ext]])
     iv = np.array([[-30.0, 0.0]])
-    uav, tgt, tv = np.array(sc.uav.position_m), np.array(sc.target.position_m), np.array([0.0, 6.0])
+    uav, tgt = np.array(sc.uav.position_m), np.array(sc.target.position_m)
     res = planner.plan(0.0, uav, 0.0, ip, iv, tgt, tv)   # warm-up
-    totals, solves, reused = [], [], 0
+    totals, solves, reused, tails = [], [], 0, []
     for k in range(reps):  # a replan sequence: the intruder and target move on
         t = float(k + 1)
         v = iv if reuse else iv + np.array([[0.0, 0.5 * (-1) ** k]])
@@ -287,13 +291,18 @@ def _bench_replan(side: int, layers: int, reps: int, model: str = "paper", reuse
         reused += bool(res.reused_solution)
         totals.append(res.total_ms)
         solves.append(res.solve_ms)
+        if planner._tail is not None:
+            tails.append(planner._tail.last_tail_layer)
     ms = statistics.median(totals)
     name = "replan" if model == "paper" else ("replan-kinematic-reuse" if reuse else "replan-kinematic")
+    if static_target:
+        name += "-static-target" + ("" if tail else "-full")
+    extra = {"tail_layer_median": statistics.median(tails)} if tails else {}
     h = 1 if model == "paper" else 8
     b = N_ACTIONS if model == "paper" else 5
     return _row(name, side, layers, ms, layers * side * side * h * b, None,
                 note="Planner.plan: occupancy + solve + path extraction", solve_median_ms=statistics.median(solves),
-                status=str(res.status), path_steps=len(res.grid_path) - 1, reused=reused, headings=h)
+                status=str(res.status), path_steps=len(res.grid_path) - 1, reused=reused, headings=h, **extra)
 
 
 def _bench_kinematic(side: int, layers: int, reps: int, with_pi: bool) -> list[dict[str, Any]]:
@@ -320,12 +329,42 @@ def _bench_kinematic(side: int, layers: int, reps: int, with_pi: bool) -> list[d
     value_mb = sol.value.base.nbytes / 1e6 if sol.value.base is not None else sol.value.nbytes / 1e6
     rows = [_row("kinematic", side, layers + 1, statistics.median(times), sa, None, headings=8, primitives=5,
                  policy_table_mb=round(policy_mb, 1), value_table_mb=round(value_mb, 1))]
+    rows.append(_bench_tail(planner, sc, side, layers, max(reps, 10), sol))
     if with_pi:
         ms, peak, pi_sol = _peak_mb(lambda: solve_kinematic_pi(model))
         rows.append(_row("kinematic-policy-iteration", side, layers + 1, ms, sa, peak, headings=8, primitives=5,
                          iterations=int(pi_sol.iterations),
                          max_rel_diff_vs_fast=_rel_diff(np.asarray(pi_sol.value), np.asarray(sol.value))))
     return rows
+
+
+def _bench_tail(planner: Any, sc: Any, side: int, layers: int, reps: int, sol: Any) -> dict[str, Any]:
+    """:class:`~uavcosim.planner.kinematic.TailSolver` on the replan scenario with the target still: one model per
+    replan (t = 1, 2, ... s: the crossing intruder moves on, so its last layer L falls), each solved by the tail
+    solver and checked bit for bit against :func:`~uavcosim.planner.kinematic.solve_kinematic` (not timed)."""
+    from uavcosim.planner.kinematic import TailSolver, solve_kinematic
+
+    ext = side * CELL_M
+    ts = TailSolver()
+    models = []
+    for k in range(reps + 1):
+        _, m = planner._kinematic_world(float(k), planner.static, np.array([[0.9 * ext - 30.0 * k, 0.5 * ext]]),
+                                        np.array([[-30.0, 0.0]]), np.array(sc.target.position_m), np.zeros(2),
+                                        np.zeros(1))
+        m.masks()
+        models.append(m)
+    ts.solve(models[0])   # the first solve of the static world: every layer (W above L)
+    times, tails, exact = [], [], True
+    for m in models[1:]:
+        t0 = time.perf_counter()
+        s = ts.solve(m)
+        times.append((time.perf_counter() - t0) * 1e3)
+        tails.append(ts.last_tail_layer)
+        full = solve_kinematic(m)
+        exact &= bool(np.array_equal(full.value, s.value) and np.array_equal(full.policy, s.policy))
+    return _row("kinematic-tail", side, layers + 1, statistics.median(times), models[0].n_state_actions, None,
+                headings=8, primitives=5, tail_layer_median=statistics.median(tails), bit_identical=exact,
+                note="TailSolver re-solves, static target, an intruder crossing")
 
 
 def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -351,13 +390,13 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _print_table(rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
-    hdr = f"{'solver':<18}{'grid':>9}{'layers':>7}{'median ms':>12}{'ns/(s,a)':>10}{'peak MB':>9}  note"
+    hdr = f"{'solver':<36}{'grid':>9}{'layers':>7}{'median ms':>12}{'ns/(s,a)':>10}{'peak MB':>9}  note"
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
         grid = f"{r['nx']}x{r['ny']}"
         if r["median_ms"] is None:
-            print(f"{r['solver']:<18}{grid:>9}{r['layers']:>7}{'-':>12}{'-':>10}{'-':>9}  skipped: {r['skipped']}")
+            print(f"{r['solver']:<36}{grid:>9}{r['layers']:>7}{'-':>12}{'-':>10}{'-':>9}  skipped: {r['skipped']}")
             continue
         peak = "-" if r["peak_mb"] is None else f"{r['peak_mb']:.1f}"
         note = []
@@ -369,11 +408,15 @@ def _print_table(rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
             note.append(f"policy table {r['policy_table_mb']:.1f} MB")
         if r["solver"].startswith("replan"):
             note.append(f"solve {r['solve_median_ms']:.3f} ms, {r['status']}")
+        if "tail_layer_median" in r:
+            note.append(f"tail from layer {r['tail_layer_median']:g}")
+        if "bit_identical" in r:
+            note.append("bit-identical to the full solve" if r["bit_identical"] else "DIFFERS from the full solve")
         if "headings" in r and r["solver"].startswith("kinematic"):
             note.append(f"{r['headings']} headings x {r['primitives']} primitives")
         if "value_table_mb" in r:
             note.append(f"value table {r['value_table_mb']:.1f} MB")
-        print(f"{r['solver']:<18}{grid:>9}{r['layers']:>7}{r['median_ms']:>12.3f}{r['ns_per_state_action']:>10.3f}"
+        print(f"{r['solver']:<36}{grid:>9}{r['layers']:>7}{r['median_ms']:>12.3f}{r['ns_per_state_action']:>10.3f}"
               f"{peak:>9}  {', '.join(note)}")
     for k, v in summary.items():
         print(f"{k}: {v}")
@@ -398,6 +441,9 @@ def run_planner_bench(out_json: Path, quick: bool = False) -> list[dict[str, Any
     k_layers = 12 if quick else layers_for(50)
     rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic"))
     rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic", reuse=True))
+    for tail in (False, True):
+        rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic", static_target=True,
+                                  tail=tail))
     summary = _summary(rows)
     _print_table(rows, summary)
     out = Path(out_json)

@@ -19,6 +19,7 @@ from uavcosim.planner.backtrack import PlanStatus, extract_path
 from uavcosim.planner.intruders import MIN_TURN_RATE_RPS
 from uavcosim.planner.kinematic import (
     KinematicModel,
+    TailSolver,
     extract_kinematic,
     kinematic_terminal_values,
     solve_kinematic,
@@ -107,7 +108,10 @@ class PlanResult:
 class Planner:
     """Replanning MDP planner for one scenario (paper Sec. 3). Static parts are computed here once."""
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, tail_solve: bool = True):
+        """``tail_solve`` False: the kinematic model solves every layer afresh (:func:`solve_kinematic`) instead of
+        reusing the intruder-free layers (:class:`~uavcosim.planner.kinematic.TailSolver`); the same values bit for
+        bit, slower (for the tests and the benchmark)."""
         self.scenario = scenario
         sp = scenario.planner
         self.spec = sp
@@ -134,6 +138,11 @@ class Planner:
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray, Any] | None = None  # (blocked, target_ij, terminal, sol)
         self.layout = "lattice" if self.kinematic else "grid-heading" if sp.heading_in_state else "grid"
         self.solver_used, self._solver = solver_for(self.layout, sp.solver.value)
+        self._tail: TailSolver | None = None
+        if self.kinematic and self.solver_used == "fast" and tail_solve:
+            # one kept value array; its layers above the intruders are the static world's (exact, see TailSolver)
+            self._tail = TailSolver()
+            self._solver = lambda model, buffers: self._tail.solve(model)
         _warm_up()
         if self.kinematic:
             _warm_up_kinematic(self.prims)

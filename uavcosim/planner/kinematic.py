@@ -41,8 +41,9 @@ from uavcosim.planner.mdp import FlatMDP, Solution, as_floats, policy_iteration_
 from uavcosim.planner.primitives import N_PRIMITIVES, TIE_ORDER, PrimitiveSet
 from uavcosim.scenario import PlannerSpec, TerminalValue
 
-__all__ = ["KinematicModel", "KinematicPath", "solve_kinematic", "solve_kinematic_pi", "flatten_kinematic",
-           "extract_kinematic", "kinematic_terminal_values", "static_masks", "layer_masks", "q_kinematic"]
+__all__ = ["KinematicModel", "KinematicPath", "TailSolver", "solve_kinematic", "solve_kinematic_pi",
+           "flatten_kinematic", "extract_kinematic", "kinematic_terminal_values", "static_masks", "layer_masks",
+           "q_kinematic"]
 
 
 # --------------------------------------------------------------------------- masks of blocked / capturing moves
@@ -238,9 +239,11 @@ one sideward cell), so that the compiled sweep needs no bounds tests: the paddin
 
 @njit(cache=True)
 def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, lat_j, tie, p, q, r_tgt, r_obs,
-                  r_step, gamma, V, pol, pad):
-    """Backward induction on padded arrays: V (T+D, H, nx+2P, ny+2P) with V[T:] = terminal (interior) already
-    set, bp (T+1, nx+2P, ny+2P) blocked with the padding blocked; fills V[:T] and pol (T, H, nx, ny).
+                  r_step, gamma, V, pol, pad, t_bot, t_top):
+    """Backward induction on padded arrays: V (T+D, H, nx+2P, ny+2P) with V[t_top:] (interior) already set
+    (V[T:] = terminal), bp (T+1, nx+2P, ny+2P) blocked with the padding blocked; fills V[t_bot:t_top] and
+    pol[t_bot:t_top] (pol (T, H, nx, ny)), layer t_top - 1 first. Layer t reads only dm[t], tm[t], bp[t + f],
+    bp[t + f + 1] and V[t + f], V[t + f + 1] (1 <= f, f + 1 <= max_layers): the layers above t.
 
     Q[b](i, j) = p W + q (W_side1 + W_side2): W the outcome of flying primitive b of heading h from (i, j) at
     layer t into its end cell (obstacle, target, or the step reward plus the discounted landing value), W_side the
@@ -254,7 +257,7 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
     B = di_t.shape[1]
     last = bp.shape[0] - 1
     Q = np.empty((B, nx, ny))
-    for t in range(T - 1, -1, -1):
+    for t in range(min(t_top, T) - 1, t_bot - 1, -1):
         dmt = dm[t]
         tmt = tm[t]
         for h in range(H):
@@ -306,6 +309,22 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
                     Pt[i, j] = a
 
 
+def _padded_blocked(blocked: np.ndarray, pad: int) -> np.ndarray:
+    """(T+1, nx+2P, ny+2P) bool: ``blocked`` (T+1, nx, ny), or (nx, ny) for every layer, with the padding blocked."""
+    nx, ny = blocked.shape[-2:]
+    bp = np.ones((blocked.shape[0] if blocked.ndim == 3 else 1, nx + 2 * pad, ny + 2 * pad), dtype=np.bool_)
+    bp[:, pad:pad + nx, pad:pad + ny] = blocked
+    return bp
+
+
+def _kernel(model: KinematicModel, bp: np.ndarray, sm: np.ndarray, dm: np.ndarray, tm: np.ndarray, Vp: np.ndarray,
+            pol: np.ndarray, t_bot: int, t_top: int) -> None:
+    ps = model.prims
+    _backward_kin(bp, sm, dm, tm, ps.di, ps.dj, ps.h1, ps.floor_layers, ps.frac, ps.duration_layers, ps.lat_i,
+                  ps.lat_j, ps.tie_order, model.p_forward, 0.5 * (1.0 - model.p_forward), model.reward_target,
+                  model.reward_obstacle, model.reward_step, model.discount, Vp, pol, PAD, int(t_bot), int(t_top))
+
+
 def solve_kinematic(model: KinematicModel) -> Solution:
     """Exact backward induction (compiled). Values (T+D, H, nx, ny): layers >= T hold the terminal value (a view
     into the solver's padded array); policy (T, H, nx, ny) int8, the primitive index
@@ -318,14 +337,106 @@ def solve_kinematic(model: KinematicModel) -> Solution:
     P = PAD
     Vp = np.zeros((T + ps.max_layers, model.n_headings, nx + 2 * P, ny + 2 * P))
     Vp[T:, :, P:P + nx, P:P + ny] = model.terminal[None, None]
-    bp = np.ones((T + 1, nx + 2 * P, ny + 2 * P), dtype=np.bool_)
-    bp[:, P:P + nx, P:P + ny] = model.blocked
     pol = np.empty((T, model.n_headings, nx, ny), dtype=np.int8)
-    _backward_kin(bp, sm, dm, tm, ps.di, ps.dj, ps.h1, ps.floor_layers, ps.frac, ps.duration_layers, ps.lat_i,
-                  ps.lat_j, ps.tie_order, model.p_forward, 0.5 * (1.0 - model.p_forward), model.reward_target,
-                  model.reward_obstacle, model.reward_step, model.discount, Vp, pol, P)
+    _kernel(model, _padded_blocked(model.blocked, P), sm, dm, tm, Vp, pol, 0, T)
     return Solution(Vp[:, :, P:P + nx, P:P + ny], pol, "kinematic", iterations=1,
                     solve_ms=(time.perf_counter() - t0) * 1e3)
+
+
+class TailSolver:
+    """:func:`solve_kinematic`, bit for bit, computing only the layers that see the intruders (the planner's solver).
+
+    Layer t of the backward induction reads only the layers above it (:func:`_backward_kin`): dm[t], tm[t], the
+    blocked layers t + 1 .. t + D and V there. Let L (:meth:`tail_layer`) be the lowest layer from which the model
+    is its static world: no intruder cell at a layer >= L, no intruder mask dm[t >= L], and the target mask
+    tm[t >= L] that of the static target at the last layer's cell. From L up, V and the policy are those of W, the
+    same MDP without intruders and with that static target (same static cells, terminal, horizon, rewards,
+    primitives), whatever the intruders do below L.
+
+    One padded value array (and policy) is kept across solves; its layers >= ``tail_from`` hold W of the current
+    static world (:meth:`_world`: static cells, the target's last cell, the terminal value, the parameters). A
+    solve with tail layer L first completes W in place for the layers [L, tail_from) if L is lower (W's own
+    induction, on the static masks: a layer above L is never recomputed, a layer below tail_from of W only when an
+    L falls below it), then runs the induction with the model's masks for the layers [0, L) only. The first solve
+    of a static world costs one full solve (the layers above L are W's); a later one costs L layers plus the
+    layers by which L fell. A moving target (tm differs from W's up to the last layers) gives L = T: a full solve,
+    without the allocation.
+
+    The returned :class:`~uavcosim.planner.mdp.Solution` is a view of the kept arrays: it is valid until the next
+    :meth:`solve` (the :class:`~uavcosim.planner.api.Planner` holds only its last solution).
+    """
+
+    def __init__(self) -> None:
+        self._world_key: tuple | None = None
+        self._w: dict | None = None       # the static world: static, target, terminal, bp, dm, tm of W
+        self._V: np.ndarray | None = None  # padded values (T+D, H, nx+2P, ny+2P)
+        self._pol: np.ndarray | None = None
+        self.tail_from = 0                 # layers >= tail_from of the kept arrays are W's
+        self.last_tail_layer = 0           # L of the last solve
+        self.last_layers_computed = 0      # layers the last solve computed (W's and the model's)
+
+    @staticmethod
+    def _params(model: KinematicModel) -> tuple:
+        return (model.horizon, model.shape, model.n_headings, model.p_forward, model.discount,
+                model.reward_target, model.reward_obstacle, model.reward_step)
+
+    def _same_world(self, model: KinematicModel) -> bool:
+        w = self._w
+        T = model.horizon
+        return (w is not None and w["params"] == self._params(model) and w["prims"] is model.prims
+                and tuple(model.target_ij[T]) == w["target"] and np.array_equal(w["static"], model.static)
+                and np.array_equal(w["terminal"], model.terminal))
+
+    def _new_world(self, model: KinematicModel, sm: np.ndarray) -> None:
+        T = model.horizon
+        nx, ny = model.shape
+        P = PAD
+        static = np.array(model.static, dtype=bool)
+        target = np.tile(np.asarray(model.target_ij[T], dtype=np.int64), (T + 1, 1))
+        wm = KinematicModel(np.broadcast_to(static, (T + 1, nx, ny)), static, target, model.terminal, model.prims,
+                            p_forward=model.p_forward, discount=model.discount, reward_target=model.reward_target,
+                            reward_obstacle=model.reward_obstacle, reward_step=model.reward_step, static_mask=sm)
+        _, dmw, tmw = wm.masks()
+        self._w = {"params": self._params(model), "prims": model.prims, "target": tuple(model.target_ij[T]),
+                   "static": static, "terminal": np.array(model.terminal, dtype=float),
+                   "bp": np.repeat(_padded_blocked(static[None], P), T + 1, axis=0),
+                   "dm": dmw, "tm": tmw}
+        shape = (T + model.prims.max_layers, model.n_headings, nx + 2 * P, ny + 2 * P)
+        if self._V is None or self._V.shape != shape:
+            self._V = self._pol = None
+            self._V = np.zeros(shape)
+            self._pol = np.empty((T, model.n_headings, nx, ny), dtype=np.int8)
+        self._V[T:, :, P:P + nx, P:P + ny] = model.terminal[None, None]
+        self.tail_from = T
+
+    def tail_layer(self, model: KinematicModel) -> int:
+        """L: the lowest layer from which ``model`` is its static world (see the class); T if there is none.
+        Requires the static world of ``model`` to be the kept one."""
+        T = model.horizon
+        _, dm, tm = model.masks()
+        dyn = np.flatnonzero((model.blocked & ~model.static[None]).any(axis=(1, 2)))
+        a = int(dyn[-1]) if dyn.size else 0                       # bp[t + f >= t + 1] static for t >= a
+        d = np.flatnonzero(dm.any(axis=(1, 2)))
+        e = np.flatnonzero((tm != self._w["tm"]).any(axis=(1, 2)))
+        return min(T, max(a, int(d[-1]) + 1 if d.size else 0, int(e[-1]) + 1 if e.size else 0))
+
+    def solve(self, model: KinematicModel) -> Solution:
+        t0 = time.perf_counter()
+        sm, dm, tm = model.masks()
+        if not self._same_world(model):
+            self._new_world(model, sm)
+        L = self.tail_layer(model)
+        V, pol, w = self._V, self._pol, self._w
+        top = self.tail_from
+        if L < top:   # complete W in place down to L
+            _kernel(model, w["bp"], sm, w["dm"], w["tm"], V, pol, L, top)
+        _kernel(model, _padded_blocked(model.blocked, PAD), sm, dm, tm, V, pol, 0, L)
+        self.tail_from = L
+        self.last_tail_layer = L
+        self.last_layers_computed = L + max(0, top - L)
+        nx, ny = model.shape
+        return Solution(V[:, :, PAD:PAD + nx, PAD:PAD + ny], pol, "kinematic", iterations=1,
+                        solve_ms=(time.perf_counter() - t0) * 1e3)
 
 
 def q_kinematic(model: KinematicModel, V: np.ndarray, t: int, h: int, i: int, j: int) -> np.ndarray:
