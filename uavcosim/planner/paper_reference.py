@@ -190,8 +190,12 @@ def _stretch_factors(T: np.ndarray, tau: np.ndarray, w: np.ndarray, R: np.ndarra
     f of the times it adds up at (a stretch also moves and reshapes a transition, hence the passes)."""
     out = np.ones(len(tau))
     any_bad = False
-    for lo, hi in _chunks(len(T)):   # (K, chunk) at a time: K transitions by the whole grid would not fit
-        C = _yaw_rate(T[lo:hi], tau, w, R, r0)
+    settle_t = tau + _WINDOW_U / w
+    for lo, hi in _chunks(len(T)):   # a chunk at a time, with the transitions under way in it (as _heading)
+        act = np.flatnonzero((tau <= T[hi - 1]) & (settle_t >= T[lo]))
+        if not act.size:
+            continue
+        C = _yaw_rate(T[lo:hi], tau[act], w[act], R[act], r0[act])
         tot = C.sum(axis=0)
         bad = np.abs(tot) > rate_max * (1.0 + 1e-9)
         if not np.any(bad):
@@ -202,7 +206,7 @@ def _stretch_factors(T: np.ndarray, tau: np.ndarray, w: np.ndarray, R: np.ndarra
         s = np.sum(np.where(same, Cb, 0.0), axis=0)
         o = np.sum(np.where(same, 0.0, Cb), axis=0)
         f = s / (rate_max - np.minimum(o, 0.0))
-        np.maximum(out, np.max(np.where(same, f[None, :], 1.0), axis=1), out=out)
+        out[act] = np.maximum(out[act], np.max(np.where(same, f[None, :], 1.0), axis=1))
     return out if any_bad else None
 
 
