@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.test_flatness import grid_path  # the cell-centre polyline of the flatness tests
+from tests.test_flatness import _straight_turn_straight, grid_path  # the flatness tests' paths
 from uavcosim.airframe import G_MPS2
 from uavcosim.planner.flatness import (
     EQ31_CONSTANT,
@@ -207,12 +207,15 @@ def test_roll_within_the_limit_on_any_grid_path_and_start(h0, legs, dx, dy, dpsi
     assert np.max(np.abs(s.roll_rad)) <= lim + 1e-12
     if not ref.roll_limited:   # else the stretch hit MAX_STRETCH and the roll is clipped: the test below
         assert np.max(np.abs(s.yaw_rate_rps)) <= G_MPS2 * math.tan(lim) / V * (1 + 1e-6)
-    assert ref.t_end_s <= ref.t_path_end_s + MAX_TAIL_S + 1.0    # bounded, however slowly it settles
+    # bounded, however slowly it settles: at most MAX_TAIL_S after the path's length flown at V (the cap is measured
+    # from the start's projection; t_path_end_s, when the Eq. 37 pieces reach the last point, can come ~1 s earlier)
+    t_cap = 3.0 + float(np.sum(np.hypot(*np.diff(w, axis=0).T))) / V + MAX_TAIL_S
+    assert ref.t_end_s <= t_cap + 0.02
     a = ref.sample(3.0)
     assert (a.x_m, a.y_m, a.yaw_rad) == pytest.approx((dx, dy, h + dpsi), abs=1e-9)
     assert a.roll_rad == pytest.approx(min(max(roll, -lim), lim), abs=1e-9)
     assert ref.start_projected == (abs(roll) > lim)
-    settled = ref.t_end_s < ref.t_path_end_s + MAX_TAIL_S - 1.0   # not cut at MAX_TAIL_S with a transition under way
+    settled = ref.t_end_s < ref.t_path_end_s + MAX_TAIL_S - 2.0   # not cut at MAX_TAIL_S with a transition under way
     if horizon is None and not ref.roll_limited and settled:
         d = w[-1] - w[-2]
         assert math.remainder(ref.sample(ref.t_end_s).yaw_rad - math.atan2(d[1], d[0]), 2 * math.pi) == \
@@ -239,16 +242,6 @@ def test_banked_start_keeps_its_roll_and_turns_onto_the_path():
     assert ref.sample(ref.t_end_s).yaw_rad == pytest.approx(0.0, abs=1e-6)
     s = dense(ref, 0.01)
     assert np.max(np.abs(s.roll_rad)) <= PHI_MAX + 1e-12
-
-
-def _straight_turn_straight(radius_m: float = 205.0) -> np.ndarray:
-    """A flyable plan, as the kinematic model gives it: straight, a 90-deg arc of ``radius_m``, straight; every 5 m."""
-    s = np.arange(0.0, 200.0, 5.0)
-    a = np.arange(0.0, math.pi / 2, 5.0 / radius_m)
-    s2 = np.arange(0.0, 300.0, 5.0)
-    return np.vstack([np.column_stack([s, 0 * s]),
-                      np.column_stack([200 + radius_m * np.sin(a), radius_m * (1 - np.cos(a))]),
-                      np.column_stack([200 + radius_m + 0 * s2, radius_m + s2])])
 
 
 @pytest.mark.parametrize("path", ["grid45", "arc"])
