@@ -190,6 +190,52 @@ def test_a_signal_at_any_time_leaves_a_complete_set(tmp_path, short_file, sig, d
     assert not [p for p in tmp_path.iterdir() if p.name.startswith((".uavcosim-tmp-", "uavcosim-jsbsim-"))]
 
 
+@pytest.mark.parametrize("where", ["uavcosim.sim.ClosedLoop.pace", "uavcosim.io.plots.plot_run"])
+def test_an_interrupt_python_swallows_still_stops_the_run(tmp_path, short_file, monkeypatch, capsys, where):
+    """SIGINT landing in a weakref callback (or any code whose exceptions Python reports as "ignored") loses its
+    KeyboardInterrupt; the kept stop request ends the run at the next safe point (the loop's tick, the output
+    swap) before the patched step runs again: exit 130, the previous set untouched, and no traceback printed (a CI run
+    saw one, and the run went on)."""
+    import importlib
+    import weakref
+
+    from uavcosim import cli
+
+    out = tmp_path / "run"
+    assert cli.main(["run", str(short_file), "--plant", "simplified", "--out", str(out), "--quiet", "--no-plots"]) \
+        in (0, 1)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    mod, _, attr = where.rpartition(".")
+    try:
+        owner = importlib.import_module(mod)
+    except ImportError:
+        mod, _, cls = mod.rpartition(".")
+        owner = getattr(importlib.import_module(mod), cls)
+    original, fired = getattr(owner, attr), []
+
+    def swallowed(*a, **k):
+        fired.append(1)
+        if len(fired) == 1:
+
+            class Doomed:
+                pass
+
+            doomed = Doomed()
+            ref = weakref.ref(doomed, lambda _: cli._interrupt(signal.SIGINT, None))
+            del doomed   # the callback's KeyboardInterrupt is "ignored" by Python
+            assert ref() is None
+        return original(*a, **k)
+
+    monkeypatch.setattr(owner, attr, swallowed)
+    capsys.readouterr()
+    code = cli.main(["run", str(short_file), "--plant", "simplified", "--out", str(out), "--quiet", "--seed", "5"])
+    err = capsys.readouterr().err
+    assert code == 130, err
+    assert len(fired) == 1, f"{len(fired) - 1} more calls after the interrupt: the run went on"
+    assert "Traceback" not in err and "ignored" not in err, err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
 def test_a_failing_figure_does_not_lose_the_run(tmp_path, monkeypatch, capsys):
     import uavcosim.io.plots as plots
 

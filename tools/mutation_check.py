@@ -63,6 +63,11 @@ class Mutation:
 
 
 MUTATIONS: tuple[Mutation, ...] = (
+    Mutation("swallowed-interrupt-ignored", "uavcosim/sim.py",
+             "a SIGINT whose KeyboardInterrupt Python swallowed (a weakref callback) no longer ends the run",
+             "                stop.check()   # a signal whose KeyboardInterrupt",
+             "                pass   # a signal whose KeyboardInterrupt",
+             ("tests/test_outputs.py::test_an_interrupt_python_swallows_still_stops_the_run",)),
     # --- the three bugs of issue 8
     Mutation("summary-collision-free-always-true", "uavcosim/metrics.py",
              "the summary reports collision_free = true whatever the run did",

@@ -10,10 +10,11 @@ import argparse
 import os
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
-from uavcosim import __version__
+from uavcosim import __version__, stop
 from uavcosim.errors import InputError, PlantSetupError, ScenarioError, UsageError
 from uavcosim.planner import planner_models
 from uavcosim.plants import plant_kinds, plant_spec
@@ -427,8 +428,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _terminate(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt   # SIGTERM as SIGINT: the plant closes, its temporary files go, no partial outputs
+def _interrupt(signum: int, frame: object) -> None:
+    """SIGINT and SIGTERM: the plant closes, its temporary files go, no partial outputs. The stop is also kept
+    (:mod:`uavcosim.stop`), so that one landing where Python swallows exceptions still ends the run."""
+    stop.request()
+    raise KeyboardInterrupt
+
+
+def _quiet_swallowed_interrupt(previous_hook: Callable[[Any], None]) -> Callable[[Any], None]:
+    """A ``sys.unraisablehook`` that stays silent on a KeyboardInterrupt from our handler (the stop is kept and
+    honoured at the next safe point) and reports everything else as before."""
+    def hook(unraisable: Any) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt) and stop.requested():
+            return
+        previous_hook(unraisable)
+    return hook
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -444,9 +458,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     restore_logging = _configure_logging(args)
-    previous = signal.signal(signal.SIGTERM, _terminate) if hasattr(signal, "SIGTERM") else None
+    stop.clear()
+    handled = [s for s in (getattr(signal, "SIGINT", None), getattr(signal, "SIGTERM", None)) if s is not None]
+    previous = {s: signal.signal(s, _interrupt) for s in handled}
+    previous_hook, sys.unraisablehook = sys.unraisablehook, _quiet_swallowed_interrupt(sys.unraisablehook)
     try:
         code = int(args.func(args))
+        stop.check()   # an interrupt that was swallowed after the last safe point
     except InputError as e:   # scenario, usage and set-up errors (an unknown aircraft, an untrimmable condition)
         _err(e)
         code = EXIT_BAD_INPUT
@@ -455,8 +473,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = 130
     finally:
         restore_logging()
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        sys.unraisablehook = previous_hook
+        stop.clear()
     try:
         sys.stdout.flush()
     except (BrokenPipeError, OSError):   # stdout closed or full: the outputs are written, the exit code stands

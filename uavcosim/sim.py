@@ -36,6 +36,7 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
+from uavcosim import stop
 from uavcosim.angles import wrap_pi
 from uavcosim.control.holds import HoldGains, LongitudinalHolds
 from uavcosim.control.noise import SensorNoise
@@ -512,6 +513,7 @@ class ClosedLoop:
                     break
                 bar.update(k)
                 self.pace(t)
+                stop.check()   # a signal whose KeyboardInterrupt was swallowed (uavcosim.stop) ends the run here
             self.k_last = k
             self.aircraft, self.plant_name = plant.aircraft, plant.name
             self.run_info = {"plant": plant.name, "aircraft": plant.aircraft,

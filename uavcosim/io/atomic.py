@@ -21,6 +21,7 @@ import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
+from uavcosim import stop
 from uavcosim.errors import UsageError
 
 __all__ = ["MANIFEST", "output_dir", "check_output_dir", "draw_figures", "own"]
@@ -191,6 +192,7 @@ def output_dir(out: str | Path) -> Iterator[Path]:
         os.umask(umask)
         os.chmod(tmp, (out.stat().st_mode & 0o7777) if out.exists() else 0o777 & ~umask)
         yield tmp
+        stop.check()   # an interrupt swallowed while writing: the previous set stays
         new = sorted(p.name for p in tmp.iterdir())
         (tmp / MANIFEST).write_text(json.dumps({"files": new}, indent=1) + "\n", encoding="utf-8")
         if out.exists():
