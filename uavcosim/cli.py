@@ -270,6 +270,60 @@ def cmd_export(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _campaign_file(arg: str) -> Path:
+    """A campaign argument: an existing file, else the name of a shipped campaign."""
+    p = Path(arg)
+    if p.exists():
+        return p
+    from uavcosim.resources import SHIPPED_SCENARIO_DIR
+
+    shipped = SHIPPED_SCENARIO_DIR / "campaigns" / f"{p.name}.toml"
+    if len(p.parts) == 1 and shipped.is_file():
+        return shipped
+    names = sorted(q.stem for q in (SHIPPED_SCENARIO_DIR / "campaigns").glob("*.toml"))
+    raise UsageError(f"{arg}: no such file (shipped campaigns: {', '.join(names)})")
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from uavcosim.campaign import export_encounter, load_campaign, run
+
+    c = load_campaign(_campaign_file(args.campaign))
+    if args.n is not None:
+        if not 1 <= args.n <= c.campaign.n:
+            raise UsageError(f"-n {args.n}: must be in 1..{c.campaign.n} (campaign.n)")
+        c = dataclasses.replace(c, campaign=dataclasses.replace(c.campaign, n=args.n))
+    if args.export is not None:
+        if not 0 <= args.export < c.campaign.n:
+            raise UsageError(f"--export {args.export}: must be in 0..{c.campaign.n - 1}")
+        if args.out.exists() and not args.out.is_dir():
+            raise UsageError(f"--out {args.out}: exists and is not a directory")
+        for p in export_encounter(c, args.export, args.out):
+            _say(f"wrote {p}")
+        return EXIT_OK
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be >= 1")
+    if args.workers is not None and args.dask:
+        raise UsageError("--workers and --dask: the Dask cluster has its own workers; give one of them")
+    doc = run(c, args.out, workers=args.workers, dask=args.dask, progress=args.progress, plots=not args.no_plots,
+              figure_format=args.figure_format, only=args.only)
+
+    def iv(d: dict | None) -> str:
+        if not d or d.get("estimate") is None:
+            return "undefined (no event without avoidance)"
+        hi = d["high"] if d["high"] is not None else float("inf")
+        return f"{d['estimate']:.3f} [{d['low']:.3f}, {hi:.3f}]"
+
+    per_min = doc["encounters_per_min"]
+    _say(f"{c.campaign.name}: {doc['ok']} of {c.campaign.n} encounters flown ({doc['n_failed']} failed) on "
+         f"{c.campaign.plant}; loss of separation {iv(doc['loss_of_separation_rate'])}, NMAC "
+         f"{iv(doc['nmac_rate'])}, reached {iv(doc['reached_rate'])}; risk ratio (NMAC) {iv(doc['risk_ratio'])}, "
+         f"(loss of separation) {iv(doc['risk_ratio_loss_of_separation'])}"
+         + (f"; {per_min:.1f} encounters/min" if per_min else "") + f" -> {args.out / 'campaign.json'}")
+    return EXIT_OK if doc["complete"] and not doc["n_failed"] else EXIT_FAILED
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "planner":
         from uavcosim.bench.planner import run_planner_bench
@@ -422,9 +476,24 @@ def build_parser() -> argparse.ArgumentParser:
                     help="keep one track sample per SECONDS (default: every control tick)")
     ex.set_defaults(func=cmd_export)
 
-    cp = sub.add_parser("campaign", help="Monte Carlo encounter campaigns (not available yet)")
-    cp.add_argument("rest", nargs=argparse.REMAINDER)
-    cp.set_defaults(func=lambda a: (_err("'campaign' is not available yet (campaign issue)"), EXIT_BAD_INPUT)[1])
+    cp = sub.add_parser("campaign", help="a Monte Carlo encounter campaign: rates, risk ratio, intervals",
+                        description="Fly every encounter of a campaign file with avoidance on and off, streaming "
+                                    "records to OUT/encounters.jsonl (a rerun resumes), then write "
+                                    "OUT/campaign.json and figures. docs/campaigns.md.")
+    cp.add_argument("campaign", metavar="FILE", help="a campaign file, or a shipped campaign's name "
+                                                     "(campaign_smoke, campaign_standard)")
+    cp.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    cp.add_argument("--workers", type=int, metavar="N", help="local processes (default: the usable CPUs)")
+    cp.add_argument("--dask", metavar="ADDRESS", help="run on this Dask scheduler (tcp://host:8786) instead")
+    cp.add_argument("--export", type=int, metavar="K", help="write encounter K as scenario files into --out "
+                                                           "and exit")
+    cp.add_argument("--only", type=int, nargs="+", metavar="K", help="fly only these encounters")
+    cp.add_argument("-n", type=int, metavar="N", help="fly only the first N encounters (campaign.n = N)")
+    cp.add_argument("--no-plots", action="store_true")
+    cp.add_argument("--figure-format", choices=("png", "svg", "pdf"), default="png")
+    cp.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                    help="a progress bar on stderr (default: when stderr is a terminal)")
+    cp.set_defaults(func=cmd_campaign)
     return p
 
 

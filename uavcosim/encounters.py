@@ -58,6 +58,8 @@ __all__ = [
     "make_encounter",
     "make_encounters",
     "intruder_track",
+    "build_intruder",
+    "hard_turn_best_sep",
     "straight_uav_track",
     "cv_prediction",
     "min_unavoided_separation",
@@ -282,15 +284,15 @@ def _uniform(rng: np.random.Generator, lohi: tuple[float, float]) -> float:
     return lo if hi <= lo else float(rng.uniform(lo, hi))
 
 
-def _hard_turn_best_sep(p: EncounterParams, own0: np.ndarray, own_v: np.ndarray, intr: dict[str, Any],
-                        t_turn: float, t_end: float) -> float:
+def hard_turn_best_sep(roll_deg: float, own0: np.ndarray, own_v: np.ndarray, intr: dict[str, Any],
+                       t_turn: float, t_end: float) -> float:
     """Best minimum separation over a UAV that flies straight until ``t_turn``, then turns left or right at the
     reference bank for T s (T = 0, 1, ... up to the rest of the run) and flies straight again."""
     dt = 0.1
     t = np.arange(0.0, t_end + dt, dt)
     ipos, _ = intruder_track(intr["position_m"], intr["velocity_mps"], intr.get("maneuvers", []), t)
     v = float(np.hypot(*own_v))
-    w = G_MPS2 * math.tan(math.radians(p.reference_max_roll_deg)) / v
+    w = G_MPS2 * math.tan(math.radians(roll_deg)) / v
     pre = t < t_turn
     p_turn = own0 + t_turn * own_v
     tau = np.maximum(t - t_turn, 0.0)
@@ -303,6 +305,57 @@ def _hard_turn_best_sep(p: EncounterParams, own0: np.ndarray, own_v: np.ndarray,
             own[pre] = own0 + t[pre, None] * own_v
             best = max(best, float(np.min(np.hypot(*(ipos - own).T))))
     return best
+
+
+def build_intruder(own_v: np.ndarray, psi: float, t_cpa: float, t_m: float, cross: float, si: float, miss: float,
+                   side: float, dchi: float, w_deg: float | None, *,
+                   min_closing_speed_mps: float = 0.0) -> tuple[dict[str, Any], float] | None:
+    """An intruder's document entry (local frame: the UAV starts at the origin with velocity ``own_v``) built
+    backward from its closest point of approach; no random draws.
+
+    Args:
+        own_v: the UAV's velocity (m/s), along ``psi``.
+        psi: the UAV's course (rad).
+        t_cpa: the time of the closest point of approach (s).
+        t_m: the time of the intruder's manoeuvre (s); ignored when ``dchi`` is 0 (no manoeuvre).
+        cross: the signed crossing angle at the CPA, intruder course minus UAV course (rad).
+        si: the intruder's speed (m/s).
+        miss: the miss distance at the CPA (m).
+        side: +1 or -1, the side of the relative velocity the intruder passes on.
+        dchi: the signed course change of the manoeuvre (rad); 0: no manoeuvre, a constant-velocity track.
+        w_deg: the signed turn rate (deg/s) of a constant-rate turn; None: an instantaneous course change.
+        min_closing_speed_mps: the least relative speed at the CPA admitted.
+
+    Returns:
+        ``(entry, closing_speed_mps)``, or None when the closing speed is below ``min_closing_speed_mps``.
+    """
+    v_cpa = si * _unit(psi + cross)          # intruder velocity at the CPA
+    vr = v_cpa - own_v
+    closing = float(np.hypot(*vr))
+    if closing < min_closing_speed_mps:
+        return None
+    n_hat = np.array([-vr[1], vr[0]]) / closing
+    own_cpa = t_cpa * own_v
+    p_cpa = own_cpa + side * miss * n_hat
+
+    # backward from the CPA: the intruder's course before the manoeuvre, and its manoeuvres
+    v_pre = _rot(v_cpa, -dchi) if (w_deg is None or dchi == 0.0) else None
+    if w_deg is not None and dchi != 0.0:
+        w = math.radians(w_deg)
+        t_turn = abs(dchi / w)              # duration of the turn
+        t_end_turn = t_m + t_turn
+        # heading at the CPA = heading before + w * (min(t_cpa, t_end_turn) - t_m)
+        v_pre = _rot(v_cpa, -w * (min(t_cpa, t_end_turn) - t_m))
+        mans: list[dict[str, Any]] = [{"at_s": t_m, TURN_RATE_KEY: w_deg}]
+        v_after = _rot(v_pre, dchi)
+        mans.append({"at_s": t_end_turn, "velocity_mps": v_after.tolist()})
+    else:
+        mans = [{"at_s": t_m, "velocity_mps": v_cpa.tolist()}] if dchi != 0.0 else []
+    # the displacement from t = 0 to t_cpa of a track starting at the origin, then shift it onto p_cpa
+    disp, _ = intruder_track([0.0, 0.0], v_pre, mans, t_cpa)
+    p0 = p_cpa - disp
+    intr = {"position_m": p0.tolist(), "velocity_mps": v_pre.tolist(), "maneuvers": mans}
+    return intr, closing
 
 
 def _draw(p: EncounterParams, rng: np.random.Generator) -> tuple[dict[str, Any], dict[str, Any]] | None:
@@ -324,32 +377,11 @@ def _draw(p: EncounterParams, rng: np.random.Generator) -> tuple[dict[str, Any],
     w_deg = _uniform(rng, p.turn_rate_deg_s) * math.copysign(1.0, dchi) if p.turns else None
     after = _uniform(rng, p.after_cpa_s)
 
-    v_cpa = si * _unit(psi + cross)          # intruder velocity at the CPA
-    vr = v_cpa - own_v
-    closing = float(np.hypot(*vr))
-    if closing < p.min_closing_speed_mps:
+    built = build_intruder(own_v, psi, t_cpa, t_m, cross, si, miss, side, dchi, w_deg,
+                           min_closing_speed_mps=p.min_closing_speed_mps)
+    if built is None:
         return None
-    n_hat = np.array([-vr[1], vr[0]]) / closing
-    own_cpa = t_cpa * own_v
-    p_cpa = own_cpa + side * miss * n_hat
-
-    # backward from the CPA: the intruder's course before the manoeuvre, and its manoeuvres
-    v_pre = _rot(v_cpa, -dchi) if not p.turns else None
-    if p.turns:
-        w = math.radians(w_deg)
-        t_turn = abs(dchi / w)              # duration of the turn
-        t_end_turn = t_m + t_turn
-        # heading at the CPA = heading before + w * (min(t_cpa, t_end_turn) - t_m)
-        v_pre = _rot(v_cpa, -w * (min(t_cpa, t_end_turn) - t_m))
-        mans: list[dict[str, Any]] = [{"at_s": t_m, TURN_RATE_KEY: w_deg}]
-        v_after = _rot(v_pre, dchi)
-        mans.append({"at_s": t_end_turn, "velocity_mps": v_after.tolist()})
-    else:
-        mans = [{"at_s": t_m, "velocity_mps": v_cpa.tolist()}]
-    # the displacement from t = 0 to t_cpa of a track starting at the origin, then shift it onto p_cpa
-    disp, _ = intruder_track([0.0, 0.0], v_pre, mans, t_cpa)
-    p0 = p_cpa - disp
-    intr = {"position_m": p0.tolist(), "velocity_mps": v_pre.tolist(), "maneuvers": mans}
+    intr, closing = built
     geo = {"psi": psi, "t_cpa": t_cpa, "t_m": t_m, "lead": lead, "miss": miss, "cross": cross, "dchi": dchi,
            "w_deg": w_deg, "si": si, "closing": closing, "after": after, "own_v": own_v, "intr": intr}
     return intr, geo
@@ -503,8 +535,8 @@ def generate(params: EncounterParams, seed: int, k: int) -> Encounter:
                 continue
         best = math.nan
         if p.require_avoidable:
-            best = _hard_turn_best_sep(p, start, own_v, {**intr, "position_m": intr["position_m"]},
-                                       t_m + p.reaction_s, min(t_straight, geo["t_cpa"] + 20.0))
+            best = hard_turn_best_sep(p.reference_max_roll_deg, start, own_v, intr, t_m + p.reaction_s,
+                                      min(t_straight, geo["t_cpa"] + 20.0))
             if best < r_safe:
                 reject("unavoidable")
                 continue

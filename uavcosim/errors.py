@@ -26,6 +26,7 @@ __all__ = [
     "PlantSetupError",
     "UsageError",
     "PlannerInputError",
+    "CampaignError",
     "RunFailure",
     "PlantDiverged",
     "ControllerError",
@@ -69,6 +70,11 @@ class PlannerInputError(InputError):
 class EncounterError(InputError):
     """Encounter parameters that admit no encounter (a miss distance above the safety distance, no admissible
     draw)."""
+
+
+class CampaignError(InputError):
+    """A campaign file is invalid, or an output directory holds another campaign's results; the message names the
+    field."""
 
 
 class RunFailure(UavcosimError, RuntimeError):

@@ -36,7 +36,7 @@ from types import MappingProxyType
 from typing import Any
 
 from uavcosim.airframe import G_MPS2
-from uavcosim.errors import ScenarioError
+from uavcosim.errors import InputError, ScenarioError
 
 __all__ = [
     "ScenarioError",
@@ -165,14 +165,15 @@ def _clip(text: str, n: int = 200) -> str:
     return text if len(text) <= n else f"{text[:n // 2]}...({len(text)} characters)"
 
 
-def _error(source: str, problems: list[tuple[str, str]]) -> ScenarioError:
-    """One :class:`ScenarioError` for all ``problems`` (``(key_path, message)``) of ``source``: the message is
-    ``"<source>: <key>: <message>; ..."``; ``source`` and ``problems`` are kept as attributes."""
+def _error(source: str, problems: list[tuple[str, str]], cls: type[InputError] = ScenarioError) -> Any:
+    """One ``cls`` error (a :class:`ScenarioError` by default) for all ``problems`` (``(key_path, message)``) of
+    ``source``: the message is ``"<source>: <key>: <message>; ..."``; ``source`` and ``problems`` are kept as
+    attributes."""
     problems = list(problems)
     text = "; ".join(f"{k}: {m}" if k else m for k, m in problems[:MAX_PROBLEMS_SHOWN])
     if len(problems) > MAX_PROBLEMS_SHOWN:
         text += f"; and {len(problems) - MAX_PROBLEMS_SHOWN} more problems"
-    err = ScenarioError(f"{_clip(str(source))}: {text}")
+    err = cls(f"{_clip(str(source))}: {text}")
     err.source = source
     err.problems = problems
     return err
@@ -606,6 +607,9 @@ class PlannerSpec:
                                            rule=f"> 0 and <= {MAX_DETECTION_RANGE_M:g}",
                                            doc="an intruder is known to the planner only while it is within "
                                                "this distance of the UAV; omitted: unlimited")
+    avoid_intruders: bool = spec(True, convert=_bool,
+                                 doc="false: the planner ignores the intruders (they still fly and are logged): "
+                                     "the avoidance-off arm of a campaign's risk ratio")
 
 
 @dataclass(frozen=True, slots=True)

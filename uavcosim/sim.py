@@ -623,7 +623,8 @@ class ClosedLoop:
 
     def known_intruders(self, meas: Measured, intr_pos: np.ndarray) -> np.ndarray:
         """The intruders the planner knows of: those within ``planner.detection_range_m`` of the measured position
-        (all of them when the range is unlimited). The true tracks are logged whatever the range.
+        (all of them when the range is unlimited; none with ``planner.avoid_intruders = false``). The true tracks
+        are logged whatever the range.
 
         Args:
             meas: this tick's measurement.
@@ -632,6 +633,8 @@ class ClosedLoop:
         Returns:
             (K,) bool.
         """
+        if not self.sc.planner.avoid_intruders:
+            return np.zeros(len(intr_pos), dtype=bool)
         rng = self.sc.planner.detection_range_m
         if rng is None:
             return np.ones(len(intr_pos), dtype=bool)
