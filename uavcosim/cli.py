@@ -294,6 +294,12 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         if not 1 <= args.n <= c.campaign.n:
             raise UsageError(f"-n {args.n}: must be in 1..{c.campaign.n} (campaign.n)")
         c = dataclasses.replace(c, campaign=dataclasses.replace(c.campaign, n=args.n))
+    if args.model is not None:
+        from uavcosim.campaign import parse_campaign
+
+        doc = c.document()
+        doc.setdefault("scenario", {}).setdefault("planner", {})["model"] = args.model
+        c = parse_campaign(doc, source=c.source)
     if args.export is not None:
         if not 0 <= args.export < c.campaign.n:
             raise UsageError(f"--export {args.export}: must be in 0..{c.campaign.n - 1}")
@@ -489,6 +495,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                            "and exit")
     cp.add_argument("--only", type=int, nargs="+", metavar="K", help="fly only these encounters")
     cp.add_argument("-n", type=int, metavar="N", help="fly only the first N encounters (campaign.n = N)")
+    cp.add_argument("--model", choices=planner_models(), help="planner.model of every encounter (a different "
+                                                             "campaign: give it its own --out)")
     cp.add_argument("--no-plots", action="store_true")
     cp.add_argument("--figure-format", choices=("png", "svg", "pdf"), default="png")
     cp.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,

@@ -24,7 +24,8 @@ from uavcosim.campaign.report import TIMING_KEYS, aggregate
 from uavcosim.campaign.spec import Campaign, load_campaign, parse_campaign
 
 __all__ = ["Campaign", "EncounterDraw", "RunStats", "load_campaign", "parse_campaign", "draw_encounter",
-           "encounter_scenarios", "run", "export_encounter", "dump_campaign", "read_records", "aggregate", "TIMING_KEYS", "JSONL"]
+           "encounter_scenarios", "run", "export_encounter", "dump_campaign", "read_records", "aggregate",
+           "TIMING_KEYS", "JSONL"]
 
 
 def _write_atomic(path: Path, text: str) -> None:

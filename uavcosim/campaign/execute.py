@@ -205,12 +205,32 @@ def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
         p.join(timeout=10)
 
 
+def _reachable(address: str) -> None:
+    """A ``tcp://host:port`` scheduler that refuses connections is a usage error at once (the Dask client would
+    retry until its timeout)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    u = urlsplit(address if "://" in address else f"tcp://{address}")
+    if u.scheme != "tcp" or u.hostname is None:
+        return   # tls://, inproc:// ...: left to the client
+    try:
+        port = u.port or 8786
+    except ValueError:
+        raise UsageError(f"--dask {address}: not a scheduler address (tcp://host:port)") from None
+    try:
+        socket.create_connection((u.hostname, port), timeout=5.0).close()
+    except OSError as e:
+        raise UsageError(f"--dask {address}: cannot connect to the scheduler: {e.strerror or e}") from None
+
+
 def _dask(address: str) -> Callable[[Campaign, list[int], RunStats], Iterator[dict[str, Any]]]:
     def run(c: Campaign, todo: list[int], stats: RunStats) -> Iterator[dict[str, Any]]:
         try:
             from dask.distributed import Client, as_completed
         except ImportError:
             raise UsageError("--dask needs dask.distributed: pip install 'uavcosim[cluster]'") from None
+        _reachable(address)
         try:
             client = Client(address, timeout="20s")
         except (OSError, TimeoutError, ValueError) as e:

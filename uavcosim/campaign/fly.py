@@ -58,7 +58,7 @@ def arm_metrics(result: Any, doc: dict[str, Any], nmac_m: float) -> dict[str, An
     m = flight_metrics(doc, ch, nmac_m=nmac_m)
     xy = np.column_stack([ch["x_m"], ch["y_m"]])
     path_m = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
-    t_ref, l_ref = straight_reference(doc)
+    t_ref, l_ref = straight_reference(result.scenario)
     reached = s.outcome == "reached_target"
     return {
         "outcome": s.outcome,

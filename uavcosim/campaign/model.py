@@ -307,35 +307,33 @@ def encounter_scenarios(c: Campaign, k: int) -> tuple[Any, Any | None, Encounter
     return on, off, d
 
 
-def straight_reference(doc: dict[str, Any]) -> tuple[float, float]:
+def straight_reference(sc: Any) -> tuple[float, float]:
     """The unobstructed straight flight to the target: its time (s) and path length (m), to capture.
 
     A static target: the straight line from the start, less the capture radius. A moving target: the collision
-    course at the UAV's speed (the target is placed on it), to the capture radius.
+    course at the UAV's speed (the campaign's targets are placed on it), to the capture radius.
 
     Args:
-        doc: the encounter's scenario document.
+        sc: the :class:`~uavcosim.scenario.Scenario`.
 
     Returns:
         ``(time_s, length_m)``.
     """
-    u = doc["uav"]
-    v = float(u["speed_mps"])
-    s0 = np.asarray(u["position_m"], dtype=float)
-    t0 = np.asarray(doc["target"]["position_m"], dtype=float)
-    vt = np.asarray(doc["target"].get("velocity_mps", [0.0, 0.0]), dtype=float)
-    cap = float(doc["target"].get("capture_radius_m", 30.0))
-    # |t0 + vt t - s0| = v t + cap  -> the first t >= 0 where the UAV, flying the collision course, is within cap
-    d = t0 - s0
+    v = sc.uav.speed_mps
+    d = np.asarray(sc.target.position_m, dtype=float) - np.asarray(sc.uav.position_m, dtype=float)
+    vt = np.asarray(sc.target.velocity_mps, dtype=float)
+    cap = sc.target.capture_radius_m
+    # the first t >= 0 with |d + vt t| = v t + cap: the UAV, on the collision course, is within cap of the target
     a = float(vt @ vt) - v * v
     b = 2.0 * float(d @ vt) - 2.0 * v * cap
     cc = float(d @ d) - cap * cap
+    if cc <= 0.0:
+        return 0.0, 0.0
     if abs(a) < 1e-12:
-        t = -cc / b if b != 0.0 else 0.0
+        t = -cc / b if b < 0.0 else math.inf
     else:
-        disc = max(b * b - 4.0 * a * cc, 0.0)
-        roots = [(-b - math.sqrt(disc)) / (2.0 * a), (-b + math.sqrt(disc)) / (2.0 * a)]
+        disc = b * b - 4.0 * a * cc
+        roots = [] if disc < 0.0 else [(-b - math.sqrt(disc)) / (2.0 * a), (-b + math.sqrt(disc)) / (2.0 * a)]
         pos = [r for r in roots if r >= 0.0]
-        t = min(pos) if pos else 0.0
-    t = max(t, 0.0)
+        t = min(pos) if pos else math.inf
     return t, v * t

@@ -82,7 +82,7 @@ def plot_campaign(doc: dict[str, Any], records: list[dict[str, Any]], out: str |
     rows = [("loss of separation", doc["loss_of_separation_rate"], (doc.get("avoidance_off") or {}).get(
         "loss_of_separation_rate")), ("NMAC", doc["nmac_rate"], (doc.get("avoidance_off") or {}).get("nmac_rate")),
             ("reached", doc["reached_rate"], (doc.get("avoidance_off") or {}).get("reached_rate"))]
-    for i, (label, on_r, off_r) in enumerate(rows):
+    for i, (_, on_r, off_r) in enumerate(rows):
         for dx, r, col, arm in ((-0.15, on_r, "tab:blue", "on"), (0.15, off_r, "tab:gray", "off")):
             if r and r["estimate"] is not None:
                 ax1.errorbar(i + dx, r["estimate"], yerr=[[r["estimate"] - r["low"]], [r["high"] - r["estimate"]]],
@@ -92,7 +92,7 @@ def plot_campaign(doc: dict[str, Any], records: list[dict[str, Any]], out: str |
     ax1.set_ylim(-0.02, 1.02)
     ax1.grid(alpha=0.3)
     ax1.legend(fontsize=8)
-    for i, (label, key) in enumerate((("NMAC", "risk_ratio"), ("loss of separation",
+    for i, (_, key) in enumerate((("NMAC", "risk_ratio"), ("loss of separation",
                                                                  "risk_ratio_loss_of_separation"))):
         rr = doc.get(key)
         if rr and rr["estimate"] is not None:

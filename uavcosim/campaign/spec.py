@@ -94,7 +94,8 @@ def _plant_kind(v: Any, key: str, pr: _Problems) -> str | None:
 class CampaignSection:
     """``[campaign]``: what to run."""
 
-    n: int = spec(convert=_int, lo=1, hi=MAX_ENCOUNTERS, doc="number of encounters (k = 0 .. n-1)")
+    n: int = spec(convert=_int, lo=1, hi=MAX_ENCOUNTERS, rule=f"in [1, {MAX_ENCOUNTERS:_}]".replace("_", ","),
+                  doc="number of encounters (k = 0 .. n-1)")
     seed: int = spec(1, convert=_int, lo=0, hi=SEED_LIMIT, hi_open=True, rule=">= 0 and < 2**63",
                      doc="base seed: encounter k draws from numpy.random.default_rng([seed, k]) alone")
     name: str = spec("campaign", convert=_text(MAX_NAME_CHARS), doc="name; a file's default is its stem")
@@ -182,7 +183,11 @@ def _scenario_table(v: Any, key: str, pr: _Problems) -> dict[str, Any] | None:
             pr.add(f"{key}.{name}", f"not a section a campaign sets (allowed: {', '.join(SCENARIO_SECTIONS)}; the "
                                     f"geometry is drawn by [encounter])")
             continue
-        _convert_table(cls, table, f"{key}.{name}", pr)
+        obj = _convert_table(cls, table, f"{key}.{name}", pr)
+        if obj is not None:   # the section's own bounds, as a scenario checks them
+            bounds = _Problems()
+            _check_section(obj, f"{key}.{name}", _Problems(), bounds)
+            pr.items += bounds.items
     return json.loads(json.dumps(v)) if len(pr.items) == n else None
 
 
@@ -294,7 +299,7 @@ def parse_campaign(doc: dict[str, Any], source: str = "<campaign>") -> Campaign:
             _cross_checks(c, pr)
     if pr.items or c is None:
         raise _error(source, pr.items or [("", "incomplete campaign")], CampaignError)
-    from uavcosim.campaign.model import encounter_scenarios   # checks that encounter 0 is a valid scenario
+    from uavcosim.campaign.model import encounter_scenarios  # checks that encounter 0 is a valid scenario
 
     encounter_scenarios(c, 0)
     return c
