@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 from tests.conftest import ROOT
-from uavcosim.campaign import TIMING_KEYS, Campaign, draw_encounter, encounter_scenarios, export_encounter, \
-    load_campaign, parse_campaign, read_records, run
+from uavcosim.campaign import TIMING_KEYS, Campaign, aggregate, draw_encounter, encounter_scenarios, \
+    export_encounter, load_campaign, parse_campaign, read_records, run
 from uavcosim.campaign.fly import arm_metrics, fly_encounter
 from uavcosim.campaign.model import straight_reference
 from uavcosim.encounters import cv_prediction, intruder_track
@@ -191,17 +191,19 @@ def _head_on(offset_m: float) -> dict:
     """The UAV flies +x at 30 m/s toward a target 1500 m away; an intruder comes the other way at 30 m/s on a
     line ``offset_m`` to the side, so that the straight-flying UAV passes it at ``offset_m``."""
     return {"name": "head_on", "duration_s": 70.0, "seed": 1, "grid": {"size": [60, 40]},
-            "uav": {"position_m": [90.0, 600.0], "heading_deg": 0.0},
-            "target": {"position_m": [1590.0, 600.0]},
-            "intruders": [{"position_m": [1590.0, 600.0 + offset_m], "velocity_mps": [-30.0, 0.0]}],
+            "uav": {"position_m": [105.0, 615.0], "heading_deg": 0.0},   # on a cell centre: the lattice flies it
+            "target": {"position_m": [1605.0, 615.0]},
+            "intruders": [{"position_m": [1605.0, 615.0 + offset_m], "velocity_mps": [-30.0, 0.0]}],
             "noise": {"enabled": False}}
 
 
-@pytest.mark.parametrize(("offset_m", "avoid", "nmac", "lost"), [(0.0, False, True, True), (400.0, False, False, False),
+@pytest.mark.parametrize(("offset_m", "avoid", "nmac", "lost"), [(0.0, False, True, True), (40.0, False, False, True),
+                                                                 (400.0, False, False, False),
                                                                  (0.0, True, False, False)])
 def test_metrics_of_encounters_with_known_answers(offset_m, avoid, nmac, lost):
-    """An unavoided head-on is an NMAC and a loss of separation; a pass 400 m to the side is neither; the same
-    head-on with avoidance on keeps the safety distance."""
+    """An unavoided head-on is an NMAC and a loss of separation; a pass 40 m to the side loses separation (50 m)
+    without an NMAC (30 m); 400 m to the side is neither; the same head-on with avoidance on keeps the safety
+    distance."""
     from uavcosim import simulate
 
     doc = _head_on(offset_m)
@@ -212,10 +214,69 @@ def test_metrics_of_encounters_with_known_answers(offset_m, avoid, nmac, lost):
     assert m["reached"] and not m["incursion"]
     if not avoid:
         # flown (nearly) straight: the time overhead over the straight flight is small
-        assert m["min_sep_m"] == pytest.approx(offset_m, abs=25.0)
+        assert m["min_sep_m"] == pytest.approx(offset_m, abs=8.0)
         assert abs(m["time_overhead_s"]) < 3.0 and abs(m["path_overhead_m"]) < 90.0
     else:
         assert m["min_sep_m"] >= 50.0 and m["time_overhead_s"] > 0.0
+
+
+def _record(k: int, on: tuple[bool, bool], off: tuple[bool, bool], status: str = "ok") -> dict:
+    """A synthetic record: (lost_separation, nmac) of each arm."""
+    def arm(flags):
+        return {"lost_separation": flags[0], "nmac": flags[1], "incursion": False, "reached": True,
+                "min_sep_m": 20.0 if flags[1] else 40.0 if flags[0] else 80.0, "time_overhead_s": 1.0 * k,
+                "path_overhead_m": 30.0 * k, "max_roll_deg": 20.0, "max_aileron_deg": 2.0, "max_rudder_deg": 5.0,
+                "roll_reversals": 0, "planner_failures": 0, "fallback_s": 0.0}
+    return {"k": k, "status": status, "reason": "" if status == "ok" else "boom", "geometry": {},
+            "on": arm(on) if status == "ok" else None, "off": arm(off) if status == "ok" else None,
+            "timing": {"on": {"mean_replan_ms": 2.0, "max_replan_ms": 9.0}, "total_s": 1.0}}
+
+
+def test_the_aggregate_counts_rates_and_pairs_from_the_records():
+    """Known counts: 10 encounters, 1 failed; with avoidance 1 NMAC and 2 losses of separation, without 6 and 8.
+    The risk ratio is (on events) / (off events) over the pairs, with on and off in that order."""
+    from uavcosim.campaign.stats import risk_ratio_paired
+
+    c = _tiny()
+    c = parse_campaign({**copy.deepcopy(TINY), "campaign": {**TINY["campaign"], "n": 10}})
+    on = [(True, True), (True, False)] + [(False, False)] * 7
+    off = [(True, True)] * 6 + [(True, False)] * 2 + [(False, False)]
+    recs = [_record(k, a, b) for k, (a, b) in enumerate(zip(on, off, strict=True))] + [_record(9, (0, 0), (0, 0),
+                                                                                               "error")]
+    doc = aggregate(c, list(reversed(recs)))
+    assert (doc["n"], doc["ok"], doc["n_failed"], doc["complete"]) == (10, 9, 1, True)
+    assert (doc["nmac_rate"]["k"], doc["nmac_rate"]["n"]) == (1, 9)
+    assert (doc["loss_of_separation_rate"]["k"], doc["avoidance_off"]["loss_of_separation_rate"]["k"]) == (2, 8)
+    assert doc["risk_ratio"]["estimate"] == pytest.approx(1 / 6)
+    assert doc["risk_ratio_loss_of_separation"]["estimate"] == pytest.approx(2 / 8)
+    expect = risk_ratio_paired([a[1] for a in on], [b[1] for b in off])
+    assert (doc["risk_ratio"]["low"], doc["risk_ratio"]["high"]) == (expect.low, expect.high)
+    assert doc["overhead"]["time_s"]["max"] == 8.0 and doc["failed"] == [{"k": 9, "reason": "boom"}]
+
+
+def test_a_torn_last_line_is_repaired_and_another_campaign_refused(tmp_path):
+    from uavcosim.campaign.execute import _Appender, _header
+
+    c = _tiny()
+    f = tmp_path / "encounters.jsonl"
+    f.write_text(json.dumps(_header(c)) + "\n" + json.dumps(_record(0, (0, 0), (1, 1))) + "\n")
+    with f.open("ab") as fh:
+        fh.write(b'{"k": 1, "status": "o')
+    assert [r["k"] for r in read_records(f, c)] == [0]
+    assert f.read_bytes().endswith(b'"o')              # read-only: left as it was
+    assert [r["k"] for r in read_records(f, c, repair=True)] == [0]
+    assert f.read_bytes().endswith(b"}\n")
+    app = _Appender(f)
+    app.append(_record(1, (0, 0), (0, 0)))
+    app.close()
+    assert [r["k"] for r in read_records(f, c)] == [0, 1]
+    other = parse_campaign({**copy.deepcopy(TINY), "campaign": {**TINY["campaign"], "seed": 5}})
+    with pytest.raises(CampaignError, match="another campaign"):
+        read_records(f, other)
+    lines = f.read_text().splitlines()
+    f.write_text("\n".join([lines[0], "{not json", lines[1]]) + "\n")
+    with pytest.raises(CampaignError, match="line 2 is not JSON"):
+        read_records(f, c)
 
 
 # --------------------------------------------------------------------------- execution
@@ -365,3 +426,14 @@ def test_fly_encounter_reports_a_draw_that_cannot_be_made():
     c = dataclasses.replace(c, encounter=dataclasses.replace(c.encounter, max_draws=1, bearing_deg=(10.0, 10.0001)))
     rec = fly_encounter(c, 0)
     assert rec["status"] == "error" and "no admissible draw" in rec["reason"] and rec["on"] is None
+
+
+def test_docs_campaigns_lists_every_campaign_key():
+    import dataclasses
+
+    from uavcosim.campaign.spec import CampaignSection, EncounterModel
+
+    text = (ROOT / "docs" / "campaigns.md").read_text()
+    missing = [f"{s}.{f.name}" for s, cls in (("campaign", CampaignSection), ("encounter", EncounterModel))
+               for f in dataclasses.fields(cls) if f"`{s}.{f.name}`" not in text]
+    assert not missing, missing

@@ -20,7 +20,10 @@ PUBLIC_MODULES = ("uavcosim", "uavcosim.sim", "uavcosim.plants", "uavcosim.plant
                   "uavcosim.compare", "uavcosim.errors", "uavcosim.resources",
                   "uavcosim.jitcache", "uavcosim.io.export", "uavcosim.io.plots", "uavcosim.io.atomic",
                   "uavcosim.io.run_record", "uavcosim.io.scenario_toml", "uavcosim.io.results",
-                  "uavcosim.io.plan_output", "uavcosim.claims", "uavcosim.planner.references")
+                  "uavcosim.io.plan_output", "uavcosim.claims", "uavcosim.planner.references",
+                  "uavcosim.campaign", "uavcosim.campaign.spec", "uavcosim.campaign.model", "uavcosim.campaign.fly",
+                  "uavcosim.campaign.execute", "uavcosim.campaign.report", "uavcosim.campaign.stats",
+                  "uavcosim.campaign.plots")
 PROTOCOL_METHODS = {"reset", "step", "close", "model_terms", "plan", "review", "emit", "start", "command"}
 
 

@@ -63,6 +63,27 @@ class Mutation:
 
 
 MUTATIONS: tuple[Mutation, ...] = (
+    # --- campaigns (issue 13)
+    Mutation("campaign-risk-ratio-arms-swapped", "uavcosim/campaign/report.py",
+             "the risk ratio divides the avoidance-off rate by the avoidance-on rate",
+             'doc["risk_ratio"] = _ratio([r["on"]["nmac"] for r in paired], [r["off"]["nmac"] for r in paired])',
+             'doc["risk_ratio"] = _ratio([r["off"]["nmac"] for r in paired], [r["on"]["nmac"] for r in paired])',
+             ("tests/test_campaign.py::test_the_aggregate_counts_rates_and_pairs_from_the_records",)),
+    Mutation("campaign-nmac-at-the-safety-distance", "uavcosim/campaign/fly.py",
+             "an NMAC is counted at the safety distance instead of campaign.nmac_m",
+             "    m = flight_metrics(doc, ch, nmac_m=nmac_m)",
+             '    m = flight_metrics(doc, ch, nmac_m=float(doc.get("planner", {}).get("safety_distance_m", 50.0)))',
+             ("tests/test_campaign.py::test_metrics_of_encounters_with_known_answers",)),
+    Mutation("campaign-surprise-not-checked", "uavcosim/campaign/model.py",
+             "a manoeuvring intruder may already be in conflict before its manoeuvre",
+             '        if g["maneuver"] and e.surprise:',
+             '        if g["maneuver"] and e.surprise and False:',
+             ("tests/test_campaign.py::test_every_encounter_keeps_the_model_guarantees",)),
+    Mutation("campaign-torn-line-kept", "uavcosim/campaign/execute.py",
+             "a torn last line of encounters.jsonl is not removed before appending",
+             "            fh.truncate(end)",
+             "            pass",
+             ("tests/test_campaign.py::test_a_torn_last_line_is_repaired_and_another_campaign_refused",)),
     Mutation("swallowed-interrupt-ignored", "uavcosim/sim.py",
              "a SIGINT whose KeyboardInterrupt Python swallowed (a weakref callback) no longer ends the run",
              "                stop.check()   # a signal whose KeyboardInterrupt",

@@ -335,6 +335,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from uavcosim.bench.planner import run_planner_bench
 
         run_planner_bench(args.out, quick=args.quick)
+    elif args.what == "campaign":
+        from uavcosim.bench.campaign import run_campaign_bench
+
+        run_campaign_bench(args.out, quick=args.quick)
     else:
         from uavcosim.bench.loop import run_loop_bench
 
@@ -467,8 +471,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override planner.model: the kinematic MDP (default) or the paper's grid MDP")
     c.set_defaults(func=cmd_compare)
 
-    b = sub.add_parser("bench", help="benchmarks: planner solvers, or the closed loop against bare JSBSim")
-    b.add_argument("what", choices=["planner", "loop"])
+    b = sub.add_parser("bench", help="benchmarks: planner solvers, the closed loop against bare JSBSim, campaign "
+                                     "throughput")
+    b.add_argument("what", choices=["planner", "loop", "campaign"])
     b.add_argument("--out", type=_out_dir, required=True, help="JSON file for the rows")
     b.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
     b.set_defaults(func=cmd_bench)

@@ -267,7 +267,8 @@ def _dask(address: str) -> Callable[[Campaign, list[int], RunStats], Iterator[di
 
 
 def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None, dask: str | None = None,
-                 progress: bool | None = None, only: list[int] | None = None) -> tuple[list[dict[str, Any]], RunStats]:
+                 progress: bool | None = None, only: list[int] | None = None,
+                 pool: bool = False) -> tuple[list[dict[str, Any]], RunStats]:
     """Fly every encounter of ``c`` not yet recorded in ``out/encounters.jsonl``, appending each record as it
     finishes.
 
@@ -278,6 +279,7 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None, da
         dask: a Dask scheduler address (``tcp://host:8786``) to run on instead of the local pool.
         progress: show a progress bar on stderr (default: when stderr is a terminal).
         only: fly only these indices (each < ``c.campaign.n``), for a partial rerun.
+        pool: use a process pool even for one worker (the benchmark compares 1 and 2 processes alike).
 
     Returns:
         ``(records, stats)``: every record of the campaign in ``encounters.jsonl`` (sorted by k), and how the run
@@ -314,8 +316,9 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None, da
         w = workers or max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
                            or 1)
         w = min(w, max(1, len(todo)))
-        stats = RunStats("in-process" if w == 1 else "process-pool", w)
-        execute = _in_process if w == 1 else _pool
+        in_process = w == 1 and not pool
+        stats = RunStats("in-process" if in_process else "process-pool", w)
+        execute = _in_process if in_process else _pool
     stats.done_before = len(done & set(wanted))
     bar = _Bar(len(wanted), stats.done_before, sys.stderr.isatty() if progress is None else progress)
     t0 = time.perf_counter()

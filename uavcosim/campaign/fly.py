@@ -89,7 +89,7 @@ def _fly(sc: Any, doc: dict[str, Any], plant: str, nmac_m: float) -> tuple[dict[
     res = simulate(sc, plant=plant, progress=False)
     s = res.summary
     timing = {"wall_s": time.perf_counter() - t0, "mean_replan_ms": _finite(s.mean_replan_ms),
-              "max_replan_ms": _finite(s.max_replan_ms)}
+              "max_replan_ms": _finite(s.max_replan_ms), "breakdown_s": dict(s.wall_time_breakdown_s)}
     return arm_metrics(res, doc, nmac_m), timing
 
 

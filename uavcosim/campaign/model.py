@@ -62,7 +62,11 @@ class EncounterDraw:
     geometry: dict[str, Any]
 
     def avoidance_off(self) -> dict[str, Any]:
-        """The same encounter with the intruders ignored by the planner (``planner.avoid_intruders = false``)."""
+        """The same encounter with the intruders ignored by the planner.
+
+        Returns:
+            A new scenario document: ``planner.avoid_intruders = false``, the name suffixed ``_off``.
+        """
         doc = copy.deepcopy(self.document)
         doc["name"] = f"{doc['name']}_off"
         doc["planner"]["avoid_intruders"] = False

@@ -167,7 +167,7 @@ class EncounterModel:
     duration_factor: float = spec(1.5, convert=_float, lo=1.0, hi=10.0,
                                   doc="duration_s = factor x the straight-line time + duration_extra_s")
     duration_extra_s: float = spec(60.0, convert=_float, lo=0.0, hi=3600.0, doc="see duration_factor")
-    max_draws: int = spec(2000, convert=_int, lo=1, hi=1_000_000,
+    max_draws: int = spec(2000, convert=_int, lo=1, hi=1_000_000, rule="in [1, 1,000,000]",
                           doc="draws of one encounter before the campaign is refused as inadmissible")
 
 
@@ -202,15 +202,27 @@ class Campaign:
     source: str = spec("<campaign>", convert=_text(4096, printable=False), in_file=False, doc="the file read")
 
     def planner(self) -> PlannerSpec:
-        """The planner settings every encounter flies with (the scenario's defaults where the file is silent)."""
+        """The planner settings every encounter flies with.
+
+        Returns:
+            The :class:`~uavcosim.scenario.PlannerSpec`: ``[scenario.planner]``, the scenario's defaults elsewhere.
+        """
         return PlannerSpec(**_section_values(PlannerSpec, (self.scenario or {}).get("planner", {})))
 
     def controller(self) -> ControllerSpec:
-        """The controller settings every encounter flies with."""
+        """The controller settings every encounter flies with.
+
+        Returns:
+            The :class:`~uavcosim.scenario.ControllerSpec`: ``[scenario.controller]``, the defaults elsewhere.
+        """
         return ControllerSpec(**_section_values(ControllerSpec, (self.scenario or {}).get("controller", {})))
 
     def document(self) -> dict[str, Any]:
-        """The campaign as a plain TOML-ready document (``source`` left out)."""
+        """The campaign as a plain document.
+
+        Returns:
+            The TOML-ready dict of every field (``source`` left out); :func:`parse_campaign` reads it back.
+        """
         out: dict[str, Any] = {"campaign": _plain(dataclasses.asdict(self.campaign)),
                                "encounter": _plain(dataclasses.asdict(self.encounter))}
         if self.scenario:
@@ -220,7 +232,11 @@ class Campaign:
     def digest(self) -> str:
         """SHA-256 of the canonical document: two campaigns with the same digest draw and fly the same
         encounter k for every k (``n``, ``name`` and ``description`` are not part of it: a campaign extended to
-        more encounters resumes into the same directory)."""
+        more encounters resumes into the same directory).
+
+        Returns:
+            64 hexadecimal digits.
+        """
         doc = self.document()
         doc["campaign"] = {k: v for k, v in doc["campaign"].items() if k not in ("n", "name", "description")}
         return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
