@@ -12,14 +12,22 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tests.conftest import ROOT
-from uavcosim.campaign import TIMING_KEYS, Campaign, aggregate, draw_encounter, encounter_scenarios, \
-    export_encounter, load_campaign, parse_campaign, read_records, run
+from uavcosim.campaign import (
+    TIMING_KEYS,
+    Campaign,
+    aggregate,
+    draw_encounter,
+    encounter_scenarios,
+    load_campaign,
+    parse_campaign,
+    read_records,
+    run,
+)
 from uavcosim.campaign.fly import arm_metrics, fly_encounter
 from uavcosim.campaign.model import straight_reference
 from uavcosim.encounters import cv_prediction, intruder_track
@@ -237,7 +245,6 @@ def test_the_aggregate_counts_rates_and_pairs_from_the_records():
     The risk ratio is (on events) / (off events) over the pairs, with on and off in that order."""
     from uavcosim.campaign.stats import risk_ratio_paired
 
-    c = _tiny()
     c = parse_campaign({**copy.deepcopy(TINY), "campaign": {**TINY["campaign"], "n": 10}})
     on = [(True, True), (True, False)] + [(False, False)] * 7
     off = [(True, True)] * 6 + [(True, False)] * 2 + [(False, False)]
