@@ -49,6 +49,54 @@ def test_primitives_fly_at_or_above_the_minimum_radius(speed_mps, roll_deg, cell
                 assert np.array_equal(side, np.array([-step[1], step[0]]) * (1 if p.b == 1 else -1))
 
 
+def _turn_primitive_by_exhaustive_search(h0, sigma, cell_m, r_min_m, window=40):
+    """The turn search as first written: every candidate end cell solved with ``np.linalg.solve``, in order."""
+    dpsi = math.pi / 4.0
+    psi0 = h0 * dpsi
+    u0 = np.array([math.cos(psi0), math.sin(psi0)])
+    u1 = np.array([math.cos(psi0 + sigma * dpsi), math.sin(psi0 + sigma * dpsi)])
+    psi1 = psi0 + sigma * dpsi
+    a = sigma * np.array([math.sin(psi1) - math.sin(psi0), -math.cos(psi1) + math.cos(psi0)])
+    best = None
+    for di in range(-window, window + 1):
+        for dj in range(-window, window + 1):
+            d = np.array([di, dj], dtype=float) * cell_m
+            for straight_first, u in ((True, u0), (False, u1)):
+                m = np.column_stack([u, a])
+                if abs(np.linalg.det(m)) < 1e-12:
+                    continue
+                s, r = np.linalg.solve(m, d)
+                if s < -1e-9 or r < r_min_m - 1e-9:
+                    continue
+                s = max(float(s), 0.0)
+                key = (round(s + float(r) * dpsi, 9), not straight_first)
+                if best is None or key < best[0]:
+                    best = (key, (di, dj, s, float(r), straight_first))
+    return best[1]
+
+
+@pytest.mark.parametrize(("cell_m", "r_min_m"), [(30.0, 193.0), (30.0, 55.0), (12.5, 80.0), (55.0, 300.0)])
+def test_the_vectorised_turn_search_decides_as_the_exhaustive_one(cell_m, r_min_m):
+    """The turn search solves every candidate at once to shortlist the shortest, then decides among the shortlist
+    as the exhaustive search does: the same end cell, straight length and radius, to the bit."""
+    from uavcosim.planner.primitives import turn_primitive
+
+    for h0 in range(8):
+        for sigma in (1, -1):
+            assert turn_primitive(h0, sigma, cell_m, r_min_m) == _turn_primitive_by_exhaustive_search(
+                h0, sigma, cell_m, r_min_m)
+
+
+def test_primitive_sets_are_shared_and_read_only():
+    r = min_turn_radius_m(30.0, math.radians(25.0))
+    a, b = build_primitives(30.0, 30.0, 1.0, r), build_primitives(30, 30.0, 1, r)
+    assert a is b
+    with pytest.raises(ValueError, match="read-only"):
+        a.di[0, 0] = 7
+    with pytest.raises(ValueError, match="read-only"):
+        a.prims[0][0].samples_m[0, 0] = 1.0
+
+
 def test_diagonal_steps_take_their_true_time():
     ps = build_primitives(30.0, 30.0, 1.0, min_turn_radius_m(30.0, math.radians(25.0)))
     assert ps.duration_layers[0, 2] == pytest.approx(1.0)               # axis step: 30 m in 1 s

@@ -25,6 +25,7 @@ arc+straight curve with R >= R_min and the shortest length (:func:`turn_primitiv
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -105,9 +106,28 @@ def turn_primitive(h0: int, sigma: int, cell_m: float, r_min_m: float, window: i
     psi1 = psi0 + sigma * dpsi
     u0, u1 = _heading_vec(psi0), _heading_vec(psi1)
     a = _arc_unit(psi0, sigma, dpsi)
+    # Every candidate solved at once (Cramer's rule) to find the shortest length; the few within 1e-6 m of it are
+    # then solved one by one in the search order below, which decides exactly as a search over all of them.
+    cells = np.arange(-window, window + 1)
+    di_all, dj_all = np.repeat(cells, cells.size), np.tile(cells, cells.size)
+    dx, dy = di_all * cell_m, dj_all * cell_m
+    lengths = []
+    for u in (u0, u1):
+        det = u[0] * a[1] - a[0] * u[1]
+        if abs(det) < 1e-12:
+            lengths.append(np.full(di_all.size, np.inf))
+            continue
+        s_all, r_all = (dx * a[1] - a[0] * dy) / det, (u[0] * dy - dx * u[1]) / det
+        ok = (s_all >= -1e-9) & (r_all >= r_min_m - 1e-9)
+        lengths.append(np.where(ok, np.maximum(s_all, 0.0) + r_all * dpsi, np.inf))
+    both = np.column_stack(lengths)   # [candidate, straight_first True / False]
+    shortest = float(np.min(both))
+    near = {(int(di_all[i]), int(dj_all[i])) for i in np.flatnonzero(np.any(both <= shortest + 1e-6, axis=1))}
     best = None
     for di in range(-window, window + 1):
         for dj in range(-window, window + 1):
+            if (di, dj) not in near:
+                continue
             d = np.array([di, dj], dtype=float) * cell_m
             for straight_first, u in ((True, u0), (False, u1)):
                 m = np.column_stack([u, a])
@@ -246,12 +266,26 @@ def build_primitives(cell_m: float, speed_mps: float, step_s: float, r_min_m: fl
     """The primitive set for a grid of ``cell_m`` (m), flown at ``speed_mps`` (m/s), layers of ``step_s`` (s),
     turning on radii of at least ``r_min_m`` (m).
 
+    A pure function of its arguments, and the most expensive part of building a kinematic planner (seconds: the
+    turn search solves a 2 x 2 system for every candidate end cell): the sets are kept (the last
+    :data:`PRIMITIVE_CACHE_SIZE`), so that every planner of the same geometry in a process (a campaign's thousands
+    of encounters) shares one. Its arrays are read-only.
+
     Raises:
         ValueError: a non-positive or non-finite argument, or no turn primitive fits (see :func:`turn_primitive`).
     """
     for name, v in (("cell_m", cell_m), ("speed_mps", speed_mps), ("step_s", step_s), ("r_min_m", r_min_m)):
         if not (math.isfinite(v) and v > 0):
             raise ValueError(f"build_primitives: {name} must be finite and > 0, got {v!r}")
+    return _build_primitives(float(cell_m), float(speed_mps), float(step_s), float(r_min_m))
+
+
+PRIMITIVE_CACHE_SIZE = 16
+"""Primitive sets kept per process (one per distinct cell size, speed, step and turn radius)."""
+
+
+@functools.lru_cache(maxsize=PRIMITIVE_CACHE_SIZE)
+def _build_primitives(cell_m: float, speed_mps: float, step_s: float, r_min_m: float) -> PrimitiveSet:
     rows = []
     for h0 in range(N_HEADINGS):
         row = []
@@ -296,7 +330,7 @@ def build_primitives(cell_m: float, speed_mps: float, step_s: float, r_min_m: fl
     lens = np.array([len(s) for s in sweeps], dtype=np.int64).reshape(H, B)
     starts = np.concatenate([[0], np.cumsum(lens.ravel())[:-1]]).astype(np.int64).reshape(H, B)
     cat = np.concatenate(sweeps, axis=0)
-    return PrimitiveSet(prims=tuple(rows), cell_m=float(cell_m), step_s=float(step_s), speed_mps=float(speed_mps),
+    out = PrimitiveSet(prims=tuple(rows), cell_m=float(cell_m), step_s=float(step_s), speed_mps=float(speed_mps),
                         r_min_m=float(r_min_m), di=di, dj=dj, h1=h1, duration_layers=dur, floor_layers=fl,
                         frac=frac, sweep_di=np.ascontiguousarray(cat[:, 0]),
                         sweep_dj=np.ascontiguousarray(cat[:, 1]), sweep_dl=np.ascontiguousarray(cat[:, 2]),
@@ -304,3 +338,7 @@ def build_primitives(cell_m: float, speed_mps: float, step_s: float, r_min_m: fl
                         lat_i=np.array([[-_LATTICE[h][1], _LATTICE[h][1]] for h in range(H)], dtype=np.int64),
                         lat_j=np.array([[_LATTICE[h][0], -_LATTICE[h][0]] for h in range(H)], dtype=np.int64),
                         tie_order=np.array(TIE_ORDER, dtype=np.int64))
+    for v in [*vars(out).values(), *(getattr(q, f) for r in rows for q in r for f in vars(q))]:
+        if isinstance(v, np.ndarray):
+            v.flags.writeable = False   # shared by every planner of this geometry (the cache)
+    return out
