@@ -365,7 +365,7 @@ def test_a_killed_campaign_resumes_to_the_same_result(serial, tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
-    assert "Traceback" not in err, err
+    assert "Traceback" not in err and "run the same command again to resume" in err, err
     before = read_records(jsonl)
     assert 1 <= len(before) < 3
     with jsonl.open("ab") as fh:

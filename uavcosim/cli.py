@@ -506,7 +506,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--figure-format", choices=("png", "svg", "pdf"), default="png")
     cp.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                     help="a progress bar on stderr (default: when stderr is a terminal)")
-    cp.set_defaults(func=cmd_campaign)
+    cp.set_defaults(func=cmd_campaign, interrupted="interrupted: every finished encounter is in "
+                                                    "encounters.jsonl; run the same command again to resume")
     return p
 
 
@@ -551,7 +552,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         _err(e)
         code = EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        _err("interrupted (outputs are written as one set: the directory holds the previous set or the new one)")
+        _err(getattr(args, "interrupted", None) or "interrupted (outputs are written as one set: the directory holds "
+                                                   "the previous set or the new one)")
         code = 130
     finally:
         restore_logging()

@@ -323,14 +323,16 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None, da
     bar = _Bar(len(wanted), stats.done_before, sys.stderr.isatty() if progress is None else progress)
     t0 = time.perf_counter()
     app = _Appender(path)
+    results = execute(c, todo, stats) if todo else iter(())
     try:
-        if todo:
-            for rec in execute(c, todo, stats):
-                app.append(rec)
-                stop.check()   # a Ctrl-C Python swallowed: stop here, with this record kept
-                stats.flown += 1
-                bar.tick()
+        for rec in results:
+            app.append(rec)
+            stats.flown += 1
+            bar.tick()
+            stop.check()   # a Ctrl-C Python swallowed: stop here, with this record kept
     finally:
+        if hasattr(results, "close"):
+            results.close()   # an interrupted executor stops its pool or its Dask client now
         app.close()
         bar.close()
         stats.wall_s = time.perf_counter() - t0
