@@ -313,3 +313,20 @@ def test_planner_tail_solves_equal_full_solves_over_a_replan_sequence():
         tails.append(a._tail.last_tail_layer)
     assert min(tails) < max(tails) < T or max(tails) == T
     assert np.any(np.diff(tails) < 0) and np.any(np.diff(tails) > 0)
+
+
+def test_the_kept_shortest_time_field_is_the_fresh_one_and_follows_the_world():
+    """The cost-to-go terminal value keeps its Dijkstra fields: a repeat gives the fresh answer, and a changed
+    static world, target or axis time is solved again (a stale field would route through a new block)."""
+    from uavcosim.planner import kinematic as kin
+
+    free = np.ones((30, 20), dtype=bool)
+    free[10:12, 0:15] = False
+    fresh = kin._dijkstra(free.copy(), 25, 5, 1.0)
+    assert np.array_equal(kin._shortest_times(free, 25, 5, 1.0), fresh)
+    assert np.array_equal(kin._shortest_times(free, 25, 5, 1.0), fresh)
+    free[10:12, 15:19] = False   # the wall now reaches y = 19: the way round is longer
+    again = kin._shortest_times(free, 25, 5, 1.0)
+    assert np.array_equal(again, kin._dijkstra(free.copy(), 25, 5, 1.0)) and again[0, 5] > fresh[0, 5]
+    assert np.array_equal(kin._shortest_times(free, 24, 5, 1.0), kin._dijkstra(free.copy(), 24, 5, 1.0))
+    assert np.array_equal(kin._shortest_times(free, 25, 5, 1.5), kin._dijkstra(free.copy(), 25, 5, 1.5))

@@ -28,6 +28,8 @@ never runs ahead of the flight.
 
 from __future__ import annotations
 
+import collections
+import hashlib
 import heapq
 import math
 import time
@@ -137,9 +139,30 @@ def kinematic_terminal_values(kind: TerminalValue, static: np.ndarray, target_ij
         d = np.hypot(np.arange(nx)[:, None] - ti, np.arange(ny)[None, :] - tj) * axis_layers
         return reward_target * discount**d
     if kind is TerminalValue.COST_TO_GO:
-        d = _dijkstra(np.ascontiguousarray(~np.asarray(static, dtype=bool)), ti, tj, float(axis_layers))
+        d = _shortest_times(np.ascontiguousarray(~np.asarray(static, dtype=bool)), ti, tj, float(axis_layers))
         return np.where(np.isfinite(d), reward_target * discount ** np.where(np.isfinite(d), d, 0.0), 0.0)
     raise ValueError(f"unknown terminal value {kind!r}")
+
+
+_SHORTEST: collections.OrderedDict[tuple, np.ndarray] = collections.OrderedDict()
+SHORTEST_CACHE_SIZE = 8
+"""Shortest-time fields kept: a replan with the same static world and target cell (most of them) reuses one."""
+
+
+def _shortest_times(free: np.ndarray, ti: int, tj: int, axis: float) -> np.ndarray:
+    """:func:`_dijkstra`, kept for the last :data:`SHORTEST_CACHE_SIZE` (free cells, target, axis time): a pure
+    function, and the largest part of a re-solve after the backward induction. Read-only."""
+    key = (hashlib.blake2b(free.tobytes(), digest_size=16).digest(), free.shape, ti, tj, axis)
+    hit = _SHORTEST.get(key)
+    if hit is not None:
+        _SHORTEST.move_to_end(key)
+        return hit
+    d = _dijkstra(free, ti, tj, axis)
+    d.flags.writeable = False
+    _SHORTEST[key] = d
+    while len(_SHORTEST) > SHORTEST_CACHE_SIZE:
+        _SHORTEST.popitem(last=False)
+    return d
 
 
 def _dijkstra(free: np.ndarray, ti: int, tj: int, axis: float) -> np.ndarray:
