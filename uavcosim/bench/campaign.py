@@ -2,7 +2,8 @@
 from one worker process to two, where an encounter's time goes, and the loop's cost over bare JSBSim.
 
 Everything is measured in one run, on the same encounters (the first ``n`` of ``campaign_smoke``, each flown with
-avoidance on and off): a local pool of 1 process, then of 2, for each plant. The rates include the pool's start
+avoidance on and off): a local pool of 1 process, then of 2, twice interleaved (the best rate of each), for each
+plant. The rates include the pool's start
 (spawning the processes, importing, loading the compiled kernels), as a user's campaign pays it; the per-encounter
 breakdown comes from the loop's own wall-time accounting. Targets are reported beside the measurements, never
 asserted in tests: the machines are shared and noisy.
@@ -51,12 +52,16 @@ def run_campaign_bench(out_json: str | Path, quick: bool = False) -> dict[str, A
     from uavcosim.sim import simulate
 
     base = load_campaign(SHIPPED_SCENARIO_DIR / "campaigns" / "campaign_smoke.toml")
-    n = 2 if quick else 8
+    n = 2 if quick else 20
     rows: list[dict[str, Any]] = []
     for plant in ("simplified", "jsbsim"):
         c = dataclasses.replace(base, campaign=dataclasses.replace(base.campaign, n=n, plant=plant))
-        r1, w1, recs = _rate(c, 1)
-        r2, w2, _ = _rate(c, 2)
+        ones, twos = [], []
+        for _ in range(1 if quick else 2):   # interleaved, best of each: the machine's noise hits both alike
+            ones.append(_rate(c, 1))
+            twos.append(_rate(c, 2))
+        r1, w1, recs = max(ones, key=lambda x: x[0])
+        r2, w2, _ = max(twos, key=lambda x: x[0])
         parts: dict[str, float] = {}
         sim_s = 0.0
         for rec in recs:
