@@ -336,11 +336,20 @@ def test_results_are_identical_on_a_dask_local_cluster(serial, tmp_path):
     assert a == b
 
 
+@pytest.mark.parametrize("workers", ["0", "-3", "100000"])
+def test_a_bad_worker_count_is_a_usage_error(tmp_path, workers):
+    r = _cli("campaign", "campaign_smoke", "--out", str(tmp_path / "o"), "--workers", workers, "-n", "1")
+    assert r.returncode == 2 and "--workers must be in 1.." in r.stderr and len(r.stderr.strip().splitlines()) == 1, \
+        r.stderr
+    assert not (tmp_path / "o").exists()
+
+
 def test_an_unreachable_dask_scheduler_is_a_usage_error(tmp_path):
     pytest.importorskip("distributed")
     r = _cli("campaign", str(CAMPAIGN_DIR / "campaign_smoke.toml"), "--out", str(tmp_path / "o"), "--dask",
              "tcp://127.0.0.1:9", "-n", "1")
     assert r.returncode == 2 and "cannot connect" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_killed_campaign_resumes_to_the_same_result(serial, tmp_path):

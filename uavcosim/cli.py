@@ -308,8 +308,6 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         for p in export_encounter(c, args.export, args.out):
             _say(f"wrote {p}")
         return EXIT_OK
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers {args.workers}: must be >= 1")
     if args.workers is not None and args.dask:
         raise UsageError("--workers and --dask: the Dask cluster has its own workers; give one of them")
     doc = run(c, args.out, workers=args.workers, dask=args.dask, progress=args.progress, plots=not args.no_plots,

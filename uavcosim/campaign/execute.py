@@ -34,6 +34,8 @@ from uavcosim.errors import CampaignError, UsageError
 __all__ = ["run_campaign", "read_records", "RunStats", "JSONL"]
 
 JSONL = "encounters.jsonl"
+MAX_WORKERS_PER_CPU = 4
+"""The most local worker processes per usable CPU (more only thrash: an encounter is CPU-bound)."""
 MAX_ATTEMPTS = 2
 """An encounter whose worker process dies is tried this many times before it is recorded as failed."""
 
@@ -293,15 +295,19 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None, da
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / JSONL
     n = c.campaign.n
-    if workers is not None and workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {workers}")
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if workers is not None and not 1 <= workers <= max(MAX_WORKERS_PER_CPU * cpus, 8):
+        raise UsageError(f"--workers must be in 1..{max(MAX_WORKERS_PER_CPU * cpus, 8)} ({MAX_WORKERS_PER_CPU} per "
+                         f"usable CPU: each worker is a process with its own planner and plant), got {workers}")
     if only is not None:
         bad = [k for k in only if not 0 <= k < n]
         if bad:
             raise UsageError(f"encounter indices must be in 0..{n - 1}, got {bad[:5]}")
+    if dask is not None:
+        _reachable(dask)   # before anything is written: bad input writes nothing
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / JSONL
     done: set[int] = set()
     if path.exists():
         done = {r["k"] for r in read_records(path, c, repair=True)}
@@ -313,8 +319,7 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None, da
         stats = RunStats("dask", 0)
         execute = _dask(dask)
     else:
-        w = workers or max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-                           or 1)
+        w = workers or cpus
         w = min(w, max(1, len(todo)))
         in_process = w == 1 and not pool
         stats = RunStats("in-process" if in_process else "process-pool", w)
