@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import socket
 
@@ -87,3 +88,134 @@ def test_quaternion_is_the_zyx_rotation(angles):
 def test_bad_url_is_value_error():
     with pytest.raises(ValueError, match="MAVLink URL"):
         MavlinkShim("tcp:127.0.0.1:1")  # nothing listens: connection refused
+
+
+# --------------------------------------------------------------------------- the link: what may be opened
+
+
+def _cli_run(tmp_path, *extra, timeout=120):
+    import os
+    import subprocess
+    import sys
+
+    sc = tmp_path / "short.toml"
+    if not sc.exists():
+        sc.write_text(open("uavcosim/scenarios/case1_static.toml").read().replace("duration_s = 160.0",
+                                                                                 "duration_s = 2.0"))
+    return subprocess.run([sys.executable, "-m", "uavcosim", "run", str(sc), "--plant", "simplified", "--out",
+                           str(tmp_path / "o"), "--no-plots", "--quiet", *extra], capture_output=True, text=True,
+                          timeout=timeout, env=dict(os.environ, MPLBACKEND="Agg"))
+
+
+def test_every_refused_link_is_exit_2_one_line_and_touches_no_file(tmp_path):
+    """A file path (which pymavlink would truncate into a log), a path with /bin/ (which it would run), a new .tlog
+    path (which it would take for a serial port), other schemes, bad ports, a missing device, a remote host
+    without --mavlink-allow-remote and the wildcard address: each is refused before anything is opened."""
+    victim = tmp_path / "victim.toml"
+    victim.write_text("name = 'precious'\n")
+    (tmp_path / "bin").mkdir()
+    marker = tmp_path / "ran"
+    evil = tmp_path / "bin" / "evil"
+    evil.write_text(f"#!/bin/sh\ntouch {marker}\n")
+    evil.chmod(0o755)
+    refused = [str(victim), str(evil), str(tmp_path / "new.tlog"), "file:" + str(victim), "http://127.0.0.1:80",
+               "udpout:127.0.0.1:0", "udpout:127.0.0.1:99999", "udpout:127.0.0.1", "tcp:localhost:x",
+               "udpout:203.0.113.7:14550", "udpin:0.0.0.0:14550", "tcpin:[::]:5760", "/dev/no-such-tty",
+               "/dev/../etc/passwd", "COM0", ""]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    for url in refused:
+        r = _cli_run(tmp_path, "--mavlink", url)
+        assert r.returncode == 2, (url, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1 and "--mavlink" in r.stderr, (url, r.stderr)
+    assert victim.read_text() == "name = 'precious'\n"
+    assert not marker.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == before + [] or \
+        sorted(p.name for p in tmp_path.iterdir()) == sorted(before + ["short.toml"])
+
+
+def test_check_link_admits_the_documented_forms():
+    from uavcosim.errors import UsageError
+    from uavcosim.mavlink.transport import check_link
+
+    for url in ("udpout:127.0.0.1:14550", "udpin:127.0.0.1:14550", "udp:localhost:14550", "tcp:127.0.0.1:5760",
+                "tcpin:[::1]:5760", "udpout:127.8.9.10:1", "COM3", "COM12,57600", "/dev/null"):
+        assert check_link(url).url == url
+    link = check_link("udpout:203.0.113.7:14550", allow_remote=True)
+    assert (link.kind, link.host, link.port) == ("udpout", "203.0.113.7", 14550)
+    assert check_link("udpin:0.0.0.0:14550", allow_remote=True).kind == "udpin"
+    with pytest.raises(UsageError, match="--mavlink-allow-remote"):
+        check_link("udpout:203.0.113.7:14550")
+
+
+def test_frames_are_mavlink2_whatever_pymavlinks_default(monkeypatch):
+    """pymavlink picks MAVLink 1 unless MAVLINK20 is set when it is imported: the shim packs with the v20 dialect
+    itself, so every datagram starts with the MAVLink 2 magic 0xFD."""
+    monkeypatch.delenv("MAVLINK20", raising=False)
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(5)
+    with MavlinkShim(f"udpout:127.0.0.1:{rx.getsockname()[1]}", MavlinkFormat.RC_OVERRIDE) as shim:
+        for k in range(3):
+            shim.send(dataclasses.replace(SP, t_s=k * 1.0))
+        frames = [rx.recvfrom(4096)[0] for _ in range(6)]   # 3 heartbeats (1 s apart) and 3 overrides
+    rx.close()
+    assert all(f[0] == 0xFD for f in frames), [hex(f[0]) for f in frames]
+    assert (shim.sent, shim.dropped) == (6, 0)
+
+
+def test_with_no_peer_the_run_completes_and_counts_what_was_dropped(tmp_path):
+    """udpin with nobody connected: nowhere to send, every frame dropped, the run completes; udpout to a closed
+    loopback port: refused (ICMP) and counted. sent + dropped is every frame: 100 commands and 2 heartbeats."""
+    for scheme in ("udpin", "udpout"):
+        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        probe.bind(("127.0.0.1", 0))
+        url = f"{scheme}:127.0.0.1:{probe.getsockname()[1]}"
+        probe.close()   # a free port: nobody listens or sends there
+        r = _cli_run(tmp_path, "--mavlink", url, "--speed", "4")
+        assert r.returncode == 1, r.stderr   # 2 s: a timeout, outputs written
+        s = __import__("json").loads((tmp_path / "o" / "summary.json").read_text())
+        assert s["mavlink_sent"] + s["mavlink_dropped"] == 102, s
+        assert s["mavlink_dropped"] >= (102 if url.startswith("udpin") else 1), s
+
+
+def test_a_mavlink_run_is_paced_to_the_wall_clock_times_speed(tmp_path):
+    """With --mavlink the loop is paced to wall-clock time x --speed: 2 s of commands at --speed 2 take about a
+    second to arrive, at about one per 10 ms."""
+    import time as _time
+
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(0.2)
+    port = rx.getsockname()[1]
+    import subprocess
+    import sys
+
+    sc = tmp_path / "short.toml"
+    sc.write_text(open("uavcosim/scenarios/case1_static.toml").read().replace("duration_s = 160.0",
+                                                                             "duration_s = 2.0"))
+    proc = subprocess.Popen([sys.executable, "-m", "uavcosim", "run", str(sc), "--plant", "simplified", "--out",
+                             str(tmp_path / "o"), "--no-plots", "--quiet", "--mavlink", f"udpout:127.0.0.1:{port}",
+                             "--mavlink-format", "actuators", "--speed", "2"])
+    parser, got = mav.MAVLink(None), []
+    deadline = _time.monotonic() + 120
+    while _time.monotonic() < deadline and (proc.poll() is None or got == [] or len(got) < 100):
+        try:
+            data, _ = rx.recvfrom(4096)
+        except TimeoutError:
+            if proc.poll() is not None:
+                break
+            continue
+        now = _time.monotonic()
+        for m in parser.parse_buffer(data) or []:
+            if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET":
+                got.append((m.time_usec * 1e-6, now))
+    proc.wait(timeout=60)
+    rx.close()
+    assert len(got) == 100
+    # unpaced, the 100 commands go out within a few milliseconds; paced at --speed 2 they span about 1 s (the first
+    # may come late, after the first plan, and the loop then catches up: a loaded machine only shortens the span
+    # by that delay)
+    span = got[-1][1] - got[0][1]
+    gaps = sorted(b[1] - a[1] for a, b in zip(got, got[1:], strict=False))
+    assert span >= 0.5 * (got[-1][0] - got[0][0]) / 2.0, span
+    assert gaps[len(gaps) // 2] >= 0.5 * 0.02 / 2.0, gaps[len(gaps) // 2]   # median gap: half the 10 ms period

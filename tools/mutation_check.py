@@ -63,6 +63,17 @@ class Mutation:
 
 
 MUTATIONS: tuple[Mutation, ...] = (
+    # --- the MAVLink link (issue 12)
+    Mutation("mavlink-any-url-opened", "uavcosim/mavlink/shim.py",
+             "the MAVLink URL is handed to pymavlink unchecked (a file path is truncated, a /bin/ path run)",
+             "        self.link = check_link(url, allow_remote=allow_remote)",
+             "        self.link = check_link('udpout:127.0.0.1:1', allow_remote=True).__class__(url, 'any')",
+             ("tests/test_mavlink.py::test_every_refused_link_is_exit_2_one_line_and_touches_no_file",)),
+    Mutation("mavlink-v1-frames", "uavcosim/mavlink/shim.py",
+             "frames are packed by pymavlink's default dialect (MAVLink 1 unless MAVLINK20 is set)",
+             "        self._mav = mav2.MAVLink(self, srcSystem=source_system, srcComponent=source_component)",
+             "        self._mav = mavutil.mavlink.MAVLink(self, srcSystem=source_system, srcComponent=source_component)",
+             ("tests/test_mavlink.py::test_frames_are_mavlink2_whatever_pymavlinks_default",)),
     # --- campaigns (issue 13)
     Mutation("campaign-risk-ratio-arms-swapped", "uavcosim/campaign/report.py",
              "the risk ratio divides the avoidance-off rate by the avoidance-on rate",

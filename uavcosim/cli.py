@@ -211,12 +211,19 @@ def cmd_run(args: argparse.Namespace) -> int:
         spec.refuse_others(options)   # --plant simplified --flightgear: a usage error, before anything flies
     except InputError as e:
         raise UsageError(str(e)) from None
+    if args.speed is not None:
+        if not (args.realtime or args.mavlink is not None or fg is not None):
+            raise UsageError("--speed paces a run: give it with --mavlink or --realtime")
+        if not (0.0 < args.speed <= 1000.0):   # nan fails both comparisons
+            raise UsageError(f"--speed {args.speed:g}: must be in (0, 1000] simulated seconds per wall second")
     shim = None
-    if args.mavlink:
+    if args.mavlink is not None:
         from uavcosim.mavlink import MavlinkShim
 
         try:
-            shim = MavlinkShim(args.mavlink, args.mavlink_format)
+            shim = MavlinkShim(args.mavlink, args.mavlink_format, allow_remote=args.mavlink_allow_remote)
+        except UsageError:
+            raise
         except ValueError as e:
             raise UsageError(f"--mavlink: {e}") from None
     if not args.quiet:
@@ -224,7 +231,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         result = simulate(sc, plant=args.plant, plant_options=spec.options_for(options), mavlink=shim,
                           progress=None if args.quiet else sys.stderr.isatty(),
-                          realtime=args.realtime or fg is not None)
+                          realtime=args.realtime or fg is not None or shim is not None,
+                          speed=1.0 if args.speed is None else args.speed)
     finally:
         if shim is not None:
             shim.close()
@@ -453,7 +461,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "implies --realtime")
     r.add_argument("--realtime", action="store_true", help="pace the run to the wall clock (for SITL, live views)")
     r.add_argument("--mavlink", metavar="URL",
-                   help="also stream the commands over MAVLink, e.g. udpout:127.0.0.1:14550")
+                   help="also stream the commands over MAVLink 2, paced to the wall clock x --speed: udpin:, udpout:, "
+                        "udp:, tcp:, tcpin:HOST:PORT or a serial device (/dev/..., COM<n>); loopback only unless "
+                        "--mavlink-allow-remote")
+    r.add_argument("--mavlink-allow-remote", action="store_true",
+                   help="admit a --mavlink host that is not a loopback address")
+    r.add_argument("--speed", type=float, default=None, metavar="X",
+                   help="with --mavlink or --realtime: simulated seconds per wall-clock second (default 1)")
     r.add_argument("--mavlink-format", choices=["attitude", "actuators", "rc-override"], default="attitude",
                    help="SET_ATTITUDE_TARGET, SET_ACTUATOR_CONTROL_TARGET or RC_CHANNELS_OVERRIDE")
     _add_planner_flags(r)

@@ -27,6 +27,7 @@ outputs are complete in every case.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import sys
 import time
@@ -211,6 +212,15 @@ class MavlinkOutput:
                           if isinstance(cmd, Command) else (0.0, 0.0, 0.0, 0.0))
         self.shim.send(Setpoint(t_s, da, dr, de, th, lim.max_aileron_rad, lim.max_rudder_rad, _MAX_ELEVATOR_RAD,
                                 ref.roll_rad, ref.yaw_rad))
+
+    def summary_fields(self) -> dict[str, int]:
+        """The summary's ``mavlink_sent`` and ``mavlink_dropped``: frames that went out, and that could not.
+
+        Returns:
+            The two counts.
+        """
+        return {"mavlink_sent": int(getattr(self.shim, "sent", 0)), "mavlink_dropped": int(getattr(self.shim,
+                                                                                                  "dropped", 0))}
 
 
 Terminate = Callable[[float, VehicleState], "bool | str"]
@@ -401,6 +411,7 @@ class ClosedLoop:
         replan: False plans once at t = 0 from the scenario's nominal start (not the plant's reported state) and
             tracks that one reference to the end (the plant comparison: both plants fly the same reference).
         realtime: pace the loop to the wall clock (a live FlightGear view, SITL): simulated time never runs ahead.
+        speed: with ``realtime``, simulated seconds per wall-clock second (``--speed``; 1: real time).
         progress: show a progress bar on stderr (None: when stderr is a terminal).
 
     Raises:
@@ -412,11 +423,13 @@ class ClosedLoop:
                  controller: Controller | None = None, noise: SensorNoise | None = None,
                  outputs: Sequence[Output] = (), terminate: Terminate | None = None,
                  plant_options: dict[str, Any] | None = None, replan: bool = True, realtime: bool = False,
-                 progress: bool | None = None):
+                 progress: bool | None = None, speed: float = 1.0):
         self.sc = sc
         self.dt = 1.0 / sc.controller.rate_hz
         self.n_ticks = int(round(sc.duration_s * sc.controller.rate_hz))
-        self.replan, self.realtime = replan, realtime
+        if not (math.isfinite(speed) and speed > 0.0):
+            raise SetupError(f"speed must be a positive number (simulated seconds per wall-clock second), got {speed}")
+        self.replan, self.realtime, self.speed = replan, realtime, float(speed)
         self._plant_arg, self._plant_options = plant, dict(plant_options or {})
         if isinstance(plant, str):
             from uavcosim.plants.registry import plant_spec
@@ -704,13 +717,13 @@ class ClosedLoop:
             self.log.wall["plant"] += time.perf_counter() - self._t_commanded
 
     def pace(self, t: float) -> None:
-        """With ``realtime``, sleep until the wall clock catches up with simulated time.
+        """With ``realtime``, sleep until the wall clock catches up with simulated time / ``speed``.
 
         Args:
             t: the time (s) of the tick just flown.
         """
         if self.realtime:
-            ahead = (t + self.dt) - (time.perf_counter() - self.t_loop0)
+            ahead = (t + self.dt) / self.speed - (time.perf_counter() - self.t_loop0)
             if ahead > 0.0:
                 time.sleep(ahead)
 
@@ -744,12 +757,17 @@ class ClosedLoop:
         flags = np.array(log.flag_rows, dtype=bool).reshape(-1, 2)
         summary = summarise(sc, ch, self.outcome, self.reason, self.t_reached, self.plant_name, self.aircraft,
                             log.replan_ms, log.wall, wall_s, self.failures, self.n_intr, flags)
+        extra: dict[str, Any] = {}
+        for out in self.outputs:   # an output's own counters (the MAVLink link's sent and dropped frames)
+            extra.update(getattr(out, "summary_fields", dict)())
+        if extra:
+            summary = dataclasses.replace(summary, **extra)
         return SimResult(summary=summary, channels=ch, scenario=sc, plans=tuple(log.plans), run_info=self.run_info)
 
 
 def simulate(sc: Scenario, plant: str = "jsbsim", *, flightgear: str | None = None, progress: bool | None = None,
              plant_factory: Callable[[Scenario], Plant] | None = None, replan: bool = True, mavlink: Any | None = None,
-             realtime: bool = False, planner: str | ReplanningPlanner | None = None,
+             realtime: bool = False, speed: float = 1.0, planner: str | ReplanningPlanner | None = None,
              terminate: Terminate | None = None, plant_options: dict[str, Any] | None = None) -> SimResult:
     """Fly ``sc`` in closed loop on ``plant``: the one-call API over :class:`ClosedLoop`.
 
@@ -762,6 +780,7 @@ def simulate(sc: Scenario, plant: str = "jsbsim", *, flightgear: str | None = No
         replan: False plans once at t = 0 from the scenario's nominal start and tracks that reference to the end.
         mavlink: a :class:`~uavcosim.mavlink.MavlinkShim` that receives every tick's commands.
         realtime: pace the loop to the wall clock.
+        speed: with ``realtime``, simulated seconds per wall-clock second.
         planner: a registered planner model name or a planner (None: ``sc.planner.model``).
         terminate: a user end condition ``terminate(t_s, state) -> bool | str``.
         plant_options: options for the registered plant's factory (``{"aircraft_dirs": [...]}``; ``flightgear``
@@ -779,6 +798,6 @@ def simulate(sc: Scenario, plant: str = "jsbsim", *, flightgear: str | None = No
                       planner=planner, outputs=outputs, terminate=terminate,
                       plant_options={**(plant_options or {}), **({"flightgear": flightgear} if flightgear else {})},
                       replan=replan,
-                      realtime=realtime, progress=progress)
+                      realtime=realtime, progress=progress, speed=speed)
     return loop.run()
 

@@ -15,15 +15,17 @@ positive roll channel; the project's positive rudder is the book's (nose left, `
 yaw channel gets its negative; elevator positive trailing-edge down (nose down) maps to a negative pitch
 channel (stick back = nose up = positive). Deflections are normalised by their limits.
 
-Messages are built with pymavlink's MAVLink 2 ``common`` dialect and sent through
-``pymavlink.mavutil.mavlink_connection`` (``udpout:HOST:PORT``, ``tcp:HOST:PORT``, a serial device, or a
-``.tlog`` file path), with a ``HEARTBEAT`` once a second so autopilots keep the link.
+Messages are packed as MAVLink 2 frames by pymavlink's ``v20`` ``common`` dialect and sent through the link
+``pymavlink.mavutil.mavlink_connection`` opens for an admitted URL (:mod:`uavcosim.mavlink.transport`: UDP or TCP on
+loopback unless allowed otherwise, or a serial device; never a file), with a ``HEARTBEAT`` once a second of
+simulated time so autopilots keep the link. ``sent`` and ``dropped`` count the frames (heartbeats included).
 """
 
 from __future__ import annotations
 
 import enum
 import math
+import socket
 from dataclasses import dataclass
 
 __all__ = ["MavlinkFormat", "MavlinkShim", "Setpoint", "normalised_controls", "pwm"]
@@ -80,23 +82,76 @@ def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, f
 
 
 class MavlinkShim:
-    """Streams :class:`Setpoint` s to ``url`` in ``fmt``; use as a context manager."""
+    """Streams :class:`Setpoint` s to ``url`` in ``fmt``; use as a context manager.
+
+    The URL is admitted by :func:`~uavcosim.mavlink.transport.check_link` first (network URLs and serial devices
+    only, loopback unless ``allow_remote``). Frames are MAVLink 2 whatever pymavlink's default dialect: messages are
+    packed by the ``v20`` ``common`` dialect. UDP sends never block the loop: the socket is non-blocking, and a
+    message that cannot go out (no peer yet, a refused port, a full buffer) is counted in ``dropped``.
+
+    Args:
+        url: the link (``udpout:127.0.0.1:14550``).
+        fmt: the message format.
+        target_system: the autopilot's system id.
+        target_component: the autopilot's component id.
+        source_system: our (GCS) system id.
+        source_component: our component id.
+        allow_remote: admit a non-loopback host.
+
+    Raises:
+        UsageError: the URL is refused (:func:`~uavcosim.mavlink.transport.check_link`).
+        ValueError: pymavlink cannot open it.
+    """
 
     def __init__(self, url: str, fmt: MavlinkFormat | str = MavlinkFormat.ATTITUDE, *, target_system: int = 1,
-                 target_component: int = 1, source_system: int = 255, source_component: int = 190):
+                 target_component: int = 1, source_system: int = 255, source_component: int = 190,
+                 allow_remote: bool = False):
         from pymavlink import mavutil
+        from pymavlink.dialects.v20 import common as mav2
 
+        from uavcosim.mavlink.transport import check_link
+
+        self.link = check_link(url, allow_remote=allow_remote)
         self.fmt = MavlinkFormat(fmt)
         self.url = url
         self.target = (target_system, target_component)
+        self.sent = 0
+        self.dropped = 0
         try:
-            self._conn = mavutil.mavlink_connection(url, source_system=source_system,
-                                                    source_component=source_component, write=True)
+            self._conn = mavutil.mavlink_connection(self.link.url, source_system=source_system,
+                                                    source_component=source_component)
         except Exception as e:  # pymavlink raises many kinds for a bad URL
             raise ValueError(f"MAVLink URL {url!r}: cannot open ({e})") from None
-        self._mav = self._conn.mav
+        self._udp = isinstance(self._conn, mavutil.mavudp)
+        if self._udp:
+            self._conn.port.setblocking(False)
+            if not self._conn.udp_server:   # connected: a refused port (ICMP) is reported and counted
+                host, port = self._conn.destination_addr
+                self._dest = (socket.gethostbyname(host), port)
+                self._conn.port.connect(self._dest)
+        self._mav = mav2.MAVLink(self, srcSystem=source_system, srcComponent=source_component)
         self._last_heartbeat = -math.inf
-        self.sent = 0
+
+    def write(self, buf: bytes) -> None:
+        """Send one packed frame (pymavlink's ``MAVLink`` calls this); counts what could not go out."""
+        if not self._udp:
+            self._conn.write(buf)
+            self.sent += 1
+            return
+        c = self._conn
+        try:
+            if c.udp_server:   # udpin / udp: to the peers heard from; none yet: nowhere to send
+                peers = list(c.clients) or ([c.last_address] if c.last_address else [])
+                if not peers:
+                    self.dropped += 1
+                    return
+                for a in peers:
+                    c.port.sendto(buf, a)
+            else:
+                c.port.send(buf)
+            self.sent += 1
+        except OSError:   # BlockingIOError (full), ConnectionRefusedError (no listener), unreachable
+            self.dropped += 1
 
     def send(self, sp: Setpoint) -> None:
         from pymavlink.dialects.v20 import common as mav
@@ -115,7 +170,6 @@ class MavlinkShim:
         else:
             self._mav.rc_channels_override_send(ts, tc, pwm(roll), pwm(pitch), pwm(thr, unipolar=True), pwm(yaw),
                                                 0, 0, 0, 0)
-        self.sent += 1
 
     def close(self) -> None:
         conn, self._conn = getattr(self, "_conn", None), None
