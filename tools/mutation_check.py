@@ -72,7 +72,8 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("mavlink-v1-frames", "uavcosim/mavlink/shim.py",
              "frames are packed by pymavlink's default dialect (MAVLink 1 unless MAVLINK20 is set)",
              "        self._mav = mav2.MAVLink(self, srcSystem=source_system, srcComponent=source_component)",
-             "        self._mav = mavutil.mavlink.MAVLink(self, srcSystem=source_system, srcComponent=source_component)",
+             "        self._mav = mavutil.mavlink.MAVLink(self, srcSystem=source_system, "
+             "srcComponent=source_component)",
              ("tests/test_mavlink.py::test_frames_are_mavlink2_whatever_pymavlinks_default",)),
     # --- campaigns (issue 13)
     Mutation("campaign-risk-ratio-arms-swapped", "uavcosim/campaign/report.py",
