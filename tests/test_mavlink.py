@@ -219,3 +219,53 @@ def test_a_mavlink_run_is_paced_to_the_wall_clock_times_speed(tmp_path):
     gaps = sorted(b[1] - a[1] for a, b in zip(got, got[1:], strict=False))
     assert span >= 0.5 * (got[-1][0] - got[0][0]) / 2.0, span
     assert gaps[len(gaps) // 2] >= 0.5 * 0.02 / 2.0, gaps[len(gaps) // 2]   # median gap: half the 10 ms period
+
+
+def test_the_tlog_reads_back_with_pymavlink_and_holds_the_commands_of_the_timeseries(tmp_path):
+    """By default the run directory gets mavlink.tlog: pymavlink's reader and mavlogdump read it, its timestamps do
+    not go back, and its actuator targets are the logged deflections normalised by their limits."""
+    import csv
+    import subprocess
+    import sys
+
+    from pymavlink import mavutil
+
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    r = _cli_run(tmp_path, "--mavlink", f"udpout:127.0.0.1:{rx.getsockname()[1]}", "--mavlink-format", "actuators",
+                 "--speed", "8")
+    rx.close()
+    assert r.returncode == 1, r.stderr
+    tlog = tmp_path / "o" / "mavlink.tlog"
+    m = mavutil.mavlink_connection(str(tlog))
+    msgs, stamps = [], []
+    while (msg := m.recv_match()) is not None:
+        msgs.append(msg)
+        stamps.append(msg._timestamp)
+    assert stamps == sorted(stamps) and stamps[-1] - stamps[0] > 0.1
+    acts = [x for x in msgs if x.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
+    assert len(acts) == 100 and sum(x.get_type() == "HEARTBEAT" for x in msgs) == 2
+    rows = list(csv.DictReader((tmp_path / "o" / "timeseries.csv").open()))
+    for a, row in zip(acts, rows, strict=False):
+        assert a.time_usec == round(float(row["t_s"]) * 1e6)
+        assert a.controls[0] == pytest.approx(float(row["aileron_deg"]) / 25.0, abs=1e-6)
+        assert a.controls[2] == pytest.approx(-float(row["rudder_deg"]) / 30.0, abs=1e-6)
+    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types", "HEARTBEAT", str(tlog)],
+                          capture_output=True, text=True, timeout=60)
+    assert dump.returncode == 0 and dump.stdout.count("HEARTBEAT") == 2, (dump.stdout, dump.stderr)
+
+
+def test_tlog_refuses_to_overwrite_unless_forced(tmp_path):
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    url = f"udpout:127.0.0.1:{rx.getsockname()[1]}"
+    kept = tmp_path / "kept.tlog"
+    kept.write_bytes(b"mine")
+    r = _cli_run(tmp_path, "--mavlink", url, "--tlog", str(kept), "--speed", "8")
+    assert r.returncode == 2 and "--force" in r.stderr and kept.read_bytes() == b"mine", r.stderr
+    assert _cli_run(tmp_path, "--tlog", str(tmp_path / "x.tlog")).returncode == 2   # no --mavlink
+    r = _cli_run(tmp_path, "--mavlink", url, "--tlog", str(kept), "--force", "--speed", "8")
+    rx.close()
+    assert r.returncode == 1, r.stderr
+    assert kept.stat().st_size > 100 * 20 and not (tmp_path / "o" / "mavlink.tlog").exists()
+    assert not (tmp_path / "x.tlog").exists()

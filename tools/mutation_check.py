@@ -75,6 +75,11 @@ MUTATIONS: tuple[Mutation, ...] = (
              "        self._mav = mavutil.mavlink.MAVLink(self, srcSystem=source_system, "
              "srcComponent=source_component)",
              ("tests/test_mavlink.py::test_frames_are_mavlink2_whatever_pymavlinks_default",)),
+    Mutation("mavlink-tlog-not-written", "uavcosim/mavlink/shim.py",
+             "the frames sent are not recorded in the tlog",
+             "        if self._send(buf) and self._tlog is not None:",
+             "        if self._send(buf) and self._tlog is not None and False:",
+             ("tests/test_mavlink.py::test_the_tlog_reads_back_with_pymavlink_and_holds_the_commands_of_the_timeseries",)),
     # --- campaigns (issue 13)
     Mutation("campaign-risk-ratio-arms-swapped", "uavcosim/campaign/report.py",
              "the risk ratio divides the avoidance-off rate by the avoidance-on rate",

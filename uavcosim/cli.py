@@ -216,35 +216,73 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise UsageError("--speed paces a run: give it with --mavlink or --realtime")
         if not (0.0 < args.speed <= 1000.0):   # nan fails both comparisons
             raise UsageError(f"--speed {args.speed:g}: must be in (0, 1000] simulated seconds per wall second")
-    shim = None
-    if args.mavlink is not None:
-        from uavcosim.mavlink import MavlinkShim
-
-        try:
-            shim = MavlinkShim(args.mavlink, args.mavlink_format, allow_remote=args.mavlink_allow_remote)
-        except UsageError:
-            raise
-        except ValueError as e:
-            raise UsageError(f"--mavlink: {e}") from None
-    if not args.quiet:
-        _compile_notice(sc, (args.plant,))
+    if args.tlog is not None and args.mavlink is None:
+        raise UsageError("--tlog records a MAVLink link: give it with --mavlink")
+    if args.force and args.tlog is None:
+        raise UsageError("--force allows --tlog to overwrite its file: give it with --tlog")
+    shim = tlog = None
+    tlog_tmp: Path | None = None
     try:
-        result = simulate(sc, plant=args.plant, plant_options=spec.options_for(options), mavlink=shim,
-                          progress=None if args.quiet else sys.stderr.isatty(),
-                          realtime=args.realtime or fg is not None or shim is not None,
-                          speed=1.0 if args.speed is None else args.speed)
+        if args.mavlink is not None:
+            from uavcosim.mavlink import MavlinkShim
+            from uavcosim.mavlink.transport import check_link
+
+            check_link(args.mavlink, allow_remote=args.mavlink_allow_remote)   # before the tlog is created
+            existed = args.tlog is not None and args.tlog.exists()
+            tlog, tlog_tmp = _open_tlog(args.tlog, args.force)
+            try:
+                shim = MavlinkShim(args.mavlink, args.mavlink_format, allow_remote=args.mavlink_allow_remote,
+                                   tlog=tlog)
+            except ValueError as e:   # the link cannot be opened: bad input, nothing left behind
+                tlog.close()
+                if args.tlog is not None and not existed:
+                    args.tlog.unlink(missing_ok=True)
+                raise e if isinstance(e, UsageError) else UsageError(f"--mavlink: {e}") from None
+        if not args.quiet:
+            _compile_notice(sc, (args.plant,))
+        try:
+            result = simulate(sc, plant=args.plant, plant_options=spec.options_for(options), mavlink=shim,
+                              progress=None if args.quiet else sys.stderr.isatty(),
+                              realtime=args.realtime or fg is not None or shim is not None,
+                              speed=1.0 if args.speed is None else args.speed)
+        finally:
+            if shim is not None:
+                shim.close()
+            if tlog is not None:
+                tlog.close()
+        extra = {"mavlink.tlog": tlog_tmp} if tlog_tmp is not None else None
+        if not _written(args.out, lambda: result.write(args.out, plots=not args.no_plots,
+                                                       figure_format=args.figure_format, extra=extra)):
+            return EXIT_FAILED
     finally:
-        if shim is not None:
-            shim.close()
-    if not _written(args.out, lambda: result.write(args.out, plots=not args.no_plots,
-                                                   figure_format=args.figure_format)):
-        return EXIT_FAILED
+        if tlog_tmp is not None:
+            tlog_tmp.unlink(missing_ok=True)
     s = result.summary
     _say(f"{sc.name} on {s.plant}: {s.outcome}{' (' + s.reason + ')' if s.reason else ''}, collision_free="
           f"{str(s.collision_free).lower()}, {s.sim_time_s:.1f} s simulated in {s.wall_time_s:.2f} s "
           f"of plant set-up and flight loop ({s.realtime_factor:.0f}x real time; compiling, writing outputs and "
           f"figures not counted) -> {args.out}")
     return EXIT_OK if result.success else EXIT_FAILED
+
+
+def _open_tlog(path: Path | None, force: bool) -> tuple[object, Path | None]:
+    """The tlog a MAVLink run records into: ``--tlog FILE`` (refused if it exists, unless ``--force``), or a
+    temporary file that becomes the run directory's ``mavlink.tlog``. Returns ``(file, temporary path or None)``."""
+    import tempfile
+
+    if path is None:
+        fd, name = tempfile.mkstemp(prefix="uavcosim-tlog-", suffix=".tlog")
+        return os.fdopen(fd, "wb"), Path(name)
+    if path.is_dir():
+        raise UsageError(f"--tlog {path}: is a directory")
+    if not path.parent.is_dir():
+        raise UsageError(f"--tlog {path}: no such directory {path.parent}")
+    if path.exists() and not force:
+        raise UsageError(f"--tlog {path}: exists; give --force to overwrite it")
+    try:
+        return path.open("wb" if force else "xb"), None
+    except OSError as e:
+        raise UsageError(f"--tlog {path}: cannot write ({e.strerror or e})") from None
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -466,6 +504,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "--mavlink-allow-remote")
     r.add_argument("--mavlink-allow-remote", action="store_true",
                    help="admit a --mavlink host that is not a loopback address")
+    r.add_argument("--tlog", type=Path, metavar="FILE",
+                   help="with --mavlink: record every frame sent as a tlog here (default: OUT/mavlink.tlog)")
+    r.add_argument("--force", action="store_true", help="let --tlog overwrite an existing file")
     r.add_argument("--speed", type=float, default=None, metavar="X",
                    help="with --mavlink or --realtime: simulated seconds per wall-clock second (default 1)")
     r.add_argument("--mavlink-format", choices=["attitude", "actuators", "rc-override"], default="attitude",

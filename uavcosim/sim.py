@@ -430,6 +430,7 @@ class ClosedLoop:
         if not (math.isfinite(speed) and speed > 0.0):
             raise SetupError(f"speed must be a positive number (simulated seconds per wall-clock second), got {speed}")
         self.replan, self.realtime, self.speed = replan, realtime, float(speed)
+        self._pace0: float | None = None   # the wall clock's origin of the pacing schedule
         self._plant_arg, self._plant_options = plant, dict(plant_options or {})
         if isinstance(plant, str):
             from uavcosim.plants.registry import plant_spec
@@ -717,15 +718,21 @@ class ClosedLoop:
             self.log.wall["plant"] += time.perf_counter() - self._t_commanded
 
     def pace(self, t: float) -> None:
-        """With ``realtime``, sleep until the wall clock catches up with simulated time / ``speed``.
+        """With ``realtime``, sleep until the wall clock catches up with simulated time / ``speed``. A tick that
+        comes late (a slow plan, a loaded machine) moves the schedule on rather than being made up by a burst: an
+        autopilot receives commands at the paced rate, never faster.
 
         Args:
             t: the time (s) of the tick just flown.
         """
         if self.realtime:
-            ahead = (t + self.dt) / self.speed - (time.perf_counter() - self.t_loop0)
+            if self._pace0 is None:
+                self._pace0 = self.t_loop0
+            ahead = (t + self.dt) / self.speed - (time.perf_counter() - self._pace0)
             if ahead > 0.0:
                 time.sleep(ahead)
+            elif ahead < -self.dt:   # behind (a slow tick): go on from now rather than burst to catch up
+                self._pace0 -= ahead
 
     # -- the result ----------------------------------------------------------------------------------------
     def result(self, wall_s: float) -> SimResult:

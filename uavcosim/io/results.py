@@ -11,6 +11,7 @@ import dataclasses
 import enum
 import json
 import math
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -154,7 +155,7 @@ class SimResult:
         return path
 
     def write(self, out_dir: str | Path, plots: bool = True, *, figure_format: str = "png",
-              argv: list[str] | None = None) -> list[Path]:
+              argv: list[str] | None = None, extra: dict[str, Path] | None = None) -> list[Path]:
         """Write the run's outputs as one set (:func:`uavcosim.io.atomic.output_dir`).
 
         ``summary.json``, ``timeseries.csv``, ``scenario.toml`` (the resolved scenario: flying it again reproduces
@@ -168,6 +169,8 @@ class SimResult:
             plots: draw the figures.
             figure_format: ``png``, ``svg`` or ``pdf``.
             argv: the command line to record (default ``sys.argv``).
+            extra: more files of the run, by the name they take in the set (``{"mavlink.tlog": path}``): moved
+                into it (copied when they are on another file system).
 
         Returns:
             The files written (in ``out_dir``).
@@ -189,6 +192,9 @@ class SimResult:
             (tmp / "run.json").write_text(json.dumps(run_record(self.run_info, argv), indent=2) + "\n",
                                           encoding="utf-8")
             names += ["summary.json", "scenario.toml", "run.json"]
+            for name, src in (extra or {}).items():
+                shutil.copyfile(src, tmp / name)
+                names.append(name)
             if plots:
                 from uavcosim.io import plots as _plots
 

@@ -26,7 +26,10 @@ from __future__ import annotations
 import enum
 import math
 import socket
+import struct
+import time
 from dataclasses import dataclass
+from typing import Any
 
 __all__ = ["MavlinkFormat", "MavlinkShim", "Setpoint", "normalised_controls", "pwm"]
 
@@ -97,6 +100,9 @@ class MavlinkShim:
         source_system: our (GCS) system id.
         source_component: our component id.
         allow_remote: admit a non-loopback host.
+        tlog: a binary file object open for writing: every frame sent goes into it as a standard tlog record (the
+            8-byte big-endian wall-clock time in microseconds, then the frame), which pymavlink's
+            ``mavlink_connection`` and ``mavlogdump.py`` read back. The caller opens and closes it.
 
     Raises:
         UsageError: the URL is refused (:func:`~uavcosim.mavlink.transport.check_link`).
@@ -105,7 +111,7 @@ class MavlinkShim:
 
     def __init__(self, url: str, fmt: MavlinkFormat | str = MavlinkFormat.ATTITUDE, *, target_system: int = 1,
                  target_component: int = 1, source_system: int = 255, source_component: int = 190,
-                 allow_remote: bool = False):
+                 allow_remote: bool = False, tlog: Any = None):
         from pymavlink import mavutil
         from pymavlink.dialects.v20 import common as mav2
 
@@ -117,6 +123,7 @@ class MavlinkShim:
         self.target = (target_system, target_component)
         self.sent = 0
         self.dropped = 0
+        self._tlog = tlog
         try:
             self._conn = mavutil.mavlink_connection(self.link.url, source_system=source_system,
                                                     source_component=source_component)
@@ -133,25 +140,32 @@ class MavlinkShim:
         self._last_heartbeat = -math.inf
 
     def write(self, buf: bytes) -> None:
-        """Send one packed frame (pymavlink's ``MAVLink`` calls this); counts what could not go out."""
+        """Send one packed frame (pymavlink's ``MAVLink`` calls this); counts what could not go out, and records
+        what went out in the tlog."""
+        if self._send(buf) and self._tlog is not None:
+            self._tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + bytes(buf))
+
+    def _send(self, buf: bytes) -> bool:
         if not self._udp:
             self._conn.write(buf)
             self.sent += 1
-            return
+            return True
         c = self._conn
         try:
             if c.udp_server:   # udpin / udp: to the peers heard from; none yet: nowhere to send
                 peers = list(c.clients) or ([c.last_address] if c.last_address else [])
                 if not peers:
                     self.dropped += 1
-                    return
+                    return False
                 for a in peers:
                     c.port.sendto(buf, a)
             else:
                 c.port.send(buf)
             self.sent += 1
+            return True
         except OSError:   # BlockingIOError (full), ConnectionRefusedError (no listener), unreachable
             self.dropped += 1
+            return False
 
     def send(self, sp: Setpoint) -> None:
         from pymavlink.dialects.v20 import common as mav
