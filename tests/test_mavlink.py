@@ -269,3 +269,104 @@ def test_tlog_refuses_to_overwrite_unless_forced(tmp_path):
     assert r.returncode == 1, r.stderr
     assert kept.stat().st_size > 100 * 20 and not (tmp_path / "o" / "mavlink.tlog").exists()
     assert not (tmp_path / "x.tlog").exists()
+
+
+# --------------------------------------------------------------------------- two ways: heartbeat, signing, link loss
+
+
+def test_the_run_waits_for_the_autopilots_heartbeat_and_targets_its_ids(tmp_path):
+    from tests.mavlink_peer import Peer
+
+    peer = Peer()
+    try:
+        r = _cli_run(tmp_path, "--mavlink", f"udpout:127.0.0.1:{peer.port}", "--mavlink-format", "rc-override",
+                     "--mavlink-wait-s", "10", "--speed", "4")
+    finally:
+        peer.close()
+    assert r.returncode == 1, r.stderr   # 2 s: a timeout, outputs written
+    ovr = [m for m in peer.received if m.get_type() == "RC_CHANNELS_OVERRIDE"]
+    assert len(ovr) == 100 and {(m.target_system, m.target_component) for m in ovr} == {(7, 1)}
+    s = __import__("json").loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["mavlink_received"] >= 3 and s["mavlink_rejected"] == 0 and s["mavlink_link_lost_s"] == 0.0, s
+
+
+def test_no_heartbeat_within_the_timeout_is_a_clear_error_and_writes_nothing(tmp_path):
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    r = _cli_run(tmp_path, "--mavlink", f"udpout:127.0.0.1:{port}", "--mavlink-wait-s", "0.5",
+                 "--tlog", str(tmp_path / "t.tlog"))
+    probe.close()
+    assert r.returncode == 2 and "no HEARTBEAT" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (tmp_path / "o").exists() and not (tmp_path / "t.tlog").exists()
+
+
+def test_signing_both_ways_and_injections_rejected_and_counted():
+    """With the same key on both sides every frame of ours verifies at the peer and the peer's are accepted; unsigned
+    frames and frames signed with another key, injected into the link, are rejected and counted."""
+    import hashlib
+
+    key = hashlib.sha256(b"correct horse battery staple").digest()
+    other = mav.MAVLink(None, srcSystem=7, srcComponent=1)
+    other.signing.secret_key, other.signing.sign_outgoing = hashlib.sha256(b"wrong").digest(), True
+    other.signing.timestamp = 10**12
+    unsigned = mav.MAVLink(None, srcSystem=7, srcComponent=1)
+    hb = (mav.MAV_TYPE_FIXED_WING, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, mav.MAV_STATE_ACTIVE)
+    frames = [unsigned.heartbeat_encode(*hb).pack(unsigned) for _ in range(3)] + \
+             [other.heartbeat_encode(*hb).pack(other) for _ in range(2)]
+    from tests.mavlink_peer import Peer
+    from uavcosim import simulate
+    from uavcosim.scenario import load_scenario, replace
+
+    sc = replace(load_scenario("uavcosim/scenarios/case1_static.toml"), duration_s=2.0)
+    peer = Peer(key=key)
+    try:
+        shim = MavlinkShim(f"udpout:127.0.0.1:{peer.port}", MavlinkFormat.ATTITUDE, signing_key=key)
+        shim.wait_heartbeat(10.0)
+        for f in frames:
+            peer.send_raw(f)
+        s = simulate(sc, plant="simplified", progress=False, mavlink=shim, realtime=True, speed=4.0).summary
+        shim.close()
+    finally:
+        peer.close()
+    assert peer.bad == 0 and sum(m.get_type() == "SET_ATTITUDE_TARGET" for m in peer.received) == 100
+    assert s.mavlink_rejected == 5 and s.mavlink_received >= 3, s
+
+
+def test_link_loss_mid_run_is_reported():
+    from tests.mavlink_peer import Peer
+    from uavcosim import simulate
+    from uavcosim.scenario import load_scenario, replace
+
+    sc = replace(load_scenario("uavcosim/scenarios/case1_static.toml"), duration_s=3.0)
+    peer = Peer(stop_heartbeat_after_s=0.5)
+    try:
+        shim = MavlinkShim(f"udpout:127.0.0.1:{peer.port}", MavlinkFormat.ATTITUDE, link_timeout_s=0.5)
+        shim.wait_heartbeat(10.0)
+        s = simulate(sc, plant="simplified", progress=False, mavlink=shim, realtime=True, speed=1.0).summary
+        shim.close()
+    finally:
+        peer.close()
+    # heartbeats stop 0.5 s after the peer started; lost 0.5 s later; the 3 s run goes on: about 2 s lost
+    assert 1.0 < s.mavlink_link_lost_s < 3.0, s.mavlink_link_lost_s
+
+
+def test_signing_keys_come_from_a_file_as_mavproxy_makes_them(tmp_path):
+    import hashlib
+
+    from uavcosim.errors import UsageError
+    from uavcosim.mavlink.shim import signing_key_from_file
+
+    raw = bytes(range(32))
+    (tmp_path / "raw.key").write_bytes(raw)
+    (tmp_path / "pass.key").write_text("correct horse battery staple\n")
+    (tmp_path / "empty.key").write_text("  \n")
+    assert signing_key_from_file(tmp_path / "raw.key") == raw
+    assert signing_key_from_file(tmp_path / "pass.key") == hashlib.sha256(b"correct horse battery staple").digest()
+    for bad in ("empty.key", "missing.key"):
+        with pytest.raises(UsageError, match="--mavlink-signing-key"):
+            signing_key_from_file(tmp_path / bad)
+    r = _cli_run(tmp_path, "--mavlink", "udpout:127.0.0.1:14550", "--mavlink-signing-key", str(tmp_path / "nope"))
+    assert r.returncode == 2 and "--mavlink-signing-key" in r.stderr, r.stderr
+    r = _cli_run(tmp_path, "--mavlink-signing-key", str(tmp_path / "raw.key"))
+    assert r.returncode == 2 and "give it with --mavlink" in r.stderr, r.stderr

@@ -216,8 +216,22 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise UsageError("--speed paces a run: give it with --mavlink or --realtime")
         if not (0.0 < args.speed <= 1000.0):   # nan fails both comparisons
             raise UsageError(f"--speed {args.speed:g}: must be in (0, 1000] simulated seconds per wall second")
-    if args.tlog is not None and args.mavlink is None:
-        raise UsageError("--tlog records a MAVLink link: give it with --mavlink")
+    if args.mavlink is None:
+        given = [f for f, v in (("--tlog", args.tlog), ("--mavlink-signing-key", args.mavlink_signing_key),
+                                ("--mavlink-wait-s", args.mavlink_wait_s), ("--mavlink-allow-remote",
+                                                                            args.mavlink_allow_remote or None))
+                 if v is not None]
+        if given:
+            raise UsageError(f"{given[0]} is an option of the MAVLink link: give it with --mavlink")
+    for flag, v in (("--mavlink-wait-s", args.mavlink_wait_s), ("--mavlink-link-timeout-s",
+                                                                args.mavlink_link_timeout_s)):
+        if v is not None and not (0.0 < v <= 3600.0):
+            raise UsageError(f"{flag} {v:g}: must be in (0, 3600] s")
+    key = None
+    if args.mavlink_signing_key is not None:
+        from uavcosim.mavlink.shim import signing_key_from_file
+
+        key = signing_key_from_file(args.mavlink_signing_key)
     if args.force and args.tlog is None:
         raise UsageError("--force allows --tlog to overwrite its file: give it with --tlog")
     shim = tlog = None
@@ -232,12 +246,21 @@ def cmd_run(args: argparse.Namespace) -> int:
             tlog, tlog_tmp = _open_tlog(args.tlog, args.force)
             try:
                 shim = MavlinkShim(args.mavlink, args.mavlink_format, allow_remote=args.mavlink_allow_remote,
-                                   tlog=tlog)
+                                   tlog=tlog, signing_key=key, link_timeout_s=args.mavlink_link_timeout_s)
             except ValueError as e:   # the link cannot be opened: bad input, nothing left behind
                 tlog.close()
                 if args.tlog is not None and not existed:
                     args.tlog.unlink(missing_ok=True)
                 raise e if isinstance(e, UsageError) else UsageError(f"--mavlink: {e}") from None
+        if shim is not None and args.mavlink_wait_s is not None:
+            try:
+                shim.wait_heartbeat(args.mavlink_wait_s)
+            except InputError:
+                shim.close()
+                tlog.close()
+                if args.tlog is not None and not existed:
+                    args.tlog.unlink(missing_ok=True)
+                raise
         if not args.quiet:
             _compile_notice(sc, (args.plant,))
         try:
@@ -504,6 +527,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "--mavlink-allow-remote")
     r.add_argument("--mavlink-allow-remote", action="store_true",
                    help="admit a --mavlink host that is not a loopback address")
+    r.add_argument("--mavlink-signing-key", type=Path, metavar="FILE",
+                   help="sign MAVLink 2 frames with the key in FILE (32 bytes, or a passphrase hashed with SHA-256 "
+                        "as MAVProxy does); unsigned or wrongly signed frames received are rejected and counted")
+    r.add_argument("--mavlink-wait-s", type=float, metavar="S",
+                   help="wait up to S s for the autopilot's HEARTBEAT before flying, and target its ids")
+    r.add_argument("--mavlink-link-timeout-s", type=float, default=3.0, metavar="S",
+                   help="the link is lost once the autopilot's heartbeat is not heard for S s (default 3)")
     r.add_argument("--tlog", type=Path, metavar="FILE",
                    help="with --mavlink: record every frame sent as a tlog here (default: OUT/mavlink.tlog)")
     r.add_argument("--force", action="store_true", help="let --tlog overwrite an existing file")

@@ -214,13 +214,17 @@ class MavlinkOutput:
                                 ref.roll_rad, ref.yaw_rad))
 
     def summary_fields(self) -> dict[str, int]:
-        """The summary's ``mavlink_sent`` and ``mavlink_dropped``: frames that went out, and that could not.
+        """The summary's MAVLink counters: frames sent, dropped (could not go out), received, rejected (unsigned,
+        wrongly signed, corrupt), and the seconds the autopilot's heartbeat was lost.
 
         Returns:
-            The two counts.
+            ``mavlink_sent``, ``mavlink_dropped``, ``mavlink_received``, ``mavlink_rejected``, ``mavlink_link_lost_s``.
         """
-        return {"mavlink_sent": int(getattr(self.shim, "sent", 0)), "mavlink_dropped": int(getattr(self.shim,
-                                                                                                  "dropped", 0))}
+        sh = self.shim
+        return {"mavlink_sent": int(getattr(sh, "sent", 0)), "mavlink_dropped": int(getattr(sh, "dropped", 0)),
+                "mavlink_received": int(getattr(sh, "received", 0)),
+                "mavlink_rejected": int(getattr(sh, "rejected", 0)),
+                "mavlink_link_lost_s": float(getattr(sh, "link_lost_s", 0.0))}
 
 
 Terminate = Callable[[float, VehicleState], "bool | str"]

@@ -72,6 +72,9 @@ class Summary:
     fallback_s: float = 0.0               # seconds flown on a fallback reference (no free path was found)
     mavlink_sent: int = 0                 # MAVLink frames sent (--mavlink; heartbeats included)
     mavlink_dropped: int = 0              # MAVLink frames that could not go out (no peer, a refused port, full)
+    mavlink_received: int = 0             # MAVLink frames received and accepted
+    mavlink_rejected: int = 0             # MAVLink frames received and refused (unsigned, wrongly signed, corrupt)
+    mavlink_link_lost_s: float = 0.0      # seconds without the autopilot's heartbeat, after it was first heard
     wall_time_breakdown_s: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:

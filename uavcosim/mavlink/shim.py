@@ -24,14 +24,16 @@ simulated time so autopilots keep the link. ``sent`` and ``dropped`` count the f
 from __future__ import annotations
 
 import enum
+import hashlib
 import math
 import socket
 import struct
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
-__all__ = ["MavlinkFormat", "MavlinkShim", "Setpoint", "normalised_controls", "pwm"]
+__all__ = ["MavlinkFormat", "MavlinkShim", "Setpoint", "normalised_controls", "pwm", "signing_key_from_file"]
 
 
 class MavlinkFormat(enum.Enum):
@@ -84,6 +86,33 @@ def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, f
             cr * cp * sy - sr * sp * cy)
 
 
+def signing_key_from_file(path: str | Path) -> bytes:
+    """A MAVLink 2 signing key from a file: its 32 bytes as they are, or a passphrase (the file's text, stripped),
+    hashed with SHA-256 as MAVProxy's ``signing setup`` does. The key is never given on the command line.
+
+    Args:
+        path: the file.
+
+    Returns:
+        The 32-byte key.
+
+    Raises:
+        UsageError: the file cannot be read, or holds an empty passphrase.
+    """
+    from uavcosim.errors import UsageError
+
+    try:
+        data = Path(path).read_bytes()[:4097]
+    except OSError as e:
+        raise UsageError(f"--mavlink-signing-key {path}: cannot read ({e.strerror or e})") from None
+    if len(data) == 32:
+        return data
+    text = data.strip()
+    if not text or len(data) > 4096:
+        raise UsageError(f"--mavlink-signing-key {path}: expected 32 bytes or a passphrase (1-4096 bytes)")
+    return hashlib.sha256(text).digest()
+
+
 class MavlinkShim:
     """Streams :class:`Setpoint` s to ``url`` in ``fmt``; use as a context manager.
 
@@ -100,9 +129,12 @@ class MavlinkShim:
         source_system: our (GCS) system id.
         source_component: our component id.
         allow_remote: admit a non-loopback host.
-        tlog: a binary file object open for writing: every frame sent goes into it as a standard tlog record (the
-            8-byte big-endian wall-clock time in microseconds, then the frame), which pymavlink's
+        tlog: a binary file object open for writing: every frame sent or received goes into it as a standard tlog
+            record (the 8-byte big-endian wall-clock time in microseconds, then the frame), which pymavlink's
             ``mavlink_connection`` and ``mavlogdump.py`` read back. The caller opens and closes it.
+        signing_key: a 32-byte MAVLink 2 signing key (:func:`signing_key_from_file`): outgoing frames are signed,
+            incoming unsigned or wrongly signed ones rejected and counted in ``rejected``.
+        link_timeout_s: the link is lost once the autopilot's heartbeat has not been heard for this long.
 
     Raises:
         UsageError: the URL is refused (:func:`~uavcosim.mavlink.transport.check_link`).
@@ -111,7 +143,8 @@ class MavlinkShim:
 
     def __init__(self, url: str, fmt: MavlinkFormat | str = MavlinkFormat.ATTITUDE, *, target_system: int = 1,
                  target_component: int = 1, source_system: int = 255, source_component: int = 190,
-                 allow_remote: bool = False, tlog: Any = None):
+                 allow_remote: bool = False, tlog: Any = None, signing_key: bytes | None = None,
+                 link_timeout_s: float = 3.0):
         from pymavlink import mavutil
         from pymavlink.dialects.v20 import common as mav2
 
@@ -138,6 +171,20 @@ class MavlinkShim:
                 self._conn.port.connect(self._dest)
         self._mav = mav2.MAVLink(self, srcSystem=source_system, srcComponent=source_component)
         self._last_heartbeat = -math.inf
+        self.received = 0          # frames received and accepted
+        self.rejected = 0          # frames received and refused (unsigned, wrongly signed, corrupt)
+        self.autopilot: tuple[int, int] | None = None   # (system, component) of the first autopilot heartbeat
+        self.link_lost_s = 0.0     # wall-clock seconds without the autopilot's heartbeat, after the first
+        self.link_timeout_s = float(link_timeout_s)
+        self._heard = None         # wall clock of the last autopilot heartbeat
+        self._polled = None
+        if signing_key is not None:
+            if len(signing_key) != 32:
+                raise ValueError("a MAVLink 2 signing key has 32 bytes")
+            sg = self._mav.signing
+            sg.secret_key, sg.link_id, sg.sign_outgoing = bytes(signing_key), 0, True
+            sg.timestamp = int((time.time() - 1420070400) * 100_000)   # 10 us since 2015-01-01, as the spec says
+            self._mav.signing.allow_unsigned_callback = None           # unsigned frames are rejected
 
     def write(self, buf: bytes) -> None:
         """Send one packed frame (pymavlink's ``MAVLink`` calls this); counts what could not go out, and records
@@ -167,8 +214,94 @@ class MavlinkShim:
             self.dropped += 1
             return False
 
+    def poll(self) -> int:
+        """Read every frame waiting on the link (never blocks): count, record and check them; track the autopilot's
+        heartbeat and the time the link is lost.
+
+        Returns:
+            The frames accepted by this call.
+        """
+        from pymavlink.dialects.v20 import common as mav
+
+        now = time.monotonic()
+        got = 0
+        sock = getattr(self._conn, "port", None) if self._udp else None
+        while sock is not None:
+            try:
+                data, addr = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:   # a refused port reported on a connected socket
+                break
+            if self._conn.udp_server and addr not in self._conn.clients:
+                self._conn.clients.add(addr)
+                self._conn.clients_last_alive[addr] = time.time()
+                self._conn.last_address = addr
+            try:
+                msgs = self._mav.parse_buffer(data) or []
+            except mav.MAVError:
+                self.rejected += 1
+                continue
+            for m in msgs:
+                if m.get_type() == "BAD_DATA":
+                    self.rejected += 1
+                    continue
+                got += 1
+                if self._tlog is not None:
+                    self._tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + bytes(m.get_msgbuf()))
+                if m.get_type() == "HEARTBEAT" and m.type != mav.MAV_TYPE_GCS:
+                    if self.autopilot is None:
+                        self.autopilot = (m.get_srcSystem(), m.get_srcComponent())
+                    if (m.get_srcSystem(), m.get_srcComponent()) == self.autopilot:
+                        self._heard = now
+        self.received += got
+        if self._heard is not None and self._polled is not None:
+            silent_from = max(self._heard + self.link_timeout_s, self._polled)
+            if now > silent_from:
+                self.link_lost_s += now - silent_from
+        self._polled = now
+        return got
+
+    @property
+    def link_lost(self) -> bool:
+        """The autopilot was heard, and has not been for ``link_timeout_s``."""
+        return self._heard is not None and time.monotonic() - self._heard > self.link_timeout_s
+
+    def wait_heartbeat(self, timeout_s: float) -> tuple[int, int]:
+        """Wait for the autopilot's HEARTBEAT (sending ours once a second), then target its ids.
+
+        Args:
+            timeout_s: how long to wait (s, wall clock).
+
+        Returns:
+            The autopilot's (system, component).
+
+        Raises:
+            SetupError: none within ``timeout_s``.
+        """
+        from pymavlink.dialects.v20 import common as mav
+
+        from uavcosim.errors import SetupError
+
+        end = time.monotonic() + timeout_s
+        last = -math.inf
+        while self.autopilot is None:
+            now = time.monotonic()
+            if now >= end:
+                raise SetupError(f"--mavlink {self.url}: no HEARTBEAT from an autopilot within {timeout_s:g} s (is "
+                                 f"SITL running and sending to this link?)")
+            if now - last >= 1.0:
+                self._mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
+                last = now
+            self.poll()
+            time.sleep(0.02)
+        self.target = self.autopilot
+        return self.autopilot
+
     def send(self, sp: Setpoint) -> None:
         from pymavlink.dialects.v20 import common as mav
+
+        self.poll()
 
         if sp.t_s - self._last_heartbeat >= 1.0:
             self._mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
