@@ -1,6 +1,8 @@
-"""A pymavlink peer on 127.0.0.1 that plays an autopilot's link for the tests: it sends HEARTBEATs (a fixed-wing
-ArduPilot, system 7, component 1) to whoever talks to it, signs them when given a key, and keeps and checks every
-frame it receives. Real UDP sockets on loopback; a daemon thread that stops with :meth:`close`."""
+"""A pymavlink peer on 127.0.0.1 that plays an autopilot's link for the tests.
+
+It sends HEARTBEATs (a fixed-wing ArduPilot or PX4, system 7, component 1) to whoever talks to it, signs them when
+given a key, acknowledges (or refuses) DO_SET_MODE, and keeps and checks every frame it receives. Real UDP sockets on
+loopback; a daemon thread that stops with :meth:`Peer.close`."""
 
 from __future__ import annotations
 
@@ -13,7 +15,8 @@ from pymavlink.dialects.v20 import common as mav
 
 class Peer:
     def __init__(self, *, key: bytes | None = None, heartbeat_hz: float = 10.0, stop_heartbeat_after_s: float | None
-                 = None, system: int = 7, component: int = 1):
+                 = None, system: int = 7, component: int = 1, autopilot: int = mav.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                 refuse_modes: bool = False):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.02)
@@ -30,6 +33,7 @@ class Peer:
         self.received: list = []
         self.bad = 0
         self.heartbeat_hz, self.stop_after = heartbeat_hz, stop_heartbeat_after_s
+        self.autopilot, self.refuse_modes, self.custom_mode = autopilot, refuse_modes, 0
         self._run = True
         self.t0 = time.monotonic()
         self.thread = threading.Thread(target=self._loop, daemon=True)
@@ -54,12 +58,18 @@ class Peer:
                         self.bad += 1
                     else:
                         self.received.append(m)
+                        if m.get_type() == "COMMAND_LONG" and m.command == mav.MAV_CMD_DO_SET_MODE:
+                            ok = not self.refuse_modes
+                            if ok:
+                                self.custom_mode = int(m.param2)
+                            self.mav.command_ack_send(m.command, mav.MAV_RESULT_ACCEPTED if ok else
+                                                      mav.MAV_RESULT_DENIED)
             except (TimeoutError, BlockingIOError):
                 pass
             now = time.monotonic()
             beating = self.stop_after is None or now - self.t0 < self.stop_after
             if beating and self.gcs is not None and now - last >= 1.0 / self.heartbeat_hz:
-                self.mav.heartbeat_send(mav.MAV_TYPE_FIXED_WING, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0,
+                self.mav.heartbeat_send(mav.MAV_TYPE_FIXED_WING, self.autopilot, 0, self.custom_mode,
                                         mav.MAV_STATE_ACTIVE)
                 last = now
 

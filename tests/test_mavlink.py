@@ -370,3 +370,46 @@ def test_signing_keys_come_from_a_file_as_mavproxy_makes_them(tmp_path):
     assert r.returncode == 2 and "--mavlink-signing-key" in r.stderr, r.stderr
     r = _cli_run(tmp_path, "--mavlink-signing-key", str(tmp_path / "raw.key"))
     assert r.returncode == 2 and "give it with --mavlink" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize(("autopilot", "mode", "number", "fmt"), [(3, "GUIDED", 15, "attitude"),
+                                                                  (3, "MANUAL", 0, "rc-override"),
+                                                                  (12, "OFFBOARD", 6, "attitude")])
+def test_the_mode_is_set_and_acknowledged_before_flying(tmp_path, autopilot, mode, number, fmt):
+    """DO_SET_MODE with the autopilot's own mode numbers (ArduPlane's, PX4's main modes), its COMMAND_ACK waited
+    for; PX4's OFFBOARD only after setpoints have streamed at 10 Hz (it needs >= 2 Hz)."""
+    from tests.mavlink_peer import Peer
+
+    peer = Peer(autopilot=autopilot)
+    try:
+        r = _cli_run(tmp_path, "--mavlink", f"udpout:127.0.0.1:{peer.port}", "--mavlink-format", fmt,
+                     "--mavlink-wait-s", "10", "--mavlink-mode", mode, "--speed", "8")
+    finally:
+        peer.close()
+    assert r.returncode == 1, r.stderr
+    kinds = [m.get_type() for m in peer.received]
+    cmd = [m for m in peer.received if m.get_type() == "COMMAND_LONG"]
+    assert len(cmd) == 1 and cmd[0].command == 176 and cmd[0].param1 == 1 and cmd[0].param2 == number
+    assert (cmd[0].target_system, cmd[0].target_component) == (7, 1) and peer.custom_mode == number
+    before = kinds[:kinds.index("COMMAND_LONG")]
+    if mode == "OFFBOARD":
+        assert before.count("SET_ATTITUDE_TARGET") >= 5
+    else:
+        assert "SET_ATTITUDE_TARGET" not in before and "RC_CHANNELS_OVERRIDE" not in before
+
+
+def test_a_refused_or_unknown_mode_is_a_clear_error(tmp_path):
+    from tests.mavlink_peer import Peer
+
+    for kwargs, mode, words in (({"refuse_modes": True}, "GUIDED", "MAV_RESULT_DENIED"),
+                                ({"autopilot": 12}, "GUIDED", "not a mode of this autopilot")):
+        peer = Peer(**kwargs)
+        try:
+            r = _cli_run(tmp_path, "--mavlink", f"udpout:127.0.0.1:{peer.port}", "--mavlink-wait-s", "10",
+                         "--mavlink-mode", mode)
+        finally:
+            peer.close()
+        assert r.returncode == 2 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert not (tmp_path / "o").exists()
+    r = _cli_run(tmp_path, "--mavlink", "udpout:127.0.0.1:14550", "--mavlink-mode", "MANUAL")
+    assert r.returncode == 2 and "--mavlink-wait-s" in r.stderr, r.stderr

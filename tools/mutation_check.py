@@ -95,6 +95,11 @@ MUTATIONS: tuple[Mutation, ...] = (
              "                self.link_lost_s += now - silent_from",
              "                self.link_lost_s += 0.0",
              ("tests/test_mavlink.py::test_link_loss_mid_run_is_reported",)),
+    Mutation("mavlink-offboard-without-setpoints", "uavcosim/mavlink/shim.py",
+             "PX4 is asked for OFFBOARD before any setpoint has streamed (it would refuse)",
+             "            for _ in range(10):\n                self.send(first)",
+             "            for _ in range(0):\n                self.send(first)",
+             ("tests/test_mavlink.py::test_the_mode_is_set_and_acknowledged_before_flying",)),
     # --- campaigns (issue 13)
     Mutation("campaign-risk-ratio-arms-swapped", "uavcosim/campaign/report.py",
              "the risk ratio divides the avoidance-off rate by the avoidance-on rate",

@@ -218,8 +218,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise UsageError(f"--speed {args.speed:g}: must be in (0, 1000] simulated seconds per wall second")
     if args.mavlink is None:
         given = [f for f, v in (("--tlog", args.tlog), ("--mavlink-signing-key", args.mavlink_signing_key),
-                                ("--mavlink-wait-s", args.mavlink_wait_s), ("--mavlink-allow-remote",
-                                                                            args.mavlink_allow_remote or None))
+                                ("--mavlink-wait-s", args.mavlink_wait_s), ("--mavlink-mode", args.mavlink_mode),
+                                ("--mavlink-allow-remote", args.mavlink_allow_remote or None))
                  if v is not None]
         if given:
             raise UsageError(f"{given[0]} is an option of the MAVLink link: give it with --mavlink")
@@ -227,6 +227,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                                                                 args.mavlink_link_timeout_s)):
         if v is not None and not (0.0 < v <= 3600.0):
             raise UsageError(f"{flag} {v:g}: must be in (0, 3600] s")
+    if args.mavlink_mode is not None and args.mavlink_wait_s is None:
+        raise UsageError("--mavlink-mode needs the autopilot's heartbeat: give --mavlink-wait-s too")
     key = None
     if args.mavlink_signing_key is not None:
         from uavcosim.mavlink.shim import signing_key_from_file
@@ -255,6 +257,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         if shim is not None and args.mavlink_wait_s is not None:
             try:
                 shim.wait_heartbeat(args.mavlink_wait_s)
+                if args.mavlink_mode is not None:
+                    from uavcosim.mavlink.shim import Setpoint
+                    from uavcosim.plants.registry import limits_of
+
+                    lim = limits_of(sc)
+                    shim.set_mode(args.mavlink_mode, Setpoint(0.0, 0.0, 0.0, 0.0, 0.5, lim.max_aileron_rad,
+                                                              lim.max_rudder_rad, lim.max_aileron_rad, 0.0,
+                                                              sc.uav.heading_rad))
             except InputError:
                 shim.close()
                 tlog.close()
@@ -532,6 +542,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "as MAVProxy does); unsigned or wrongly signed frames received are rejected and counted")
     r.add_argument("--mavlink-wait-s", type=float, metavar="S",
                    help="wait up to S s for the autopilot's HEARTBEAT before flying, and target its ids")
+    r.add_argument("--mavlink-mode", choices=["MANUAL", "GUIDED", "OFFBOARD"],
+                   help="with --mavlink-wait-s: set the autopilot's mode (COMMAND_LONG DO_SET_MODE, its COMMAND_ACK "
+                        "checked) before flying: MANUAL for rc-override, GUIDED (ArduPlane) or OFFBOARD (PX4) for "
+                        "attitude")
     r.add_argument("--mavlink-link-timeout-s", type=float, default=3.0, metavar="S",
                    help="the link is lost once the autopilot's heartbeat is not heard for S s (default 3)")
     r.add_argument("--tlog", type=Path, metavar="FILE",

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["MavlinkFormat", "MavlinkShim", "Setpoint", "normalised_controls", "pwm", "signing_key_from_file"]
+__all__ = ["MavlinkFormat", "MavlinkShim", "Setpoint", "normalised_controls", "pwm", "signing_key_from_file", "MODES"]
 
 
 class MavlinkFormat(enum.Enum):
@@ -84,6 +84,15 @@ def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, f
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
     return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
             cr * cp * sy - sr * sp * cy)
+
+
+MODES: dict[int, dict[str, tuple[int, int]]] = {
+    3: {"MANUAL": (0, 0), "GUIDED": (15, 0)},           # MAV_AUTOPILOT_ARDUPILOTMEGA: ArduPlane's mode numbers
+    12: {"MANUAL": (1, 0), "OFFBOARD": (6, 0)},         # MAV_AUTOPILOT_PX4: main modes (custom_mode = main << 16)
+}
+"""Flight modes by MAV_AUTOPILOT: (param2, param3) of ``MAV_CMD_DO_SET_MODE``: ArduPlane's mode number, or PX4's main
+and sub mode. MANUAL passes RC overrides to the surfaces; GUIDED (ArduPlane) and OFFBOARD (PX4) take attitude
+targets."""
 
 
 def signing_key_from_file(path: str | Path) -> bytes:
@@ -177,6 +186,8 @@ class MavlinkShim:
         self.link_lost_s = 0.0     # wall-clock seconds without the autopilot's heartbeat, after the first
         self.link_timeout_s = float(link_timeout_s)
         self._heard = None         # wall clock of the last autopilot heartbeat
+        self._autopilot_kind: int | None = None   # its MAV_AUTOPILOT
+        self._acks: dict[int, int] = {}           # command -> MAV_RESULT of the last COMMAND_ACK
         self._polled = None
         if signing_key is not None:
             if len(signing_key) != 32:
@@ -249,9 +260,12 @@ class MavlinkShim:
                 got += 1
                 if self._tlog is not None:
                     self._tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + bytes(m.get_msgbuf()))
+                if m.get_type() == "COMMAND_ACK":
+                    self._acks[m.command] = m.result
                 if m.get_type() == "HEARTBEAT" and m.type != mav.MAV_TYPE_GCS:
                     if self.autopilot is None:
                         self.autopilot = (m.get_srcSystem(), m.get_srcComponent())
+                        self._autopilot_kind = m.autopilot
                     if (m.get_srcSystem(), m.get_srcComponent()) == self.autopilot:
                         self._heard = now
         self.received += got
@@ -297,6 +311,57 @@ class MavlinkShim:
             time.sleep(0.02)
         self.target = self.autopilot
         return self.autopilot
+
+    def set_mode(self, name: str, first: Setpoint | None = None, timeout_s: float = 5.0) -> int:
+        """Put the autopilot in a flight mode with ``COMMAND_LONG`` ``MAV_CMD_DO_SET_MODE`` and check its
+        ``COMMAND_ACK``. Needs the autopilot's heartbeat (:meth:`wait_heartbeat`): its ``autopilot`` field says
+        whose mode numbers to use (:data:`MODES`). For PX4's OFFBOARD, ``first`` is streamed at 10 Hz for 1 s
+        before the command, as PX4 requires setpoints at >= 2 Hz before it enters offboard.
+
+        Args:
+            name: ``MANUAL`` (for RC override), ``GUIDED`` (ArduPlane, attitude targets) or ``OFFBOARD`` (PX4).
+            first: the setpoint streamed before OFFBOARD (required for it).
+            timeout_s: how long to wait for the acknowledgement (s).
+
+        Returns:
+            The custom mode number sent.
+
+        Raises:
+            SetupError: no heartbeat yet, a mode this autopilot does not have, no acknowledgement within
+                ``timeout_s``, or a refusal (the ``MAV_RESULT`` is named).
+        """
+        from pymavlink.dialects.v20 import common as mav
+
+        from uavcosim.errors import SetupError
+
+        if self.autopilot is None or self._autopilot_kind is None:
+            raise SetupError("--mavlink-mode: the autopilot's HEARTBEAT has not been heard (give --mavlink-wait-s)")
+        table = MODES.get(self._autopilot_kind)
+        if table is None or name not in table:
+            known = ", ".join(sorted(table)) if table else "none"
+            raise SetupError(f"--mavlink-mode {name}: not a mode of this autopilot (MAV_AUTOPILOT "
+                             f"{self._autopilot_kind}; modes: {known})")
+        main, sub = table[name]
+        if name == "OFFBOARD":
+            if first is None:
+                raise SetupError("--mavlink-mode OFFBOARD: PX4 needs setpoints streaming before it enters offboard")
+            for _ in range(10):
+                self.send(first)
+                time.sleep(0.1)
+        self._acks.pop(mav.MAV_CMD_DO_SET_MODE, None)
+        self._mav.command_long_send(*self.target, mav.MAV_CMD_DO_SET_MODE, 0,
+                                    mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub, 0, 0, 0, 0)
+        end = time.monotonic() + timeout_s
+        while mav.MAV_CMD_DO_SET_MODE not in self._acks:
+            if time.monotonic() >= end:
+                raise SetupError(f"--mavlink-mode {name}: no COMMAND_ACK within {timeout_s:g} s")
+            self.poll()
+            time.sleep(0.01)
+        result = self._acks[mav.MAV_CMD_DO_SET_MODE]
+        if result != mav.MAV_RESULT_ACCEPTED:
+            names = {v: k for k, v in vars(mav).items() if k.startswith("MAV_RESULT_") and isinstance(v, int)}
+            raise SetupError(f"--mavlink-mode {name}: refused by the autopilot ({names.get(result, result)})")
+        return main
 
     def send(self, sp: Setpoint) -> None:
         from pymavlink.dialects.v20 import common as mav
