@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import common as mav
 class Peer:
     def __init__(self, *, key: bytes | None = None, heartbeat_hz: float = 10.0, stop_heartbeat_after_s: float | None
                  = None, system: int = 7, component: int = 1, autopilot: int = mav.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                 refuse_modes: bool = False):
+                 refuse_modes: bool = False, keep_times: bool = False):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.02)
@@ -31,8 +31,10 @@ class Peer:
             self.rx.signing.secret_key = key
             self.rx.signing.timestamp = self.mav.signing.timestamp
         self.received: list = []
+        self.times: list[float] = []   # wall clock (monotonic) of each frame received, with keep_times
         self.bad = 0
         self.heartbeat_hz, self.stop_after = heartbeat_hz, stop_heartbeat_after_s
+        del keep_times   # the times are always kept
         self.autopilot, self.refuse_modes, self.custom_mode = autopilot, refuse_modes, 0
         self._run = True
         self.t0 = time.monotonic()
@@ -58,6 +60,7 @@ class Peer:
                         self.bad += 1
                     else:
                         self.received.append(m)
+                        self.times.append(time.monotonic())
                         if m.get_type() == "COMMAND_LONG" and m.command == mav.MAV_CMD_DO_SET_MODE:
                             ok = not self.refuse_modes
                             if ok:

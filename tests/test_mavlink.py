@@ -157,15 +157,15 @@ def test_frames_are_mavlink2_whatever_pymavlinks_default(monkeypatch):
     with MavlinkShim(f"udpout:127.0.0.1:{rx.getsockname()[1]}", MavlinkFormat.RC_OVERRIDE) as shim:
         for k in range(3):
             shim.send(dataclasses.replace(SP, t_s=k * 1.0))
-        frames = [rx.recvfrom(4096)[0] for _ in range(6)]   # 3 heartbeats (1 s apart) and 3 overrides
+        frames = [rx.recvfrom(4096)[0] for _ in range(4)]   # a heartbeat (1 Hz of wall clock) and 3 overrides
     rx.close()
     assert all(f[0] == 0xFD for f in frames), [hex(f[0]) for f in frames]
-    assert (shim.sent, shim.dropped) == (6, 0)
+    assert (shim.sent, shim.dropped, shim.heartbeats) == (4, 0, 1)
 
 
 def test_with_no_peer_the_run_completes_and_counts_what_was_dropped(tmp_path):
     """udpin with nobody connected: nowhere to send, every frame dropped, the run completes; udpout to a closed
-    loopback port: refused (ICMP) and counted. sent + dropped is every frame: 100 commands and 2 heartbeats."""
+    loopback port: refused (ICMP) and counted. sent + dropped is every frame: 100 commands and the heartbeats."""
     for scheme in ("udpin", "udpout"):
         probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         probe.bind(("127.0.0.1", 0))
@@ -174,8 +174,9 @@ def test_with_no_peer_the_run_completes_and_counts_what_was_dropped(tmp_path):
         r = _cli_run(tmp_path, "--mavlink", url, "--speed", "4")
         assert r.returncode == 1, r.stderr   # 2 s: a timeout, outputs written
         s = __import__("json").loads((tmp_path / "o" / "summary.json").read_text())
-        assert s["mavlink_sent"] + s["mavlink_dropped"] == 102, s
-        assert s["mavlink_dropped"] >= (102 if url.startswith("udpin") else 1), s
+        frames = s["mavlink_sent"] + s["mavlink_dropped"]
+        assert 101 <= frames <= 103, s   # 100 commands and 1 heartbeat a second of the ~0.5 s run
+        assert s["mavlink_dropped"] >= (frames if url.startswith("udpin") else 1), s
 
 
 def test_a_mavlink_run_is_paced_to_the_wall_clock_times_speed(tmp_path):
@@ -244,7 +245,8 @@ def test_the_tlog_reads_back_with_pymavlink_and_holds_the_commands_of_the_timese
         stamps.append(msg._timestamp)
     assert stamps == sorted(stamps) and stamps[-1] - stamps[0] > 0.1
     acts = [x for x in msgs if x.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
-    assert len(acts) == 100 and sum(x.get_type() == "HEARTBEAT" for x in msgs) == 2
+    heartbeats = sum(x.get_type() == "HEARTBEAT" for x in msgs)
+    assert len(acts) == 100 and heartbeats >= 1 and len(msgs) == 100 + heartbeats
     rows = list(csv.DictReader((tmp_path / "o" / "timeseries.csv").open()))
     for a, row in zip(acts, rows, strict=False):
         assert a.time_usec == round(float(row["t_s"]) * 1e6)
@@ -252,7 +254,7 @@ def test_the_tlog_reads_back_with_pymavlink_and_holds_the_commands_of_the_timese
         assert a.controls[2] == pytest.approx(-float(row["rudder_deg"]) / 30.0, abs=1e-6)
     dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types", "HEARTBEAT", str(tlog)],
                           capture_output=True, text=True, timeout=60)
-    assert dump.returncode == 0 and dump.stdout.count("HEARTBEAT") == 2, (dump.stdout, dump.stderr)
+    assert dump.returncode == 0 and dump.stdout.count("HEARTBEAT") == heartbeats, (dump.stdout, dump.stderr)
 
 
 def test_tlog_refuses_to_overwrite_unless_forced(tmp_path):
@@ -413,3 +415,27 @@ def test_a_refused_or_unknown_mode_is_a_clear_error(tmp_path):
         assert not (tmp_path / "o").exists()
     r = _cli_run(tmp_path, "--mavlink", "udpout:127.0.0.1:14550", "--mavlink-mode", "MANUAL")
     assert r.returncode == 2 and "--mavlink-wait-s" in r.stderr, r.stderr
+
+
+def test_heartbeats_and_commands_go_out_at_their_wall_clock_rates():
+    """At --speed 1: our HEARTBEAT at 1 Hz of wall clock (each gap 1.0 s, +10 % for a late tick), the attitude
+    targets at the 50 Hz control rate (the count over the run's wall time within 10 %)."""
+    from tests.mavlink_peer import Peer
+    from uavcosim import simulate
+    from uavcosim.scenario import load_scenario, replace
+
+    sc = replace(load_scenario("uavcosim/scenarios/case1_static.toml"), duration_s=3.5)
+    peer = Peer(keep_times=True)
+    try:
+        shim = MavlinkShim(f"udpout:127.0.0.1:{peer.port}", MavlinkFormat.ATTITUDE)
+        shim.wait_heartbeat(10.0)
+        simulate(sc, plant="simplified", progress=False, mavlink=shim, realtime=True, speed=1.0)
+        shim.close()
+    finally:
+        peer.close()
+    hb = [t for m, t in zip(peer.received, peer.times, strict=True) if m.get_type() == "HEARTBEAT"]
+    gaps = [b - a for a, b in zip(hb, hb[1:], strict=False)]
+    assert len(hb) >= 4 and all(0.98 <= g <= 1.1 for g in gaps), gaps
+    att = [t for m, t in zip(peer.received, peer.times, strict=True) if m.get_type() == "SET_ATTITUDE_TARGET"]
+    rate = (len(att) - 1) / (att[-1] - att[0])
+    assert 45.0 <= rate <= 55.0, rate

@@ -18,7 +18,7 @@ channel (stick back = nose up = positive). Deflections are normalised by their l
 Messages are packed as MAVLink 2 frames by pymavlink's ``v20`` ``common`` dialect and sent through the link
 ``pymavlink.mavutil.mavlink_connection`` opens for an admitted URL (:mod:`uavcosim.mavlink.transport`: UDP or TCP on
 loopback unless allowed otherwise, or a serial device; never a file), with a ``HEARTBEAT`` once a second of
-simulated time so autopilots keep the link. ``sent`` and ``dropped`` count the frames (heartbeats included).
+wall-clock time so autopilots keep the link. ``sent`` and ``dropped`` count the frames (heartbeats included).
 """
 
 from __future__ import annotations
@@ -180,6 +180,7 @@ class MavlinkShim:
                 self._conn.port.connect(self._dest)
         self._mav = mav2.MAVLink(self, srcSystem=source_system, srcComponent=source_component)
         self._last_heartbeat = -math.inf
+        self.heartbeats = 0        # GCS heartbeats sent (or dropped) while streaming
         self.received = 0          # frames received and accepted
         self.rejected = 0          # frames received and refused (unsigned, wrongly signed, corrupt)
         self.autopilot: tuple[int, int] | None = None   # (system, component) of the first autopilot heartbeat
@@ -293,20 +294,15 @@ class MavlinkShim:
         Raises:
             SetupError: none within ``timeout_s``.
         """
-        from pymavlink.dialects.v20 import common as mav
 
         from uavcosim.errors import SetupError
 
         end = time.monotonic() + timeout_s
-        last = -math.inf
         while self.autopilot is None:
-            now = time.monotonic()
-            if now >= end:
+            if time.monotonic() >= end:
                 raise SetupError(f"--mavlink {self.url}: no HEARTBEAT from an autopilot within {timeout_s:g} s (is "
                                  f"SITL running and sending to this link?)")
-            if now - last >= 1.0:
-                self._mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
-                last = now
+            self._heartbeat_if_due()
             self.poll()
             time.sleep(0.02)
         self.target = self.autopilot
@@ -363,14 +359,21 @@ class MavlinkShim:
             raise SetupError(f"--mavlink-mode {name}: refused by the autopilot ({names.get(result, result)})")
         return main
 
-    def send(self, sp: Setpoint) -> None:
+    def _heartbeat_if_due(self) -> None:
+        """Our HEARTBEAT, at 1 Hz of wall-clock time whatever ``--speed`` (one schedule for the wait and the run)."""
         from pymavlink.dialects.v20 import common as mav
+
+        now = time.monotonic()
+        if now - self._last_heartbeat >= 1.0:
+            self._mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
+            self._last_heartbeat = now
+            self.heartbeats += 1
+
+    def send(self, sp: Setpoint) -> None:
 
         self.poll()
 
-        if sp.t_s - self._last_heartbeat >= 1.0:
-            self._mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
-            self._last_heartbeat = sp.t_s
+        self._heartbeat_if_due()
         roll, pitch, yaw, thr = normalised_controls(sp)
         ts, tc = self.target
         if self.fmt is MavlinkFormat.ATTITUDE:
