@@ -80,3 +80,177 @@ class Peer:
         self._run = False
         self.thread.join(timeout=5)
         self.sock.close()
+
+
+class SimPeer(Peer):
+    """The peer as an autopilot with a simulator: it integrates the simplified plant (``SimplifiedPlant``) from what
+    it receives and answers with telemetry, as SITL does.
+
+    - ``rc-override`` / ``actuators``: the surfaces go straight to the plant (a MANUAL passthrough); the PWM is read
+      back through the same :class:`~uavcosim.mavlink.shim.RcMap`.
+    - ``attitude``: its own attitude loop (the project's PBC, with the target's rates taken by differences) flies the
+      ``SET_ATTITUDE_TARGET`` roll and yaw.
+
+    The simulator holds the start until the first command arrives, then runs at ``speed`` x the wall clock (its
+    ``--speedup``), with ATTITUDE at ``attitude_hz`` and GLOBAL_POSITION_INT at ``position_hz`` of simulated time.
+    ``stop_telemetry_after_s`` (simulated) silences the telemetry and the heartbeat (a lost link)."""
+
+    def __init__(self, sc, *, fmt: str = "rc-override", speed: float = 1.0, attitude_hz: float = 25.0,
+                 position_hz: float = 10.0, start_offset_m: float = 0.0, stop_telemetry_after_s: float | None = None,
+                 rc_map=None, **kw):
+        import math
+
+        from uavcosim.control.pbc import PBCController
+        from uavcosim.mavlink.shim import RcMap
+        from uavcosim.plants.base import InitialCondition
+        from uavcosim.plants.geo import LocalTangentPlane
+        from uavcosim.plants.registry import limits_of
+        from uavcosim.plants.simplified import SimplifiedPlant
+
+        self.sc, self.fmt, self.speed = sc, fmt, float(speed)
+        self.limits = limits_of(sc)
+        self.plane = LocalTangentPlane(sc.plant.origin_lat_deg, sc.plant.origin_lon_deg)
+        self.plant = SimplifiedPlant(rate_hz=200.0, limits=self.limits)
+        self.state = self.plant.reset(InitialCondition(sc.uav.position_m[0] + start_offset_m, sc.uav.position_m[1],
+                                                       sc.uav.heading_rad, sc.uav.speed_mps, sc.uav.altitude_m))
+        self.pbc = PBCController(sc.controller, self.limits)
+        from uavcosim.control.pbc import Measurement
+        from uavcosim.planner.flatness import RefSample
+        from uavcosim.plants.base import Command
+
+        warm = SimplifiedPlant(rate_hz=200.0, limits=self.limits)   # compile before the clock runs
+        ws = warm.reset(InitialCondition(0.0, 0.0, 0.0, sc.uav.speed_mps, sc.uav.altitude_m))
+        warm.step(Command(0.0, 0.0), 0.005)
+        self.pbc.command(Measurement(0.0, 0.0, 0.0, 0.0), RefSample(0.0, 0, 0, 0, 0, 0, 0, 0, 0), warm.model_terms(ws))
+        self.rc_map = rc_map or RcMap()
+        self.surfaces = (0.0, 0.0)       # aileron, rudder (rad) applied
+        self.target = None               # (roll, yaw) of the last attitude target
+        self._prev_target = None         # (t_sim, roll, yaw) before it, for the rates
+        self.target_rates = (0.0, 0.0)
+        self.t_sim = 0.0
+        self.running_since: float | None = None   # wall clock of the first command
+        self.applied: list[tuple[float, float, float]] = []   # (t_sim, aileron, rudder) of each command received
+        self.att_period, self.pos_period = 1.0 / attitude_hz, 1.0 / position_hz
+        self._next_att = self._next_pos = 0.0
+        self.stop_telemetry_after_s = stop_telemetry_after_s
+        self._math = math
+        super().__init__(**kw)
+        self.sock.settimeout(0.0005)
+        self.silent = False
+        self._idle_sent = 0.0
+
+    def _command(self, m) -> None:
+        import math
+
+        kind = m.get_type()
+        if kind == "RC_CHANNELS_OVERRIDE" and self.fmt == "rc-override":
+            chans = [m.chan1_raw, m.chan2_raw, m.chan3_raw, m.chan4_raw, m.chan5_raw, m.chan6_raw, m.chan7_raw,
+                     m.chan8_raw]
+            roll, _pitch, yaw, _thr = self.rc_map.controls(chans)
+        elif kind == "SET_ACTUATOR_CONTROL_TARGET" and self.fmt == "actuators":
+            roll, yaw = m.controls[0], m.controls[2]
+        elif kind == "SET_ATTITUDE_TARGET" and self.fmt == "attitude":
+            w, x, y, z = m.q
+            roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+            yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+            if self.target is not None and self._prev_target is not None:
+                dt = self.t_sim - self._prev_target[0]
+                if dt > 1e-3:
+                    self.target_rates = ((roll - self._prev_target[1]) / dt,
+                                         math.remainder(yaw - self._prev_target[2], 2 * math.pi) / dt)
+                    self._prev_target = (self.t_sim, roll, yaw)
+            else:
+                self._prev_target = (self.t_sim, roll, yaw)
+            self.target = (roll, yaw)
+            self._started()
+            return
+        else:
+            return
+        self.surfaces = (roll * self.limits.max_aileron_rad, -yaw * self.limits.max_rudder_rad)
+        self.applied.append((self.t_sim, *self.surfaces))
+        self._started()
+
+    def _started(self) -> None:
+        if self.running_since is None:
+            self.running_since = time.monotonic()
+
+    def _autopilot(self):
+        """The surfaces this tick: the passthrough's, or the attitude loop's for the target."""
+        from uavcosim.control.pbc import Measurement
+        from uavcosim.planner.flatness import RefSample
+
+        if self.fmt != "attitude" or self.target is None:
+            return self.surfaces
+        s = self.state
+        ref = RefSample(self.t_sim, 0.0, 0.0, self.target[1], self.target_rates[1], 0.0, self.target[0],
+                        self.target_rates[0], 0.0)
+        yaw_ref = s.yaw_rad + self._math.remainder(self.target[1] - s.yaw_rad, 2 * self._math.pi)
+        ref = ref._replace(yaw_rad=yaw_ref)
+        out = self.pbc.command(Measurement(s.roll_rad, s.roll_rate_rps, s.yaw_rad, s.yaw_rate_rps), ref,
+                               self.plant.model_terms(s))
+        return out.aileron_rad, out.rudder_rad
+
+    def _telemetry(self) -> None:
+        import math
+
+        if self.gcs is None:
+            return
+        if self.stop_telemetry_after_s is not None and self.t_sim >= self.stop_telemetry_after_s:
+            self.silent = True
+            return
+        s = self.state
+        if self.t_sim >= self._next_att:
+            p = s.roll_rate_rps
+            q = math.sin(s.roll_rad) * s.yaw_rate_rps
+            r = math.cos(s.roll_rad) * s.yaw_rate_rps
+            self.mav.attitude_send(int(self.t_sim * 1000), s.roll_rad, 0.0, s.yaw_rad, p, q, r)
+            self._next_att += self.att_period
+        if self.t_sim >= self._next_pos:
+            lat, lon = self.plane.to_geodetic(s.x_m, s.y_m)
+            vn, ve = s.speed_mps * math.cos(s.course_rad), s.speed_mps * math.sin(s.course_rad)
+            self.mav.global_position_int_send(int(self.t_sim * 1000), int(round(math.degrees(lat) * 1e7)),
+                                              int(round(math.degrees(lon) * 1e7)), int(round(s.altitude_m * 1000)),
+                                              int(round(s.altitude_m * 1000)), int(round(vn * 100)),
+                                              int(round(ve * 100)), 0, int(math.degrees(s.yaw_rad) % 360 * 100))
+            self._next_pos += self.pos_period
+
+    def _loop(self) -> None:
+        from uavcosim.plants.base import Command
+
+        last = 0.0
+        h = 0.005
+        while self._run:
+            try:
+                while True:
+                    data, addr = self.sock.recvfrom(65535)
+                    self.gcs = addr
+                    for m in self.rx.parse_buffer(data) or []:
+                        if m.get_type() == "BAD_DATA":
+                            self.bad += 1
+                            continue
+                        self.received.append(m)
+                        self.times.append(time.monotonic())
+                        if m.get_type() == "COMMAND_LONG" and m.command == mav.MAV_CMD_DO_SET_MODE:
+                            self.custom_mode = int(m.param2)
+                            self.mav.command_ack_send(m.command, mav.MAV_RESULT_ACCEPTED)
+                        self._command(m)
+                    self.sock.settimeout(0.0)
+            except (TimeoutError, BlockingIOError):
+                pass
+            self.sock.settimeout(0.0005)
+            now = time.monotonic()
+            if self.running_since is not None:
+                goal = (now - self.running_since) * self.speed
+                while self.t_sim + h <= goal + 1e-12:
+                    da, dr = self._autopilot()
+                    self.state = self.plant.step(Command(da, dr), h)
+                    self.t_sim += h
+                    self._telemetry()
+            elif now - self._idle_sent >= 0.02:   # before the first command: the start, at 50 Hz of wall clock
+                self._next_att = self._next_pos = 0.0
+                self._telemetry()
+                self._idle_sent = now
+            if not self.silent and self.gcs is not None and now - last >= 1.0 / self.heartbeat_hz:
+                self.mav.heartbeat_send(mav.MAV_TYPE_FIXED_WING, self.autopilot, 0, self.custom_mode,
+                                        mav.MAV_STATE_ACTIVE)
+                last = now

@@ -13,7 +13,7 @@ import pytest
 from uavcosim import load_scenario
 from uavcosim.angles import wrap_pi
 from uavcosim.errors import PlantStateError
-from uavcosim.plants import make_plant, plant_kinds
+from uavcosim.plants import make_plant, plant_kinds, plant_spec
 from uavcosim.plants.base import (
     AttitudeCommand,
     Command,
@@ -41,8 +41,10 @@ def _ic_of(sc) -> InitialCondition:
                             sc.uav.altitude_m)
 
 
-@pytest.mark.parametrize("kind", plant_kinds())
+@pytest.mark.parametrize("kind", [k for k in plant_kinds() if plant_spec(k).standalone])
 def test_every_registered_plant_kind_keeps_the_contract(sc, kind):
+    """Every kind that builds from the scenario alone (the MAVLink plant needs an autopilot: tests/test_mavlink_plant.py
+    flies it against the test peer)."""
     check_plant(lambda: make_plant(kind, sc), _ic_of(sc), dt_s=1.0 / sc.controller.rate_hz)
 
 

@@ -216,13 +216,29 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise UsageError("--speed paces a run: give it with --mavlink or --realtime")
         if not (0.0 < args.speed <= 1000.0):   # nan fails both comparisons
             raise UsageError(f"--speed {args.speed:g}: must be in (0, 1000] simulated seconds per wall second")
+    as_plant = not spec.standalone   # the autopilot is the plant (--plant mavlink): the link is its state
     if args.mavlink is None:
+        if as_plant:
+            raise UsageError(f"--plant {args.plant} flies the autopilot behind a link: give --mavlink URL")
         given = [f for f, v in (("--tlog", args.tlog), ("--mavlink-signing-key", args.mavlink_signing_key),
                                 ("--mavlink-wait-s", args.mavlink_wait_s), ("--mavlink-mode", args.mavlink_mode),
-                                ("--mavlink-allow-remote", args.mavlink_allow_remote or None))
+                                ("--mavlink-allow-remote", args.mavlink_allow_remote or None),
+                                ("--mavlink-rate-hz", args.mavlink_rate_hz), ("--mavlink-rc", args.mavlink_rc))
                  if v is not None]
         if given:
             raise UsageError(f"{given[0]} is an option of the MAVLink link: give it with --mavlink")
+    if as_plant and args.mavlink_wait_s is None:
+        args.mavlink_wait_s = 10.0   # the autopilot is the plant: its heartbeat is needed to target it
+    if args.mavlink_rate_hz is not None and not (0.0 < args.mavlink_rate_hz <= sc.controller.rate_hz):
+        raise UsageError(f"--mavlink-rate-hz {args.mavlink_rate_hz:g}: must be in (0, {sc.controller.rate_hz:g}] "
+                         f"(the control rate)")
+    rc_map = None
+    if args.mavlink_rc is not None:
+        from uavcosim.mavlink.shim import RcMap
+
+        if args.mavlink_format != "rc-override":
+            raise UsageError("--mavlink-rc maps RC channels: give it with --mavlink-format rc-override")
+        rc_map = RcMap.parse(args.mavlink_rc)
     for flag, v in (("--mavlink-wait-s", args.mavlink_wait_s), ("--mavlink-link-timeout-s",
                                                                 args.mavlink_link_timeout_s)):
         if v is not None and not (0.0 < v <= 3600.0):
@@ -248,7 +264,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             tlog, tlog_tmp = _open_tlog(args.tlog, args.force)
             try:
                 shim = MavlinkShim(args.mavlink, args.mavlink_format, allow_remote=args.mavlink_allow_remote,
-                                   tlog=tlog, signing_key=key, link_timeout_s=args.mavlink_link_timeout_s)
+                                   tlog=tlog, signing_key=key, link_timeout_s=args.mavlink_link_timeout_s,
+                                   source_system=args.mavlink_gcs_ids[0], source_component=args.mavlink_gcs_ids[1],
+                                   rc_map=rc_map, rate_hz=args.mavlink_rate_hz)
             except ValueError as e:   # the link cannot be opened: bad input, nothing left behind
                 tlog.close()
                 if args.tlog is not None and not existed:
@@ -273,11 +291,15 @@ def cmd_run(args: argparse.Namespace) -> int:
                 raise
         if not args.quiet:
             _compile_notice(sc, (args.plant,))
+        speed = 1.0 if args.speed is None else args.speed
+        if as_plant:   # the plant paces itself and sends the commands; the stream is not sent a second time
+            options = {**options, "mavlink_link": shim, "speed": speed}
         try:
-            result = simulate(sc, plant=args.plant, plant_options=spec.options_for(options), mavlink=shim,
+            result = simulate(sc, plant=args.plant, plant_options=spec.options_for(options),
+                              mavlink=None if as_plant else shim,
                               progress=None if args.quiet else sys.stderr.isatty(),
-                              realtime=args.realtime or fg is not None or shim is not None,
-                              speed=1.0 if args.speed is None else args.speed)
+                              realtime=(args.realtime or fg is not None or shim is not None) and not as_plant,
+                              speed=speed)
         finally:
             if shim is not None:
                 shim.close()
@@ -296,6 +318,18 @@ def cmd_run(args: argparse.Namespace) -> int:
           f"of plant set-up and flight loop ({s.realtime_factor:.0f}x real time; compiling, writing outputs and "
           f"figures not counted) -> {args.out}")
     return EXIT_OK if result.success else EXIT_FAILED
+
+
+def _gcs_ids(text: str) -> tuple[int, int]:
+    """``SYS/COMP`` -> (system id, component id), each 1-255."""
+    a, sep, b = text.partition("/")
+    try:
+        ids = (int(a), int(b))
+    except ValueError:
+        ids = (0, 0)
+    if not sep or not all(1 <= i <= 255 for i in ids):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected SYS/COMP, each 1-255 (such as 255/190)")
+    return ids
 
 
 def _open_tlog(path: Path | None, force: bool) -> tuple[object, Path | None]:
@@ -554,7 +588,16 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--speed", type=float, default=None, metavar="X",
                    help="with --mavlink or --realtime: simulated seconds per wall-clock second (default 1)")
     r.add_argument("--mavlink-format", choices=["attitude", "actuators", "rc-override"], default="attitude",
-                   help="SET_ATTITUDE_TARGET, SET_ACTUATOR_CONTROL_TARGET or RC_CHANNELS_OVERRIDE")
+                   help="SET_ATTITUDE_TARGET, SET_ACTUATOR_CONTROL_TARGET or RC_CHANNELS_OVERRIDE; with --plant "
+                        "mavlink, attitude makes the autopilot fly the roll reference, the others take the PBC's "
+                        "surfaces")
+    r.add_argument("--mavlink-gcs-ids", type=_gcs_ids, default=(255, 190), metavar="SYS/COMP",
+                   help="our system and component ids (default 255/190; ArduPilot takes overrides from SYSID_MYGCS)")
+    r.add_argument("--mavlink-rate-hz", type=float, metavar="HZ",
+                   help="command messages per simulated second (default: every control tick, 50 Hz)")
+    r.add_argument("--mavlink-rc", metavar="MAP",
+                   help="rc-override channels: FUNC=CH[:LOW:TRIM:HIGH],... with FUNC roll, pitch, throttle, yaw "
+                        "(default roll=1, pitch=2, throttle=3, yaw=4, 1100:1500:1900 us; LOW > HIGH reverses)")
     _add_planner_flags(r)
     r.set_defaults(func=cmd_run)
 

@@ -220,7 +220,18 @@ class MavlinkOutput:
         Returns:
             ``mavlink_sent``, ``mavlink_dropped``, ``mavlink_received``, ``mavlink_rejected``, ``mavlink_link_lost_s``.
         """
-        sh = self.shim
+        return self.counters(self.shim)
+
+    @staticmethod
+    def counters(sh: Any) -> dict[str, Any]:
+        """The MAVLink counters of a link (:meth:`summary_fields`; the MAVLink plant reports the same).
+
+        Args:
+            sh: a :class:`~uavcosim.mavlink.MavlinkShim`.
+
+        Returns:
+            ``mavlink_sent``, ``mavlink_dropped``, ``mavlink_received``, ``mavlink_rejected``, ``mavlink_link_lost_s``.
+        """
         return {"mavlink_sent": int(getattr(sh, "sent", 0)), "mavlink_dropped": int(getattr(sh, "dropped", 0)),
                 "mavlink_received": int(getattr(sh, "received", 0)),
                 "mavlink_rejected": int(getattr(sh, "rejected", 0)),
@@ -769,8 +780,8 @@ class ClosedLoop:
         summary = summarise(sc, ch, self.outcome, self.reason, self.t_reached, self.plant_name, self.aircraft,
                             log.replan_ms, log.wall, wall_s, self.failures, self.n_intr, flags)
         extra: dict[str, Any] = {}
-        for out in self.outputs:   # an output's own counters (the MAVLink link's sent and dropped frames)
-            extra.update(getattr(out, "summary_fields", dict)())
+        for part in (*self.outputs, getattr(self, "plant", None)):   # a part's own counters (a MAVLink link's)
+            extra.update(getattr(part, "summary_fields", dict)())
         if extra:
             summary = dataclasses.replace(summary, **extra)
         return SimResult(summary=summary, channels=ch, scenario=sc, plans=tuple(log.plans), run_info=self.run_info)

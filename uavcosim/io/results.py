@@ -75,6 +75,8 @@ class Summary:
     mavlink_received: int = 0             # MAVLink frames received and accepted
     mavlink_rejected: int = 0             # MAVLink frames received and refused (unsigned, wrongly signed, corrupt)
     mavlink_link_lost_s: float = 0.0      # seconds without the autopilot's heartbeat, after it was first heard
+    mavlink_max_lag_s: float = 0.0        # --plant mavlink: most simulated seconds the loop fell behind the autopilot
+    mavlink_max_telemetry_age_s: float = 0.0   # --plant mavlink: oldest telemetry a state came from (simulated s)
     wall_time_breakdown_s: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:

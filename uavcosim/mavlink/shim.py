@@ -33,7 +33,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["MavlinkFormat", "MavlinkShim", "Setpoint", "normalised_controls", "pwm", "signing_key_from_file", "MODES"]
+__all__ = ["MavlinkFormat", "MavlinkShim", "Setpoint", "RcChannel", "RcMap", "normalised_controls", "pwm",
+           "signing_key_from_file", "MODES", "TELEMETRY"]
+
+TELEMETRY = ("ATTITUDE", "GLOBAL_POSITION_INT", "SERVO_OUTPUT_RAW")
+"""The autopilot's telemetry the link keeps the latest of (:attr:`MavlinkShim.telemetry`)."""
+
+RC_IGNORE = 65535
+"""RC_CHANNELS_OVERRIDE channels 1-8: UINT16_MAX leaves a channel as it is (0 would release it to the radio)."""
 
 
 class MavlinkFormat(enum.Enum):
@@ -75,6 +82,107 @@ def pwm(x: float, *, unipolar: bool = False) -> int:
     if unipolar:
         return int(round(1100 + 800 * _clip(x, 0.0, 1.0)))
     return int(round(1500 + 400 * _clip(x)))
+
+
+@dataclass(frozen=True, slots=True)
+class RcChannel:
+    """One RC output: its channel number (1-8) and PWM (µs) at -1 (``low_us``), 0 (``trim_us``) and +1
+    (``high_us``) of the normalised control; a reversed channel has ``low_us > high_us``. For the throttle
+    (unipolar, 0..1) ``low_us`` is 0 and ``high_us`` full throttle; its trim is not used."""
+
+    channel: int
+    low_us: int = 1100
+    trim_us: int = 1500
+    high_us: int = 1900
+
+    def pwm(self, x: float, *, unipolar: bool = False) -> int:
+        """The PWM (µs) of the normalised control ``x`` (clipped to [-1, 1], or [0, 1] when ``unipolar``)."""
+        if unipolar:
+            return int(round(self.low_us + (self.high_us - self.low_us) * _clip(x, 0.0, 1.0)))
+        x = _clip(x)
+        return int(round(self.trim_us + (self.high_us - self.trim_us) * x if x >= 0.0
+                         else self.trim_us + (self.trim_us - self.low_us) * x))
+
+    def value(self, us: float, *, unipolar: bool = False) -> float:
+        """The normalised control of a PWM (µs): :meth:`pwm`'s inverse, to within its 1 µs quantisation."""
+        if unipolar:
+            return (us - self.low_us) / (self.high_us - self.low_us)
+        return ((us - self.trim_us) / (self.high_us - self.trim_us) if (us - self.trim_us) * (self.high_us -
+                self.trim_us) >= 0.0 else (us - self.trim_us) / (self.trim_us - self.low_us))
+
+
+@dataclass(frozen=True, slots=True)
+class RcMap:
+    """The ``rc-override`` channel map: ArduPilot's RCMAP defaults (1 roll, 2 pitch, 3 throttle, 4 yaw) and
+    1100-1500-1900 µs; the other channels of 1-8 are sent as :data:`RC_IGNORE`.
+
+    ``RcMap.parse("yaw=4:1900:1500:1100,roll=1:1000:1520:2000")`` changes the named functions only (a
+    reversed yaw, a wider roll); the form is ``FUNC=CH[:LOW:TRIM:HIGH]``.
+    """
+
+    roll: RcChannel = RcChannel(1)
+    pitch: RcChannel = RcChannel(2)
+    throttle: RcChannel = RcChannel(3, 1100, 1100, 1900)
+    yaw: RcChannel = RcChannel(4)
+
+    @classmethod
+    def parse(cls, text: str) -> RcMap:
+        """An RcMap from ``FUNC=CH[:LOW:TRIM:HIGH],...`` (FUNC one of roll, pitch, throttle, yaw).
+
+        Args:
+            text: the map.
+
+        Returns:
+            The defaults with the named functions changed.
+
+        Raises:
+            UsageError: a malformed item, an unknown function, a channel outside 1-8, a PWM outside
+                800-2200 µs, a trim outside its range, equal ends, or two functions on one channel.
+        """
+        from uavcosim.errors import UsageError
+
+        fields = {k: getattr(cls(), k) for k in ("roll", "pitch", "throttle", "yaw")}
+        for item in filter(None, (i.strip() for i in text.split(","))):
+            name, eq, spec = item.partition("=")
+            if not eq or name.strip() not in fields:
+                raise UsageError(f"--mavlink-rc {item!r}: expected FUNC=CH[:LOW:TRIM:HIGH] with FUNC one of "
+                                 f"roll, pitch, throttle, yaw")
+            parts = spec.split(":")
+            try:
+                nums = [int(v) for v in parts]
+            except ValueError:
+                raise UsageError(f"--mavlink-rc {item!r}: channel and PWM must be integers") from None
+            if len(nums) not in (1, 4):
+                raise UsageError(f"--mavlink-rc {item!r}: give CH or CH:LOW:TRIM:HIGH")
+            old = fields[name.strip()]
+            ch = RcChannel(nums[0], *(nums[1:] or (old.low_us, old.trim_us, old.high_us)))
+            if not 1 <= ch.channel <= 8:
+                raise UsageError(f"--mavlink-rc {item!r}: channel must be 1-8 (RC_CHANNELS_OVERRIDE's first eight)")
+            ends = (ch.low_us, ch.trim_us, ch.high_us)
+            if not all(800 <= v <= 2200 for v in ends) or ch.low_us == ch.high_us or \
+                    not min(ch.low_us, ch.high_us) <= ch.trim_us <= max(ch.low_us, ch.high_us):
+                raise UsageError(f"--mavlink-rc {item!r}: PWM within 800-2200 us, LOW != HIGH, TRIM between them")
+            fields[name.strip()] = ch
+        chans = [c.channel for c in fields.values()]
+        if len(set(chans)) != len(chans):
+            raise UsageError(f"--mavlink-rc {text!r}: two functions on one channel ({chans})")
+        return cls(**fields)
+
+    def channels(self, roll: float, pitch: float, yaw: float, throttle: float) -> list[int]:
+        """The eight ``RC_CHANNELS_OVERRIDE`` values (µs) for normalised controls; undriven ones :data:`RC_IGNORE`."""
+        out = [RC_IGNORE] * 8
+        out[self.roll.channel - 1] = self.roll.pwm(roll)
+        out[self.pitch.channel - 1] = self.pitch.pwm(pitch)
+        out[self.yaw.channel - 1] = self.yaw.pwm(yaw)
+        out[self.throttle.channel - 1] = self.throttle.pwm(throttle, unipolar=True)
+        return out
+
+    def controls(self, chans: list[int]) -> tuple[float, float, float, float]:
+        """(roll, pitch, yaw, throttle) normalised, read back from eight channel values: :meth:`channels`'s
+        inverse (the test peer uses it as an autopilot's MANUAL passthrough does)."""
+        return (self.roll.value(chans[self.roll.channel - 1]), self.pitch.value(chans[self.pitch.channel - 1]),
+                self.yaw.value(chans[self.yaw.channel - 1]),
+                self.throttle.value(chans[self.throttle.channel - 1], unipolar=True))
 
 
 def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
@@ -144,6 +252,9 @@ class MavlinkShim:
         signing_key: a 32-byte MAVLink 2 signing key (:func:`signing_key_from_file`): outgoing frames are signed,
             incoming unsigned or wrongly signed ones rejected and counted in ``rejected``.
         link_timeout_s: the link is lost once the autopilot's heartbeat has not been heard for this long.
+        rc_map: the ``rc-override`` channel map, trims, spans and reversals (:class:`RcMap`; ArduPilot's defaults).
+        rate_hz: the command rate (Hz of simulated time): a tick's commands go out when at least ``1 / rate_hz``
+            has passed since the last that did; None sends every tick (the control rate).
 
     Raises:
         UsageError: the URL is refused (:func:`~uavcosim.mavlink.transport.check_link`).
@@ -153,7 +264,7 @@ class MavlinkShim:
     def __init__(self, url: str, fmt: MavlinkFormat | str = MavlinkFormat.ATTITUDE, *, target_system: int = 1,
                  target_component: int = 1, source_system: int = 255, source_component: int = 190,
                  allow_remote: bool = False, tlog: Any = None, signing_key: bytes | None = None,
-                 link_timeout_s: float = 3.0):
+                 link_timeout_s: float = 3.0, rc_map: RcMap | None = None, rate_hz: float | None = None):
         from pymavlink import mavutil
         from pymavlink.dialects.v20 import common as mav2
 
@@ -163,6 +274,13 @@ class MavlinkShim:
         self.fmt = MavlinkFormat(fmt)
         self.url = url
         self.target = (target_system, target_component)
+        self.rc_map = rc_map if rc_map is not None else RcMap()
+        if rate_hz is not None and not (math.isfinite(rate_hz) and 0.0 < rate_hz <= 1000.0):
+            raise ValueError(f"MAVLink command rate {rate_hz!r} Hz: must be in (0, 1000]")
+        self.rate_hz = rate_hz
+        self._next_command_t = -math.inf
+        self.commands = 0          # command messages sent (or dropped), heartbeats not counted
+        self.telemetry: dict[str, tuple[float, Any]] = {}   # type -> (monotonic wall time received, message)
         self.sent = 0
         self.dropped = 0
         self._tlog = tlog
@@ -261,7 +379,11 @@ class MavlinkShim:
                 got += 1
                 if self._tlog is not None:
                     self._tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + bytes(m.get_msgbuf()))
-                if m.get_type() == "COMMAND_ACK":
+                kind = m.get_type()
+                if kind in TELEMETRY and (m.get_srcSystem(), m.get_srcComponent()) == (self.autopilot or
+                                                                                      self.target):
+                    self.telemetry[kind] = (now, m)
+                if kind == "COMMAND_ACK":
                     self._acks[m.command] = m.result
                 if m.get_type() == "HEARTBEAT" and m.type != mav.MAV_TYPE_GCS:
                     if self.autopilot is None:
@@ -359,6 +481,11 @@ class MavlinkShim:
             raise SetupError(f"--mavlink-mode {name}: refused by the autopilot ({names.get(result, result)})")
         return main
 
+    def keepalive(self) -> None:
+        """Read the link and send our heartbeat when due, without a command (while waiting for telemetry)."""
+        self.poll()
+        self._heartbeat_if_due()
+
     def _heartbeat_if_due(self) -> None:
         """Our HEARTBEAT, at 1 Hz of wall-clock time whatever ``--speed`` (one schedule for the wait and the run)."""
         from pymavlink.dialects.v20 import common as mav
@@ -369,11 +496,25 @@ class MavlinkShim:
             self._last_heartbeat = now
             self.heartbeats += 1
 
-    def send(self, sp: Setpoint) -> None:
+    def send(self, sp: Setpoint) -> bool:
+        """Read the link, send our heartbeat when due, and ``sp`` as the format's message when the command rate
+        allows (:attr:`rate_hz`).
 
+        Args:
+            sp: this tick's commands.
+
+        Returns:
+            Whether a command message was sent (or dropped) for this tick.
+        """
         self.poll()
-
         self._heartbeat_if_due()
+        if self.rate_hz is not None:
+            if sp.t_s < self._next_command_t - 1e-9:
+                return False
+            period = 1.0 / self.rate_hz   # a fixed schedule (50 Hz ticks, 20 Hz commands: every 2.5 ticks)
+            nxt = self._next_command_t + period
+            self._next_command_t = nxt if math.isfinite(nxt) and nxt > sp.t_s - 1e-9 else sp.t_s + period
+        self.commands += 1
         roll, pitch, yaw, thr = normalised_controls(sp)
         ts, tc = self.target
         if self.fmt is MavlinkFormat.ATTITUDE:
@@ -383,8 +524,8 @@ class MavlinkShim:
             self._mav.set_actuator_control_target_send(int(sp.t_s * 1e6), 0, ts, tc,
                                                        [roll, pitch, yaw, thr, 0.0, 0.0, 0.0, 0.0])
         else:
-            self._mav.rc_channels_override_send(ts, tc, pwm(roll), pwm(pitch), pwm(thr, unipolar=True), pwm(yaw),
-                                                0, 0, 0, 0)
+            self._mav.rc_channels_override_send(ts, tc, *self.rc_map.channels(roll, pitch, yaw, thr))
+        return True
 
     def close(self) -> None:
         conn, self._conn = getattr(self, "_conn", None), None

@@ -35,6 +35,10 @@ register_plant("jsbsim", "uavcosim.plants.jsbsim:from_scenario", options=("fligh
                description="a JSBSim fixed-wing model (the scenario's uav.aircraft), in process")
 register_plant("simplified", "uavcosim.plants.simplified:from_scenario",
                description="the paper's simplified lateral model (Eq. 1-6), the cross-check plant")
+register_plant("mavlink", "uavcosim.plants.mavlink:from_scenario", options=("mavlink_link", "speed"),
+               cross_check=False, standalone=False,
+               description="an autopilot (ArduPilot or PX4 SITL, or hardware) over --mavlink URL: its telemetry is the "
+                           "state")
 
 __all__ = [
     "CHECK_RULES",

@@ -29,13 +29,16 @@ PlantFactory = Callable[..., "Plant"]
 class PlantSpec:
     """One registered plant kind: its ``name``, its ``entry_point`` (a factory or ``"module:attribute"``), a
     one-line ``description`` for ``--help``, ``cross_check`` (True for a plant that ``uavcosim compare`` flies by
-    default), and the ``options`` its factory takes (``"flightgear"``, ``"aircraft_dirs"``, ...)."""
+    default), the ``options`` its factory takes (``"flightgear"``, ``"aircraft_dirs"``, ...), and ``standalone``
+    (False for a plant that needs something outside the process, such as an autopilot's link: campaigns and the
+    contract's test make only standalone kinds)."""
 
     name: str
     entry_point: str | PlantFactory
     description: str = ""
     cross_check: bool = True
     options: tuple[str, ...] = ()
+    standalone: bool = True
 
     def options_for(self, given: dict[str, Any]) -> dict[str, Any]:
         """The options in ``given`` (None values dropped) that this kind takes.
@@ -79,7 +82,7 @@ _REGISTRY: dict[str, PlantSpec] = {}
 
 
 def register_plant(name: str, entry_point: str | PlantFactory, *, description: str = "", cross_check: bool = True,
-                   options: tuple[str, ...] = (), replace: bool = False) -> PlantSpec:
+                   options: tuple[str, ...] = (), standalone: bool = True, replace: bool = False) -> PlantSpec:
     """Register a plant kind under ``name``.
 
     Args:
@@ -90,6 +93,7 @@ def register_plant(name: str, entry_point: str | PlantFactory, *, description: s
         description: one line for ``--help``.
         cross_check: whether ``uavcosim compare`` flies this kind by default.
         options: the keyword options the factory takes (the CLI refuses the others for this kind).
+        standalone: whether the factory builds the plant from the scenario alone (False: it needs a link).
         replace: allow replacing an existing kind of the same name.
 
     Returns:
@@ -102,7 +106,7 @@ def register_plant(name: str, entry_point: str | PlantFactory, *, description: s
         raise SetupError(f"plant name {name!r}: use lower case letters, digits, '-' and '_'")
     if name in _REGISTRY and not replace:
         raise SetupError(f"plant {name!r} is already registered")
-    spec = PlantSpec(name, entry_point, description, cross_check, tuple(options))
+    spec = PlantSpec(name, entry_point, description, cross_check, tuple(options), standalone)
     _REGISTRY[name] = spec
     return spec
 
