@@ -88,7 +88,7 @@ class SimPeer(Peer):
 
     - ``rc-override`` / ``actuators``: the surfaces go straight to the plant (a MANUAL passthrough); the PWM is read
       back through the same :class:`~uavcosim.mavlink.shim.RcMap`.
-    - ``attitude``: its own attitude loop (the project's PBC, with the target's rates taken by differences) flies the
+    - ``attitude``: its own attitude loop (the project's PBC, on the target's angles only) flies the
       ``SET_ATTITUDE_TARGET`` roll and yaw.
 
     The simulator holds the start until the first command arrives, then runs at ``speed`` x the wall clock (its
@@ -121,12 +121,12 @@ class SimPeer(Peer):
         warm = SimplifiedPlant(rate_hz=200.0, limits=self.limits)   # compile before the clock runs
         ws = warm.reset(InitialCondition(0.0, 0.0, 0.0, sc.uav.speed_mps, sc.uav.altitude_m))
         warm.step(Command(0.0, 0.0), 0.005)
-        self.pbc.command(Measurement(0.0, 0.0, 0.0, 0.0), RefSample(0.0, 0, 0, 0, 0, 0, 0, 0, 0), warm.model_terms(ws))
+        self.pbc.command(Measurement(0.0, 0.0, 0.0, 0.0), RefSample(0.0, 0, 0, 0, 0, 0, 0, 0, 0),
+                         warm.model_terms(ws))
         self.rc_map = rc_map or RcMap()
         self.surfaces = (0.0, 0.0)       # aileron, rudder (rad) applied
         self.target = None               # (roll, yaw) of the last attitude target
-        self._prev_target = None         # (t_sim, roll, yaw) before it, for the rates
-        self.target_rates = (0.0, 0.0)
+        self.target_rates = (0.0, 0.0)   # an angle-only target: no rate feed-forward, as ArduPlane takes it
         self.t_sim = 0.0
         self.running_since: float | None = None   # wall clock of the first command
         self.applied: list[tuple[float, float, float]] = []   # (t_sim, aileron, rudder) of each command received
@@ -134,6 +134,10 @@ class SimPeer(Peer):
         self._next_att = self._next_pos = 0.0
         self.stop_telemetry_after_s = stop_telemetry_after_s
         self._math = math
+        import gc
+
+        gc.collect()
+        gc.freeze()   # the test process's older objects out of the collector's way: no 50 ms pauses at --speed 20
         super().__init__(**kw)
         self.sock.settimeout(0.0005)
         self.silent = False
@@ -153,14 +157,6 @@ class SimPeer(Peer):
             w, x, y, z = m.q
             roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
             yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-            if self.target is not None and self._prev_target is not None:
-                dt = self.t_sim - self._prev_target[0]
-                if dt > 1e-3:
-                    self.target_rates = ((roll - self._prev_target[1]) / dt,
-                                         math.remainder(yaw - self._prev_target[2], 2 * math.pi) / dt)
-                    self._prev_target = (self.t_sim, roll, yaw)
-            else:
-                self._prev_target = (self.t_sim, roll, yaw)
             self.target = (roll, yaw)
             self._started()
             return
@@ -196,7 +192,8 @@ class SimPeer(Peer):
         if self.gcs is None:
             return
         if self.stop_telemetry_after_s is not None and self.t_sim >= self.stop_telemetry_after_s:
-            self.silent = True
+            self.silent = True   # the autopilot is gone: no telemetry, no heartbeat, no simulation
+            self.running_since = None
             return
         s = self.state
         if self.t_sim >= self._next_att:
@@ -218,7 +215,7 @@ class SimPeer(Peer):
         from uavcosim.plants.base import Command
 
         last = 0.0
-        h = 0.005
+        h = 0.02   # the simulator's frame: 4 RK4 substeps of the 200 Hz plant, the commands held over it
         while self._run:
             try:
                 while True:
@@ -246,7 +243,7 @@ class SimPeer(Peer):
                     self.state = self.plant.step(Command(da, dr), h)
                     self.t_sim += h
                     self._telemetry()
-            elif now - self._idle_sent >= 0.02:   # before the first command: the start, at 50 Hz of wall clock
+            elif not self.silent and now - self._idle_sent >= 0.02:   # before the first command: the start, at 50 Hz of wall clock
                 self._next_att = self._next_pos = 0.0
                 self._telemetry()
                 self._idle_sent = now

@@ -61,6 +61,11 @@ MAX_ELEVATOR_RAD = math.radians(25.0)
 """The elevator deflection that maps to a full pitch channel (the MAVLink output's normalisation)."""
 
 
+MAX_CARRY_S = 0.5
+"""The longest (simulated s) a position is carried forward on its velocity: telemetry older than that is stale, and
+is reported where it was rather than extrapolated further."""
+
+
 def euler_rates(roll_rad: float, pitch_rad: float, p_rps: float, q_rps: float, r_rps: float) -> tuple[float, float,
                                                                                                         float]:
     """Euler-angle rates from body rates (ZYX angles): phi' = p + tan(theta) (q sin(phi) + r cos(phi)),
@@ -132,7 +137,8 @@ class MavlinkPlant:
         limits: the deflection limits the surface commands are normalised by (rad).
         speed: simulated seconds per wall-clock second (the autopilot simulator's speed-up).
         airframe: the airframe whose simplified model terms (Eq. 5) the PBC uses in surface mode.
-        telemetry_timeout_s: wall-clock seconds without ATTITUDE or GLOBAL_POSITION_INT that end the run.
+        telemetry_timeout_s: wall-clock seconds without ATTITUDE or GLOBAL_POSITION_INT that end the run (the link
+            is lost; ``mavlink_max_telemetry_age_s`` reports the oldest state flown on, in simulated seconds).
         start_tolerance_m: how far from the scenario's start the vehicle may be at reset (m).
         start_heading_tolerance_deg: how far its heading may be from the scenario's (deg).
         wait_s: how long reset waits for the first telemetry (s, wall clock).
@@ -145,9 +151,9 @@ class MavlinkPlant:
     name = "mavlink"
 
     def __init__(self, link: Any, *, origin_lat_deg: float, origin_lon_deg: float, limits: Limits,
-                 speed: float = 1.0, airframe: Airframe = AEROSONDE, telemetry_timeout_s: float = 2.0,
+                 speed: float = 1.0, airframe: Airframe = AEROSONDE, telemetry_timeout_s: float = 1.0,
                  start_tolerance_m: float = 60.0, start_heading_tolerance_deg: float = 20.0, wait_s: float = 10.0,
-                 max_lag_s: float = 1.0):
+                 max_lag_s: float = 3.0):
         from uavcosim.mavlink.shim import MavlinkFormat
 
         for what, v in (("speed", speed), ("telemetry_timeout_s", telemetry_timeout_s),
@@ -178,13 +184,14 @@ class MavlinkPlant:
     def _misuse(self, what: str) -> PlantStateError:
         return PlantStateError(f"mavlink plant: {what} {'after close()' if self._closed else 'before reset()'}")
 
-    def _state(self, t_s: float) -> VehicleState | None:
-        """The state at ``t_s`` from the latest telemetry, or None when there is none yet."""
+    def _state(self, t_s: float, carry: bool = True) -> VehicleState | None:
+        """The state at ``t_s`` from the latest telemetry (carried forward to now unless not ``carry``), or None
+        when there is none yet."""
         tel = self.link.telemetry
         if "ATTITUDE" not in tel or "GLOBAL_POSITION_INT" not in tel:
             return None
         (_, att), (t_rx, gpi) = tel["ATTITUDE"], tel["GLOBAL_POSITION_INT"]
-        carry_s = max(0.0, time.monotonic() - t_rx) * self.speed
+        carry_s = min(max(0.0, time.monotonic() - t_rx) * self.speed, MAX_CARRY_S) if carry else 0.0
         return state_from_telemetry(att, gpi, self.plane, t_s, carry_s)
 
     def reset(self, ic: InitialCondition) -> VehicleState:
@@ -205,7 +212,7 @@ class MavlinkPlant:
             raise self._misuse("reset()")
         end = time.monotonic() + self.wait_s
         self.link.telemetry.clear()
-        while (st := self._state(0.0)) is None:
+        while (st := self._state(0.0, carry=False)) is None:   # as measured: the clock starts with the first step
             if time.monotonic() >= end:
                 raise PlantSetupError(f"mavlink plant: no ATTITUDE and GLOBAL_POSITION_INT from {self.link.url} "
                                       f"within {self.wait_s:g} s (are the autopilot's telemetry streams on?)")
@@ -277,8 +284,8 @@ class MavlinkPlant:
         tel = self.link.telemetry
         newest = min(tel["ATTITUDE"][0], tel["GLOBAL_POSITION_INT"][0])
         if now - newest > self.telemetry_timeout_s:
-            raise RunFailure(f"mavlink plant: no telemetry from {self.link.url} for {now - newest:.1f} s "
-                             f"(wall clock; the link is lost)")
+            raise RunFailure(f"mavlink plant: no telemetry from {self.link.url} for {now - newest:.1f} s of wall clock "
+                             f"at t = {t1:.2f} s (the link is lost)")
         self.max_telemetry_age_s = max(self.max_telemetry_age_s, (now - newest) * self.speed)
         self._t = t1
         return self._state(t1)
