@@ -243,7 +243,7 @@ class SimPeer(Peer):
                     self.state = self.plant.step(Command(da, dr), h)
                     self.t_sim += h
                     self._telemetry()
-            elif not self.silent and now - self._idle_sent >= 0.02:   # before the first command: the start, at 50 Hz of wall clock
+            elif not self.silent and now - self._idle_sent >= 0.02:   # before the first command: the start, 50 Hz
                 self._next_att = self._next_pos = 0.0
                 self._telemetry()
                 self._idle_sent = now
