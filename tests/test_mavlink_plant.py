@@ -172,7 +172,7 @@ def test_telemetry_lost_mid_run_ends_it_failed_with_the_reason_and_complete_outp
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["outcome"] == "failed" and "no telemetry" in s["reason"], s
     t = _channels(tmp_path / "o")["t_s"]
-    assert 10.0 <= t[-1] < 10.0 + 1.5 * 5   # it flew to the loss and ended within the 1 s (wall) timeout
+    assert 10.0 <= t[-1] < 13.0   # it flew to the loss and ended about the 1 s (simulated) timeout after it
     assert (tmp_path / "o" / "timeseries.csv").stat().st_size > 0 and (tmp_path / "o" / "run.json").exists()
 
 

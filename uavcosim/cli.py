@@ -7,6 +7,7 @@ written; a run that flew but did not reach its target collision-free exits 1; su
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
@@ -16,6 +17,7 @@ from typing import Any
 
 from uavcosim import __version__, stop
 from uavcosim.errors import InputError, PlantSetupError, ScenarioError, UsageError
+from uavcosim.mavlink.link_options import add_link_flags, link_flags_given, open_link
 from uavcosim.planner import planner_models
 from uavcosim.plants import plant_kinds, plant_spec
 from uavcosim.scenario import Solver, TerminalValue, load_scenario
@@ -220,136 +222,49 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.mavlink is None:
         if as_plant:
             raise UsageError(f"--plant {args.plant} flies the autopilot behind a link: give --mavlink URL")
-        given = [f for f, v in (("--tlog", args.tlog), ("--mavlink-signing-key", args.mavlink_signing_key),
-                                ("--mavlink-wait-s", args.mavlink_wait_s), ("--mavlink-mode", args.mavlink_mode),
-                                ("--mavlink-allow-remote", args.mavlink_allow_remote or None),
-                                ("--mavlink-rate-hz", args.mavlink_rate_hz), ("--mavlink-rc", args.mavlink_rc))
-                 if v is not None]
+        given = link_flags_given(args)
         if given:
             raise UsageError(f"{given[0]} is an option of the MAVLink link: give it with --mavlink")
     if as_plant and args.mavlink_wait_s is None:
         args.mavlink_wait_s = 10.0   # the autopilot is the plant: its heartbeat is needed to target it
-    if args.mavlink_rate_hz is not None and not (0.0 < args.mavlink_rate_hz <= sc.controller.rate_hz):
-        raise UsageError(f"--mavlink-rate-hz {args.mavlink_rate_hz:g}: must be in (0, {sc.controller.rate_hz:g}] "
-                         f"(the control rate)")
-    rc_map = None
-    if args.mavlink_rc is not None:
-        from uavcosim.mavlink.shim import RcMap
-
-        if args.mavlink_format != "rc-override":
-            raise UsageError("--mavlink-rc maps RC channels: give it with --mavlink-format rc-override")
-        rc_map = RcMap.parse(args.mavlink_rc)
-    for flag, v in (("--mavlink-wait-s", args.mavlink_wait_s), ("--mavlink-link-timeout-s",
-                                                                args.mavlink_link_timeout_s)):
-        if v is not None and not (0.0 < v <= 3600.0):
-            raise UsageError(f"{flag} {v:g}: must be in (0, 3600] s")
-    if args.mavlink_mode is not None and args.mavlink_wait_s is None:
-        raise UsageError("--mavlink-mode needs the autopilot's heartbeat: give --mavlink-wait-s too")
-    key = None
-    if args.mavlink_signing_key is not None:
-        from uavcosim.mavlink.shim import signing_key_from_file
-
-        key = signing_key_from_file(args.mavlink_signing_key)
-    if args.force and args.tlog is None:
-        raise UsageError("--force allows --tlog to overwrite its file: give it with --tlog")
-    shim = tlog = None
-    tlog_tmp: Path | None = None
-    try:
+    speed = 1.0 if args.speed is None else args.speed
+    with contextlib.ExitStack() as stack:
+        link = None
         if args.mavlink is not None:
-            from uavcosim.mavlink import MavlinkShim
-            from uavcosim.mavlink.transport import check_link
+            from uavcosim.mavlink.shim import Setpoint
+            from uavcosim.plants.registry import limits_of
 
-            check_link(args.mavlink, allow_remote=args.mavlink_allow_remote)   # before the tlog is created
-            existed = args.tlog is not None and args.tlog.exists()
-            tlog, tlog_tmp = _open_tlog(args.tlog, args.force)
-            try:
-                shim = MavlinkShim(args.mavlink, args.mavlink_format, allow_remote=args.mavlink_allow_remote,
-                                   tlog=tlog, signing_key=key, link_timeout_s=args.mavlink_link_timeout_s,
-                                   source_system=args.mavlink_gcs_ids[0], source_component=args.mavlink_gcs_ids[1],
-                                   rc_map=rc_map, rate_hz=args.mavlink_rate_hz)
-            except ValueError as e:   # the link cannot be opened: bad input, nothing left behind
-                tlog.close()
-                if args.tlog is not None and not existed:
-                    args.tlog.unlink(missing_ok=True)
-                raise e if isinstance(e, UsageError) else UsageError(f"--mavlink: {e}") from None
-        if shim is not None and args.mavlink_wait_s is not None:
-            try:
-                shim.wait_heartbeat(args.mavlink_wait_s)
-                if args.mavlink_mode is not None:
-                    from uavcosim.mavlink.shim import Setpoint
-                    from uavcosim.plants.registry import limits_of
-
-                    lim = limits_of(sc)
-                    shim.set_mode(args.mavlink_mode, Setpoint(0.0, 0.0, 0.0, 0.0, 0.5, lim.max_aileron_rad,
-                                                              lim.max_rudder_rad, lim.max_aileron_rad, 0.0,
-                                                              sc.uav.heading_rad))
-            except InputError:
-                shim.close()
-                tlog.close()
-                if args.tlog is not None and not existed:
-                    args.tlog.unlink(missing_ok=True)
-                raise
+            lim = limits_of(sc)
+            first = Setpoint(0.0, 0.0, 0.0, 0.0, 0.5, lim.max_aileron_rad, lim.max_rudder_rad, lim.max_aileron_rad,
+                             0.0, sc.uav.heading_rad)
+            link = stack.enter_context(open_link(args, args.mavlink, flag="--mavlink",
+                                                 control_rate_hz=sc.controller.rate_hz, first=first,
+                                                 temporary_tlog=True))
+            if link.tlog_tmp is not None:
+                stack.callback(link.tlog_tmp.unlink, missing_ok=True)
         if not args.quiet:
             _compile_notice(sc, (args.plant,))
-        speed = 1.0 if args.speed is None else args.speed
+        shim = link.shim if link is not None else None
         if as_plant:   # the plant paces itself and sends the commands; the stream is not sent a second time
             options = {**options, "mavlink_link": shim, "speed": speed}
-        try:
+        with contextlib.ExitStack() as flying:
+            if link is not None:   # closed (the tlog complete) before the outputs are written
+                flying.callback(link.close)
             result = simulate(sc, plant=args.plant, plant_options=spec.options_for(options),
                               mavlink=None if as_plant else shim,
                               progress=None if args.quiet else sys.stderr.isatty(),
                               realtime=(args.realtime or fg is not None or shim is not None) and not as_plant,
                               speed=speed)
-        finally:
-            if shim is not None:
-                shim.close()
-            if tlog is not None:
-                tlog.close()
-        extra = {"mavlink.tlog": tlog_tmp} if tlog_tmp is not None else None
+        extra = {"mavlink.tlog": link.tlog_tmp} if link is not None and link.tlog_tmp is not None else None
         if not _written(args.out, lambda: result.write(args.out, plots=not args.no_plots,
                                                        figure_format=args.figure_format, extra=extra)):
             return EXIT_FAILED
-    finally:
-        if tlog_tmp is not None:
-            tlog_tmp.unlink(missing_ok=True)
     s = result.summary
     _say(f"{sc.name} on {s.plant}: {s.outcome}{' (' + s.reason + ')' if s.reason else ''}, collision_free="
           f"{str(s.collision_free).lower()}, {s.sim_time_s:.1f} s simulated in {s.wall_time_s:.2f} s "
           f"of plant set-up and flight loop ({s.realtime_factor:.0f}x real time; compiling, writing outputs and "
           f"figures not counted) -> {args.out}")
     return EXIT_OK if result.success else EXIT_FAILED
-
-
-def _gcs_ids(text: str) -> tuple[int, int]:
-    """``SYS/COMP`` -> (system id, component id), each 1-255."""
-    a, sep, b = text.partition("/")
-    try:
-        ids = (int(a), int(b))
-    except ValueError:
-        ids = (0, 0)
-    if not sep or not all(1 <= i <= 255 for i in ids):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected SYS/COMP, each 1-255 (such as 255/190)")
-    return ids
-
-
-def _open_tlog(path: Path | None, force: bool) -> tuple[object, Path | None]:
-    """The tlog a MAVLink run records into: ``--tlog FILE`` (refused if it exists, unless ``--force``), or a
-    temporary file that becomes the run directory's ``mavlink.tlog``. Returns ``(file, temporary path or None)``."""
-    import tempfile
-
-    if path is None:
-        fd, name = tempfile.mkstemp(prefix="uavcosim-tlog-", suffix=".tlog")
-        return os.fdopen(fd, "wb"), Path(name)
-    if path.is_dir():
-        raise UsageError(f"--tlog {path}: is a directory")
-    if not path.parent.is_dir():
-        raise UsageError(f"--tlog {path}: no such directory {path.parent}")
-    if path.exists() and not force:
-        raise UsageError(f"--tlog {path}: exists; give --force to overwrite it")
-    try:
-        return path.open("wb" if force else "xb"), None
-    except OSError as e:
-        raise UsageError(f"--tlog {path}: cannot write ({e.strerror or e})") from None
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -569,35 +484,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also stream the commands over MAVLink 2, paced to the wall clock x --speed: udpin:, udpout:, "
                         "udp:, tcp:, tcpin:HOST:PORT or a serial device (/dev/..., COM<n>); loopback only unless "
                         "--mavlink-allow-remote")
-    r.add_argument("--mavlink-allow-remote", action="store_true",
-                   help="admit a --mavlink host that is not a loopback address")
-    r.add_argument("--mavlink-signing-key", type=Path, metavar="FILE",
-                   help="sign MAVLink 2 frames with the key in FILE (32 bytes, or a passphrase hashed with SHA-256 "
-                        "as MAVProxy does); unsigned or wrongly signed frames received are rejected and counted")
-    r.add_argument("--mavlink-wait-s", type=float, metavar="S",
-                   help="wait up to S s for the autopilot's HEARTBEAT before flying, and target its ids")
-    r.add_argument("--mavlink-mode", choices=["MANUAL", "GUIDED", "OFFBOARD"],
-                   help="with --mavlink-wait-s: set the autopilot's mode (COMMAND_LONG DO_SET_MODE, its COMMAND_ACK "
-                        "checked) before flying: MANUAL for rc-override, GUIDED (ArduPlane) or OFFBOARD (PX4) for "
-                        "attitude")
-    r.add_argument("--mavlink-link-timeout-s", type=float, default=3.0, metavar="S",
-                   help="the link is lost once the autopilot's heartbeat is not heard for S s (default 3)")
-    r.add_argument("--tlog", type=Path, metavar="FILE",
-                   help="with --mavlink: record every frame sent as a tlog here (default: OUT/mavlink.tlog)")
-    r.add_argument("--force", action="store_true", help="let --tlog overwrite an existing file")
+    add_link_flags(r, what="--mavlink")
     r.add_argument("--speed", type=float, default=None, metavar="X",
                    help="with --mavlink or --realtime: simulated seconds per wall-clock second (default 1)")
-    r.add_argument("--mavlink-format", choices=["attitude", "actuators", "rc-override"], default="attitude",
-                   help="SET_ATTITUDE_TARGET, SET_ACTUATOR_CONTROL_TARGET or RC_CHANNELS_OVERRIDE; with --plant "
-                        "mavlink, attitude makes the autopilot fly the roll reference, the others take the PBC's "
-                        "surfaces")
-    r.add_argument("--mavlink-gcs-ids", type=_gcs_ids, default=(255, 190), metavar="SYS/COMP",
-                   help="our system and component ids (default 255/190; ArduPilot takes overrides from SYSID_MYGCS)")
-    r.add_argument("--mavlink-rate-hz", type=float, metavar="HZ",
-                   help="command messages per simulated second (default: every control tick, 50 Hz)")
-    r.add_argument("--mavlink-rc", metavar="MAP",
-                   help="rc-override channels: FUNC=CH[:LOW:TRIM:HIGH],... with FUNC roll, pitch, throttle, yaw "
-                        "(default roll=1, pitch=2, throttle=3, yaw=4, 1100:1500:1900 us; LOW > HIGH reverses)")
     _add_planner_flags(r)
     r.set_defaults(func=cmd_run)
 

@@ -30,7 +30,7 @@ speed (``sim_vehicle.py --speedup``).
 ``reset(ic)`` cannot place the vehicle: it waits for telemetry and checks that the vehicle is where the scenario
 starts it (within ``start_tolerance_m`` and ``start_heading_tolerance_deg``), else
 :class:`~uavcosim.errors.PlantSetupError` says where it is and the ``sim_vehicle.py -l`` location that puts it
-there. A link that goes quiet mid-run (no telemetry for ``telemetry_timeout_s`` of wall clock), or a loop that falls
+there. A link that goes quiet mid-run (no telemetry for ``telemetry_timeout_s`` of simulated time), or a loop that falls
 more than ``max_lag_s`` behind the autopilot's clock (a ``--speed`` the machine cannot keep), ends the run as
 ``failed`` with that reason (:class:`~uavcosim.errors.RunFailure`), its outputs complete.
 """
@@ -137,8 +137,8 @@ class MavlinkPlant:
         limits: the deflection limits the surface commands are normalised by (rad).
         speed: simulated seconds per wall-clock second (the autopilot simulator's speed-up).
         airframe: the airframe whose simplified model terms (Eq. 5) the PBC uses in surface mode.
-        telemetry_timeout_s: wall-clock seconds without ATTITUDE or GLOBAL_POSITION_INT that end the run (the link
-            is lost; ``mavlink_max_telemetry_age_s`` reports the oldest state flown on, in simulated seconds).
+        telemetry_timeout_s: simulated seconds without ATTITUDE or GLOBAL_POSITION_INT that end the run (the state
+            is stale: the link is lost; ``mavlink_max_telemetry_age_s`` reports the oldest state flown on).
         start_tolerance_m: how far from the scenario's start the vehicle may be at reset (m).
         start_heading_tolerance_deg: how far its heading may be from the scenario's (deg).
         wait_s: how long reset waits for the first telemetry (s, wall clock).
@@ -276,17 +276,17 @@ class MavlinkPlant:
             self.link.poll()
         self.link.poll()
         now = time.monotonic()
+        tel = self.link.telemetry
+        age_s = (now - min(tel["ATTITUDE"][0], tel["GLOBAL_POSITION_INT"][0])) * self.speed
+        if age_s > self.telemetry_timeout_s:
+            raise RunFailure(f"mavlink plant: no telemetry from {self.link.url} for {age_s:.1f} s at t = {t1:.2f} s "
+                             f"(the state is stale: the link is lost)")
+        self.max_telemetry_age_s = max(self.max_telemetry_age_s, age_s)
         lag_s = (now - due) * self.speed
         self.max_lag_s = max(self.max_lag_s, lag_s)
         if lag_s > self.max_lag_s_allowed:
             raise RunFailure(f"mavlink plant: the loop fell {lag_s:.2f} s behind the autopilot's clock at t = "
                              f"{t1:.2f} s (--speed {self.speed:g} is more than this machine keeps up with)")
-        tel = self.link.telemetry
-        newest = min(tel["ATTITUDE"][0], tel["GLOBAL_POSITION_INT"][0])
-        if now - newest > self.telemetry_timeout_s:
-            raise RunFailure(f"mavlink plant: no telemetry from {self.link.url} for {now - newest:.1f} s of wall clock "
-                             f"at t = {t1:.2f} s (the link is lost)")
-        self.max_telemetry_age_s = max(self.max_telemetry_age_s, (now - newest) * self.speed)
         self._t = t1
         return self._state(t1)
 
