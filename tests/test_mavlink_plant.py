@@ -193,3 +193,57 @@ def test_the_mavlink_plant_needs_a_link_and_campaigns_refuse_it(tmp_path):
     with pytest.raises(CampaignError, match="plant"):
         parse_campaign({"campaign": {"n": 2, "plant": "mavlink"}}, source="t")
     parse_campaign({"campaign": {"n": 2, "plant": "simplified"}}, source="t")
+
+
+# --------------------------------------------------------------------------- replay
+
+
+def test_replay_streams_a_runs_commands_on_its_schedule_to_the_autopilots_ids(tmp_path):
+    from pymavlink import mavutil
+
+    from tests.mavlink_peer import Peer
+
+    r, _ = _fly(tmp_path, plant="simplified", name="run")
+    assert r.returncode == 0, r.stderr
+    run = _channels(tmp_path / "run")
+    peer = Peer()
+    try:
+        rp = subprocess.run([sys.executable, "-m", "uavcosim", "mavlink", "replay", str(tmp_path / "run"), "--to",
+                             f"udpout:127.0.0.1:{peer.port}", "--mavlink-format", "rc-override", "--speed", "10",
+                             "--mavlink-wait-s", "5", "--tlog", str(tmp_path / "replay.tlog")],
+                            capture_output=True, text=True, timeout=120)
+    finally:
+        peer.close()
+    assert rp.returncode == 0, rp.stderr
+    got = [m for m in peer.received if m.get_type() == "RC_CHANNELS_OVERRIDE"]
+    times = [t for m, t in zip(peer.received, peer.times, strict=True) if m.get_type() == "RC_CHANNELS_OVERRIDE"]
+    assert len(got) == len(run["t_s"]) and {(m.target_system, m.target_component) for m in got} == {(7, 1)}
+    lim_a = math.radians(load_scenario(CASE1).controller.max_aileron_deg)
+    ail = np.degrees([(m.chan1_raw - 1500) / 400 * lim_a for m in got])
+    assert np.all(np.abs(ail - run["aileron_deg"]) <= math.degrees(0.5 / 400 * lim_a) + 1e-9)
+    span = run["t_s"][-1] - run["t_s"][0]
+    assert times[-1] - times[0] == pytest.approx(span / 10, rel=0.1)   # paced: the run's schedule at 10x
+    m = mavutil.mavlink_connection(str(tmp_path / "replay.tlog"))
+    n = 0
+    while (msg := m.recv_match(type="RC_CHANNELS_OVERRIDE")) is not None:
+        n += 1
+    assert n == len(got)
+
+
+def test_replay_refuses_what_it_cannot_stream(tmp_path):
+    def replay(d, *extra):
+        return subprocess.run([sys.executable, "-m", "uavcosim", "mavlink", "replay", str(d), "--to",
+                               "udpout:127.0.0.1:14550", *extra], capture_output=True, text=True, timeout=60)
+
+    r = replay(tmp_path)
+    assert r.returncode == 2 and "no timeseries.csv" in r.stderr
+    d = tmp_path / "att"
+    d.mkdir()
+    (d / "scenario.toml").write_text(open(CASE1).read())
+    (d / "timeseries.csv").write_text("t_s,aileron_deg,rudder_deg,elevator_deg,throttle,roll_ref_deg,yaw_ref_deg\n"
+                                      "0.0,nan,nan,nan,nan,1.0,2.0\n0.02,nan,nan,nan,nan,1.0,2.0\n")
+    r = replay(d, "--mavlink-format", "rc-override")
+    assert r.returncode == 2 and "attitude plant" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert replay(d, "--mavlink-format", "attitude", "--speed", "50").returncode == 0
+    r = replay(d, "--to", str(tmp_path / "victim.toml"))
+    assert r.returncode == 2 and not (tmp_path / "victim.toml").exists()

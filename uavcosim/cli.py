@@ -267,6 +267,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK if result.success else EXIT_FAILED
 
 
+def cmd_mavlink_replay(args: argparse.Namespace) -> int:
+    from uavcosim.mavlink.replay import load_commands, replay
+    from uavcosim.mavlink.shim import MavlinkFormat
+
+    if args.speed is not None and not (0.0 < args.speed <= 1000.0):
+        raise UsageError(f"--speed {args.speed:g}: must be in (0, 1000] simulated seconds per wall second")
+    sc, setpoints = load_commands(args.run_dir, MavlinkFormat(args.mavlink_format).value)
+    speed = 1.0 if args.speed is None else args.speed
+    with open_link(args, args.to, flag="--to", control_rate_hz=sc.controller.rate_hz, first=setpoints[0],
+                   temporary_tlog=False) as link:
+        st = replay(link.shim, setpoints, speed)
+    _say(f"{args.run_dir}: {st.commands} {args.mavlink_format} commands ({st.span_s:.1f} s of the run) sent to {args.to} "
+         f"in {st.wall_s:.1f} s at --speed {speed:g}; frames sent {st.sent}, dropped {st.dropped}, received "
+         f"{st.received}")
+    return EXIT_OK
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     sc = _load_with_overrides(args)
     _check_out(args.out)
@@ -489,6 +506,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --mavlink or --realtime: simulated seconds per wall-clock second (default 1)")
     _add_planner_flags(r)
     r.set_defaults(func=cmd_run)
+
+    mv = sub.add_parser("mavlink", help="MAVLink tools: replay a finished run's commands to an autopilot")
+    mv_sub = mv.add_subparsers(dest="mavlink_command", metavar="ACTION", required=True)
+    rp = mv_sub.add_parser("replay", help="stream a finished run's commands (its timeseries.csv) over MAVLink, on the "
+                                          "run's own schedule")
+    rp.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="the output directory of a finished run")
+    rp.add_argument("--to", required=True, metavar="URL",
+                    help="udpin:, udpout:, udp:, tcp:, tcpin:HOST:PORT or a serial device (/dev/..., COM<n>); "
+                         "loopback only unless --mavlink-allow-remote")
+    rp.add_argument("--speed", type=float, default=None, metavar="X",
+                    help="simulated seconds per wall-clock second (default 1)")
+    add_link_flags(rp, what="--to")
+    rp.set_defaults(func=cmd_mavlink_replay)
 
     c = sub.add_parser("compare", help="fly a scenario on both plants; write the gap table and overlays")
     c.add_argument("scenario", type=Path, help=SCENARIO_HELP)

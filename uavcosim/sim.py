@@ -44,7 +44,7 @@ from uavcosim.control.noise import SensorNoise
 from uavcosim.control.pbc import Measurement, PBCController
 from uavcosim.errors import PlantDiverged, RunFailure, SetupError
 from uavcosim.io.results import Outcome, SimResult
-from uavcosim.mavlink.shim import Setpoint
+from uavcosim.mavlink.shim import MAX_ELEVATOR_RAD, Setpoint
 from uavcosim.metrics import ROLL_REVERSAL_DEADBAND_DEG, roll_reversals, summarise
 from uavcosim.planner.flatness import ReferenceStart, RefSample, build_reference
 from uavcosim.planner.grid_replanner import plan_origin
@@ -67,7 +67,6 @@ REFERENCE_HORIZON_S = 10.0
 """Length (s) of each reference built while replanning."""
 CONFLICT_CHECK_HZ = 10.0
 """Rate (Hz) of the closest-approach check that triggers an immediate replan on a new conflict."""
-_MAX_ELEVATOR_RAD = math.radians(25.0)  # elevator range used to normalise the MAVLink pitch channel
 
 
 def make_plant(kind: str, sc: Scenario, flightgear: str | None = None) -> Plant:
@@ -210,7 +209,7 @@ class MavlinkOutput:
         lim = self.limits
         da, dr, de, th = ((cmd.aileron_rad, cmd.rudder_rad, cmd.elevator_rad, cmd.throttle)
                           if isinstance(cmd, Command) else (0.0, 0.0, 0.0, 0.0))
-        self.shim.send(Setpoint(t_s, da, dr, de, th, lim.max_aileron_rad, lim.max_rudder_rad, _MAX_ELEVATOR_RAD,
+        self.shim.send(Setpoint(t_s, da, dr, de, th, lim.max_aileron_rad, lim.max_rudder_rad, MAX_ELEVATOR_RAD,
                                 ref.roll_rad, ref.yaw_rad))
 
     def summary_fields(self) -> dict[str, int]:

@@ -39,6 +39,9 @@ __all__ = ["MavlinkFormat", "MavlinkShim", "Setpoint", "RcChannel", "RcMap", "no
 TELEMETRY = ("ATTITUDE", "GLOBAL_POSITION_INT", "SERVO_OUTPUT_RAW")
 """The autopilot's telemetry the link keeps the latest of (:attr:`MavlinkShim.telemetry`)."""
 
+MAX_ELEVATOR_RAD = math.radians(25.0)
+"""The elevator deflection that maps to a full pitch channel (rad): the normalisation of the pitch commands."""
+
 RC_IGNORE = 65535
 """RC_CHANNELS_OVERRIDE channels 1-8: UINT16_MAX leaves a channel as it is (0 would release it to the radio)."""
 

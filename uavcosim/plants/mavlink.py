@@ -57,9 +57,6 @@ from uavcosim.plants.geo import LocalTangentPlane
 
 __all__ = ["MavlinkPlant", "euler_rates", "state_from_telemetry", "sitl_location", "from_scenario"]
 
-MAX_ELEVATOR_RAD = math.radians(25.0)
-"""The elevator deflection that maps to a full pitch channel (the MAVLink output's normalisation)."""
-
 
 MAX_CARRY_S = 0.5
 """The longest (simulated s) a position is carried forward on its velocity: telemetry older than that is stale, and
@@ -234,7 +231,7 @@ class MavlinkPlant:
         return st
 
     def _setpoint(self, t_s: float, cmd: Command | AttitudeCommand):
-        from uavcosim.mavlink.shim import Setpoint
+        from uavcosim.mavlink.shim import MAX_ELEVATOR_RAD, Setpoint
 
         lim = self.limits
         if isinstance(cmd, Command):
