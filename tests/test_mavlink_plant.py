@@ -225,7 +225,7 @@ def test_replay_streams_a_runs_commands_on_its_schedule_to_the_autopilots_ids(tm
     assert times[-1] - times[0] == pytest.approx(span / 10, rel=0.1)   # paced: the run's schedule at 10x
     m = mavutil.mavlink_connection(str(tmp_path / "replay.tlog"))
     n = 0
-    while (msg := m.recv_match(type="RC_CHANNELS_OVERRIDE")) is not None:
+    while m.recv_match(type="RC_CHANNELS_OVERRIDE") is not None:
         n += 1
     assert n == len(got)
 

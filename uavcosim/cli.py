@@ -278,8 +278,8 @@ def cmd_mavlink_replay(args: argparse.Namespace) -> int:
     with open_link(args, args.to, flag="--to", control_rate_hz=sc.controller.rate_hz, first=setpoints[0],
                    temporary_tlog=False) as link:
         st = replay(link.shim, setpoints, speed)
-    _say(f"{args.run_dir}: {st.commands} {args.mavlink_format} commands ({st.span_s:.1f} s of the run) sent to {args.to} "
-         f"in {st.wall_s:.1f} s at --speed {speed:g}; frames sent {st.sent}, dropped {st.dropped}, received "
+    _say(f"{args.run_dir}: {st.commands} {args.mavlink_format} commands ({st.span_s:.1f} s of the run) sent to "
+         f"{args.to} in {st.wall_s:.1f} s at --speed {speed:g}; frames sent {st.sent}, dropped {st.dropped}, received "
          f"{st.received}")
     return EXIT_OK
 
