@@ -417,9 +417,11 @@ def test_a_refused_or_unknown_mode_is_a_clear_error(tmp_path):
     assert r.returncode == 2 and "--mavlink-wait-s" in r.stderr, r.stderr
 
 
-def test_heartbeats_and_commands_go_out_at_their_wall_clock_rates():
+@pytest.mark.parametrize("rate_hz, expect_hz", [(None, 50.0), (20.0, 20.0)])
+def test_heartbeats_and_commands_go_out_at_their_wall_clock_rates(rate_hz, expect_hz):
     """At --speed 1: our HEARTBEAT at 1 Hz of wall clock (each gap 1.0 s, +10 % for a late tick), the attitude
-    targets at the 50 Hz control rate (the count over the run's wall time within 10 %)."""
+    targets at the configured rate (--mavlink-rate-hz; by default the 50 Hz control rate), the count over the run's
+    wall time within 10 %."""
     from tests.mavlink_peer import Peer
     from uavcosim import simulate
     from uavcosim.scenario import load_scenario, replace
@@ -427,7 +429,7 @@ def test_heartbeats_and_commands_go_out_at_their_wall_clock_rates():
     sc = replace(load_scenario("uavcosim/scenarios/case1_static.toml"), duration_s=3.5)
     peer = Peer(keep_times=True)
     try:
-        shim = MavlinkShim(f"udpout:127.0.0.1:{peer.port}", MavlinkFormat.ATTITUDE)
+        shim = MavlinkShim(f"udpout:127.0.0.1:{peer.port}", MavlinkFormat.ATTITUDE, rate_hz=rate_hz)
         shim.wait_heartbeat(10.0)
         simulate(sc, plant="simplified", progress=False, mavlink=shim, realtime=True, speed=1.0)
         shim.close()
@@ -438,4 +440,28 @@ def test_heartbeats_and_commands_go_out_at_their_wall_clock_rates():
     assert len(hb) >= 4 and all(0.98 <= g <= 1.1 for g in gaps), gaps
     att = [t for m, t in zip(peer.received, peer.times, strict=True) if m.get_type() == "SET_ATTITUDE_TARGET"]
     rate = (len(att) - 1) / (att[-1] - att[0])
-    assert 45.0 <= rate <= 55.0, rate
+    assert 0.9 * expect_hz <= rate <= 1.1 * expect_hz, rate
+
+
+def test_our_heartbeat_keeps_its_rate_while_the_loop_is_busy_elsewhere():
+    """The GCS heartbeat comes from its own thread: while the caller sends nothing (a plant being set up and
+    compiled, a slow replan) it still goes out once a second, so the autopilot's GCS failsafe does not trip; closing
+    the shim stops it."""
+    import time as _time
+
+    from tests.mavlink_peer import Peer
+
+    peer = Peer(keep_times=True)
+    try:
+        shim = MavlinkShim(f"udpout:127.0.0.1:{peer.port}", MavlinkFormat.ATTITUDE)
+        shim.wait_heartbeat(10.0)
+        _time.sleep(3.6)   # busy elsewhere: no send, no poll
+        shim.close()
+        closed = _time.monotonic()
+        _time.sleep(1.3)
+    finally:
+        peer.close()
+    hb = [t for m, t in zip(peer.received, peer.times, strict=True) if m.get_type() == "HEARTBEAT"]
+    gaps = [b - a for a, b in zip(hb, hb[1:], strict=False)]
+    assert len(hb) >= 4 and all(0.98 <= g <= 1.1 for g in gaps), gaps
+    assert hb[-1] <= closed

@@ -23,12 +23,15 @@ wall-clock time so autopilots keep the link. ``sent`` and ``dropped`` count the 
 
 from __future__ import annotations
 
+import contextlib
 import enum
 import hashlib
 import math
 import socket
 import struct
+import threading
 import time
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -66,6 +69,24 @@ class Setpoint:
     max_elevator_rad: float
     roll_ref_rad: float
     yaw_ref_rad: float
+
+
+HEARTBEAT_PERIOD_S = 1.0   # our GCS heartbeat's period (s of wall clock, whatever --speed)
+
+
+def _beat(ref: weakref.ref, stop: threading.Event) -> None:
+    """The heartbeat thread: our HEARTBEAT when due until the shim is closed or collected (it holds only a weak
+    reference, so an unclosed shim does not live on)."""
+    while not stop.is_set():
+        shim = ref()
+        if shim is None:
+            return
+        try:
+            wait_s = shim._heartbeat_if_due()
+        except Exception:   # the link closed under it
+            return
+        del shim
+        stop.wait(min(max(wait_s, 0.005), HEARTBEAT_PERIOD_S))
 
 
 def _clip(v: float, lo: float = -1.0, hi: float = 1.0) -> float:
@@ -318,6 +339,21 @@ class MavlinkShim:
             sg.secret_key, sg.link_id, sg.sign_outgoing = bytes(signing_key), 0, True
             sg.timestamp = int((time.time() - 1420070400) * 100_000)   # 10 us since 2015-01-01, as the spec says
             self._mav.signing.allow_unsigned_callback = None           # unsigned frames are rejected
+        # Our heartbeat goes out from a thread, so that it keeps its 1 Hz while the loop is busy elsewhere (the
+        # plant's set-up and compilation, a slow replan) and the autopilot's GCS failsafe does not trip. One lock
+        # covers every send, read and tlog record, so that frames and records never interleave.
+        self._lock = threading.RLock()
+        pack_and_send = self._mav.send
+
+        def locked_send(msg: Any, force_mavlink1: bool = False) -> None:
+            with self._lock:
+                pack_and_send(msg, force_mavlink1=force_mavlink1)
+
+        self._mav.send = locked_send
+        self._stop = threading.Event()
+        self._beat = threading.Thread(target=_beat, args=(weakref.ref(self), self._stop), daemon=True,
+                                      name="uavcosim-mavlink-heartbeat")
+        self._beat.start()
 
     def write(self, buf: bytes) -> None:
         """Send one packed frame (pymavlink's ``MAVLink`` calls this); counts what could not go out, and records
@@ -354,6 +390,10 @@ class MavlinkShim:
         Returns:
             The frames accepted by this call.
         """
+        with self._lock:
+            return self._poll()
+
+    def _poll(self) -> int:
         from pymavlink.dialects.v20 import common as mav
 
         now = time.monotonic()
@@ -364,7 +404,10 @@ class MavlinkShim:
                 data, addr = sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
                 break
-            except OSError:   # a refused port reported on a connected socket
+            except ConnectionRefusedError:   # an ICMP "port unreachable" for a frame that went out: refused
+                self.sent, self.dropped = self.sent - 1, self.dropped + 1
+                continue
+            except OSError:   # another error reported on the socket
                 break
             if self._conn.udp_server and addr not in self._conn.clients:
                 self._conn.clients.add(addr)
@@ -489,15 +532,22 @@ class MavlinkShim:
         self.poll()
         self._heartbeat_if_due()
 
-    def _heartbeat_if_due(self) -> None:
-        """Our HEARTBEAT, at 1 Hz of wall-clock time whatever ``--speed`` (one schedule for the wait and the run)."""
+    def _heartbeat_if_due(self) -> float:
+        """Our HEARTBEAT, at 1 Hz of wall-clock time whatever ``--speed`` (one schedule for the wait, the set-up
+        and the run; the heartbeat thread calls this, and so do the loop's sends).
+
+        Returns:
+            The wall-clock seconds until the next one is due.
+        """
         from pymavlink.dialects.v20 import common as mav
 
-        now = time.monotonic()
-        if now - self._last_heartbeat >= 1.0:
-            self._mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
-            self._last_heartbeat = now
-            self.heartbeats += 1
+        with self._lock:
+            now = time.monotonic()
+            if self._conn is not None and now - self._last_heartbeat >= HEARTBEAT_PERIOD_S:
+                self._mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
+                self._last_heartbeat = now
+                self.heartbeats += 1
+            return self._last_heartbeat + HEARTBEAT_PERIOD_S - now
 
     def send(self, sp: Setpoint) -> bool:
         """Read the link, send our heartbeat when due, and ``sp`` as the format's message when the command rate
@@ -531,7 +581,15 @@ class MavlinkShim:
         return True
 
     def close(self) -> None:
-        conn, self._conn = getattr(self, "_conn", None), None
+        """Stop the heartbeat and close the link (idempotent)."""
+        stop = getattr(self, "_stop", None)
+        if stop is not None:
+            stop.set()
+            if self._beat is not threading.current_thread():
+                self._beat.join(timeout=2.0)
+        lock = getattr(self, "_lock", None)
+        with lock if lock is not None else contextlib.nullcontext():
+            conn, self._conn = getattr(self, "_conn", None), None
         if conn is not None:
             conn.close()
 
