@@ -465,3 +465,46 @@ def test_our_heartbeat_keeps_its_rate_while_the_loop_is_busy_elsewhere():
     gaps = [b - a for a, b in zip(hb, hb[1:], strict=False)]
     assert len(hb) >= 4 and all(0.98 <= g <= 1.1 for g in gaps), gaps
     assert hb[-1] <= closed
+
+
+def _arduplane_reads(type_mask: int) -> set[str]:
+    """What ArduPlane's GCS_MAVLINK_Plane SET_ATTITUDE_TARGET handler forces from a type_mask: it inverts the mask,
+    takes bit 7 (attitude) with bits 0-2 as "roll / pitch / yaw included" (all three when none is), and bit 6 as
+    the throttle."""
+    inv = type_mask ^ 0xFF
+    att = inv & 0b10000111
+    forced = {name for bit, name in ((0b1, "roll"), (0b10, "pitch"), (0b100, "yaw"))
+              if (att & (0b10000000 | bit)) == (0b10000000 | bit) or att == 0b10000000}
+    return forced | ({"throttle"} if inv & 0b01000000 else set())
+
+
+@pytest.mark.parametrize(("autopilot", "mask", "forced"), [
+    (3, 0b01000110, {"roll"}),                                # ArduPlane: roll only, TECS keeps pitch and throttle
+    (12, 0b00000111, None)])                                  # PX4: the standard mask, attitude and thrust
+def test_the_attitude_type_mask_suits_the_autopilot_heard(autopilot, mask, forced):
+    """SET_ATTITUDE_TARGET to ArduPlane carries the roll alone (with the standard mask it would force pitch 0 and
+    the trim throttle over its TECS); to PX4, or before any heartbeat is heard, the standard mask with the body
+    rates ignored."""
+    import time as _time
+
+    from tests.mavlink_peer import Peer
+    from uavcosim.mavlink.shim import attitude_type_mask
+
+    assert attitude_type_mask(None) == 0b00000111
+    peer = Peer(autopilot=autopilot)
+    try:
+        with MavlinkShim(f"udpout:127.0.0.1:{peer.port}", MavlinkFormat.ATTITUDE) as shim:
+            shim.wait_heartbeat(10.0)
+            for k in range(5):
+                shim.send(dataclasses.replace(SP, t_s=k * 0.02))
+            deadline = _time.monotonic() + 5.0
+            while _time.monotonic() < deadline and sum(
+                    m.get_type() == "SET_ATTITUDE_TARGET" for m in list(peer.received)) < 5:
+                _time.sleep(0.01)
+    finally:
+        peer.close()
+    got = [m for m in peer.received if m.get_type() == "SET_ATTITUDE_TARGET"]
+    assert len(got) == 5 and {m.type_mask for m in got} == {mask}
+    if forced is not None:
+        assert _arduplane_reads(mask) == forced
+    assert _arduplane_reads(0b00000111) == {"roll", "pitch", "yaw", "throttle"}   # what the standard mask would do

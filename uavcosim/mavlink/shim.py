@@ -3,8 +3,9 @@
 Three formats, chosen with :class:`MavlinkFormat`:
 
 - ``attitude``: ``SET_ATTITUDE_TARGET`` with the flatness reference's roll and yaw (quaternion, pitch 0) and
-  the throttle as thrust; body rates ignored (type_mask bits 0-2). What ArduPlane (GUIDED) and PX4 (offboard)
-  accept as an attitude setpoint.
+  the throttle as thrust. The type mask depends on the autopilot heard (:func:`attitude_type_mask`): to ArduPlane
+  (GUIDED), roll only, so that its TECS keeps holding altitude and airspeed with pitch and throttle; to PX4
+  (offboard) and any other, the standard mask, attitude and thrust with the body rates ignored.
 - ``actuators``: ``SET_ACTUATOR_CONTROL_TARGET``, control group 0 normalised as PX4 mixes it: [roll, pitch,
   yaw, throttle] in [-1, 1] / [0, 1], roll positive right wing down, yaw positive nose right.
 - ``rc-override``: ``RC_CHANNELS_OVERRIDE``, ArduPlane's default channel map (1 roll, 2 pitch, 3 throttle,
@@ -18,7 +19,8 @@ channel (stick back = nose up = positive). Deflections are normalised by their l
 Messages are packed as MAVLink 2 frames by pymavlink's ``v20`` ``common`` dialect and sent through the link
 ``pymavlink.mavutil.mavlink_connection`` opens for an admitted URL (:mod:`uavcosim.mavlink.transport`: UDP or TCP on
 loopback unless allowed otherwise, or a serial device; never a file), with a ``HEARTBEAT`` once a second of
-wall-clock time so autopilots keep the link. ``sent`` and ``dropped`` count the frames (heartbeats included).
+wall-clock time (from its own thread) so autopilots keep the link. ``sent`` and ``dropped`` count the frames
+(heartbeats included).
 """
 
 from __future__ import annotations
@@ -37,7 +39,8 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["MavlinkFormat", "MavlinkShim", "Setpoint", "RcChannel", "RcMap", "normalised_controls", "pwm",
-           "signing_key_from_file", "MODES", "TELEMETRY"]
+           "signing_key_from_file", "MODES", "TELEMETRY",
+           "attitude_type_mask"]
 
 TELEMETRY = ("ATTITUDE", "GLOBAL_POSITION_INT", "SERVO_OUTPUT_RAW")
 """The autopilot's telemetry the link keeps the latest of (:attr:`MavlinkShim.telemetry`)."""
@@ -72,6 +75,30 @@ class Setpoint:
 
 
 HEARTBEAT_PERIOD_S = 1.0   # our GCS heartbeat's period (s of wall clock, whatever --speed)
+
+
+ATTITUDE_MASK_STANDARD = 0b00000111
+"""SET_ATTITUDE_TARGET type_mask as the MAVLink spec reads it: body rates ignored (bits 0-2), thrust (bit 6) and
+attitude (bit 7) used. PX4 flies the quaternion's roll, pitch and yaw and takes the thrust as the throttle."""
+
+ATTITUDE_MASK_ARDUPLANE_ROLL = 0b01000110
+"""SET_ATTITUDE_TARGET type_mask for ArduPlane: roll only. ArduPlane reads the mask inverted and, when the attitude
+is used, takes bits 0-2 clear as "this Euler angle is included" (GCS_MAVLINK_Plane's SET_ATTITUDE_TARGET
+handler); bit 0 clear and bits 1-2 set give the roll alone, and bit 6 set leaves the throttle to it. With the
+standard mask it would also force pitch 0 and the trim thrust, overriding TECS's altitude and airspeed hold."""
+
+
+def attitude_type_mask(autopilot: int | None) -> int:
+    """The SET_ATTITUDE_TARGET type_mask for an autopilot.
+
+    Args:
+        autopilot: its ``MAV_AUTOPILOT`` (from its HEARTBEAT), or None when none was heard.
+
+    Returns:
+        :data:`ATTITUDE_MASK_ARDUPLANE_ROLL` for ArduPilot (``MAV_AUTOPILOT_ARDUPILOTMEGA``, 3), else
+        :data:`ATTITUDE_MASK_STANDARD`.
+    """
+    return ATTITUDE_MASK_ARDUPLANE_ROLL if autopilot == 3 else ATTITUDE_MASK_STANDARD
 
 
 def _beat(ref: weakref.ref, stop: threading.Event) -> None:
@@ -572,7 +599,8 @@ class MavlinkShim:
         ts, tc = self.target
         if self.fmt is MavlinkFormat.ATTITUDE:
             q = euler_to_quaternion(sp.roll_ref_rad, 0.0, sp.yaw_ref_rad)
-            self._mav.set_attitude_target_send(int(sp.t_s * 1000), ts, tc, 0b00000111, q, 0.0, 0.0, 0.0, thr)
+            self._mav.set_attitude_target_send(int(sp.t_s * 1000), ts, tc, attitude_type_mask(self._autopilot_kind),
+                                               q, 0.0, 0.0, 0.0, thr)
         elif self.fmt is MavlinkFormat.ACTUATORS:
             self._mav.set_actuator_control_target_send(int(sp.t_s * 1e6), 0, ts, tc,
                                                        [roll, pitch, yaw, thr, 0.0, 0.0, 0.0, 0.0])
