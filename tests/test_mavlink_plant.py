@@ -25,7 +25,9 @@ from uavcosim.plants.mavlink import euler_rates, sitl_location, state_from_telem
 
 CASE1 = "uavcosim/scenarios/case1_static.toml"
 SPEED = "20"
-AGREE_M = 30.0   # measured 4-13 m (rc-override) and 7 m (attitude) at --speed 20 with another job on the cores
+# measured at --speed 20: rc-override 1.6-2.0 m (4-13 m with another job on the cores), attitude 18.2-18.4 m (the
+# peer's attitude loop takes the angles without the reference's rate feed-forward, as ArduPlane does, and lags)
+AGREE_M = 30.0
 
 
 # --------------------------------------------------------------------------- pure pieces
@@ -154,6 +156,8 @@ def test_case1_flown_on_the_autopilot_reaches_the_target_and_agrees_with_the_sim
     assert len(got) == len(a["t_s"]) - 1   # one command per tick flown
     if fmt == "attitude":   # the autopilot flies the reference: no surfaces are logged, the roll target is sent
         assert np.all(np.isnan(a["aileron_deg"]))
+        assert s["max_abs_aileron_deg"] is None and s["max_abs_rudder_deg"] is None   # not measured, not 0
+        assert {m.type_mask for m in got} == {0b01000110}   # the peer is an ArduPilot: roll only
         roll_sent = [math.atan2(2 * (m.q[0] * m.q[1] + m.q[2] * m.q[3]), 1 - 2 * (m.q[1] ** 2 + m.q[2] ** 2))
                      for m in got]
         assert np.allclose(np.degrees(roll_sent), a["roll_ref_deg"][:-1], atol=1e-4)
@@ -162,6 +166,7 @@ def test_case1_flown_on_the_autopilot_reaches_the_target_and_agrees_with_the_sim
         ail = np.array([(m.chan1_raw - 1500) / 400 * lim_a for m in got])
         assert np.all(np.abs(np.degrees(ail) - a["aileron_deg"][:-1]) <= math.degrees(0.5 / 400 * lim_a) + 1e-9)
         assert {m.chan5_raw for m in got} == {RC_IGNORE}
+        assert s["max_abs_aileron_deg"] == pytest.approx(np.nanmax(np.abs(a["aileron_deg"])), abs=1e-6)
 
 
 def test_telemetry_lost_mid_run_ends_it_failed_with_the_reason_and_complete_outputs(tmp_path):

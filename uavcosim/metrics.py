@@ -82,8 +82,10 @@ def summarise(sc: Scenario, ch: dict[str, np.ndarray], outcome: Outcome, reason:
     yaw_err = (ch["yaw_deg"] - ch["yaw_ref_deg"] + 180.0) % 360.0 - 180.0
 
     def amax(a: np.ndarray) -> float:
+        """The largest magnitude; NaN (null in summary.json) when nothing was measured (an attitude plant's
+        deflections are the autopilot's, not ours)."""
         a = a[np.isfinite(a)]
-        return float(np.max(np.abs(a))) if a.size else 0.0
+        return float(np.max(np.abs(a))) if a.size else math.nan
 
     sim_time = float(ch["t_s"][-1])
     return Summary(
