@@ -133,6 +133,25 @@ def test_every_refused_link_is_exit_2_one_line_and_touches_no_file(tmp_path):
         sorted(p.name for p in tmp_path.iterdir()) == sorted(before + ["short.toml"])
 
 
+def test_the_shim_itself_refuses_a_file_or_program_path_and_touches_nothing(tmp_path):
+    """The API checks the URL too (the CLI's flags are checked before, so a script or a notebook is what this
+    guards): a file path, a /bin/ program and a new .tlog path are a UsageError before pymavlink sees them."""
+    from uavcosim.errors import UsageError
+
+    victim = tmp_path / "victim.toml"
+    victim.write_text("name = 'precious'\n")
+    (tmp_path / "bin").mkdir()
+    marker = tmp_path / "ran"
+    evil = tmp_path / "bin" / "evil"
+    evil.write_text(f"#!/bin/sh\ntouch {marker}\n")
+    evil.chmod(0o755)
+    for url in (str(victim), str(evil), str(tmp_path / "new.tlog")):
+        with pytest.raises(UsageError):
+            MavlinkShim(url)
+    assert victim.read_text() == "name = 'precious'\n" and not marker.exists()
+    assert not (tmp_path / "new.tlog").exists()
+
+
 def test_check_link_admits_the_documented_forms():
     from uavcosim.errors import UsageError
     from uavcosim.mavlink.transport import check_link

@@ -68,7 +68,7 @@ MUTATIONS: tuple[Mutation, ...] = (
              "the MAVLink URL is handed to pymavlink unchecked (a file path is truncated, a /bin/ path run)",
              "        self.link = check_link(url, allow_remote=allow_remote)",
              "        self.link = check_link('udpout:127.0.0.1:1', allow_remote=True).__class__(url, 'any')",
-             ("tests/test_mavlink.py::test_every_refused_link_is_exit_2_one_line_and_touches_no_file",)),
+             ("tests/test_mavlink.py::test_the_shim_itself_refuses_a_file_or_program_path_and_touches_nothing",)),
     Mutation("mavlink-v1-frames", "uavcosim/mavlink/shim.py",
              "frames are packed by pymavlink's default dialect (MAVLink 1 unless MAVLINK20 is set)",
              "        self._mav = mav2.MAVLink(self, srcSystem=source_system, srcComponent=source_component)",
