@@ -261,6 +261,36 @@ one sideward cell), so that the compiled sweep needs no bounds tests: the paddin
 
 
 @njit(cache=True)
+def _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LZ, s, n1):
+    """The landing terms of layer u, for every end heading h1 and padded cell c (flat index; rows of n1 cells), in
+    ring slot s of LZ: LZ[s, h1, 0, c] = Y = p V[u, h1, c] + q (sum of V[u, h1, c + lat] over the two sideward
+    neighbours free at layer u) and LZ[s, h1, 1, c] = Z = q (the number of those neighbours blocked at u); the
+    blocked layer is clipped to ``last``. Every inner loop reads slices by a non-negative index, so that numba adds
+    no wrap-around test and the loop vectorises."""
+    H = Vf.shape[1]
+    N = Vf.shape[2]
+    b = min(u, last)
+    Bu = bpf[b]
+    for h1 in range(H):
+        oa = lat_i[h1, 0] * n1 + lat_j[h1, 0]
+        oc = lat_i[h1, 1] * n1 + lat_j[h1, 1]
+        lo = n1 + 1
+        n = N - 2 * n1 - 2
+        V0 = Vf[u, h1, lo:lo + n]
+        Va = Vf[u, h1, lo + oa:lo + oa + n]
+        Vc = Vf[u, h1, lo + oc:lo + oc + n]
+        Ba = Bu[lo + oa:lo + oa + n]
+        Bc = Bu[lo + oc:lo + oc + n]
+        Yd = LZ[s, h1, 0, lo:lo + n]
+        Zd = LZ[s, h1, 1, lo:lo + n]
+        for k in range(n):
+            fa = 1.0 - np.float64(Ba[k])
+            fc = 1.0 - np.float64(Bc[k])
+            Yd[k] = p * V0[k] + q * (fa * Va[k] + fc * Vc[k])
+            Zd[k] = q * (2.0 - fa - fc)
+
+
+@njit(cache=True)
 def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, lat_j, tie, p, q, r_tgt, r_obs,
                   r_step, gamma, V, pol, pad, t_bot, t_top):
     """Backward induction on padded arrays: V (T+D, H, nx+2P, ny+2P) with V[t_top:] (interior) already set
@@ -271,65 +301,91 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
     Q[b](i, j) = p W + q (W_side1 + W_side2): W the outcome of flying primitive b of heading h from (i, j) at
     layer t into its end cell (obstacle, target, or the step reward plus the discounted landing value), W_side the
     same flight landing in a sideward neighbour of the end cell (an obstacle when that cell is blocked). The
-    landing lasts floor(d) layers with probability 1 - frac(d), one more with frac(d). Written without branches
-    in the inner loop (selects), so that it vectorises."""
+    landing lasts f = floor(d) layers with probability 1 - fr, one more with fr = frac(d). Collected by landing
+    layer u and end heading h1, with rs = r_step d, g_k = gamma^k and p + 2 q = 1:
+
+        Q = rs + (r_obs - rs) ((1 - fr) Z_{t+f} + fr Z_{t+f+1}) + (1 - fr) g_f Y_{t+f} + fr g_{f+1} Y_{t+f+1}
+
+    at the end cell, with Y, Z the landing terms of :func:`_landing_terms`, computed once per layer (a ring of
+    max_layers + 1 layers) instead of once per state-action: four value loads per state-action instead of ten.
+    The primitives are taken in tie order with a running maximum (ties go to the earliest), so no Q table is kept.
+
+    Speed: the sweeps run over flat rows of the padded width (the columns >= ny are computed and dropped), each
+    array read through a slice at the primitive's offset, so that every index is a non-negative loop counter:
+    numba then adds no wrap-around test and the loops vectorise (a 4x faster solve than indexing at i + di)."""
     T = pol.shape[0]
     H = pol.shape[1]
     nx = pol.shape[2]
     ny = pol.shape[3]
     B = di_t.shape[1]
     last = bp.shape[0] - 1
-    Q = np.empty((B, nx, ny))
-    for t in range(min(t_top, T) - 1, t_bot - 1, -1):
-        dmt = dm[t]
-        tmt = tm[t]
+    R = V.shape[0] - T + 1
+    n0 = V.shape[2]
+    n1 = V.shape[3]
+    N = n0 * n1
+    Vf = V.reshape((V.shape[0], H, N))
+    bpf = bp.reshape((bp.shape[0], N))
+    LZ = np.zeros((R, H, 2, N))
+    top = min(t_top, T)
+    for u in range(top, min(top + R, V.shape[0])):
+        _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LZ, u % R, n1)
+    D = nx * n1                      # destination cells in rows of the padded width (columns >= ny unused)
+    M = np.zeros(D, dtype=np.uint64)
+    TM = np.zeros(D, dtype=np.uint64)
+    best = np.empty(D)
+    arg = np.empty(D, dtype=np.int8)
+    for t in range(top - 1, t_bot - 1, -1):
+        for i in range(nx):
+            mr = M[i * n1:i * n1 + ny]
+            tr = TM[i * n1:i * n1 + ny]
+            sr = sm[i]
+            dr = dm[t, i]
+            gr = tm[t, i]
+            for j in range(ny):
+                mr[j] = sr[j] | dr[j]
+                tr[j] = gr[j]
         for h in range(H):
-            for b in range(B):
-                di = di_t[h, b] + pad
-                dj = dj_t[h, b] + pad
+            for k in range(B):
+                b = tie[k]
+                off = (di_t[h, b] + pad) * n1 + dj_t[h, b] + pad
                 h1 = h1_t[h, b]
                 f = fl_t[h, b]
                 fr = fr_t[h, b]
-                g0 = gamma**f
-                g1 = gamma ** (f + 1)
-                w0 = (1.0 - fr) * g0
-                w1 = fr * g1
+                c0 = (1.0 - fr) * gamma**f
+                c1 = fr * gamma ** (f + 1)
                 rs = r_step * dur_t[h, b]
-                Va = V[t + f, h1]
-                Vb = V[t + f + 1, h1]
-                B0 = bp[min(t + f, last)]
-                B1 = bp[min(t + f + 1, last)]
-                ai = lat_i[h1, 0]
-                aj = lat_j[h1, 0]
-                ci = lat_i[h1, 1]
-                cj = lat_j[h1, 1]
+                ro = r_obs - rs
+                z0 = (1.0 - fr) * ro
+                z1 = fr * ro
+                Y0 = LZ[(t + f) % R, h1, 0, off:off + D]
+                Z0 = LZ[(t + f) % R, h1, 1, off:off + D]
+                Y1 = LZ[(t + f + 1) % R, h1, 0, off:off + D]
+                Z1 = LZ[(t + f + 1) % R, h1, 1, off:off + D]
                 bit = np.uint64(1) << np.uint64(h * B + b)
-                Qb = Q[b]
-                for i in range(nx):
-                    a = i + di
-                    for j in range(ny):
-                        c = j + dj
-                        w = rs + w0 * Va[a, c] + w1 * Vb[a, c]
-                        s0 = ((r_obs if B0[a + ai, c + aj] else rs + g0 * Va[a + ai, c + aj])
-                              + (r_obs if B0[a + ci, c + cj] else rs + g0 * Va[a + ci, c + cj]))
-                        s1 = ((r_obs if B1[a + ai, c + aj] else rs + g1 * Vb[a + ai, c + aj])
-                              + (r_obs if B1[a + ci, c + cj] else rs + g1 * Vb[a + ci, c + cj]))
-                        v = p * w + q * ((1.0 - fr) * s0 + fr * s1)
-                        v = r_tgt if (tmt[i, j] & bit) != 0 else v
-                        Qb[i, j] = r_obs if ((sm[i, j] | dmt[i, j]) & bit) != 0 else v
-            Vt = V[t, h]
-            Pt = pol[t, h]
+                kb = np.int8(b)
+                if k == 0:
+                    for d in range(D):
+                        v = rs + z0 * Z0[d] + z1 * Z1[d] + c0 * Y0[d] + c1 * Y1[d]
+                        v = r_tgt if (TM[d] & bit) != 0 else v
+                        best[d] = r_obs if (M[d] & bit) != 0 else v
+                        arg[d] = kb
+                else:
+                    for d in range(D):
+                        v = rs + z0 * Z0[d] + z1 * Z1[d] + c0 * Y0[d] + c1 * Y1[d]
+                        v = r_tgt if (TM[d] & bit) != 0 else v
+                        v = r_obs if (M[d] & bit) != 0 else v
+                        better = v > best[d]
+                        best[d] = v if better else best[d]
+                        arg[d] = kb if better else arg[d]
             for i in range(nx):
+                vr = V[t, h, i + pad, pad:pad + ny]
+                pr = pol[t, h, i]
+                br = best[i * n1:i * n1 + ny]
+                ar = arg[i * n1:i * n1 + ny]
                 for j in range(ny):
-                    a = tie[0]   # ties go to the earliest of tie_order (straight, sidesteps, turns)
-                    best = Q[a, i, j]
-                    for k in range(1, B):
-                        b = tie[k]
-                        if Q[b, i, j] > best:
-                            best = Q[b, i, j]
-                            a = b
-                    Vt[i + pad, j + pad] = best
-                    Pt[i, j] = a
+                    vr[j] = br[j]
+                    pr[j] = ar[j]
+        _landing_terms(Vf, bpf, lat_i, lat_j, p, q, t, last, LZ, t % R, n1)
 
 
 def _padded_blocked(blocked: np.ndarray, pad: int) -> np.ndarray:
