@@ -131,24 +131,26 @@ def _segments(e: float, delta: float, r: float) -> list[tuple[float, float]]:
 
 def _fly(x: float, y: float, psi: float, segs: list[tuple[float, float]]) -> tuple[np.ndarray, float, float,
                                                                                     float, float]:
-    """Dense points (n, 2) along the segments from pose (x, y, psi), and the end pose and total length."""
-    pts = [(x, y)]
+    """Dense points (n, 2) along the segments from pose (x, y, psi), and the end pose and total length. Each
+    segment's samples in closed form (an arc of curvature kappa from psi: x + (sin(psi + kappa s) - sin psi) /
+    kappa, y + (cos psi - cos(psi + kappa s)) / kappa), vectorised: the first plan tries ~80 connectors."""
+    chunks = [np.array([[x, y]])]
     total = 0.0
     for kappa, length in segs:
         n = max(1, int(math.ceil(length / _SAMPLE_M)))
-        ds = length / n
-        for _ in range(n):
-            if kappa == 0.0:
-                x += ds * math.cos(psi)
-                y += ds * math.sin(psi)
-            else:
-                p1 = psi + kappa * ds
-                x += (math.sin(p1) - math.sin(psi)) / kappa
-                y += (math.cos(psi) - math.cos(p1)) / kappa
-                psi = p1
-            pts.append((x, y))
+        s = (length / n) * np.arange(1, n + 1)
+        if kappa == 0.0:
+            xs = x + s * math.cos(psi)
+            ys = y + s * math.sin(psi)
+        else:
+            p = psi + kappa * s
+            xs = x + (np.sin(p) - math.sin(psi)) / kappa
+            ys = y + (math.cos(psi) - np.cos(p)) / kappa
+            psi = float(p[-1])
+        chunks.append(np.column_stack([xs, ys]))
+        x, y = float(xs[-1]), float(ys[-1])
         total += length
-    return np.asarray(pts), x, y, psi, total
+    return np.vstack(chunks), x, y, psi, total
 
 
 def lattice_connectors(xy_m: np.ndarray, yaw_rad: float, cell_m: float, radius_m: float, speed_mps: float,

@@ -489,17 +489,33 @@ def clean_waypoints(waypoints_m: np.ndarray) -> np.ndarray:
     return w[keep]
 
 
+@numba.njit(cache=True)
+def _thin_indices(w, min_chord_m):
+    n = w.shape[0]
+    keep = np.empty(n, dtype=np.int64)
+    keep[0] = 0
+    m = 1
+    last = 0
+    for k in range(1, n - 1):
+        if math.hypot(w[k, 0] - w[last, 0], w[k, 1] - w[last, 1]) >= min_chord_m:
+            keep[m] = k
+            m += 1
+            last = k
+    if n > 1:
+        if m > 1 and math.hypot(w[n - 1, 0] - w[last, 0], w[n - 1, 1] - w[last, 1]) < min_chord_m:
+            m -= 1
+        keep[m] = n - 1
+        m += 1
+    return keep[:m]
+
+
 def thin_polyline(w: np.ndarray, min_chord_m: float) -> np.ndarray:
-    """The waypoints without those closer than ``min_chord_m`` to the last one kept (the last is always kept)."""
-    keep = [0]
-    for k in range(1, len(w) - 1):
-        if math.hypot(w[k, 0] - w[keep[-1], 0], w[k, 1] - w[keep[-1], 1]) >= min_chord_m:
-            keep.append(k)
-    if len(w) > 1:
-        if len(keep) > 1 and math.hypot(*(w[-1] - w[keep[-1]])) < min_chord_m:
-            keep.pop()
-        keep.append(len(w) - 1)
-    return w[keep]
+    """The waypoints without those closer than ``min_chord_m`` to the last one kept (the last is always kept;
+    compiled: a plan's dense curve has hundreds of points and every candidate plan is thinned)."""
+    w = np.asarray(w, dtype=float)
+    if len(w) == 0:
+        return w
+    return w[_thin_indices(np.ascontiguousarray(w), float(min_chord_m))]
 
 
 def _tangent_and_curvature(w: np.ndarray, max_kappa: float) -> tuple[np.ndarray, np.ndarray]:
