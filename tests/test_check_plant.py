@@ -13,7 +13,7 @@ import pytest
 from uavcosim import load_scenario
 from uavcosim.angles import wrap_pi
 from uavcosim.errors import PlantStateError
-from uavcosim.plants import make_plant, plant_kinds, plant_spec
+from uavcosim.plants import make_plant, plant_kinds
 from uavcosim.plants.base import (
     AttitudeCommand,
     Command,
@@ -41,7 +41,7 @@ def _ic_of(sc) -> InitialCondition:
                             sc.uav.altitude_m)
 
 
-@pytest.mark.parametrize("kind", [k for k in plant_kinds() if plant_spec(k).standalone])
+@pytest.mark.parametrize("kind", plant_kinds(standalone=True))
 def test_every_registered_plant_kind_keeps_the_contract(sc, kind):
     """Every kind that builds from the scenario alone (the MAVLink plant needs an autopilot: tests/test_mavlink_plant.py
     flies it against the test peer)."""
@@ -291,3 +291,12 @@ def test_every_broken_rule_is_listed_in_one_error():
 
     with pytest.raises(AssertionError, match=r"(?s)2 rule\(s\).*\[yaw-wrapped\].*\[saturation\]"):
         check_plant(TwoFaults)
+
+
+def test_plant_kinds_filters_the_plants_that_need_a_link():
+    """``plant_kinds(standalone=True)`` is what campaigns, the sweeps and this file fly: every kind but those that
+    need a link (``mavlink``); ``standalone=False`` is the rest; together all of them."""
+    every = plant_kinds()
+    alone, linked = plant_kinds(standalone=True), plant_kinds(standalone=False)
+    assert "mavlink" in linked and "mavlink" not in alone and {"jsbsim", "simplified"} <= set(alone)
+    assert sorted(alone + linked) == sorted(every)

@@ -214,7 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--n", type=int, default=60, help="encounters (default 60)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--start", type=int, default=0, help="first encounter index k (default 0)")
-    ap.add_argument("--plant", choices=plant_kinds(), default="simplified")
+    ap.add_argument("--plant", choices=plant_kinds(standalone=True), default="simplified")
     ap.add_argument("--configs", choices=list(CONFIG_SETS), default="all")
     ap.add_argument("--turns", action="store_true", help="course changes as constant-rate turns (turn_rate_deg_s)")
     ap.add_argument("--clutter", action="store_true", help="one forbidden rectangle near the UAV's line")

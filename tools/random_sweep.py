@@ -52,7 +52,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=60)
     ap.add_argument("--seed", type=int, default=5)
-    ap.add_argument("--plant", choices=plant_kinds(), default="simplified")
+    ap.add_argument("--plant", choices=plant_kinds(standalone=True), default="simplified")
     ap.add_argument("--model", choices=[m.value for m in PlannerModel], default=None,
                     help="planner.model of every scenario (default: the schema's default)")
     ap.add_argument("--out", help="write the counts and one row per scenario as JSON")

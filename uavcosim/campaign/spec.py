@@ -81,9 +81,9 @@ def _probability(default: float, doc: str) -> Any:
 
 
 def _plant_kind(v: Any, key: str, pr: _Problems) -> str | None:
-    from uavcosim.plants import plant_kinds, plant_spec
+    from uavcosim.plants import plant_kinds
 
-    kinds = tuple(k for k in plant_kinds() if plant_spec(k).standalone)
+    kinds = plant_kinds(standalone=True)
     if not isinstance(v, str) or v not in kinds:
         pr.add(key, f"expected one of {', '.join(repr(k) for k in kinds)}, got {_show(v)}")
         return None

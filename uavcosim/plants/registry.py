@@ -120,13 +120,17 @@ def unregister_plant(name: str) -> None:
     _REGISTRY.pop(name, None)
 
 
-def plant_kinds() -> tuple[str, ...]:
+def plant_kinds(*, standalone: bool | None = None) -> tuple[str, ...]:
     """The registered plant kinds.
+
+    Args:
+        standalone: True: only the kinds that fly on their own (not ``mavlink``, which needs a link); False: only
+            those that do not; None: all.
 
     Returns:
         The names, in registration order.
     """
-    return tuple(_REGISTRY)
+    return tuple(k for k, spec in _REGISTRY.items() if standalone is None or spec.standalone == standalone)
 
 
 def plant_spec(name: str) -> PlantSpec:
