@@ -52,9 +52,27 @@ _CNB, _CNP, _CNR, _CNDA, _CNDR = 11, 12, 13, 14, 15
 _MASS, _CYB = 16, 17
 
 
-@functools.lru_cache(maxsize=32)
+_BY_ID: dict[int, tuple[Airframe, np.ndarray]] = {}
+
+
 def airframe_constants(af: Airframe) -> np.ndarray:
-    """The airframe numbers the Eq. 5 terms use, as a float64 array for the compiled kernels (read-only)."""
+    """The airframe numbers the Eq. 5 terms use, as a float64 array for the compiled kernels (read-only).
+
+    Kept per airframe object (by identity, the object kept beside its array so that its id is not reused), since
+    the loop asks twice a tick: hashing the frozen dataclass for an ``lru_cache`` cost 1.6 us a call. An equal
+    airframe built anew gets its own (equal) array."""
+    hit = _BY_ID.get(id(af))
+    if hit is not None and hit[0] is af:
+        return hit[1]
+    c = _constants_of(af)
+    if len(_BY_ID) >= 64:
+        _BY_ID.clear()
+    _BY_ID[id(af)] = (af, c)
+    return c
+
+
+@functools.lru_cache(maxsize=32)
+def _constants_of(af: Airframe) -> np.ndarray:
     c = np.array([af.jx, af.jy, af.jz, af.jxz, af.wing_area_m2, af.span_m,
                   af.c_ell_beta, af.c_ell_p, af.c_ell_r, af.c_ell_delta_a, af.c_ell_delta_r,
                   af.c_n_beta, af.c_n_p, af.c_n_r, af.c_n_delta_a, af.c_n_delta_r, af.mass_kg, af.c_y_beta],
