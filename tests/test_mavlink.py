@@ -107,10 +107,9 @@ def _cli_run(tmp_path, *extra, timeout=120):
                           timeout=timeout, env=dict(os.environ, MPLBACKEND="Agg"))
 
 
-def test_every_refused_link_is_exit_2_one_line_and_touches_no_file(tmp_path):
-    """A file path (which pymavlink would truncate into a log), a path with /bin/ (which it would run), a new .tlog
-    path (which it would take for a serial port), other schemes, bad ports, a missing device, a remote host
-    without --mavlink-allow-remote and the wildcard address: each is refused before anything is opened."""
+def _victims(tmp_path):
+    """A file pymavlink would truncate into a log, and a script under a /bin/ directory that it would run (which
+    would create ``marker``): (victim, evil, marker)."""
     victim = tmp_path / "victim.toml"
     victim.write_text("name = 'precious'\n")
     (tmp_path / "bin").mkdir()
@@ -118,6 +117,14 @@ def test_every_refused_link_is_exit_2_one_line_and_touches_no_file(tmp_path):
     evil = tmp_path / "bin" / "evil"
     evil.write_text(f"#!/bin/sh\ntouch {marker}\n")
     evil.chmod(0o755)
+    return victim, evil, marker
+
+
+def test_every_refused_link_is_exit_2_one_line_and_touches_no_file(tmp_path):
+    """A file path (which pymavlink would truncate into a log), a path with /bin/ (which it would run), a new .tlog
+    path (which it would take for a serial port), other schemes, bad ports, a missing device, a remote host
+    without --mavlink-allow-remote and the wildcard address: each is refused before anything is opened."""
+    victim, evil, marker = _victims(tmp_path)
     refused = [str(victim), str(evil), str(tmp_path / "new.tlog"), "file:" + str(victim), "http://127.0.0.1:80",
                "udpout:127.0.0.1:0", "udpout:127.0.0.1:99999", "udpout:127.0.0.1", "tcp:localhost:x",
                "udpout:203.0.113.7:14550", "udpin:0.0.0.0:14550", "tcpin:[::]:5760", "/dev/no-such-tty",
@@ -138,13 +145,7 @@ def test_the_shim_itself_refuses_a_file_or_program_path_and_touches_nothing(tmp_
     guards): a file path, a /bin/ program and a new .tlog path are a UsageError before pymavlink sees them."""
     from uavcosim.errors import UsageError
 
-    victim = tmp_path / "victim.toml"
-    victim.write_text("name = 'precious'\n")
-    (tmp_path / "bin").mkdir()
-    marker = tmp_path / "ran"
-    evil = tmp_path / "bin" / "evil"
-    evil.write_text(f"#!/bin/sh\ntouch {marker}\n")
-    evil.chmod(0o755)
+    victim, evil, marker = _victims(tmp_path)
     for url in (str(victim), str(evil), str(tmp_path / "new.tlog")):
         with pytest.raises(UsageError):
             MavlinkShim(url)
