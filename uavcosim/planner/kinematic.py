@@ -261,12 +261,12 @@ one sideward cell), so that the compiled sweep needs no bounds tests: the paddin
 
 
 @njit(cache=True)
-def _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LZ, s, n1):
+def _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, s, n1):
     """The landing terms of layer u, for every end heading h1 and padded cell c (flat index; rows of n1 cells), in
-    ring slot s of LZ: LZ[s, h1, 0, c] = Y = p V[u, h1, c] + q (sum of V[u, h1, c + lat] over the two sideward
-    neighbours free at layer u) and LZ[s, h1, 1, c] = Z = q (the number of those neighbours blocked at u); the
-    blocked layer is clipped to ``last``. Every inner loop reads slices by a non-negative index, so that numba adds
-    no wrap-around test and the loop vectorises."""
+    ring slot s: LY[s, h1, c] = Y = p V[u, h1, c] + q (sum of V[u, h1, c + lat] over the two sideward neighbours
+    free at layer u) and LZ[s, h1, c] = Z, the number of those neighbours blocked at u (uint8: an eighth of the
+    bytes a float would stream); the blocked layer is clipped to ``last``. Every inner loop reads slices by a
+    non-negative index, so that numba adds no wrap-around test and the loop vectorises."""
     H = Vf.shape[1]
     N = Vf.shape[2]
     b = min(u, last)
@@ -281,13 +281,13 @@ def _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LZ, s, n1):
         Vc = Vf[u, h1, lo + oc:lo + oc + n]
         Ba = Bu[lo + oa:lo + oa + n]
         Bc = Bu[lo + oc:lo + oc + n]
-        Yd = LZ[s, h1, 0, lo:lo + n]
-        Zd = LZ[s, h1, 1, lo:lo + n]
+        Yd = LY[s, h1, lo:lo + n]
+        Zd = LZ[s, h1, lo:lo + n]
         for k in range(n):
             fa = 1.0 - np.float64(Ba[k])
             fc = 1.0 - np.float64(Bc[k])
             Yd[k] = p * V0[k] + q * (fa * Va[k] + fc * Vc[k])
-            Zd[k] = q * (2.0 - fa - fc)
+            Zd[k] = np.uint8(Ba[k]) + np.uint8(Bc[k])
 
 
 @njit(cache=True)
@@ -304,11 +304,12 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
     landing lasts f = floor(d) layers with probability 1 - fr, one more with fr = frac(d). Collected by landing
     layer u and end heading h1, with rs = r_step d, g_k = gamma^k and p + 2 q = 1:
 
-        Q = rs + (r_obs - rs) ((1 - fr) Z_{t+f} + fr Z_{t+f+1}) + (1 - fr) g_f Y_{t+f} + fr g_{f+1} Y_{t+f+1}
+        Q = rs + (r_obs - rs) q ((1 - fr) Z_{t+f} + fr Z_{t+f+1}) + (1 - fr) g_f Y_{t+f} + fr g_{f+1} Y_{t+f+1}
 
-    at the end cell, with Y, Z the landing terms of :func:`_landing_terms`, computed once per layer (a ring of
-    max_layers + 1 layers) instead of once per state-action: four value loads per state-action instead of ten.
-    The primitives are taken in tie order with a running maximum (ties go to the earliest), so no Q table is kept.
+    at the end cell, with Y and the blocked-neighbour count Z the landing terms of :func:`_landing_terms`, computed
+    once per layer (a ring of max_layers + 1 layers) instead of once per state-action: four loads per
+    state-action instead of ten. The primitives are taken in tie order with a running maximum (ties go to the
+    earliest), so no Q table is kept.
 
     Speed: the sweeps run over flat rows of the padded width (the columns >= ny are computed and dropped), each
     array read through a slice at the primitive's offset, so that every index is a non-negative loop counter:
@@ -325,10 +326,11 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
     N = n0 * n1
     Vf = V.reshape((V.shape[0], H, N))
     bpf = bp.reshape((bp.shape[0], N))
-    LZ = np.zeros((R, H, 2, N))
+    LY = np.zeros((R, H, N))
+    LZ = np.zeros((R, H, N), dtype=np.uint8)
     top = min(t_top, T)
     for u in range(top, min(top + R, V.shape[0])):
-        _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LZ, u % R, n1)
+        _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, u % R, n1)
     D = nx * n1                      # destination cells in rows of the padded width (columns >= ny unused)
     M = np.zeros(D, dtype=np.uint64)
     TM = np.zeros(D, dtype=np.uint64)
@@ -355,12 +357,12 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
                 c1 = fr * gamma ** (f + 1)
                 rs = r_step * dur_t[h, b]
                 ro = r_obs - rs
-                z0 = (1.0 - fr) * ro
-                z1 = fr * ro
-                Y0 = LZ[(t + f) % R, h1, 0, off:off + D]
-                Z0 = LZ[(t + f) % R, h1, 1, off:off + D]
-                Y1 = LZ[(t + f + 1) % R, h1, 0, off:off + D]
-                Z1 = LZ[(t + f + 1) % R, h1, 1, off:off + D]
+                z0 = (1.0 - fr) * ro * q   # times the blocked count: q n exactly as q (n = 1) or 2 q (n = 2)
+                z1 = fr * ro * q
+                Y0 = LY[(t + f) % R, h1, off:off + D]
+                Z0 = LZ[(t + f) % R, h1, off:off + D]
+                Y1 = LY[(t + f + 1) % R, h1, off:off + D]
+                Z1 = LZ[(t + f + 1) % R, h1, off:off + D]
                 bit = np.uint64(1) << np.uint64(h * B + b)
                 kb = np.int8(b)
                 if k == 0:
@@ -385,7 +387,7 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
                 for j in range(ny):
                     vr[j] = br[j]
                     pr[j] = ar[j]
-        _landing_terms(Vf, bpf, lat_i, lat_j, p, q, t, last, LZ, t % R, n1)
+        _landing_terms(Vf, bpf, lat_i, lat_j, p, q, t, last, LY, LZ, t % R, n1)
 
 
 def _padded_blocked(blocked: np.ndarray, pad: int) -> np.ndarray:
