@@ -182,10 +182,23 @@ def test_telemetry_lost_mid_run_ends_it_failed_with_the_reason_and_complete_outp
 
 
 def test_a_vehicle_away_from_the_start_is_refused_with_the_sitl_location(tmp_path):
+    """The refusal names where SITL must start, and ``uavcosim mavlink location`` prints the same place before any
+    SITL runs (stdout: the ``-l`` string alone; a bad scenario is exit 2, one line)."""
     r, _ = _fly(tmp_path, {"start_offset_m": 500.0})
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "500 m" in r.stderr and "sim_vehicle.py -l" in r.stderr
     assert not (tmp_path / "o").exists()
+    loc = subprocess.run([sys.executable, "-m", "uavcosim", "mavlink", "location", CASE1], capture_output=True,
+                         text=True, timeout=60)
+    assert loc.returncode == 0 and r.stderr.strip().endswith(loc.stdout.strip()), (loc.stdout, r.stderr)
+    lat, lon, alt, hdg = map(float, loc.stdout.strip().split(","))
+    sc = load_scenario(CASE1)
+    x, y = LocalTangentPlane(sc.plant.origin_lat_deg, sc.plant.origin_lon_deg).to_local(math.radians(lat),
+                                                                                        math.radians(lon))
+    assert (x, y) == pytest.approx(tuple(sc.uav.position_m), abs=0.02) and alt == sc.uav.altitude_m
+    bad = subprocess.run([sys.executable, "-m", "uavcosim", "mavlink", "location", str(tmp_path / "nope.toml")],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and not bad.stdout, bad.stderr
 
 
 def test_the_mavlink_plant_needs_a_link_and_campaigns_refuse_it(tmp_path):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 import signal
 import sys
@@ -284,6 +285,22 @@ def cmd_mavlink_replay(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_mavlink_location(args: argparse.Namespace) -> int:
+    from uavcosim.plants.base import InitialCondition
+    from uavcosim.plants.geo import LocalTangentPlane
+    from uavcosim.plants.mavlink import sitl_location
+
+    sc = load_scenario(_scenario_file(args.scenario))
+    ic = InitialCondition(sc.uav.position_m[0], sc.uav.position_m[1], sc.uav.heading_rad, sc.uav.speed_mps,
+                          sc.uav.altitude_m)
+    loc = sitl_location(LocalTangentPlane(sc.plant.origin_lat_deg, sc.plant.origin_lon_deg), ic)
+    print(loc)   # stdout: the location alone, for a script; stderr: what it is
+    print(f"{sc.name} starts at x={ic.x_m:g} m, y={ic.y_m:g} m, {ic.altitude_m:g} m, heading "
+          f"{math.degrees(ic.heading_rad) % 360.0:g} deg, {ic.speed_mps:g} m/s: sim_vehicle.py -v ArduPlane -l {loc} "
+          f"(PX4: PX4_HOME_LAT, PX4_HOME_LON, PX4_HOME_ALT from the same numbers)", file=sys.stderr)
+    return EXIT_OK
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     sc = _load_with_overrides(args)
     _check_out(args.out)
@@ -507,7 +524,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_planner_flags(r)
     r.set_defaults(func=cmd_run)
 
-    mv = sub.add_parser("mavlink", help="MAVLink tools: replay a finished run's commands to an autopilot")
+    mv = sub.add_parser("mavlink", help="MAVLink tools: replay a finished run's commands to an autopilot; a "
+                                            "scenario's start as a SITL location")
     mv_sub = mv.add_subparsers(dest="mavlink_command", metavar="ACTION", required=True)
     rp = mv_sub.add_parser("replay", help="stream a finished run's commands (its timeseries.csv) over MAVLink, on the "
                                           "run's own schedule")
@@ -519,6 +537,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="simulated seconds per wall-clock second (default 1)")
     add_link_flags(rp, what="--to")
     rp.set_defaults(func=cmd_mavlink_replay)
+    lc = mv_sub.add_parser("location", help="print the scenario's start as sim_vehicle.py -l LAT,LON,ALT,HEADING "
+                                            "(where SITL must fly from for --plant mavlink)")
+    lc.add_argument("scenario", type=Path, metavar="SCENARIO", help=SCENARIO_HELP)
+    lc.set_defaults(func=cmd_mavlink_location)
 
     c = sub.add_parser("compare", help="fly a scenario on both plants; write the gap table and overlays")
     c.add_argument("scenario", type=Path, help=SCENARIO_HELP)
