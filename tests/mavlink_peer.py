@@ -93,10 +93,13 @@ class SimPeer(Peer):
 
     The simulator holds the start until the first command arrives, then runs at ``speed`` x the wall clock (its
     ``--speedup``), with ATTITUDE at ``attitude_hz`` and GLOBAL_POSITION_INT at ``position_hz`` of simulated time.
-    ``stop_telemetry_after_s`` (simulated) silences the telemetry and the heartbeat (a lost link)."""
+    ``stop_telemetry_after_s`` (simulated) silences the telemetry and the heartbeat (a lost link).
+    ``no_fix_for_s`` (wall clock from the peer's start; ``math.inf``: never) sends GLOBAL_POSITION_INT at
+    latitude and longitude 0, as ArduPilot does before its GPS has a fix."""
 
     def __init__(self, sc, *, fmt: str = "rc-override", speed: float = 1.0, attitude_hz: float = 25.0,
                  position_hz: float = 10.0, start_offset_m: float = 0.0, stop_telemetry_after_s: float | None = None,
+                 no_fix_for_s: float = 0.0,
                  rc_map=None, **kw):
         import math
 
@@ -133,6 +136,7 @@ class SimPeer(Peer):
         self.att_period, self.pos_period = 1.0 / attitude_hz, 1.0 / position_hz
         self._next_att = self._next_pos = 0.0
         self.stop_telemetry_after_s = stop_telemetry_after_s
+        self.no_fix_for_s = float(no_fix_for_s)
         self._math = math
         import gc
 
@@ -204,6 +208,8 @@ class SimPeer(Peer):
             self._next_att += self.att_period
         if self.t_sim >= self._next_pos:
             lat, lon = self.plane.to_geodetic(s.x_m, s.y_m)
+            if time.monotonic() - self.t0 < self.no_fix_for_s:
+                lat = lon = 0.0   # no GPS fix yet: ArduPilot reports 0, 0
             vn, ve = s.speed_mps * math.cos(s.course_rad), s.speed_mps * math.sin(s.course_rad)
             self.mav.global_position_int_send(int(self.t_sim * 1000), int(round(math.degrees(lat) * 1e7)),
                                               int(round(math.degrees(lon) * 1e7)), int(round(s.altitude_m * 1000)),

@@ -181,6 +181,40 @@ def test_telemetry_lost_mid_run_ends_it_failed_with_the_reason_and_complete_outp
     assert (tmp_path / "o" / "timeseries.csv").stat().st_size > 0 and (tmp_path / "o" / "run.json").exists()
 
 
+def test_before_a_position_fix_the_plant_waits_and_without_one_it_says_so():
+    """ArduPilot sends GLOBAL_POSITION_INT at latitude and longitude 0 until its GPS has a fix: that is no position
+    (else the vehicle would be 'refused, 8000 km from the start'). reset waits through it; with no fix within its
+    wait it is a PlantSetupError that says so; a fix lost mid-run ends the run (RunFailure)."""
+    from tests.mavlink_peer import SimPeer
+    from uavcosim.errors import PlantSetupError, RunFailure
+    from uavcosim.plants.mavlink import MavlinkPlant, has_fix
+    from uavcosim.plants.registry import limits_of
+
+    assert not has_fix(SimpleNamespace(lat=0, lon=0)) and has_fix(SimpleNamespace(lat=0, lon=1))
+    sc = load_scenario(CASE1)
+    ic = InitialCondition(sc.uav.position_m[0], sc.uav.position_m[1], sc.uav.heading_rad, sc.uav.speed_mps,
+                          sc.uav.altitude_m)
+    for no_fix_s, expect in ((1.0, "start"), (math.inf, "no position fix")):
+        peer = SimPeer(sc, fmt="rc-override", no_fix_for_s=no_fix_s)
+        try:
+            with MavlinkShim(f"udpout:127.0.0.1:{peer.port}", "rc-override") as shim:
+                shim.wait_heartbeat(10.0)
+                plant = MavlinkPlant(shim, origin_lat_deg=sc.plant.origin_lat_deg,
+                                     origin_lon_deg=sc.plant.origin_lon_deg, limits=limits_of(sc), wait_s=2.5)
+                if expect == "start":
+                    st = plant.reset(ic)   # waited through the second without a fix
+                    assert math.hypot(st.x_m - ic.x_m, st.y_m - ic.y_m) < 1.0
+                    peer.no_fix_for_s = math.inf   # the fix is lost: the next step's state has none
+                    with pytest.raises(RunFailure, match="lost its position fix"):
+                        for _ in range(100):
+                            plant.step(plant.trim_command, 0.02)
+                else:
+                    with pytest.raises(PlantSetupError, match="no position fix"):
+                        plant.reset(ic)
+        finally:
+            peer.close()
+
+
 def test_a_vehicle_away_from_the_start_is_refused_with_the_sitl_location(tmp_path):
     """The refusal names where SITL must start, and ``uavcosim mavlink location`` prints the same place before any
     SITL runs (stdout: the ``-l`` string alone; a bad scenario is exit 2, one line)."""

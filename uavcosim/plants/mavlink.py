@@ -55,7 +55,7 @@ from uavcosim.plants.base import (
 )
 from uavcosim.plants.geo import LocalTangentPlane
 
-__all__ = ["MavlinkPlant", "euler_rates", "state_from_telemetry", "sitl_location", "from_scenario"]
+__all__ = ["MavlinkPlant", "euler_rates", "state_from_telemetry", "sitl_location", "has_fix", "from_scenario"]
 
 
 MAX_CARRY_S = 0.5
@@ -107,6 +107,19 @@ def state_from_telemetry(att: Any, gpi: Any, plane: LocalTangentPlane, t_s: floa
                         course_rad=wrap_pi(math.atan2(ve, vn)) if (vn or ve) else wrap_pi(float(att.yaw)),
                         roll_rad=roll, roll_rate_rps=droll, yaw_rad=wrap_pi(float(att.yaw)), yaw_rate_rps=dyaw,
                         pitch_rad=pitch, pitch_rate_rps=dpitch, climb_rate_mps=-vd)
+
+
+def has_fix(gpi: Any) -> bool:
+    """Whether a GLOBAL_POSITION_INT holds a position: ArduPilot (and PX4) send latitude and longitude 0 before the
+    GPS or the EKF has one; the point (0, 0) itself is taken as no fix.
+
+    Args:
+        gpi: the message (lat, lon in 1e-7 deg).
+
+    Returns:
+        False for latitude and longitude both 0.
+    """
+    return not (gpi.lat == 0 and gpi.lon == 0)
 
 
 def sitl_location(plane: LocalTangentPlane, ic: InitialCondition) -> str:
@@ -188,6 +201,8 @@ class MavlinkPlant:
         if "ATTITUDE" not in tel or "GLOBAL_POSITION_INT" not in tel:
             return None
         (_, att), (t_rx, gpi) = tel["ATTITUDE"], tel["GLOBAL_POSITION_INT"]
+        if not has_fix(gpi):
+            return None
         carry_s = min(max(0.0, time.monotonic() - t_rx) * self.speed, MAX_CARRY_S) if carry else 0.0
         return state_from_telemetry(att, gpi, self.plane, t_s, carry_s)
 
@@ -201,7 +216,8 @@ class MavlinkPlant:
             The measured state at t = 0.
 
         Raises:
-            PlantSetupError: no ATTITUDE and GLOBAL_POSITION_INT within ``wait_s``, or the vehicle too far from
+            PlantSetupError: no ATTITUDE and GLOBAL_POSITION_INT with a position fix (:func:`has_fix`) within
+                ``wait_s``, or the vehicle too far from
                 ``ic`` (the message gives the ``sim_vehicle.py -l`` location of the start).
             PlantStateError: the plant is closed.
         """
@@ -211,6 +227,11 @@ class MavlinkPlant:
         self.link.telemetry.clear()
         while (st := self._state(0.0, carry=False)) is None:   # as measured: the clock starts with the first step
             if time.monotonic() >= end:
+                tel = self.link.telemetry
+                if "GLOBAL_POSITION_INT" in tel and not has_fix(tel["GLOBAL_POSITION_INT"][1]):
+                    raise PlantSetupError(f"mavlink plant: the autopilot at {self.link.url} has no position fix "
+                                          f"within {self.wait_s:g} s (GLOBAL_POSITION_INT at latitude and longitude 0: "
+                                          f"wait for its GPS, or EKF origin, before starting the run)")
                 raise PlantSetupError(f"mavlink plant: no ATTITUDE and GLOBAL_POSITION_INT from {self.link.url} "
                                       f"within {self.wait_s:g} s (are the autopilot's telemetry streams on?)")
             self.link.keepalive()
@@ -253,8 +274,8 @@ class MavlinkPlant:
 
         Raises:
             PlantDiverged: a non-finite command.
-            RunFailure: no telemetry for ``telemetry_timeout_s`` (the link is lost), or the loop more than
-                ``max_lag_s`` behind the autopilot's clock.
+            RunFailure: no telemetry for ``telemetry_timeout_s`` (the link is lost), the position fix lost
+                (:func:`has_fix`), or the loop more than ``max_lag_s`` behind the autopilot's clock.
             PlantStateError: before :meth:`reset` or after :meth:`close`.
         """
         if self._t is None:
@@ -285,7 +306,11 @@ class MavlinkPlant:
             raise RunFailure(f"mavlink plant: the loop fell {lag_s:.2f} s behind the autopilot's clock at t = "
                              f"{t1:.2f} s (--speed {self.speed:g} is more than this machine keeps up with)")
         self._t = t1
-        return self._state(t1)
+        st = self._state(t1)
+        if st is None:
+            raise RunFailure(f"mavlink plant: the autopilot at {self.link.url} lost its position fix at t = {t1:.2f} s "
+                             f"(GLOBAL_POSITION_INT at latitude and longitude 0)")
+        return st
 
     def model_terms(self, state: VehicleState) -> ModelTerms:
         """The simplified model's Eq. 5 terms at ``state`` for the airframe given (zero sideslip, as the simplified
