@@ -183,8 +183,8 @@ def test_telemetry_lost_mid_run_ends_it_failed_with_the_reason_and_complete_outp
 
 def test_before_a_position_fix_the_plant_waits_and_without_one_it_says_so():
     """ArduPilot sends GLOBAL_POSITION_INT at latitude and longitude 0 until its GPS has a fix: that is no position
-    (else the vehicle would be 'refused, 8000 km from the start'). reset waits through it; with no fix within its
-    wait it is a PlantSetupError that says so; a fix lost mid-run ends the run (RunFailure)."""
+    (else the vehicle would be refused as thousands of kilometres from the start). reset waits through it; with no
+    fix within its wait it is a PlantSetupError that says so; a fix lost mid-run ends the run (RunFailure)."""
     from tests.mavlink_peer import SimPeer
     from uavcosim.errors import PlantSetupError, RunFailure
     from uavcosim.plants.mavlink import MavlinkPlant, has_fix
