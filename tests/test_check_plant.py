@@ -37,8 +37,7 @@ def sc():
 
 
 def _ic_of(sc) -> InitialCondition:
-    return InitialCondition(sc.uav.position_m[0], sc.uav.position_m[1], sc.uav.heading_rad, sc.uav.speed_mps,
-                            sc.uav.altitude_m)
+    return InitialCondition.of_scenario(sc)
 
 
 @pytest.mark.parametrize("kind", plant_kinds(standalone=True))

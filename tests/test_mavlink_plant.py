@@ -192,8 +192,7 @@ def test_before_a_position_fix_the_plant_waits_and_without_one_it_says_so():
 
     assert not has_fix(SimpleNamespace(lat=0, lon=0)) and has_fix(SimpleNamespace(lat=0, lon=1))
     sc = load_scenario(CASE1)
-    ic = InitialCondition(sc.uav.position_m[0], sc.uav.position_m[1], sc.uav.heading_rad, sc.uav.speed_mps,
-                          sc.uav.altitude_m)
+    ic = InitialCondition.of_scenario(sc)
     for no_fix_s, expect in ((1.0, "start"), (math.inf, "no position fix")):
         peer = SimPeer(sc, fmt="rc-override", no_fix_for_s=no_fix_s)
         try:

@@ -291,8 +291,7 @@ def cmd_mavlink_location(args: argparse.Namespace) -> int:
     from uavcosim.plants.mavlink import sitl_location
 
     sc = load_scenario(_scenario_file(args.scenario))
-    ic = InitialCondition(sc.uav.position_m[0], sc.uav.position_m[1], sc.uav.heading_rad, sc.uav.speed_mps,
-                          sc.uav.altitude_m)
+    ic = InitialCondition.of_scenario(sc)
     loc = sitl_location(LocalTangentPlane(sc.plant.origin_lat_deg, sc.plant.origin_lon_deg), ic)
     print(loc)   # stdout: the location alone, for a script; stderr: what it is
     print(f"{sc.name} starts at x={ic.x_m:g} m, y={ic.y_m:g} m, {ic.altitude_m:g} m, heading "

@@ -481,8 +481,7 @@ class ClosedLoop:
     def _start(self, plant: Plant) -> VehicleState:
         sc = self.sc
         self.plant = plant
-        state = plant.reset(InitialCondition(sc.uav.position_m[0], sc.uav.position_m[1], sc.uav.heading_rad,
-                                             sc.uav.speed_mps, sc.uav.altitude_m))
+        state = plant.reset(InitialCondition.of_scenario(sc))
         self.controller = (self._controller_arg if self._controller_arg is not None
                            else _CONTROLLERS[CommandLevel(plant.command_level)](sc))
         self.controller.start(plant, state)

@@ -29,8 +29,7 @@ def _bare_seconds(sc, sim_time_s: float) -> float:
     from uavcosim.plants import make_plant
 
     with make_plant("jsbsim", sc) as p:
-        p.reset(InitialCondition(sc.uav.position_m[0], sc.uav.position_m[1], sc.uav.heading_rad, sc.uav.speed_mps,
-                                 sc.uav.altitude_m))
+        p.reset(InitialCondition.of_scenario(sc))
         n = int(round(sim_time_s * sc.plant.rate_hz))
         t0 = time.perf_counter()
         p.bare_steps(n)

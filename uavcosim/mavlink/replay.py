@@ -126,7 +126,7 @@ def replay(shim: Any, setpoints: list[Any], speed: float = 1.0) -> ReplayStats:
         due = wall0 + (sp.t_s - t0) / speed
         while (wait := due - time.monotonic()) > 0.0:
             time.sleep(min(wait, 0.01))
-            shim.keepalive()
+            shim.poll()
         if -wait > 0.5 * period_s:
             wall0 -= wait   # late: the schedule moves on from here
         commands += bool(shim.send(sp))

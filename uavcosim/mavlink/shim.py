@@ -478,7 +478,7 @@ class MavlinkShim:
         return self._heard is not None and time.monotonic() - self._heard > self.link_timeout_s
 
     def wait_heartbeat(self, timeout_s: float) -> tuple[int, int]:
-        """Wait for the autopilot's HEARTBEAT (sending ours once a second), then target its ids.
+        """Wait for the autopilot's HEARTBEAT (ours goes out meanwhile, from its thread), then target its ids.
 
         Args:
             timeout_s: how long to wait (s, wall clock).
@@ -497,7 +497,6 @@ class MavlinkShim:
             if time.monotonic() >= end:
                 raise SetupError(f"--mavlink {self.url}: no HEARTBEAT from an autopilot within {timeout_s:g} s (is "
                                  f"SITL running and sending to this link?)")
-            self._heartbeat_if_due()
             self.poll()
             time.sleep(0.02)
         self.target = self.autopilot
@@ -554,14 +553,10 @@ class MavlinkShim:
             raise SetupError(f"--mavlink-mode {name}: refused by the autopilot ({names.get(result, result)})")
         return main
 
-    def keepalive(self) -> None:
-        """Read the link and send our heartbeat when due, without a command (while waiting for telemetry)."""
-        self.poll()
-        self._heartbeat_if_due()
 
     def _heartbeat_if_due(self) -> float:
-        """Our HEARTBEAT, at 1 Hz of wall-clock time whatever ``--speed`` (one schedule for the wait, the set-up
-        and the run; the heartbeat thread calls this, and so do the loop's sends).
+        """Our HEARTBEAT, at 1 Hz of wall-clock time whatever ``--speed`` (the heartbeat thread calls this: one
+        schedule for the wait, the set-up and the run).
 
         Returns:
             The wall-clock seconds until the next one is due.
@@ -577,8 +572,8 @@ class MavlinkShim:
             return self._last_heartbeat + HEARTBEAT_PERIOD_S - now
 
     def send(self, sp: Setpoint) -> bool:
-        """Read the link, send our heartbeat when due, and ``sp`` as the format's message when the command rate
-        allows (:attr:`rate_hz`).
+        """Read the link and send ``sp`` as the format's message when the command rate allows (:attr:`rate_hz`);
+        the heartbeat has its own thread.
 
         Args:
             sp: this tick's commands.
@@ -587,7 +582,6 @@ class MavlinkShim:
             Whether a command message was sent (or dropped) for this tick.
         """
         self.poll()
-        self._heartbeat_if_due()
         if self.rate_hz is not None:
             if sp.t_s < self._next_command_t - 1e-9:
                 return False

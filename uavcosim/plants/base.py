@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
-from typing import NamedTuple, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -30,6 +30,19 @@ class InitialCondition:
     heading_rad: float
     speed_mps: float
     altitude_m: float
+
+    @classmethod
+    def of_scenario(cls, sc: Any) -> InitialCondition:
+        """The scenario's start (``sc.uav``: position, heading, speed, altitude).
+
+        Args:
+            sc: a :class:`~uavcosim.scenario.Scenario`.
+
+        Returns:
+            Its initial condition.
+        """
+        u = sc.uav
+        return cls(u.position_m[0], u.position_m[1], u.heading_rad, u.speed_mps, u.altitude_m)
 
 
 class VehicleState(NamedTuple):

@@ -26,7 +26,6 @@ the paper's form; nothing is linearised.
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
@@ -64,20 +63,14 @@ def airframe_constants(af: Airframe) -> np.ndarray:
     hit = _BY_ID.get(id(af))
     if hit is not None and hit[0] is af:
         return hit[1]
-    c = _constants_of(af)
-    if len(_BY_ID) >= 64:
-        _BY_ID.clear()
-    _BY_ID[id(af)] = (af, c)
-    return c
-
-
-@functools.lru_cache(maxsize=32)
-def _constants_of(af: Airframe) -> np.ndarray:
     c = np.array([af.jx, af.jy, af.jz, af.jxz, af.wing_area_m2, af.span_m,
                   af.c_ell_beta, af.c_ell_p, af.c_ell_r, af.c_ell_delta_a, af.c_ell_delta_r,
                   af.c_n_beta, af.c_n_p, af.c_n_r, af.c_n_delta_a, af.c_n_delta_r, af.mass_kg, af.c_y_beta],
                  dtype=np.float64)
     c.setflags(write=False)
+    if len(_BY_ID) >= 64:
+        _BY_ID.clear()
+    _BY_ID[id(af)] = (af, c)
     return c
 
 

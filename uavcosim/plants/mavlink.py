@@ -234,7 +234,7 @@ class MavlinkPlant:
                                           f"wait for its GPS, or EKF origin, before starting the run)")
                 raise PlantSetupError(f"mavlink plant: no ATTITUDE and GLOBAL_POSITION_INT from {self.link.url} "
                                       f"within {self.wait_s:g} s (are the autopilot's telemetry streams on?)")
-            self.link.keepalive()
+            self.link.poll()
             time.sleep(0.01)
         off_m = math.hypot(st.x_m - ic.x_m, st.y_m - ic.y_m)
         off_rad = abs(wrap_pi(st.yaw_rad - ic.heading_rad))
