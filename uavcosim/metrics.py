@@ -60,7 +60,8 @@ def summarise(sc: Scenario, ch: dict[str, np.ndarray], outcome: Outcome, reason:
         wall: wall time per part of the loop (s); ``wall_s`` the whole run's (s).
         failures: replans that found no path.
         n_intr: number of intruders.
-        flags: (ticks, 2) bool per commanded tick: an intruder in conflict (Eq. 10), flying a fallback.
+        flags: (ticks, 3) bool per commanded tick: an intruder in conflict (Eq. 10), flying a fallback, flying the
+            kinematic model's last-resort searched path.
 
     Returns:
         The summary.
@@ -102,6 +103,7 @@ def summarise(sc: Scenario, ch: dict[str, np.ndarray], outcome: Outcome, reason:
         wall_time_breakdown_s={k: round(v, 4) for k, v in wall.items()},
         roll_reversals_in_conflict=roll_reversals(ch["roll_ref_deg"][:len(flags)], flags[:, 0]),
         fallback_s=float(np.count_nonzero(flags[:, 1])) / sc.controller.rate_hz,
+        search_s=float(np.count_nonzero(flags[:, 2])) / sc.controller.rate_hz,
     )
 
 

@@ -97,15 +97,17 @@ def default_reference_builder(sc: Scenario, replan: bool = True) -> Callable[...
             (``replan=False``) is built along the whole path.
 
     Returns:
-        ``build(waypoints_m, t_s, start, *, curvature_feedforward=False) -> Reference``.
+        ``build(waypoints_m, t_s, start, *, curvature_feedforward=False, max_roll_rad=None) -> Reference``
+        (``max_roll_rad``: the reference's roll bound for this path; None: the scenario's reference limit).
     """
     speed, roll_max = sc.uav.speed_mps, math.radians(sc.controller.reference_max_roll_deg)
     horizon_s = max(REFERENCE_HORIZON_S, 10.0 * sc.planner.replan_period_s) if replan else None
     builder = reference_builder(sc.controller.reference.value)
 
-    def build(waypoints_m: np.ndarray, t_s: float, start: ReferenceStart, *, curvature_feedforward: bool = False):
-        return builder(waypoints_m, t_s, start, speed, roll_max, horizon_s=horizon_s,
-                       curvature_feedforward=curvature_feedforward)
+    def build(waypoints_m: np.ndarray, t_s: float, start: ReferenceStart, *, curvature_feedforward: bool = False,
+              max_roll_rad: float | None = None):
+        return builder(waypoints_m, t_s, start, speed, roll_max if max_roll_rad is None else max_roll_rad,
+                       horizon_s=horizon_s, curvature_feedforward=curvature_feedforward)
 
     return build
 
@@ -487,6 +489,7 @@ class ClosedLoop:
         self.controller.start(plant, state)
         self.reference = None
         self.on_fallback = False   # the reference flown is a fallback (no free path was found)
+        self.on_search = False     # the reference flown is the kinematic model's last-resort path search
         self.failures = 0
         self.tracker = IntruderTracker(self.n_intr) if sc.planner.turning_intruders and self.n_intr else None
         self.in_conflict = np.zeros(self.n_intr, dtype=bool)
@@ -643,6 +646,7 @@ class ClosedLoop:
         self.log.wall["planner"] += t1 - t0
         self.failures += bool(plan.failed)
         self.on_fallback = plan.fallback
+        self.on_search = plan.searched
         if not (plan.hold and self.reference is not None):   # no new path: keep the reference being flown
             self.reference = self.make_reference(plan, sensed, world)
         self.log.wall["reference"] += time.perf_counter() - t1
@@ -682,7 +686,10 @@ class ClosedLoop:
         xy = sensed.xy_m
         start = ReferenceStart(float(xy[0]), float(xy[1]), sensed.yaw_rad, sensed.yaw_rate_rps, sensed.roll_rad,
                                sensed.roll_rate_rps)
-        reference = self.build(plan.waypoints_m, sensed.t_s, start, curvature_feedforward=plan.curvature_feedforward)
+        reference = (self.build(plan.waypoints_m, sensed.t_s, start, curvature_feedforward=plan.curvature_feedforward)
+                     if plan.max_roll_rad is None else
+                     self.build(plan.waypoints_m, sensed.t_s, start, curvature_feedforward=plan.curvature_feedforward,
+                                max_roll_rad=plan.max_roll_rad))
         if self.replan:
             plan, reference = self.planner.review(plan, reference, start, world, self.build)
         self.log.plans.append(plan.record())
@@ -703,7 +710,7 @@ class ClosedLoop:
         ref = self.reference.sample(t)
         cmd, (da, dr, de, th) = self.controller.command(meas, state, ref, self.plant)
         self.log.cmd_rows.append((ref.roll_rad, ref.yaw_rad, ref.x_m, ref.y_m, da, dr, de, th))
-        self.log.flag_rows.append((bool(self.in_conflict.any()), self.on_fallback))
+        self.log.flag_rows.append((bool(self.in_conflict.any()), self.on_fallback, self.on_search))
         for out in self.outputs:
             out.emit(t, ref, cmd)
         self._t_commanded = time.perf_counter()   # the plant's wall time runs from here (advance)
@@ -774,7 +781,7 @@ class ClosedLoop:
             ch[f"intruder{j}_x_m"] = intr_pos[:, j, 0]
             ch[f"intruder{j}_y_m"] = intr_pos[:, j, 1]
         ch.update(derived_channels(sc, ch, st[:, 6]))
-        flags = np.array(log.flag_rows, dtype=bool).reshape(-1, 2)
+        flags = np.array(log.flag_rows, dtype=bool).reshape(-1, 3)
         summary = summarise(sc, ch, self.outcome, self.reason, self.t_reached, self.plant_name, self.aircraft,
                             log.replan_ms, log.wall, wall_s, self.failures, self.n_intr, flags)
         extra: dict[str, Any] = {}

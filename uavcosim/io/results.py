@@ -70,6 +70,7 @@ class Summary:
     planner_failures: int = 0
     roll_reversals_in_conflict: int = 0   # sign reversals of the roll reference while an intruder is in conflict
     fallback_s: float = 0.0               # seconds flown on a fallback reference (no free path was found)
+    search_s: float = 0.0                 # seconds flown on the kinematic model's last-resort searched path
     mavlink_sent: int = 0                 # MAVLink frames sent (--mavlink; heartbeats included)
     mavlink_dropped: int = 0              # MAVLink frames that could not go out (no peer, a refused port, full)
     mavlink_received: int = 0             # MAVLink frames received and accepted

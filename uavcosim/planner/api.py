@@ -39,6 +39,7 @@ from uavcosim.planner.occupancy import (
     forbidden_margin_m,
     static_blocked,
 )
+from uavcosim.planner.pose_search import intruder_tracks, search_path
 from uavcosim.planner.primitives import build_primitives, min_turn_radius_m
 from uavcosim.planner.solvers import solver_for
 from uavcosim.scenario import PlannerModel, Scenario, TerminalValue
@@ -55,6 +56,16 @@ REUSE_POSITION_TOL_M = 1.0
 """Kinematic model: how far (m) an intruder or the target may be from where the solved MDP predicted it."""
 REUSE_VELOCITY_TOL_MPS = 0.1
 """Kinematic model: how far (m/s) an intruder's or the target's velocity may differ from the solved MDP's."""
+TERMINAL_SEARCH_LEAD_RADII = 1.5
+"""Kinematic model: a reaching plan that misses the capture disc is searched again from this many minimum turn
+radii of path before its closest approach to the target (room for a turn of about 90 degrees)."""
+TERMINAL_SEARCH_RADIUS_FACTOR = 1.05
+"""The turn radius (in minimum turn radii) of that search: the connectors' tighter one."""
+TERMINAL_SEARCH_HORIZON_S = 40.0
+"""How far ahead (s) that search checks the predicted intruders; ``TERMINAL_SEARCH_DT_S`` their spacing (s)."""
+TERMINAL_SEARCH_DT_S = 0.25
+TERMINAL_SEARCH_BUDGET = 100_000
+"""Most poses that search expands (a few tens of milliseconds); beyond, the plan ends with a chord to the target."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -333,6 +344,41 @@ class Planner:
                           "target_vel": target_vel.copy(), "occ": occ, "model": model, "sol": sol}
         return occ, model, sol, reused, t1
 
+    def _terminal_search(self, pts: np.ndarray, tms: np.ndarray, m: int, target_xy: np.ndarray,
+                         intr_pos: np.ndarray, intr_vel: np.ndarray, omega: np.ndarray):
+        """A reaching plan whose curve misses the capture disc (the MDP captures the target's cell, whose corner
+        can be 21 m from the target): the plan's last :data:`TERMINAL_SEARCH_LEAD_RADII` minimum turn radii before
+        its closest approach (index ``m``) replaced by the shortest bank-limited path into the disc, less the
+        tracking allowance (:func:`~uavcosim.planner.pose_search.search_path`, clear of the inflated rectangles and
+        of the predicted intruders at the times it passes), and on straight. Returns (points, times from the plan's
+        start) or None when no such path is found (the caller then ends the plan with a chord to the target)."""
+        sc = self.scenario
+        v = sc.uav.speed_mps
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        j = int(np.searchsorted(s, s[m] - TERMINAL_SEARCH_LEAD_RADII * self.r_min_m, side="right")) - 1
+        j = min(max(j, 0), max(m - 1, 0))
+        if j + 1 >= len(pts):
+            return None
+        d = pts[j + 1] - pts[j]
+        mg = self.margin_m
+        rects = np.array([[r.min_m[0] - mg, r.min_m[1] - mg, r.max_m[0] + mg, r.max_m[1] + mg]
+                          for r in sc.forbidden], dtype=float).reshape(-1, 4)
+        tracks = intruder_tracks(intr_pos, intr_vel, omega,
+                                 tms[j] + np.arange(0.0, TERMINAL_SEARCH_HORIZON_S + 1e-9, TERMINAL_SEARCH_DT_S))
+        got = search_path(pts[j], math.atan2(d[1], d[0]), target_xy, sc.target.capture_radius_m - mg,
+                          TERMINAL_SEARCH_RADIUS_FACTOR * self.r_min_m, rects,
+                          (0.0, 0.0, self.nx * self.cell_m, self.ny * self.cell_m), speed_mps=v, tracks_m=tracks,
+                          track_dt_s=TERMINAL_SEARCH_DT_S, safety_m=sc.planner.safety_distance_m,
+                          budget=TERMINAL_SEARCH_BUDGET)
+        if not got.found or len(got.points_m) < 2:
+            return None
+        tail = got.points_m
+        u = tail[-1] - tail[-2]
+        u = u / max(float(np.hypot(*u)), 1e-9)
+        tail = np.vstack([tail, tail[-1] + 60.0 * u])
+        st = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(tail, axis=0).T))])
+        return np.vstack([pts[:j], tail]), np.concatenate([tms[:j], tms[j] + st / v])
+
     def _plan_kinematic(self, t_s: float, start: np.ndarray, heading_rad: float, static: np.ndarray,
                         intr_pos: np.ndarray, intr_vel: np.ndarray, target_xy: np.ndarray, target_vel: np.ndarray,
                         t0: float, omega: np.ndarray) -> PlanResult:
@@ -378,6 +424,8 @@ class Planner:
                 u = u / max(float(np.hypot(*u)), 1e-9)
                 pts = np.vstack([pts, pts[-1] + 60.0 * u])
                 tms = np.concatenate([tms, [tms[-1] + 60.0 / v]])
+            elif (tail := self._terminal_search(pts, tms, m, txy[m], intr_pos, intr_vel, omega)) is not None:
+                pts, tms = tail
             else:
                 u = pts[min(m + 1, len(pts) - 1)] - pts[max(m - 1, 0)]
                 u = u / max(float(np.hypot(*u)), 1e-9)

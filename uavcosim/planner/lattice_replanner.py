@@ -31,7 +31,8 @@ from uavcosim.planner.flatness import (
 )
 from uavcosim.planner.grid_replanner import free_cell_centres, recovery_waypoints
 from uavcosim.planner.intruders import predict_tracks
-from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD
+from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD, TRACKING_ALLOWANCE_M
+from uavcosim.planner.pose_search import intruder_tracks, search_path
 from uavcosim.planner.protocol import Plan, ReferenceBuilder, Sensed, WorldView
 from uavcosim.scenario import Fallback, Scenario
 from uavcosim.world import rect_clearance
@@ -123,10 +124,10 @@ def _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, rects, 
 
 
 def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe,
-                    omega=None):
+                    omega=None, searched=None):
     """:func:`_plan_kinematic_new`, then ``planner.keep_side`` (:func:`_keep_side`) when the new plan reaches."""
     res, prefix, new_flown = _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel,
-                                                 target_xy, target_vel, r_safe, omega)
+                                                 target_xy, target_vel, r_safe, omega, searched)
     sc = planner.scenario
     if sc.planner.keep_side and (res.reached_target or res.status is PlanStatus.HORIZON):
         kept = _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, sc.forbidden, planner.margin_m)
@@ -192,7 +193,7 @@ def _plan_from_landing(planner, t_land, cell, heading, prefix, prefix_t, t, intr
 
 
 def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe,
-                        omega=None):
+                        omega=None, searched=None):
     """A kinematic replan at ``t``: (PlanResult, prefix (n, 2) m or None, the new :class:`_Flown` or None).
 
     A lattice plan is a chain of primitives; restarting it from the vehicle's cell every second would restart the
@@ -207,9 +208,11 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
     state, which is then the prefix; the shortest :data:`CONNECTOR_TRIES` connectors clear of the intruders and the
     forbidden regions are planned from, and the plan that reaches the target first is flown, counting
     :data:`CONNECTOR_REVERSAL_PENALTY_S` per turn reversal over its first :data:`CONNECTOR_SCORE_S` and
-    :data:`CONNECTOR_TIGHT_PENALTY_S` for the tighter radius. When none gives a path, the planner starts from the
-    measured state: its cell, with the nearer of the two lattice headings around the measured one (the farther one
-    when only that one finds a path).
+    :data:`CONNECTOR_TIGHT_PENALTY_S` for the tighter radius. When none gives a path, the last resort is a
+    bank-limited path search from the measured pose (:func:`_search_rescue`; the previous replan's searched path,
+    ``searched`` = (points, times, roll bound), is kept while the vehicle is on it and it stays clear). Only when
+    that finds nothing does the planner start from the measured state: its cell, with the nearer of the two lattice
+    headings around the measured one (the farther one when only that one finds a path).
     """
     if flown is not None and len(flown.landing_times_s) >= 1:
         lt = flown.landing_times_s
@@ -261,6 +264,9 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
                 best, best_key = got, key
     if best is not None:
         return best
+    rescued = _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe)
+    if rescued is None:
+        rescued = _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe)
     step = math.pi / 4.0
     lo = math.floor(meas_yaw / step) * step
     near_first = (lo, lo + step) if meas_yaw - lo <= 0.5 * step else (lo + step, lo)
@@ -271,8 +277,98 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
             res = r
         if res.reached_target:
             break
+    if rescued is not None:
+        pts, times, roll = rescued
+        res = dataclasses.replace(res, waypoints_m=pts, times_s=times, reached_target=True,
+                                  status=PlanStatus.REACHED,
+                                  settings={**res.settings, "searched": True, "searched_max_roll_rad": roll})
+        return res, None, None
     ok = len(res.waypoints_m) >= 2 and res.landing_times_s is not None
     return res, None, (_flown(res, np.zeros(0), np.zeros((0, 2))) if ok else None)
+
+
+SEARCH_HORIZON_S = 60.0
+"""How far ahead (s) the last-resort search (:func:`_search_rescue`) checks the predicted intruders."""
+SEARCH_TRACK_DT_S = 0.25
+"""Spacing (s) of the predicted intruder positions the search checks against."""
+SEARCH_RADIUS_FACTORS = (1.05, 1.0)
+"""The radii (in minimum turn radii) the last-resort search tries first, in turn: the connectors' tighter one, then
+R_min itself (the reference roll limit, no authority left to correct)."""
+SEARCH_EMERGENCY_ROLL_FRACTION = 0.5
+"""When no path exists at the reference roll limit, the search tries once more on the turn radius of an emergency
+roll limit this fraction of the way from ``controller.reference_max_roll_deg`` to ``controller.max_roll_deg``
+(27.5° for 25° and 30°), and the reference of that path is bounded by it (``Plan.max_roll_rad``): the tracking
+margin is halved rather than the block hit."""
+SEARCH_BUDGET = 400_000
+"""Most poses the last-resort search expands (about 0.1 s); beyond it the replan goes on without it."""
+
+
+def _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe):
+    """The rest of the previous searched path (points, times re-based to ``t``), while the vehicle is within
+    :data:`COMMIT_TOLERANCE_M` and :data:`COMMIT_HEADING_TOLERANCE_RAD` of it and it stays clear of the intruders
+    and the forbidden regions; else None. (Searched again from a pose that lags it, the path would start with a
+    straight roll-in lead each time and could find the turn it is in the middle of infeasible.)"""
+    if searched is None:
+        return None
+    pts, _, roll = searched
+    if len(pts) < 3:
+        return None
+    d = np.hypot(pts[:, 0] - meas_xy[0], pts[:, 1] - meas_xy[1])
+    j = int(np.argmin(d[:-1]))
+    seg = pts[j + 1] - pts[j]
+    if d[j] > COMMIT_TOLERANCE_M or abs(wrap_pi(math.atan2(seg[1], seg[0]) - meas_yaw)) > COMMIT_HEADING_TOLERANCE_RAD:
+        return None
+    rest = np.vstack([meas_xy, pts[j + 1:]])
+    times = t + np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(rest, axis=0).T))]) / planner.scenario.uav.speed_mps
+    if len(rest) < 2 or not _clear(rest, times, t, intr_pos, intr_vel, omega, r_safe, planner.scenario.forbidden,
+                                   planner.margin_m):
+        return None
+    return rest, times, roll
+
+
+def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe):
+    """The last resort when no connector lands on a lattice state with a path: the shortest bank-limited path from
+    the measured pose into the target's capture disc (less the tracking allowance), clear of the forbidden regions
+    by ``planner.margin_m``, inside the grid, and ``r_safe`` from every predicted intruder position (the line and,
+    when the intruder turns, the arc) at the time it passes there (:func:`~uavcosim.planner.pose_search.search_path`,
+    on :data:`SEARCH_RADIUS_FACTORS`), after the connectors' straight roll-in lead, then on an emergency roll limit
+    (:data:`SEARCH_EMERGENCY_ROLL_FRACTION`). Returns (points (n, 2) m, times (n,) s, the reference's roll bound
+    (rad) or None for the scenario's) or None."""
+    sc = planner.scenario
+    margin = planner.margin_m
+    rects = np.array([[r.min_m[0] - margin, r.min_m[1] - margin, r.max_m[0] + margin, r.max_m[1] + margin]
+                      for r in sc.forbidden], dtype=float).reshape(-1, 4)
+    ip = np.asarray(intr_pos, dtype=float).reshape(-1, 2)
+    w, h = planner.nx * planner.cell_m, planner.ny * planner.cell_m
+    capture = max(sc.target.capture_radius_m - TRACKING_ALLOWANCE_M, 0.5 * sc.target.capture_radius_m)
+    lead_m = sc.uav.speed_mps * 2.0 / omega_from_settling_time(DEFAULT_ROLL_SETTLING_S)
+    u = np.array([math.cos(meas_yaw), math.sin(meas_yaw)])
+    lead = np.asarray(meas_xy, dtype=float) + np.linspace(0.0, lead_m, 8)[:, None] * u
+    if not _clear(lead, t + np.linspace(0.0, lead_m, 8) / sc.uav.speed_mps, t, ip, intr_vel, omega, r_safe,
+                  sc.forbidden, margin):
+        return None
+    # the search's clock starts at the lead's end
+    tracks = intruder_tracks(ip, intr_vel, omega, lead_m / sc.uav.speed_mps
+                             + np.arange(0.0, SEARCH_HORIZON_S + 1e-9, SEARCH_TRACK_DT_S))
+    c = sc.controller
+    tries = [(f * planner.r_min_m, None) for f in SEARCH_RADIUS_FACTORS]
+    if c.max_roll_deg > c.reference_max_roll_deg:
+        emergency = math.radians(c.reference_max_roll_deg
+                                 + SEARCH_EMERGENCY_ROLL_FRACTION * (c.max_roll_deg - c.reference_max_roll_deg))
+        tries.append((sc.uav.speed_mps ** 2 / (G_MPS2 * math.tan(emergency)), emergency))
+    got, roll = None, None
+    for radius, bound in tries:
+        found = search_path(lead[-1], meas_yaw, target_xy, capture, radius, rects, (0.0, 0.0, w, h),
+                            speed_mps=sc.uav.speed_mps, tracks_m=tracks, track_dt_s=SEARCH_TRACK_DT_S,
+                            safety_m=r_safe, budget=SEARCH_BUDGET)
+        if found.found and len(found.points_m) >= 2:
+            got, roll = found, bound
+            break
+    if got is None:
+        return None
+    pts = np.vstack([lead[:-1], got.points_m])
+    d = np.hypot(*np.diff(pts, axis=0).T)
+    return pts, t + np.concatenate([[0.0], np.cumsum(d)]) / sc.uav.speed_mps, roll
 
 
 class LatticeReplanner:
@@ -289,6 +385,7 @@ class LatticeReplanner:
         self.core = core if core is not None else Planner(sc)
         self._free_centres = free_cell_centres(self.core, sc)
         self._flown: _Flown | None = None   # the plan being flown (its primitive in flight is kept)
+        self._searched: tuple | None = None   # the last-resort path being flown: (points, times, roll bound)
 
     def plan(self, sensed: Sensed, world: WorldView) -> Plan:
         """Continue the plan in flight, or connect onto the lattice; the least-risk path when nothing is free."""
@@ -298,7 +395,10 @@ class LatticeReplanner:
         meas_xy, meas_yaw = sensed.xy_m, sensed.yaw_rad
         result, prefix, new_flown = _plan_kinematic(core, self._flown, sensed.t_s, meas_xy, meas_yaw,
                                                     world.intruder_pos_m, world.intruder_vel_mps, world.target_xy_m,
-                                                    world.target_vel_mps, r_safe, omega)
+                                                    world.target_vel_mps, r_safe, omega, self._searched)
+        searched = bool(result.settings.get("searched"))
+        self._searched = ((result.waypoints_m, result.times_s, result.settings["searched_max_roll_rad"])
+                          if searched else None)
         failed = not (result.reached_target or result.status is PlanStatus.HORIZON)
         if not failed:
             self._flown = new_flown
@@ -315,7 +415,8 @@ class LatticeReplanner:
         return Plan(t_s=sensed.t_s, waypoints_m=wp, status=result.status, failed=failed, hold=hold, fallback=failed,
                     curvature_feedforward=not failed, times_s=None,
                     timed_points_m=self._flown.points_m if timed else None,
-                    timed_times_s=self._flown.times_s if timed else None, result=result)
+                    timed_times_s=self._flown.times_s if timed else None, searched=searched,
+                    max_roll_rad=self._searched[2] if searched else None, result=result)
 
     def review(self, plan: Plan, reference, start, world: WorldView, build: ReferenceBuilder):
         """Nothing to review: the plan is flyable by construction."""

@@ -102,6 +102,10 @@ class Plan:
         timed_points_m: (M, 2) the timed curve the plan's clock refers to (m), or None (recorded for the
             plan-timing figures and tests).
         timed_times_s: (M,) its times (s), or None.
+        searched: the path is the kinematic model's last-resort path search (no lattice plan was found from the
+            vehicle's state; counted in ``summary.search_s``).
+        max_roll_rad: the reference's roll bound for this path (rad); None: ``controller.reference_max_roll_deg``.
+            The last-resort search sets a larger one when no path exists at the reference limit.
         result: the planner's own result (a :class:`~uavcosim.planner.api.PlanResult` for the MDP models).
     """
 
@@ -115,6 +119,8 @@ class Plan:
     times_s: np.ndarray | None = None
     timed_points_m: np.ndarray | None = None
     timed_times_s: np.ndarray | None = None
+    searched: bool = False
+    max_roll_rad: float | None = None
     result: Any = field(default=None, repr=False)
 
     def record(self) -> PlanRecord:
@@ -129,8 +135,8 @@ class Plan:
 
 
 ReferenceBuilder = Callable[..., "Reference"]
-"""``build(waypoints_m, t_s, start, *, curvature_feedforward) -> Reference``: how the loop turns a path into a
-reference (:func:`uavcosim.sim.default_reference_builder`)."""
+"""``build(waypoints_m, t_s, start, *, curvature_feedforward, max_roll_rad=None) -> Reference``: how the loop
+turns a path into a reference (:func:`uavcosim.sim.default_reference_builder`)."""
 
 
 @runtime_checkable
