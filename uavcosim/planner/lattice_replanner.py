@@ -299,6 +299,9 @@ SEARCH_EMERGENCY_ROLL_FRACTION = 0.5
 roll limit this fraction of the way from ``controller.reference_max_roll_deg`` to ``controller.max_roll_deg``
 (27.5° for 25° and 30°), and the reference of that path is bounded by it (``Plan.max_roll_rad``): the tracking
 margin is halved rather than the block hit."""
+SEARCH_BINS_PER_STEP = 3.0
+"""Position bins per search step (``search_path``'s ``bins_per_step``): coarser than the oracle's 4, which costs a
+few metres of the hardest turns and keeps a search within its budget in a cluttered grid."""
 SEARCH_BUDGET = 400_000
 """Most poses the last-resort search expands (about 0.1 s); beyond it the replan goes on without it."""
 
@@ -360,7 +363,7 @@ def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, tar
     for radius, bound in tries:
         found = search_path(lead[-1], meas_yaw, target_xy, capture, radius, rects, (0.0, 0.0, w, h),
                             speed_mps=sc.uav.speed_mps, tracks_m=tracks, track_dt_s=SEARCH_TRACK_DT_S,
-                            safety_m=r_safe, budget=SEARCH_BUDGET)
+                            safety_m=r_safe, bins_per_step=SEARCH_BINS_PER_STEP, budget=SEARCH_BUDGET)
         if found.found and len(found.points_m) >= 2:
             got, roll = found, bound
             break

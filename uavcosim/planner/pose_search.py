@@ -12,8 +12,9 @@ exceeds 1/R, found by A* over continuous poses.
 * Each arc is checked every ``check_m`` or closer against the rectangles, the region's edge and, at the time the
   vehicle would be there (arc length / V from the start), every predicted intruder position within
   ``safety_m``.
-* A pose is kept when it reaches its (x, y, heading) bin (side step/1.5, 360°/``headings``) by a shorter path
-  than any before it (best-cost pruning); the heuristic is the straight-line distance to the target disc.
+* A pose is kept when it reaches its (x, y, heading) bin (side step / ``bins_per_step``; the heading exactly, as
+  a whole number of turns) by a shorter path than any before it (best-cost pruning); the heuristic is the
+  straight-line distance to the target disc.
 
 Like every hybrid search it is not complete: a path that exists only through a bin that a shorter, dead-ended path
 took first is missed. It is used twice: by the kinematic planner as its last resort before the least-risk fallback
@@ -146,11 +147,13 @@ def _heap_pop(hf, hi, n):
 
 @njit(cache=True)
 def _search(x0, y0, psi0, tx, ty, r_cap, radius, rects, lo_x, lo_y, hi_x, hi_y, n_head, check, speed,
-            tracks, dt, r_safe, budget):
+            tracks, dt, r_safe, budget, bins_per_step):
     """A* over (x, y, heading) bins. Returns (goal node or -1, nodes' x, y, heading, parent, expanded, exhausted);
     the goal node's arc ends where it first enters the target disc."""
     ds = radius * 2.0 * math.pi / n_head
-    res = ds / 1.5
+    two_pi = 2.0 * math.pi
+    res = ds / bins_per_step
+    dpsi = two_pi / n_head
     nx = int((hi_x - lo_x) / res) + 1
     ny = int((hi_y - lo_y) / res) + 1
     best = np.full((nx, ny, n_head), np.inf, np.float32)
@@ -162,7 +165,6 @@ def _search(x0, y0, psi0, tx, ty, r_cap, radius, rects, lo_x, lo_y, hi_x, hi_y, 
     par = np.empty(cap, np.int64)
     hf = np.empty(cap)
     hi = np.empty(cap, np.int64)
-    two_pi = 2.0 * math.pi
     n_sub = max(1, int(math.ceil(ds / check)))
     r2 = r_cap * r_cap
     rs2 = r_safe * r_safe
@@ -182,7 +184,7 @@ def _search(x0, y0, psi0, tx, ty, r_cap, radius, rects, lo_x, lo_y, hi_x, hi_y, 
         x, y, p, g = px[node], py[node], pp[node], pg[node]
         bi = int((x - lo_x) / res)
         bj = int((y - lo_y) / res)
-        bh = int((p % two_pi) / two_pi * n_head) % n_head
+        bh = int(round((p - psi0) / dpsi)) % n_head
         if node > 0 and g > best[bi, bj, bh] + 1e-2:   # float32 bins: a stale entry, not a rounding
             continue
         expanded += 1
@@ -210,8 +212,8 @@ def _search(x0, y0, psi0, tx, ty, r_cap, radius, rects, lo_x, lo_y, hi_x, hi_y, 
             if not reached:
                 i = int((xe - lo_x) / res)
                 j = int((ye - lo_y) / res)
-                hb = int((pe % two_pi) / two_pi * n_head) % n_head
-                if ge >= best[i, j, hb]:
+                hb = int(round((pe - psi0) / dpsi)) % n_head
+                if ge > best[i, j, hb] - 1e-2:   # not shorter by a centimetre: float32 bins round up as often as down
                     continue
                 best[i, j, hb] = ge
             if n_nodes == px.shape[0]:
@@ -236,7 +238,8 @@ def _search(x0, y0, psi0, tx, ty, r_cap, radius, rects, lo_x, lo_y, hi_x, hi_y, 
 def search_path(start_xy: np.ndarray, yaw_rad: float, target_xy: np.ndarray, capture_m: float, radius_m: float,
                 rects: np.ndarray, bounds_m: tuple[float, float, float, float], *, speed_mps: float,
                 tracks_m: np.ndarray | None = None, track_dt_s: float = 0.25, safety_m: float = 0.0,
-                headings: int = 72, check_m: float = 2.0, budget: int = 2_000_000) -> SearchResult:
+                headings: int = 72, check_m: float = 2.0, bins_per_step: float = 4.0,
+                budget: int = 2_000_000) -> SearchResult:
     """The shortest path of curvature at most 1/``radius_m`` from a pose to a target disc (hybrid A*).
 
     Args:
@@ -251,6 +254,11 @@ def search_path(start_xy: np.ndarray, yaw_rad: float, target_xy: np.ndarray, cap
         safety_m: The distance (m) the path keeps from every predicted intruder position.
         headings: Heading bins per turn (at least 8).
         check_m: Largest spacing (m) of the points checked (and returned) along an arc.
+        bins_per_step: Position bins per step length (a bin of 4.4 m for R = 200 m, 72 headings and 4). Poses
+            that share a bin and heading are pruned to the shortest, which then stands for the others: coarser
+            bins lose the extreme (hardest-turning) poses (at 1.5 a wall 124 m ahead, which a hard turn clears
+            from 135 m on, was found unavoidable up to 135 m; at 4 up to 124 m), finer ones cost time and memory
+            (a float32 per bin).
         budget: Most poses expanded before the search gives up (``exhausted``).
 
     Returns:
@@ -264,16 +272,18 @@ def search_path(start_xy: np.ndarray, yaw_rad: float, target_xy: np.ndarray, cap
     tracks = np.zeros((0, 0, 2)) if tracks_m is None else np.asarray(tracks_m, dtype=float)
     lo_x, lo_y, hi_x, hi_y = (float(b) for b in bounds_m)
     if not (radius_m > 0 and speed_mps > 0 and capture_m > 0 and check_m > 0 and headings >= 8 and track_dt_s > 0
-            and hi_x > lo_x and hi_y > lo_y and tracks.ndim == 3 and tracks.shape[-1] == 2):
+            and bins_per_step >= 1.5 and hi_x > lo_x and hi_y > lo_y and tracks.ndim == 3 and tracks.shape[-1] == 2):
         raise ValueError(f"search_path: need positive radius, speed, capture radius, check spacing and track step, "
-                         f"at least 8 headings, non-empty bounds and (T, M, 2) tracks; got radius_m={radius_m}, "
+                         f"at least 8 headings, bins_per_step >= 1.5 (a step must leave its bin), non-empty bounds "
+                         f"and (T, M, 2) tracks; got radius_m={radius_m}, bins_per_step={bins_per_step}, "
                          f"speed_mps={speed_mps}, capture_m={capture_m}, check_m={check_m}, headings={headings}, "
                          f"bounds_m={bounds_m}, tracks {tracks.shape}")
     x0, y0 = (float(c) for c in np.asarray(start_xy, dtype=float).reshape(2))
     tx, ty = (float(c) for c in np.asarray(target_xy, dtype=float).reshape(2))
     goal, px, py, pp, par, expanded, exhausted = _search(
         x0, y0, float(yaw_rad), tx, ty, float(capture_m), float(radius_m), rects, lo_x, lo_y, hi_x, hi_y,
-        int(headings), float(check_m), float(speed_mps), tracks, float(track_dt_s), float(safety_m), int(budget))
+        int(headings), float(check_m), float(speed_mps), tracks, float(track_dt_s), float(safety_m), int(budget),
+        float(bins_per_step))
     if goal < 0:
         return SearchResult(False, np.zeros((0, 2)), math.inf, int(expanded), bool(exhausted))
     chain = []

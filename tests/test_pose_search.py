@@ -1,0 +1,149 @@
+"""The bank-limited path search (uavcosim/planner/pose_search.py), the flyability oracle built on it
+(uavcosim/flyability.py), and the kinematic planner's last resort that flies it (lattice_replanner)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uavcosim import simulate
+from uavcosim.flyability import flyable, turn_radius_m
+from uavcosim.planner.pose_search import search_path
+from uavcosim.scenario import parse_scenario
+
+R_30 = turn_radius_m(30.0, 30.0)          # 158.96 m
+CASES = json.loads((Path(__file__).parent / "data" / "search_rescue_cases.json").read_text())
+
+
+def _curvature_ok(pts: np.ndarray, radius_m: float) -> float:
+    """Largest curvature (1/m) of a polyline, from the turn of consecutive chords over their mean length."""
+    d = np.diff(pts, axis=0)
+    ln = np.hypot(d[:, 0], d[:, 1])
+    keep = ln > 1e-6
+    d, ln = d[keep], ln[keep]
+    th = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    return float(np.max(np.abs(np.diff(th)) / (0.5 * (ln[1:] + ln[:-1]))))
+
+
+def _wall_world(dist_m: float, half_width_m: float = 60.0) -> dict:
+    """A wall of +-half_width_m across the track, its face dist_m ahead of the start; the target behind it."""
+    y0 = 750.0
+    return {"grid": {"size": [60, 50]}, "uav": {"position_m": [200.0, y0], "heading_deg": 0.0},
+            "target": {"position_m": [200.0 + dist_m + 400.0, y0]},
+            "forbidden": [{"min_m": [200.0 + dist_m, y0 - half_width_m], "max_m": [260.0 + dist_m, y0 + half_width_m]}]}
+
+
+# At the 30 deg limit (R = 159 m) a hard turn is R - sqrt(R^2 - D^2) to the side D ahead: 60 m at D = 124 m.
+@pytest.mark.parametrize("dist_m, reachable", [(105.0, False), (115.0, False), (135.0, True), (150.0, True)])
+def test_a_wall_ahead_is_avoidable_exactly_when_a_hard_turn_clears_it(dist_m, reachable):
+    sc = parse_scenario(_wall_world(dist_m), "wall")
+    side = R_30 - math.sqrt(R_30 ** 2 - dist_m ** 2)
+    assert (side > 60.0) == reachable             # the analytic answer the case was built on
+    got = flyable(sc)
+    assert got.reachable == reachable
+    assert got.turn_radius_m == pytest.approx(R_30)
+    if reachable:   # at least the straight line, at most a detour round the wall
+        assert 400.0 + dist_m - 30.0 <= got.path_length_m <= 400.0 + dist_m + 400.0
+
+
+def test_a_roll_in_lead_or_a_lower_roll_limit_makes_a_marginal_wall_unavoidable():
+    sc = parse_scenario(_wall_world(135.0), "wall")
+    assert flyable(sc).reachable
+    assert not flyable(sc, lead_m=20.0).reachable      # 20 m straight first: 115 m of turning left
+    assert not flyable(sc, roll_deg=25.0).reachable    # R = 197 m: 50 m to the side at 135 m
+    assert not flyable(sc, margin_m=15.0).reachable    # a 75 m half-width
+
+
+def _bend(branch_x: tuple[float, float]) -> dict:
+    """A 40 m corridor along y = 300 from the start; a branch up at branch_x leads to the target; walls elsewhere."""
+    a, b = branch_x
+    return {"grid": {"size": [30, 20]}, "uav": {"position_m": [45.0, 300.0], "heading_deg": 0.0},
+            "target": {"position_m": [0.5 * (a + b), 520.0], "capture_radius_m": 15.0},
+            "forbidden": [{"min_m": [0.0, 0.0], "max_m": [900.0, 280.0]},
+                          {"min_m": [0.0, 320.0], "max_m": [a, 600.0]},
+                          {"min_m": [b, 280.0], "max_m": [900.0, 600.0]}]}
+
+
+def test_a_right_angle_bend_narrower_than_the_turn_radius_cannot_be_flown():
+    narrow = parse_scenario(_bend((560.0, 600.0)), "narrow bend")
+    wide = parse_scenario(_bend((300.0, 700.0)), "wide bend")
+    assert not flyable(narrow, outside_m=0.0).reachable
+    got = flyable(wide, outside_m=0.0)
+    assert got.reachable
+    assert got.path_length_m < 700.0
+
+
+def _straight(**kw):
+    return search_path(np.array([0.0, 0.0]), 0.0, np.array([600.0, 0.0]), 20.0, 200.0, np.zeros((0, 4)),
+                       (-500.0, -500.0, 1100.0, 500.0), speed_mps=30.0, **kw)
+
+
+def test_in_open_space_the_path_is_the_straight_line():
+    got = _straight()
+    assert got.found and 580.0 <= got.length_m <= 582.0   # the disc is entered between two checked points
+    assert np.max(np.abs(got.points_m[:, 1])) < 0.5   # a turning last arc can tie with the straight one
+    assert np.max(np.diff(np.hypot(*np.diff(got.points_m, axis=0).T))) <= 2.0 + 1e-9
+
+
+def test_an_intruder_is_avoided_where_and_when_it_is():
+    t = np.arange(0.0, 60.0, 0.25)
+    still = np.broadcast_to(np.array([300.0, 0.0]), (len(t), 1, 2))
+    got = _straight(tracks_m=still, safety_m=50.0)
+    assert got.found
+    assert np.min(np.hypot(got.points_m[:, 0] - 300.0, got.points_m[:, 1])) >= 50.0
+    assert got.length_m > 585.0
+    assert _curvature_ok(got.points_m, 200.0) <= 1.0 / 200.0 * 1.02
+    # the same intruder, but gone after 5 s: the vehicle (at 150 m then) flies straight through where it was
+    early = np.where((t < 5.0)[:, None, None], still, np.array([5000.0, 5000.0]))
+    assert _straight(tracks_m=early, safety_m=50.0).length_m <= 582.0
+    # and one that arrives at 300 m only when the vehicle does (10 s) is avoided again
+    late = np.where((t >= 8.0)[:, None, None], still, np.array([5000.0, 5000.0]))
+    assert _straight(tracks_m=late, safety_m=50.0).length_m > 585.0
+
+
+def test_paths_turn_no_tighter_than_the_radius_and_keep_out_of_the_rectangles():
+    rng = np.random.default_rng(3)
+    for _ in range(12):
+        rects = []
+        for _ in range(4):
+            x0, y0 = rng.uniform(150.0, 700.0), rng.uniform(-300.0, 250.0)
+            rects.append([x0, y0, x0 + rng.uniform(30, 120), y0 + rng.uniform(30, 200)])
+        rects = np.array(rects)
+        got = search_path(np.array([0.0, 0.0]), rng.uniform(-0.5, 0.5), np.array([900.0, rng.uniform(-200, 200)]),
+                          20.0, 180.0, rects, (-300.0, -400.0, 1200.0, 400.0), speed_mps=30.0)
+        if not got.found:
+            continue
+        p = got.points_m
+        assert _curvature_ok(p, 180.0) <= 1.0 / 180.0 * 1.02
+        for r in rects:
+            inside = (p[:, 0] >= r[0]) & (p[:, 0] <= r[2]) & (p[:, 1] >= r[1]) & (p[:, 1] <= r[3])
+            assert not inside.any()
+        assert np.all(np.hypot(*np.diff(p, axis=0).T) <= 2.0 + 1e-9)
+
+
+def test_bad_search_input_is_refused():
+    with pytest.raises(ValueError, match="radius"):
+        search_path(np.zeros(2), 0.0, np.ones(2) * 100, 10.0, 0.0, np.zeros((0, 4)), (0, 0, 1, 1), speed_mps=30.0)
+    with pytest.raises(ValueError):
+        flyable(parse_scenario(_wall_world(150.0), "wall"), roll_deg=95.0)
+
+
+@pytest.mark.parametrize("name", ["edge_corridor", "pocket", "emergency_roll", "corner_after_connectors"])
+def test_where_the_lattice_has_no_path_the_searched_path_is_flown(name):
+    """Random scenarios the lattice alone clipped or orbited (a one-cell corridor along the grid's edge, a pocket
+    the lattice cannot enter, a start that needs more than the reference roll, a corner cut after the connectors
+    failed): with the last-resort search every one is reached without touching a block."""
+    sc = parse_scenario(CASES[name]["document"], name)
+    s = simulate(sc, plant="simplified", progress=False)
+    assert s.summary.outcome == "reached_target"
+    assert s.summary.collision_free and s.summary.min_forbidden_clearance_m > 0.0
+    assert s.summary.search_s > 0.0
+    ch = s.channels
+    emergency = 25.0 + 0.5 * (30.0 - 25.0)
+    assert np.max(np.abs(ch["roll_ref_deg"])) <= emergency + 1e-6
+    if name == "emergency_roll":
+        assert np.max(np.abs(ch["roll_ref_deg"])) > 25.0 + 0.5
