@@ -363,7 +363,7 @@ def test_the_estimate_names_its_largest_part_and_the_key_to_change():
     sc = parse_scenario(_doc())
     terms = memory_estimate(sc)
     assert [t.bytes for t in terms] == sorted((t.bytes for t in terms), reverse=True)
-    assert {t.key for t in terms} == {"grid.size", "duration_s"}
+    assert {t.key for t in terms} == {"grid.size", "duration_s", "planner.model"}   # the model: the capped search
     long = dataclasses.replace(sc, duration_s=86_400.0)
     assert memory_estimate(long)[0].name == "per-tick logs and ground truth"
     pi = dataclasses.replace(sc, grid=dataclasses.replace(sc.grid, size=(400, 400)), planner=dataclasses.replace(

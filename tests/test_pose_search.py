@@ -38,12 +38,13 @@ def _wall_world(dist_m: float, half_width_m: float = 60.0) -> dict:
 
 
 # At the 30 deg limit (R = 159 m) a hard turn is R - sqrt(R^2 - D^2) to the side D ahead: 60 m at D = 124 m.
-@pytest.mark.parametrize("dist_m, reachable", [(105.0, False), (115.0, False), (135.0, True), (150.0, True)])
-def test_a_wall_ahead_is_avoidable_exactly_when_a_hard_turn_clears_it(dist_m, reachable):
+@pytest.mark.parametrize("headings", [48, 72])
+@pytest.mark.parametrize("dist_m, reachable", [(105.0, False), (120.0, False), (128.0, True), (150.0, True)])
+def test_a_wall_ahead_is_avoidable_exactly_when_a_hard_turn_clears_it(dist_m, reachable, headings):
     sc = parse_scenario(_wall_world(dist_m), "wall")
     side = R_30 - math.sqrt(R_30 ** 2 - dist_m ** 2)
     assert (side > 60.0) == reachable             # the analytic answer the case was built on
-    got = flyable(sc)
+    got = flyable(sc, headings=headings)
     assert got.reachable == reachable
     assert got.turn_radius_m == pytest.approx(R_30)
     if reachable:   # at least the straight line, at most a detour round the wall
@@ -147,3 +148,12 @@ def test_where_the_lattice_has_no_path_the_searched_path_is_flown(name):
     assert np.max(np.abs(ch["roll_ref_deg"])) <= emergency + 1e-6
     if name == "emergency_roll":
         assert np.max(np.abs(ch["roll_ref_deg"])) > 25.0 + 0.5
+
+
+def test_the_memory_estimate_holds_the_search_at_its_largest():
+    from uavcosim.planner import lattice_replanner as lr
+    from uavcosim.scenario import KINEMATIC_SEARCH_BYTES, memory_estimate
+
+    assert KINEMATIC_SEARCH_BYTES == 4 * lr.SEARCH_MAX_BINS + 40 * (3 * lr.SEARCH_BUDGET + 2)
+    terms = {t.name: t.bytes for t in memory_estimate(parse_scenario(_wall_world(150.0), "wall"))}
+    assert terms["the last-resort path search"] == KINEMATIC_SEARCH_BYTES

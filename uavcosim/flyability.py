@@ -11,7 +11,9 @@ do, not what the planner's world holds. The search (:func:`uavcosim.planner.pose
 over continuous poses) shares nothing with the kinematic MDP: no cells, no lattice, no primitives. It is
 optimistic where the aircraft is not ideal: roll is instantaneous and the tracking error zero, so ``reachable =
 False`` means that no such aircraft can do it. Like every hybrid search it prunes, and can miss a path that exists
-only through a bin that a shorter, dead-ended path took first (finer ``headings`` make that rarer).
+only through a bin that a shorter, dead-ended path took first. Position bins of a quarter step keep that loss
+small: a wall across the track is found avoidable from 125 m ahead on, where a hard turn clears it from 124.4 m
+(the test suite checks that threshold at 48 and 72 headings).
 """
 
 from __future__ import annotations
@@ -52,7 +54,8 @@ class Flyability:
 
 
 def flyable(sc: Scenario, *, roll_deg: float | None = None, margin_m: float = 0.0, outside_m: float | None = None,
-            lead_m: float = 0.0, headings: int = 120) -> Flyability:
+            lead_m: float = 0.0, headings: int = 72,
+            max_bins: int = 32_000_000) -> Flyability:
     """Whether a path with roll at most ``roll_deg`` reaches the scenario's target clear of its forbidden regions.
 
     Args:
@@ -63,8 +66,10 @@ def flyable(sc: Scenario, *, roll_deg: float | None = None, margin_m: float = 0.
         outside_m: How far (m) the path may leave the grid; default twice the turn radius.
         lead_m: A straight (m) flown along the start heading before the first turn: the roll-in (a roll ramped
             linearly to the limit over T seconds lags the heading as much as V T / 2 of straight flight).
-        headings: Heading bins per turn (a search step turns by one: R · 2π / ``headings`` long, 8.3 m at
+        headings: Heading bins per turn (a search step turns by one: R · 2π / ``headings`` long, 13.9 m at
             R = 159 m).
+        max_bins: Most search bins (4 bytes each: 128 MB); a larger region is binned more coarsely, which loses
+            some of the hardest turns.
 
     Returns:
         The :class:`Flyability` answer.
@@ -95,6 +100,7 @@ def flyable(sc: Scenario, *, roll_deg: float | None = None, margin_m: float = 0.
     if not inside:
         return Flyability(reachable=False, path_length_m=math.inf, turn_radius_m=radius, poses_expanded=0)
     res = search_path(lead[-1], yaw, np.array(sc.target.position_m), sc.target.capture_radius_m, radius, rects,
-                      bounds, speed_mps=sc.uav.speed_mps, headings=headings, budget=50_000_000)
+                      bounds, speed_mps=sc.uav.speed_mps, headings=headings, max_bins=max_bins,
+                      budget=50_000_000)
     return Flyability(reachable=res.found, path_length_m=res.length_m + lead_m, turn_radius_m=radius,
                       poses_expanded=res.expanded)

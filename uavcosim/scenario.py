@@ -971,6 +971,10 @@ GRID_OCCUPANCY_BYTES_PER_CELL_LAYER = 4
 KINEMATIC_OCCUPANCY_BYTES_PER_CELL_LAYER = 40
 """The kinematic model's occupancy: blocked layers (bool) and the per-layer move masks of the dynamic obstacles
 and of the target (two uint64 arrays), for the new model and the one held for reuse, and their temporaries."""
+KINEMATIC_SEARCH_BYTES = 4 * 4_000_000 + 40 * (3 * 200_000 + 2)
+"""The kinematic model's last-resort path search at its largest: a float32 table of at most
+``lattice_replanner.SEARCH_MAX_BINS`` bins and 40-byte nodes, at most three per expansion of its
+``SEARCH_BUDGET`` (the test suite checks these numbers against the planner's)."""
 
 KINEMATIC_PAD_CELLS = 8
 """Cells of padding on each side of the kinematic solver's value and occupancy arrays."""
@@ -1062,6 +1066,8 @@ def memory_estimate(sc: Scenario) -> tuple[MemoryTerm, ...]:
                                     f"{shape}{span} x {p.headings} headings, new and held", advice))
         occ = L * N * KINEMATIC_OCCUPANCY_BYTES_PER_CELL_LAYER + L * padded
         terms.append(MemoryTerm("occupancy layers and move masks", occ, "grid.size", shape, grid_advice))
+        terms.append(MemoryTerm("the last-resort path search", float(KINEMATIC_SEARCH_BYTES), "planner.model",
+                                "a capped table and node budget, whatever the grid", 'planner.model = "paper"'))
     else:
         if p.heading_in_state:   # the heading-in-state grid has only the fast solver
             terms.append(MemoryTerm("value and policy tables of 8 headings", L * N * GRID_HEADING_BYTES_PER_CELL_LAYER,

@@ -56,6 +56,11 @@ REUSE_POSITION_TOL_M = 1.0
 """Kinematic model: how far (m) an intruder or the target may be from where the solved MDP predicted it."""
 REUSE_VELOCITY_TOL_MPS = 0.1
 """Kinematic model: how far (m/s) an intruder's or the target's velocity may differ from the solved MDP's."""
+TERMINAL_CAPTURE_FRACTION = 0.5
+"""Kinematic model: a reaching plan's curve is kept as it is when it passes within this fraction of the capture
+radius of the target; otherwise its end is searched again into that disc (:meth:`Planner._terminal_search`). The
+other half is the room for the reference's and the vehicle's deviation near the end, where consecutive replans'
+approaches differ (a curve 24.7 m from the target was flown 35 m from it on JSBSim, in a sustained turn)."""
 TERMINAL_SEARCH_LEAD_RADII = 1.5
 """Kinematic model: a reaching plan that misses the capture disc is searched again from this many minimum turn
 radii of path before its closest approach to the target (room for a turn of about 90 degrees)."""
@@ -64,8 +69,14 @@ TERMINAL_SEARCH_RADIUS_FACTOR = 1.05
 TERMINAL_SEARCH_HORIZON_S = 40.0
 """How far ahead (s) that search checks the predicted intruders; ``TERMINAL_SEARCH_DT_S`` their spacing (s)."""
 TERMINAL_SEARCH_DT_S = 0.25
-TERMINAL_SEARCH_BUDGET = 100_000
-"""Most poses that search expands (a few tens of milliseconds); beyond, the plan ends with a chord to the target."""
+TERMINAL_SEARCH_HEADINGS = (72, 48)
+"""Heading bins of that search, and of a coarser one tried when the first runs out of budget."""
+TERMINAL_SEARCH_BUDGET = 20_000
+"""Most poses that search expands (a few milliseconds; its nodes take at most 2.4 MB); beyond, the plan ends with a
+chord to the target."""
+TERMINAL_SEARCH_MAX_BINS = 1_000_000
+"""Most bins of that search's table (4 MB; a box of 2 R round its start and the target, binned more coarsely when
+it does not fit)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -365,11 +376,19 @@ class Planner:
                           for r in sc.forbidden], dtype=float).reshape(-1, 4)
         tracks = intruder_tracks(intr_pos, intr_vel, omega,
                                  tms[j] + np.arange(0.0, TERMINAL_SEARCH_HORIZON_S + 1e-9, TERMINAL_SEARCH_DT_S))
-        got = search_path(pts[j], math.atan2(d[1], d[0]), target_xy, sc.target.capture_radius_m - mg,
-                          TERMINAL_SEARCH_RADIUS_FACTOR * self.r_min_m, rects,
-                          (0.0, 0.0, self.nx * self.cell_m, self.ny * self.cell_m), speed_mps=v, tracks_m=tracks,
-                          track_dt_s=TERMINAL_SEARCH_DT_S, safety_m=sc.planner.safety_distance_m,
-                          budget=TERMINAL_SEARCH_BUDGET)
+        cap = TERMINAL_CAPTURE_FRACTION * sc.target.capture_radius_m
+        radius = TERMINAL_SEARCH_RADIUS_FACTOR * self.r_min_m
+        box = 2.0 * radius   # room round the start and the target for a full turn either way
+        bounds = (max(0.0, min(pts[j][0], target_xy[0]) - box), max(0.0, min(pts[j][1], target_xy[1]) - box),
+                  min(self.nx * self.cell_m, max(pts[j][0], target_xy[0]) + box),
+                  min(self.ny * self.cell_m, max(pts[j][1], target_xy[1]) + box))
+        for headings in TERMINAL_SEARCH_HEADINGS:   # the coarser only where the finer ran out of budget
+            got = search_path(pts[j], math.atan2(d[1], d[0]), target_xy, cap, radius, rects, bounds, speed_mps=v,
+                              tracks_m=tracks, track_dt_s=TERMINAL_SEARCH_DT_S,
+                              safety_m=sc.planner.safety_distance_m, headings=headings, bins_per_step=3.0,
+                              max_bins=TERMINAL_SEARCH_MAX_BINS, budget=TERMINAL_SEARCH_BUDGET)
+            if got.found or not got.exhausted:
+                break
         if not got.found or len(got.points_m) < 2:
             return None
         tail = got.points_m
@@ -419,7 +438,7 @@ class Planner:
             dist = np.hypot(*(pts - txy).T)
             m = int(np.argmin(dist))
             v = self.scenario.uav.speed_mps
-            if dist[m] + self.margin_m <= self.scenario.target.capture_radius_m:
+            if dist[m] <= TERMINAL_CAPTURE_FRACTION * self.scenario.target.capture_radius_m:
                 u = pts[-1] - pts[-2]
                 u = u / max(float(np.hypot(*u)), 1e-9)
                 pts = np.vstack([pts, pts[-1] + 60.0 * u])

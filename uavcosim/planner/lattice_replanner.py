@@ -299,11 +299,18 @@ SEARCH_EMERGENCY_ROLL_FRACTION = 0.5
 roll limit this fraction of the way from ``controller.reference_max_roll_deg`` to ``controller.max_roll_deg``
 (27.5° for 25° and 30°), and the reference of that path is bounded by it (``Plan.max_roll_rad``): the tracking
 margin is halved rather than the block hit."""
+SEARCH_HEADINGS = (72, 48)
+"""Heading bins of the last-resort search (a step of R * 2 pi / 72, 18 m at R = 207 m), and of a coarser one (27 m)
+tried when the first runs out of budget (a pocket behind a wall of blocks took more than 200 000 expansions at 72
+and 4 at 48; the coarser path hugs its margins more: a corner was cut by 0.3 m with it alone)."""
 SEARCH_BINS_PER_STEP = 3.0
 """Position bins per search step (``search_path``'s ``bins_per_step``): coarser than the oracle's 4, which costs a
 few metres of the hardest turns and keeps a search within its budget in a cluttered grid."""
-SEARCH_BUDGET = 400_000
-"""Most poses the last-resort search expands (about 0.1 s); beyond it the replan goes on without it."""
+SEARCH_BUDGET = 200_000
+"""Most poses the last-resort search expands (about 0.1 s; its nodes take at most 24 MB); beyond it the replan goes
+on without it."""
+SEARCH_MAX_BINS = 4_000_000
+"""Most bins of the last-resort search's table (16 MB): a large grid is binned more coarsely to fit."""
 
 
 def _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe):
@@ -361,9 +368,13 @@ def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, tar
         tries.append((sc.uav.speed_mps ** 2 / (G_MPS2 * math.tan(emergency)), emergency))
     got, roll = None, None
     for radius, bound in tries:
-        found = search_path(lead[-1], meas_yaw, target_xy, capture, radius, rects, (0.0, 0.0, w, h),
-                            speed_mps=sc.uav.speed_mps, tracks_m=tracks, track_dt_s=SEARCH_TRACK_DT_S,
-                            safety_m=r_safe, bins_per_step=SEARCH_BINS_PER_STEP, budget=SEARCH_BUDGET)
+        for headings in SEARCH_HEADINGS:   # a coarser search only where the finer one ran out of budget
+            found = search_path(lead[-1], meas_yaw, target_xy, capture, radius, rects, (0.0, 0.0, w, h),
+                                speed_mps=sc.uav.speed_mps, tracks_m=tracks, track_dt_s=SEARCH_TRACK_DT_S,
+                                safety_m=r_safe, headings=headings, bins_per_step=SEARCH_BINS_PER_STEP,
+                                max_bins=SEARCH_MAX_BINS, budget=SEARCH_BUDGET)
+            if found.found or not found.exhausted:
+                break
         if found.found and len(found.points_m) >= 2:
             got, roll = found, bound
             break

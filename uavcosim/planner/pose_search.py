@@ -45,7 +45,9 @@ class SearchResult:
         points_m: (n, 2) the path's points (m), at most ``check_m`` apart, from the start; (0, 2) when none.
         length_m: The path's length (m; inf when none).
         expanded: Poses expanded (the search's cost).
-        exhausted: Whether the search stopped on its expansion budget rather than on an answer.
+        exhausted: Whether the search stopped on its expansion budget (or its region did not fit ``max_bins``)
+            rather than on an answer.
+        bins_per_step: The position bins per step it used (below the one asked for when the region was large).
     """
 
     found: bool
@@ -53,6 +55,7 @@ class SearchResult:
     length_m: float
     expanded: int
     exhausted: bool
+    bins_per_step: float
 
 
 def intruder_tracks(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rps: np.ndarray | None,
@@ -148,57 +151,55 @@ def _heap_pop(hf, hi, n):
 @njit(cache=True)
 def _search(x0, y0, psi0, tx, ty, r_cap, radius, rects, lo_x, lo_y, hi_x, hi_y, n_head, check, speed,
             tracks, dt, r_safe, budget, bins_per_step):
-    """A* over (x, y, heading) bins. Returns (goal node or -1, nodes' x, y, heading, parent, expanded, exhausted);
-    the goal node's arc ends where it first enters the target disc."""
+    """A* over (x, y, heading) bins. Returns (goal node or -1, the last arc's length, the nodes' x, y, heading turns
+    from the start, parent; expanded, exhausted): a node's heading is psi0 + turns * 2 pi / n_head exactly, its path
+    length steps * ds; the goal node's arc ends where it first enters the target disc."""
     ds = radius * 2.0 * math.pi / n_head
-    two_pi = 2.0 * math.pi
     res = ds / bins_per_step
-    dpsi = two_pi / n_head
     nx = int((hi_x - lo_x) / res) + 1
     ny = int((hi_y - lo_y) / res) + 1
     best = np.full((nx, ny, n_head), np.inf, np.float32)
-    cap = 1 << 14
-    px = np.empty(cap)
-    py = np.empty(cap)
-    pp = np.empty(cap)
-    pg = np.empty(cap)
-    par = np.empty(cap, np.int64)
+    max_nodes = 3 * budget + 2
+    cap = min(1 << 14, max_nodes)
+    qx = np.empty(cap)
+    qy = np.empty(cap)
+    qk = np.empty(cap, np.int32)     # heading: whole turns of 2 pi / n_head from psi0
+    qs = np.empty(cap, np.int32)     # path length: whole steps of ds
+    par = np.empty(cap, np.int32)
     hf = np.empty(cap)
-    hi = np.empty(cap, np.int64)
+    hi = np.empty(cap, np.int32)
     n_sub = max(1, int(math.ceil(ds / check)))
     r2 = r_cap * r_cap
     rs2 = r_safe * r_safe
-    px[0], py[0], pp[0], pg[0], par[0] = x0, y0, psi0, 0.0, -1
+    dpsi = 2.0 * math.pi / n_head
+    qx[0], qy[0], qk[0], qs[0], par[0] = x0, y0, 0, 0, -1
     n_nodes = 1
     if not (_free(x0, y0, rects, lo_x, lo_y, hi_x, hi_y)):
-        return -1, px[:1], py[:1], pp[:1], par[:1], 0, False
+        return -1, 0.0, qx[:1], qy[:1], qk[:1], par[:1], 0, False
     if (x0 - tx) ** 2 + (y0 - ty) ** 2 <= r2:
-        return 0, px[:1], py[:1], pp[:1], par[:1], 0, False
-    n_heap = 0
-    _heap_push(hf, hi, n_heap, max(0.0, math.hypot(x0 - tx, y0 - ty) - r_cap), 0)
+        return 0, 0.0, qx[:1], qy[:1], qk[:1], par[:1], 0, False
+    _heap_push(hf, hi, 0, max(0.0, math.hypot(x0 - tx, y0 - ty) - r_cap), 0)
     n_heap = 1
     expanded = 0
     while n_heap > 0:
         f, node = _heap_pop(hf, hi, n_heap)
         n_heap -= 1
-        x, y, p, g = px[node], py[node], pp[node], pg[node]
-        bi = int((x - lo_x) / res)
-        bj = int((y - lo_y) / res)
-        bh = int(round((p - psi0) / dpsi)) % n_head
-        if node > 0 and g > best[bi, bj, bh] + 1e-2:   # float32 bins: a stale entry, not a rounding
-            continue
+        x, y, kk, g = qx[node], qy[node], qk[node], qs[node] * ds
+        if node > 0 and g > best[int((x - lo_x) / res), int((y - lo_y) / res), kk % n_head] + 1e-2:
+            continue   # a stale entry (float32 bins: not a rounding)
         expanded += 1
         if expanded > budget:
-            return -1, px[:n_nodes], py[:n_nodes], pp[:n_nodes], par[:n_nodes], expanded, True
+            return -1, 0.0, qx[:n_nodes], qy[:n_nodes], qk[:n_nodes], par[:n_nodes], expanded, True
+        p = psi0 + kk * dpsi
         for a in range(3):
             k = (a - 1.0) / radius
             ok = True
             reached = False
-            xe, ye, pe = x, y, p
+            xe, ye = x, y
             u = 0.0
             for s in range(1, n_sub + 1):
                 u = ds * s / n_sub
-                xe, ye, pe = _pose_at(x, y, p, k, u)
+                xe, ye, _ = _pose_at(x, y, p, k, u)
                 if not _free(xe, ye, rects, lo_x, lo_y, hi_x, hi_y) or \
                         not _clear_of_intruders(xe, ye, (g + u) / speed, tracks, dt, rs2):
                     ok = False
@@ -208,38 +209,38 @@ def _search(x0, y0, psi0, tx, ty, r_cap, radius, rects, lo_x, lo_y, hi_x, hi_y, 
                     break
             if not ok:
                 continue
-            ge = g + u
+            ke = kk + a - 1
             if not reached:
+                ge = g + ds
                 i = int((xe - lo_x) / res)
                 j = int((ye - lo_y) / res)
-                hb = int(round((pe - psi0) / dpsi)) % n_head
-                if ge > best[i, j, hb] - 1e-2:   # not shorter by a centimetre: float32 bins round up as often as down
+                if ge > best[i, j, ke % n_head] - 1e-2:   # not shorter by 1 cm (float32 rounds up as often as down)
                     continue
-                best[i, j, hb] = ge
-            if n_nodes == px.shape[0]:
-                n2 = 2 * n_nodes
-                px2, py2, pp2, pg2, par2 = np.empty(n2), np.empty(n2), np.empty(n2), np.empty(n2), \
-                    np.empty(n2, np.int64)
-                px2[:n_nodes], py2[:n_nodes], pp2[:n_nodes], pg2[:n_nodes], par2[:n_nodes] = px, py, pp, pg, par
-                px, py, pp, pg, par = px2, py2, pp2, pg2, par2
-                hf2, hi2 = np.empty(n2), np.empty(n2, np.int64)
+                best[i, j, ke % n_head] = ge
+            if n_nodes == qx.shape[0]:
+                n2 = min(2 * n_nodes, max_nodes)
+                qx2, qy2, qk2, qs2, par2 = np.empty(n2), np.empty(n2), np.empty(n2, np.int32), \
+                    np.empty(n2, np.int32), np.empty(n2, np.int32)
+                qx2[:n_nodes], qy2[:n_nodes], qk2[:n_nodes], qs2[:n_nodes], par2[:n_nodes] = qx, qy, qk, qs, par
+                qx, qy, qk, qs, par = qx2, qy2, qk2, qs2, par2
+                hf2, hi2 = np.empty(n2), np.empty(n2, np.int32)
                 hf2[:n_heap], hi2[:n_heap] = hf[:n_heap], hi[:n_heap]
                 hf, hi = hf2, hi2
-            px[n_nodes], py[n_nodes], pp[n_nodes], pg[n_nodes], par[n_nodes] = xe, ye, pe, ge, node
+            qx[n_nodes], qy[n_nodes], qk[n_nodes], qs[n_nodes], par[n_nodes] = xe, ye, ke, qs[node] + 1, node
             if reached:
-                return n_nodes, px[:n_nodes + 1], py[:n_nodes + 1], pp[:n_nodes + 1], par[:n_nodes + 1], \
+                return n_nodes, u, qx[:n_nodes + 1], qy[:n_nodes + 1], qk[:n_nodes + 1], par[:n_nodes + 1], \
                     expanded, False
-            _heap_push(hf, hi, n_heap, ge + max(0.0, math.hypot(xe - tx, ye - ty) - r_cap), n_nodes)
+            _heap_push(hf, hi, n_heap, g + ds + max(0.0, math.hypot(xe - tx, ye - ty) - r_cap), n_nodes)
             n_heap += 1
             n_nodes += 1
-    return -1, px[:n_nodes], py[:n_nodes], pp[:n_nodes], par[:n_nodes], expanded, False
+    return -1, 0.0, qx[:n_nodes], qy[:n_nodes], qk[:n_nodes], par[:n_nodes], expanded, False
 
 
 def search_path(start_xy: np.ndarray, yaw_rad: float, target_xy: np.ndarray, capture_m: float, radius_m: float,
                 rects: np.ndarray, bounds_m: tuple[float, float, float, float], *, speed_mps: float,
                 tracks_m: np.ndarray | None = None, track_dt_s: float = 0.25, safety_m: float = 0.0,
                 headings: int = 72, check_m: float = 2.0, bins_per_step: float = 4.0,
-                budget: int = 2_000_000) -> SearchResult:
+                max_bins: int = 8_000_000, budget: int = 2_000_000) -> SearchResult:
     """The shortest path of curvature at most 1/``radius_m`` from a pose to a target disc (hybrid A*).
 
     Args:
@@ -259,7 +260,11 @@ def search_path(start_xy: np.ndarray, yaw_rad: float, target_xy: np.ndarray, cap
             bins lose the extreme (hardest-turning) poses (at 1.5 a wall 124 m ahead, which a hard turn clears
             from 135 m on, was found unavoidable up to 135 m; at 4 up to 124 m), finer ones cost time and memory
             (a float32 per bin).
-        budget: Most poses expanded before the search gives up (``exhausted``).
+        max_bins: Most (position, heading) bins (4 bytes each); a region that needs more at ``bins_per_step`` is
+            binned more coarsely to fit (``SearchResult.bins_per_step``), and not searched (``exhausted``) when even
+            1.5 bins per step do not fit.
+        budget: Most poses expanded before the search gives up (``exhausted``); its nodes take 40 bytes each, at
+            most three per expansion.
 
     Returns:
         The :class:`SearchResult`.
@@ -278,40 +283,44 @@ def search_path(start_xy: np.ndarray, yaw_rad: float, target_xy: np.ndarray, cap
                          f"and (T, M, 2) tracks; got radius_m={radius_m}, bins_per_step={bins_per_step}, "
                          f"speed_mps={speed_mps}, capture_m={capture_m}, check_m={check_m}, headings={headings}, "
                          f"bounds_m={bounds_m}, tracks {tracks.shape}")
+    ds = radius_m * 2.0 * math.pi / headings
+
+    def n_bins(b: float) -> float:
+        res = ds / b
+        return (int((hi_x - lo_x) / res) + 1.0) * (int((hi_y - lo_y) / res) + 1.0) * headings
+
+    bins = float(bins_per_step)
+    if n_bins(bins) > max_bins:
+        bins = ds * math.sqrt(max_bins / (headings * (hi_x - lo_x) * (hi_y - lo_y)))
+        while bins >= 1.5 and n_bins(bins) > max_bins:
+            bins *= 0.97
+        if bins < 1.5:
+            return SearchResult(False, np.zeros((0, 2)), math.inf, 0, True, bins)
     x0, y0 = (float(c) for c in np.asarray(start_xy, dtype=float).reshape(2))
     tx, ty = (float(c) for c in np.asarray(target_xy, dtype=float).reshape(2))
-    goal, px, py, pp, par, expanded, exhausted = _search(
+    goal, u_goal, px, py, pk, par, expanded, exhausted = _search(
         x0, y0, float(yaw_rad), tx, ty, float(capture_m), float(radius_m), rects, lo_x, lo_y, hi_x, hi_y,
         int(headings), float(check_m), float(speed_mps), tracks, float(track_dt_s), float(safety_m), int(budget),
-        float(bins_per_step))
+        float(bins))
     if goal < 0:
-        return SearchResult(False, np.zeros((0, 2)), math.inf, int(expanded), bool(exhausted))
+        return SearchResult(False, np.zeros((0, 2)), math.inf, int(expanded), bool(exhausted), bins)
     chain = []
     n = int(goal)
     while n >= 0:
         chain.append(n)
         n = int(par[n])
     chain.reverse()
-    ds = radius_m * 2.0 * math.pi / headings
+    dpsi = 2.0 * math.pi / headings
     pts = [np.array([x0, y0])]
     length = 0.0
     for a, b in zip(chain[:-1], chain[1:], strict=True):
-        # the arc from node a to node b: its curvature from the heading change, its length from the step
-        dpsi = math.remainder(pp[b] - pp[a], 2.0 * math.pi)
-        seg = ds
-        if b == goal:   # the last arc may stop early, where it enters the target disc
-            seg = _arc_length_to(px[a], py[a], pp[a], px[b], py[b], dpsi, ds, radius_m)
-        k = 0.0 if abs(dpsi) < 1e-9 else math.copysign(1.0 / radius_m, dpsi)
+        turn = int(pk[b]) - int(pk[a])           # -1, 0 or +1: the arc's curvature is turn / R
+        seg = float(u_goal) if b == goal else ds  # the last arc stops where it enters the target disc
         n_sub = max(1, math.ceil(seg / check_m))
-        for s in range(1, n_sub + 1):
-            x, y, _ = _pose_at(px[a], py[a], pp[a], k, seg * s / n_sub)
+        p_a = float(yaw_rad) + int(pk[a]) * dpsi
+        for s_ in range(1, n_sub + 1):
+            x, y, _ = _pose_at(float(px[a]), float(py[a]), p_a, turn / radius_m, seg * s_ / n_sub)
             pts.append(np.array([x, y]))
         length += seg
-    return SearchResult(True, np.array(pts), length, int(expanded), False)
+    return SearchResult(True, np.array(pts), length, int(expanded), False, bins)
 
-
-def _arc_length_to(xa, ya, pa, xb, yb, dpsi, ds, radius_m):
-    """Length of the arc from pose a that ends at (xb, yb): the chord for a straight arc, R |dpsi| for a turn."""
-    if abs(dpsi) < 1e-9:
-        return math.hypot(xb - xa, yb - ya)
-    return min(ds, radius_m * abs(dpsi))
