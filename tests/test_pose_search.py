@@ -157,3 +157,12 @@ def test_the_memory_estimate_holds_the_search_at_its_largest():
     assert KINEMATIC_SEARCH_BYTES == 4 * lr.SEARCH_MAX_BINS + 40 * (3 * lr.SEARCH_BUDGET + 2)
     terms = {t.name: t.bytes for t in memory_estimate(parse_scenario(_wall_world(150.0), "wall"))}
     assert terms["the last-resort path search"] == KINEMATIC_SEARCH_BYTES
+
+
+def test_a_reaching_plan_that_misses_the_capture_disc_is_searched_into_it():
+    """A target 58 m below a block, approached in a sustained turn: the lattice plan passed 24.7 m from it (inside
+    the capture radius less the 5 m allowance) and JSBSim flew 35-39 m from it on every lap until the timeout. The
+    plan's end is now searched into half the capture radius."""
+    sc = parse_scenario(CASES["target_below_block"]["document"], "target_below_block")
+    s = simulate(sc, plant="jsbsim", progress=False).summary
+    assert s.outcome == "reached_target" and s.collision_free
