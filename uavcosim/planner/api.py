@@ -385,7 +385,8 @@ class Planner:
         for headings in TERMINAL_SEARCH_HEADINGS:   # the coarser only where the finer ran out of budget
             got = search_path(pts[j], math.atan2(d[1], d[0]), target_xy, cap, radius, rects, bounds, speed_mps=v,
                               tracks_m=tracks, track_dt_s=TERMINAL_SEARCH_DT_S,
-                              safety_m=sc.planner.safety_distance_m, headings=headings, bins_per_step=3.0,
+                              safety_m=sc.planner.safety_distance_m + 0.5 * math.sqrt(2.0) * self.cell_m,
+                              headings=headings, bins_per_step=3.0,
                               max_bins=TERMINAL_SEARCH_MAX_BINS, budget=TERMINAL_SEARCH_BUDGET)
             if got.found or not got.exhausted:
                 break

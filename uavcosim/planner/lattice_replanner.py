@@ -371,7 +371,8 @@ def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, tar
         for headings in SEARCH_HEADINGS:   # a coarser search only where the finer one ran out of budget
             found = search_path(lead[-1], meas_yaw, target_xy, capture, radius, rects, (0.0, 0.0, w, h),
                                 speed_mps=sc.uav.speed_mps, tracks_m=tracks, track_dt_s=SEARCH_TRACK_DT_S,
-                                safety_m=r_safe, headings=headings, bins_per_step=SEARCH_BINS_PER_STEP,
+                                safety_m=r_safe + 0.5 * math.sqrt(2.0) * planner.cell_m, headings=headings,
+                                bins_per_step=SEARCH_BINS_PER_STEP,
                                 max_bins=SEARCH_MAX_BINS, budget=SEARCH_BUDGET)
             if found.found or not found.exhausted:
                 break
