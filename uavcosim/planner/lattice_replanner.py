@@ -299,6 +299,11 @@ SEARCH_EMERGENCY_ROLL_FRACTION = 0.5
 roll limit this fraction of the way from ``controller.reference_max_roll_deg`` to ``controller.max_roll_deg``
 (27.5° for 25° and 30°), and the reference of that path is bounded by it (``Plan.max_roll_rad``): the tracking
 margin is halved rather than the block hit."""
+SEARCH_SAFETY_FACTOR = 2.0
+"""The last-resort search keeps this many safety distances, plus the MDP's half cell diagonal, from every predicted
+intruder position: it is a deterministic shortest path, which hugs whatever disc it is given (at the MDP's own disc
+a turning encounter lost separation, 45.6 m), and a conflict it cannot clear that widely is the least-risk
+fallback's to fly."""
 SEARCH_HEADINGS = (72, 48)
 """Heading bins of the last-resort search (a step of R * 2 pi / 72, 18 m at R = 207 m), and of a coarser one (27 m)
 tried when the first runs out of budget (a pocket behind a wall of blocks took more than 200 000 expansions at 72
@@ -339,11 +344,11 @@ def _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel
 def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe):
     """The last resort when no connector lands on a lattice state with a path: the shortest bank-limited path from
     the measured pose into the target's capture disc (less the tracking allowance), clear of the forbidden regions
-    by ``planner.margin_m``, inside the grid, and ``r_safe`` from every predicted intruder position (the line and,
-    when the intruder turns, the arc) at the time it passes there (:func:`~uavcosim.planner.pose_search.search_path`,
-    on :data:`SEARCH_RADIUS_FACTORS`), after the connectors' straight roll-in lead, then on an emergency roll limit
-    (:data:`SEARCH_EMERGENCY_ROLL_FRACTION`). Returns (points (n, 2) m, times (n,) s, the reference's roll bound
-    (rad) or None for the scenario's) or None."""
+    by ``planner.margin_m``, inside the grid, and :data:`SEARCH_SAFETY_FACTOR` times ``r_safe`` plus half a cell
+    diagonal from every predicted intruder position (the line and, when the intruder turns, the arc) at the time it
+    passes there (:func:`~uavcosim.planner.pose_search.search_path`, on :data:`SEARCH_RADIUS_FACTORS`), after the
+    connectors' straight roll-in lead, then on an emergency roll limit (:data:`SEARCH_EMERGENCY_ROLL_FRACTION`).
+    Returns (points (n, 2) m, times (n,) s, the reference's roll bound (rad) or None for the scenario's) or None."""
     sc = planner.scenario
     margin = planner.margin_m
     rects = np.array([[r.min_m[0] - margin, r.min_m[1] - margin, r.max_m[0] + margin, r.max_m[1] + margin]
@@ -366,13 +371,13 @@ def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, tar
         emergency = math.radians(c.reference_max_roll_deg
                                  + SEARCH_EMERGENCY_ROLL_FRACTION * (c.max_roll_deg - c.reference_max_roll_deg))
         tries.append((sc.uav.speed_mps ** 2 / (G_MPS2 * math.tan(emergency)), emergency))
+    safety_m = SEARCH_SAFETY_FACTOR * r_safe + 0.5 * math.sqrt(2.0) * planner.cell_m
     got, roll = None, None
     for radius, bound in tries:
         for headings in SEARCH_HEADINGS:   # a coarser search only where the finer one ran out of budget
             found = search_path(lead[-1], meas_yaw, target_xy, capture, radius, rects, (0.0, 0.0, w, h),
                                 speed_mps=sc.uav.speed_mps, tracks_m=tracks, track_dt_s=SEARCH_TRACK_DT_S,
-                                safety_m=r_safe + 0.5 * math.sqrt(2.0) * planner.cell_m, headings=headings,
-                                bins_per_step=SEARCH_BINS_PER_STEP,
+                                safety_m=safety_m, headings=headings, bins_per_step=SEARCH_BINS_PER_STEP,
                                 max_bins=SEARCH_MAX_BINS, budget=SEARCH_BUDGET)
             if found.found or not found.exhausted:
                 break
