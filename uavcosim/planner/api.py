@@ -64,6 +64,13 @@ approaches differ (a curve 24.7 m from the target was flown 35 m from it on JSBS
 TERMINAL_SEARCH_LEAD_RADII = 1.5
 """Kinematic model: a reaching plan that misses the capture disc is searched again from this many minimum turn
 radii of path before its closest approach to the target (room for a turn of about 90 degrees)."""
+TERMINAL_SEARCH_WITHIN_S = 25.0
+"""Only a plan whose closest approach to the target is at most this far ahead (s) is searched again there: the
+reference of one replan never reaches a later end, and replans search it once it is near (Case 3 spent 107 ms in
+searches of ends 40-67 s ahead)."""
+TERMINAL_SEARCH_FROM_S = 1.0
+"""...and at least this far (s): a closest approach nearer than that is being flown (Case 3 spent 100 ms in searches
+from closest approaches 0 s ahead, every one in vain)."""
 TERMINAL_SEARCH_RADIUS_FACTOR = 1.05
 """The turn radius (in minimum turn radii) of that search: the connectors' tighter one."""
 TERMINAL_SEARCH_HORIZON_S = 40.0
@@ -444,7 +451,8 @@ class Planner:
                 u = u / max(float(np.hypot(*u)), 1e-9)
                 pts = np.vstack([pts, pts[-1] + 60.0 * u])
                 tms = np.concatenate([tms, [tms[-1] + 60.0 / v]])
-            elif (tail := self._terminal_search(pts, tms, m, txy[m], intr_pos, intr_vel, omega)) is not None:
+            elif (TERMINAL_SEARCH_FROM_S <= tms[m] <= TERMINAL_SEARCH_WITHIN_S
+                  and (tail := self._terminal_search(pts, tms, m, txy[m], intr_pos, intr_vel, omega)) is not None):
                 pts, tms = tail
             else:
                 u = pts[min(m + 1, len(pts) - 1)] - pts[max(m - 1, 0)]
