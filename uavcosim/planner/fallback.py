@@ -26,12 +26,33 @@ from uavcosim.planner.primitives import TIE_ORDER, PrimitiveSet
 from uavcosim.scenario import Rect
 from uavcosim.world import rect_clearance
 
-__all__ = ["least_risk_path"]
+__all__ = ["least_risk_path", "risk_score"]
 
 
 def _rot(xy: np.ndarray, ang: float) -> np.ndarray:
     c, s = math.cos(ang), math.sin(ang)
     return np.column_stack([c * xy[:, 0] - s * xy[:, 1], s * xy[:, 0] + c * xy[:, 1]])
+
+
+def risk_score(points_m: np.ndarray, times_s: np.ndarray, intr_pos: np.ndarray, intr_vel: np.ndarray,
+               intr_turn_rps: np.ndarray | None, rects: tuple[Rect, ...], safety_m: float, margin_m: float) -> float:
+    """The least-risk score of a path flown through ``points_m`` (n, 2) at ``times_s`` (n,) s from now: the
+    smaller of (the least predicted separation to any intruder hypothesis, lines and arcs, minus ``safety_m``) and
+    (the least clearance to ``rects`` minus ``margin_m``), in metres; inf with neither."""
+    score = math.inf
+    p = np.asarray(intr_pos, dtype=float).reshape(-1, 2)
+    if len(p):
+        vv = np.asarray(intr_vel, dtype=float).reshape(-1, 2)
+        tracks = [p[None] + times_s[:, None, None] * vv[None]]
+        if intr_turn_rps is not None and np.any(np.asarray(intr_turn_rps) != 0.0):
+            tracks.append(predict_tracks(p, vv, np.asarray(intr_turn_rps, dtype=float), times_s,
+                                         max_turn_rad=ARC_MAX_TURN_RAD))
+        for tr in tracks:
+            sep = np.hypot(tr[..., 0] - points_m[:, None, 0], tr[..., 1] - points_m[:, None, 1])
+            score = min(score, float(np.min(sep)) - safety_m)
+    if rects:
+        score = min(score, float(np.min(rect_clearance(rects, points_m))) - margin_m)
+    return score
 
 
 def least_risk_path(prims: PrimitiveSet, start_xy: np.ndarray, yaw_rad: float, intr_pos: np.ndarray,
@@ -72,19 +93,8 @@ def least_risk_path(prims: PrimitiveSet, start_xy: np.ndarray, yaw_rad: float, i
         pts = np.asarray(start_xy, dtype=float) + _rot(pts, rot)
         keep = tms <= window_s
         pts, tms = pts[keep], tms[keep]
-        score = math.inf
-        if k_intr:
-            p = np.asarray(intr_pos, dtype=float).reshape(-1, 2)
-            vv = np.asarray(intr_vel, dtype=float).reshape(-1, 2)
-            tracks = [p[None] + tms[:, None, None] * vv[None]]
-            if intr_turn_rps is not None and np.any(np.asarray(intr_turn_rps) != 0.0):
-                tracks.append(predict_tracks(p, vv, np.asarray(intr_turn_rps, dtype=float), tms,
-                                             max_turn_rad=ARC_MAX_TURN_RAD))
-            for tr in tracks:
-                sep = np.hypot(tr[..., 0] - pts[:, None, 0], tr[..., 1] - pts[:, None, 1])
-                score = min(score, float(np.min(sep)) - safety_m)
-        if rects:
-            score = min(score, float(np.min(rect_clearance(rects, pts))) - margin_m)
+        score = risk_score(pts, tms, intr_pos, intr_vel, intr_turn_rps, rects, safety_m, margin_m) if k_intr or rects \
+            else math.inf
         if score > best_score:
             best_score, best_pts = score, pts
     return best_pts[::5] if len(best_pts) > 10 else best_pts, best_score

@@ -22,7 +22,7 @@ from uavcosim.angles import wrap_pi
 from uavcosim.metrics import roll_reversals
 from uavcosim.planner.api import Planner, PlanStatus
 from uavcosim.planner.connector import lattice_connectors
-from uavcosim.planner.fallback import least_risk_path
+from uavcosim.planner.fallback import least_risk_path, risk_score
 from uavcosim.planner.flatness import (
     DEFAULT_ROLL_SETTLING_S,
     FOLLOW_MIN_CHORD_M,
@@ -391,6 +391,34 @@ def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, tar
     return pts, t + np.concatenate([[0.0], np.cumsum(d)]) / sc.uav.speed_mps, roll
 
 
+FALLBACK_WINDOW_S = 30.0
+"""The window (s) over which the least-risk fallback scores its candidates, and the way back onto the grid."""
+
+
+def _fallback_beats_recovery(score, meas_xy, meas_yaw, free_centres, world, omega, sc, r_min_m, margin_m) -> bool:
+    """Off the grid with no plan: the way back to the nearest free cell centre is flown unless it would lose
+    separation (a negative least-risk score) and the least-risk manoeuvre scores better. The way back is scored as
+    the vehicle would fly it: turning at the minimum radius onto the bearing of the centre, then on. (It knows no
+    intruder: a turning encounter that had left the grid was flown straight back into the intruder, 5 m; scored as
+    a straight line from the vehicle, a way back that began with a 180 degree turn toward the intruder looked
+    safe.)"""
+    back, _ = recovery_waypoints(np.zeros((0, 2)), True, meas_xy, meas_yaw, free_centres)
+    v, dt = sc.uav.speed_mps, 0.5
+    w_max = v / r_min_m * dt
+    xy, yaw = np.array(meas_xy, dtype=float), float(meas_yaw)
+    tms = np.arange(0.0, FALLBACK_WINDOW_S + 1e-9, dt)
+    pts = np.empty((len(tms), 2))
+    for k in range(len(tms)):
+        pts[k] = xy
+        d = back[1] - xy
+        if math.hypot(*d) > 1e-6:
+            yaw += min(max(wrap_pi(math.atan2(d[1], d[0]) - yaw), -w_max), w_max)
+        xy = xy + v * dt * np.array([math.cos(yaw), math.sin(yaw)])
+    r = risk_score(pts, tms, world.intruder_pos_m, world.intruder_vel_mps, omega, sc.forbidden,
+                   sc.planner.safety_distance_m, margin_m)
+    return r < 0.0 and score > r
+
+
 class LatticeReplanner:
     """The kinematic time-space MDP (:class:`~uavcosim.planner.api.Planner` with ``planner.model = "kinematic"``)
     as a closed-loop planner model. It keeps the plan being flown between calls.
@@ -420,20 +448,24 @@ class LatticeReplanner:
         self._searched = ((result.waypoints_m, result.times_s, result.settings["searched_max_roll_rad"])
                           if searched else None)
         failed = not (result.reached_target or result.status is PlanStatus.HORIZON)
+        off_grid = result.status is PlanStatus.OFF_GRID
+        least_risk = False
         if not failed:
             self._flown = new_flown
         elif sc.planner.fallback is Fallback.LEAST_RISK:
-            fb, _ = least_risk_path(core.prims, meas_xy, meas_yaw, world.intruder_pos_m, world.intruder_vel_mps,
-                                    omega, sc.forbidden, r_safe, core.margin_m)
+            fb, score = least_risk_path(core.prims, meas_xy, meas_yaw, world.intruder_pos_m, world.intruder_vel_mps,
+                                        omega, sc.forbidden, r_safe, core.margin_m)
             result = dataclasses.replace(result, waypoints_m=fb)
             self._flown = None
-        wp, hold = recovery_waypoints(np.asarray(result.waypoints_m, dtype=float),
-                                      result.status is PlanStatus.OFF_GRID, meas_xy, meas_yaw, self._free_centres)
+            least_risk = not off_grid or _fallback_beats_recovery(score, meas_xy, meas_yaw, self._free_centres,
+                                                                  world, omega, sc, core.r_min_m, core.margin_m)
+        wp, hold = recovery_waypoints(np.asarray(result.waypoints_m, dtype=float), off_grid and not least_risk,
+                                      meas_xy, meas_yaw, self._free_centres)
         if prefix is not None and len(prefix):
             wp = np.vstack([prefix, wp])
         timed = self._flown is not None and not failed
         return Plan(t_s=sensed.t_s, waypoints_m=wp, status=result.status, failed=failed, hold=hold, fallback=failed,
-                    curvature_feedforward=not failed, times_s=None,
+                    curvature_feedforward=not failed or least_risk, times_s=None,
                     timed_points_m=self._flown.points_m if timed else None,
                     timed_times_s=self._flown.times_s if timed else None, searched=searched,
                     max_roll_rad=self._searched[2] if searched else None, result=result)
