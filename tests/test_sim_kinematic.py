@@ -60,6 +60,21 @@ def test_with_no_free_path_the_least_risk_fallback_turns_away():
     assert sep_lr > 25.0, sep_lr
 
 
+@pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
+def test_off_the_grid_the_fallback_is_not_overridden_by_a_way_back_into_the_intruder(plant):
+    """Turning encounter k = 22 (seed 1): the intruder turns 51 deg toward the UAV 8 s before a 6.5 m closest
+    approach; no path is free for 20 s and the fallback leaves the grid. The way back onto the grid, which knows no
+    intruder, then overrode the fallback and turned the UAV into the intruder (5.3 m, an NMAC). Scored as flown, the
+    way back now gives way to the fallback when it would lose separation."""
+    from uavcosim.encounters import EncounterParams, generate
+
+    doc = generate(EncounterParams(turns=True), 1, 22).document
+    s = simulate(parse_scenario(doc, "encounter k=22"), plant=plant, progress=False).summary
+    assert s.outcome == "reached_target"
+    assert s.fallback_s > 10.0                                   # the case is the fallback's, off the grid
+    assert s.min_intruder_separation_m > 50.0, s.min_intruder_separation_m   # measured 63 m
+
+
 def test_kinematic_plans_are_recorded_with_their_true_times():
     """Each plan the loop flies carries its dense curve and the true time at every point: consecutive points are
     V dt apart (the plan's clock is the aircraft's), and the first plan starts at the run's start."""
