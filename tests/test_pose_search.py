@@ -166,3 +166,12 @@ def test_a_reaching_plan_that_misses_the_capture_disc_is_searched_into_it():
     sc = parse_scenario(CASES["target_below_block"]["document"], "target_below_block")
     s = simulate(sc, plant="jsbsim", progress=False).summary
     assert s.outcome == "reached_target" and s.collision_free
+
+
+def test_a_target_inside_a_blocks_margin_is_still_reached():
+    """A target 4.2 m from a block's corner (inside the 5 m margin, its 30 m capture disc mostly free): its cell was
+    an obstacle, no plan reached, and the run wandered until the timeout. A target outside every rectangle now
+    keeps its cell free."""
+    sc = parse_scenario(CASES["target_at_block_corner"]["document"], "target_at_block_corner")
+    s = simulate(sc, plant="simplified", progress=False).summary
+    assert s.outcome == "reached_target" and s.collision_free

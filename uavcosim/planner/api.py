@@ -177,14 +177,16 @@ class Planner:
             _warm_up_kinematic(self.prims)
 
     def _free_target_cell(self, scenario: Scenario) -> None:
-        """A static target clear of every forbidden rectangle by the margin keeps its cell free, though the cell
-        overlaps a rectangle's margin: otherwise the MDP's target cell is an obstacle, the target can never be
-        reached and the run orbits until it times out (found by the random sweep: a target 14 m below a block).
-        Every sweep that enters the cell ends there (the target's reward), from a free neighbour."""
+        """A static target outside every forbidden rectangle keeps its cell free, though the cell overlaps a
+        rectangle's margin: otherwise the MDP's target cell is an obstacle, the target can never be reached and
+        the run orbits until it times out (found by the random sweep: a target 14 m below a block; and one 4.2 m
+        from a block's corner, inside the margin, whose capture disc of 30 m is mostly free). Every sweep that
+        enters the cell ends there (the target's reward), from a free neighbour; the end of a reaching plan is
+        searched clear of the margin (:meth:`_terminal_search`)."""
         tx, ty = scenario.target.position_m
         if scenario.target.velocity_mps != (0.0, 0.0) or not scenario.forbidden:
             return
-        if float(np.min(rect_clearance(scenario.forbidden, np.array([[tx, ty]])))) < self.margin_m:
+        if float(np.min(rect_clearance(scenario.forbidden, np.array([[tx, ty]])))) <= 0.0:
             return
         i, j = cell_of(np.array([tx, ty]), self.cell_m)
         if 0 <= i < self.nx and 0 <= j < self.ny:
