@@ -125,15 +125,57 @@ def _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, rects, 
 
 def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe,
                     omega=None, searched=None):
-    """:func:`_plan_kinematic_new`, then ``planner.keep_side`` (:func:`_keep_side`) when the new plan reaches."""
+    """:func:`_plan_kinematic_new`, then ``planner.keep_side`` (:func:`_keep_side`) when the new plan reaches, then
+    the loop check (:func:`_unloop`) on a reaching plan."""
     res, prefix, new_flown = _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel,
                                                  target_xy, target_vel, r_safe, omega, searched)
     sc = planner.scenario
     if sc.planner.keep_side and (res.reached_target or res.status is PlanStatus.HORIZON):
         kept = _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, sc.forbidden, planner.margin_m)
         if kept is not None:
-            return kept
+            res, prefix, new_flown = kept
+    if res.reached_target and not res.settings.get("searched"):
+        unlooped = _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe,
+                           searched)
+        if unlooped is not None:
+            return unlooped, None, None
     return res, prefix, new_flown
+
+
+LOOP_LENGTH_FACTOR = 3.0
+"""A reaching plan longer than this many times the straight distance to the target, plus one turn circle, loops:
+:func:`_unloop` then tries the path search."""
+LOOP_SHORTER_FRACTION = 0.5
+"""The searched path replaces a looping plan when it is at most this fraction of the plan's length."""
+
+
+def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe, searched):
+    """A reaching plan that loops: the searched path (:func:`_continue_search`, else :func:`_search_rescue`) as the
+    plan, when it is less than :data:`LOOP_SHORTER_FRACTION` of the plan's length; else None.
+
+    The MDP's slip into a blocked neighbour is an obstacle, and with the paper's discount (0.6 per second) a route
+    through a gap one or two cells wide is worth less than a loop that never gets there: a target behind gaps of
+    40-50 m was circled for 200 s with every plan "reaching" it by a loop of about 5 km (random_sweep seed 16 #28).
+    The search, deterministic and clear of the margins, flies through."""
+    pts = np.asarray(res.waypoints_m, dtype=float)
+    if prefix is not None and len(prefix):
+        pts = np.vstack([prefix, pts])
+    if len(pts) < 2:
+        return None
+    length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+    straight = math.hypot(*(np.asarray(target_xy, dtype=float) - np.asarray(meas_xy, dtype=float)))
+    if length <= LOOP_LENGTH_FACTOR * straight + 2.0 * math.pi * planner.r_min_m:
+        return None
+    got = _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe)
+    if got is None:
+        got = _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe)
+    if got is None:
+        return None
+    g_pts, g_times, roll = got
+    if float(np.sum(np.hypot(*np.diff(g_pts, axis=0).T))) > LOOP_SHORTER_FRACTION * length:
+        return None
+    return dataclasses.replace(res, waypoints_m=g_pts, times_s=g_times, reached_target=True, status=PlanStatus.REACHED,
+                               settings={**res.settings, "searched": True, "searched_max_roll_rad": roll})
 
 
 CONNECTOR_RADIUS_FACTORS = (1.2, 1.05)
