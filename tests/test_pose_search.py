@@ -175,3 +175,13 @@ def test_a_target_inside_a_blocks_margin_is_still_reached():
     sc = parse_scenario(CASES["target_at_block_corner"]["document"], "target_at_block_corner")
     s = simulate(sc, plant="simplified", progress=False).summary
     assert s.outcome == "reached_target" and s.collision_free
+
+
+def test_plans_that_loop_round_narrow_gaps_give_way_to_the_search():
+    """A target behind gaps of 40-50 m: with the slip risk past the blocks the MDP's every plan reached it by a
+    loop of about 5 km, and the vehicle circled for 200 s. A reaching plan longer than 3x the straight distance
+    (plus a turn circle) gives way to the searched path when that is under half as long."""
+    sc = parse_scenario(CASES["looping_plans"]["document"], "looping_plans")
+    s = simulate(sc, plant="simplified", progress=False).summary
+    assert s.outcome == "reached_target" and s.collision_free
+    assert s.search_s > 0.0
