@@ -64,10 +64,10 @@ approaches differ (a curve 24.7 m from the target was flown 35 m from it on JSBS
 TERMINAL_SEARCH_LEAD_RADII = 1.5
 """Kinematic model: a reaching plan that misses the capture disc is searched again from this many minimum turn
 radii of path before its closest approach to the target (room for a turn of about 90 degrees)."""
-TERMINAL_SEARCH_WITHIN_S = 25.0
-"""Only a plan whose closest approach to the target is at most this far ahead (s) is searched again there: the
-reference of one replan never reaches a later end, and replans search it once it is near (Case 3 spent 107 ms in
-searches of ends 40-67 s ahead)."""
+TERMINAL_SEARCH_WITHIN_S = 12.0
+"""Only a plan whose closest approach to the target is at most this far ahead (s) is searched again there: a
+replan's reference (10 s long) never reaches a later end, and later replans search it once it is near (Case 3 spent
+107 ms in searches of ends 40-67 s ahead; at 25 s the local minimum made 24 searches, at 12 s six)."""
 TERMINAL_SEARCH_FROM_S = 1.0
 """...and at least this far (s): a closest approach nearer than that is being flown (Case 3 spent 100 ms in searches
 from closest approaches 0 s ahead, every one in vain)."""
