@@ -273,9 +273,8 @@ MUTATIONS: tuple[Mutation, ...] = (
              ("tests/test_planner_kinematic.py",)),
     Mutation("kinematic-no-search-rescue", "uavcosim/planner/lattice_replanner.py",
              "the kinematic planner's last-resort path search is never tried (the cell-centre plan is flown)",
-             "    rescued = _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, "
-             "r_safe)",
-             "    rescued = None",
+             "    if rescued is None:\n        rescued = _search_rescue(",
+             "    if rescued is None and False:\n        rescued = _search_rescue(",
              ("tests/test_pose_search.py",)),
     Mutation("kinematic-search-no-emergency-roll", "uavcosim/planner/lattice_replanner.py",
              "the last-resort search never tries the emergency roll limit",
