@@ -166,7 +166,9 @@ def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omeg
     straight = math.hypot(*(np.asarray(target_xy, dtype=float) - np.asarray(meas_xy, dtype=float)))
     if length <= LOOP_LENGTH_FACTOR * straight + 2.0 * math.pi * planner.r_min_m:
         return None
-    got = _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe)
+    got = _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe)
+    if got is None:
+        got = _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe)
     if got is None:
         return None
     g_pts, g_times, roll = got
@@ -243,19 +245,16 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
     to that time; the rest of that primitive is the ``prefix`` of the new reference. The prefix is kept only if it
     stays clear of every predicted intruder disc.
 
-    A searched path being flown (``searched`` = (points, times, roll bound, its PlanResult)) goes on, before any
-    connector is tried, while the vehicle is on it, it stays clear and it still ends at the target
-    (:func:`_continue_search`).
-
     Otherwise (the first plan, or the vehicle off its plan) the plan starts at the end of a *connector*
     (:func:`~uavcosim.planner.connector.lattice_connectors`): a flyable curve from the measured pose onto a lattice
     state, which is then the prefix; the shortest :data:`CONNECTOR_TRIES` connectors clear of the intruders and the
     forbidden regions are planned from, and the plan that reaches the target first is flown, counting
     :data:`CONNECTOR_REVERSAL_PENALTY_S` per turn reversal over its first :data:`CONNECTOR_SCORE_S` and
     :data:`CONNECTOR_TIGHT_PENALTY_S` for the tighter radius. When none gives a path, the last resort is a
-    bank-limited path search from the measured pose (:func:`_search_rescue`). Only when that finds nothing does the
-    planner start from the measured state: its cell, with the nearer of the two lattice headings around the
-    measured one (the farther one when only that one finds a path).
+    bank-limited path search from the measured pose (:func:`_search_rescue`; the previous replan's searched path,
+    ``searched`` = (points, times, roll bound), is kept while the vehicle is on it and it stays clear). Only when
+    that finds nothing does the planner start from the measured state: its cell, with the nearer of the two lattice
+    headings around the measured one (the farther one when only that one finds a path).
     """
     if flown is not None and len(flown.landing_times_s) >= 1:
         lt = flown.landing_times_s
@@ -281,10 +280,6 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
                                          t, intr_pos, intr_vel, target_xy, target_vel, omega)
                 if got is not None:
                     return got
-    if searched is not None:   # a searched path being flown: go on along it while the vehicle is on it and it is clear
-        kept = _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe, target_xy)
-        if kept is not None:
-            return dataclasses.replace(searched[3], waypoints_m=kept[0], times_s=kept[1], t_s=float(t)), None, None
     sc = planner.scenario
     lead_m = sc.uav.speed_mps * 2.0 / omega_from_settling_time(DEFAULT_ROLL_SETTLING_S)
     conns = sorted((c for f in CONNECTOR_RADIUS_FACTORS
@@ -311,7 +306,9 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
                 best, best_key = got, key
     if best is not None:
         return best
-    rescued = _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe)
+    rescued = _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe)
+    if rescued is None:
+        rescued = _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe)
     step = math.pi / 4.0
     lo = math.floor(meas_yaw / step) * step
     near_first = (lo, lo + step) if meas_yaw - lo <= 0.5 * step else (lo + step, lo)
@@ -363,17 +360,16 @@ SEARCH_MAX_BINS = 4_000_000
 """Most bins of the last-resort search's table (16 MB): a large grid is binned more coarsely to fit."""
 
 
-def _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe, target_xy=None):
+def _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe):
     """The rest of the previous searched path (points, times re-based to ``t``), while the vehicle is within
     :data:`COMMIT_TOLERANCE_M` and :data:`COMMIT_HEADING_TOLERANCE_RAD` of it and it stays clear of the intruders
     and the forbidden regions; else None. (Searched again from a pose that lags it, the path would start with a
     straight roll-in lead each time and could find the turn it is in the middle of infeasible.)"""
     if searched is None:
         return None
-    pts, roll = searched[0], searched[2]
-    if len(pts) < 3 or (target_xy is not None and math.hypot(*(pts[-1] - target_xy))
-                        > planner.scenario.target.capture_radius_m):
-        return None   # too short to follow, or the target has moved away from its end
+    pts, _, roll = searched
+    if len(pts) < 3:
+        return None
     d = np.hypot(pts[:, 0] - meas_xy[0], pts[:, 1] - meas_xy[1])
     j = int(np.argmin(d[:-1]))
     seg = pts[j + 1] - pts[j]
@@ -479,7 +475,7 @@ class LatticeReplanner:
         self.core = core if core is not None else Planner(sc)
         self._free_centres = free_cell_centres(self.core, sc)
         self._flown: _Flown | None = None   # the plan being flown (its primitive in flight is kept)
-        self._searched: tuple | None = None   # the searched path being flown: (points, times, roll bound, result)
+        self._searched: tuple | None = None   # the last-resort path being flown: (points, times, roll bound)
 
     def plan(self, sensed: Sensed, world: WorldView) -> Plan:
         """Continue the plan in flight, or connect onto the lattice; the least-risk path when nothing is free."""
@@ -491,7 +487,7 @@ class LatticeReplanner:
                                                     world.intruder_pos_m, world.intruder_vel_mps, world.target_xy_m,
                                                     world.target_vel_mps, r_safe, omega, self._searched)
         searched = bool(result.settings.get("searched"))
-        self._searched = ((result.waypoints_m, result.times_s, result.settings["searched_max_roll_rad"], result)
+        self._searched = ((result.waypoints_m, result.times_s, result.settings["searched_max_roll_rad"])
                           if searched else None)
         failed = not (result.reached_target or result.status is PlanStatus.HORIZON)
         off_grid = result.status is PlanStatus.OFF_GRID
