@@ -159,10 +159,14 @@ def test_the_memory_estimate_holds_the_search_at_its_largest():
     assert terms["the last-resort path search"] == KINEMATIC_SEARCH_BYTES
 
 
-def test_a_reaching_plan_that_misses_the_capture_disc_is_searched_into_it():
+def test_a_reaching_plan_that_misses_the_capture_disc_is_searched_into_it(monkeypatch):
     """A target 58 m below a block, approached in a sustained turn: the lattice plan passed 24.7 m from it (inside
     the capture radius less the 5 m allowance) and JSBSim flew 35-39 m from it on every lap until the timeout. The
-    plan's end is now searched into half the capture radius."""
+    plan's end is now searched into half the capture radius. (The loop check, which also catches the laps once a
+    plan loops back, is switched off here, so that the test is the terminal search's.)"""
+    from uavcosim.planner import lattice_replanner
+
+    monkeypatch.setattr(lattice_replanner, "LOOP_LENGTH_FACTOR", 1e9)
     sc = parse_scenario(CASES["target_below_block"]["document"], "target_below_block")
     s = simulate(sc, plant="jsbsim", progress=False).summary
     assert s.outcome == "reached_target" and s.collision_free
