@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 
 from uavcosim import simulate
-from uavcosim.flyability import flyable, turn_radius_m
+from uavcosim.flyability import flyable
+from uavcosim.planner.occupancy import turn_radius_m
 from uavcosim.planner.pose_search import search_path
 from uavcosim.scenario import parse_scenario
 
-R_30 = turn_radius_m(30.0, 30.0)          # 158.96 m
+R_30 = turn_radius_m(30.0, math.radians(30.0))   # 158.96 m
 CASES = json.loads((Path(__file__).parent / "data" / "search_rescue_cases.json").read_text())
 
 

@@ -196,7 +196,7 @@ MUTATIONS: tuple[Mutation, ...] = (
              ("tests/test_predict.py",)),
     Mutation("occupancy-no-cell-margin", "uavcosim/planner/occupancy.py",
              "intruder discs lose the half-diagonal cell margin (radius = safety distance only)",
-             "radius = safety_m + 0.5 * math.sqrt(2.0) * cell_m", "radius = safety_m",
+             "    return safety_m + 0.5 * math.sqrt(2.0) * cell_m", "    return safety_m",
              ("tests/test_planner_occupancy.py",)),
     Mutation("mdp-fast-wrong-side-slip", "uavcosim/planner/mdp.py",
              "the fast solver's action 4 (west) slips twice to the same side instead of one each way",

@@ -23,18 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uavcosim.planner.pose_search import search_path
+from uavcosim.planner.occupancy import turn_radius_m
+from uavcosim.planner.pose_search import inflate_rects, search_path
 from uavcosim.scenario import Scenario
 
-__all__ = ["Flyability", "flyable", "turn_radius_m"]
-
-G_MPS2 = 9.80665
-
-
-def turn_radius_m(speed_mps: float, roll_deg: float) -> float:
-    """The coordinated-turn radius V² / (g tan φ) (m) at ``speed_mps`` (m/s) and bank ``roll_deg`` (deg)."""
-    return speed_mps ** 2 / (G_MPS2 * math.tan(math.radians(roll_deg)))
-
+__all__ = ["Flyability", "flyable"]
 
 @dataclass(frozen=True)
 class Flyability:
@@ -84,11 +77,10 @@ def flyable(sc: Scenario, *, roll_deg: float | None = None, margin_m: float = 0.
         raise ValueError(f"flyable: need 0 < roll_deg < 90, margin_m, outside_m and lead_m >= 0 and headings >= 8; "
                          f"got roll_deg={roll}, margin_m={margin_m}, outside_m={outside_m}, lead_m={lead_m}, "
                          f"headings={headings}")
-    radius = turn_radius_m(sc.uav.speed_mps, roll)
+    radius = turn_radius_m(sc.uav.speed_mps, math.radians(roll))
     out = 2.0 * radius if outside_m is None else float(outside_m)
     w, h = sc.grid.extent_m
-    rects = np.array([[r.min_m[0] - margin_m, r.min_m[1] - margin_m, r.max_m[0] + margin_m, r.max_m[1] + margin_m]
-                      for r in sc.forbidden], dtype=float).reshape(-1, 4)
+    rects = inflate_rects(sc.forbidden, margin_m)
     bounds = (-out, -out, w + out, h + out)
     yaw = sc.uav.heading_rad
     start = np.array(sc.uav.position_m, dtype=float)

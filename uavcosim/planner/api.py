@@ -37,9 +37,10 @@ from uavcosim.planner.occupancy import (
     cell_centre,
     cell_of,
     forbidden_margin_m,
+    intruder_disc_radius_m,
     static_blocked,
 )
-from uavcosim.planner.pose_search import intruder_tracks, search_path
+from uavcosim.planner.pose_search import inflate_rects, intruder_tracks, search_path
 from uavcosim.planner.primitives import build_primitives, min_turn_radius_m
 from uavcosim.planner.solvers import solver_for
 from uavcosim.scenario import PlannerModel, Scenario, TerminalValue
@@ -216,7 +217,7 @@ class Planner:
             "reward_obstacle": sp.reward_obstacle, "reward_step": sp.reward_step,
             "safety_distance_m": sp.safety_distance_m, "horizon_steps": sp.horizon_steps, "step_s": sp.step_s,
             "cell_m": self.cell_m, "grid_size": [self.nx, self.ny], "forbidden_margin_m": self.margin_m,
-            "intruder_radius_m": sp.safety_distance_m + 0.5 * math.sqrt(2.0) * self.cell_m,
+            "intruder_radius_m": intruder_disc_radius_m(sp.safety_distance_m, self.cell_m),
             # heading_in_state has only the fast variant (policy iteration is not offered for it)
             "solver_used": ("kinematic-" + self.solver_used if self.kinematic else
                             "fast-heading" if sp.heading_in_state else self.solver_used),
@@ -380,9 +381,7 @@ class Planner:
         if j + 1 >= len(pts):
             return None
         d = pts[j + 1] - pts[j]
-        mg = self.margin_m
-        rects = np.array([[r.min_m[0] - mg, r.min_m[1] - mg, r.max_m[0] + mg, r.max_m[1] + mg]
-                          for r in sc.forbidden], dtype=float).reshape(-1, 4)
+        rects = inflate_rects(sc.forbidden, self.margin_m)
         tracks = intruder_tracks(intr_pos, intr_vel, omega,
                                  tms[j] + np.arange(0.0, TERMINAL_SEARCH_HORIZON_S + 1e-9, TERMINAL_SEARCH_DT_S))
         cap = TERMINAL_CAPTURE_FRACTION * sc.target.capture_radius_m
@@ -394,7 +393,7 @@ class Planner:
         for headings in TERMINAL_SEARCH_HEADINGS:   # the coarser only where the finer ran out of budget
             got = search_path(pts[j], math.atan2(d[1], d[0]), target_xy, cap, radius, rects, bounds, speed_mps=v,
                               tracks_m=tracks, track_dt_s=TERMINAL_SEARCH_DT_S,
-                              safety_m=sc.planner.safety_distance_m + 0.5 * math.sqrt(2.0) * self.cell_m,
+                              safety_m=intruder_disc_radius_m(sc.planner.safety_distance_m, self.cell_m),
                               headings=headings, bins_per_step=3.0,
                               max_bins=TERMINAL_SEARCH_MAX_BINS, budget=TERMINAL_SEARCH_BUDGET)
             if got.found or not got.exhausted:

@@ -20,8 +20,7 @@ import math
 
 import numpy as np
 
-from uavcosim.planner.intruders import predict_tracks
-from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD
+from uavcosim.planner.pose_search import intruder_tracks
 from uavcosim.planner.primitives import TIE_ORDER, PrimitiveSet
 from uavcosim.scenario import Rect
 from uavcosim.world import rect_clearance
@@ -40,16 +39,10 @@ def risk_score(points_m: np.ndarray, times_s: np.ndarray, intr_pos: np.ndarray, 
     smaller of (the least predicted separation to any intruder hypothesis, lines and arcs, minus ``safety_m``) and
     (the least clearance to ``rects`` minus ``margin_m``), in metres; inf with neither."""
     score = math.inf
-    p = np.asarray(intr_pos, dtype=float).reshape(-1, 2)
-    if len(p):
-        vv = np.asarray(intr_vel, dtype=float).reshape(-1, 2)
-        tracks = [p[None] + times_s[:, None, None] * vv[None]]
-        if intr_turn_rps is not None and np.any(np.asarray(intr_turn_rps) != 0.0):
-            tracks.append(predict_tracks(p, vv, np.asarray(intr_turn_rps, dtype=float), times_s,
-                                         max_turn_rad=ARC_MAX_TURN_RAD))
-        for tr in tracks:
-            sep = np.hypot(tr[..., 0] - points_m[:, None, 0], tr[..., 1] - points_m[:, None, 1])
-            score = min(score, float(np.min(sep)) - safety_m)
+    tracks = intruder_tracks(intr_pos, intr_vel, intr_turn_rps, times_s)
+    if tracks is not None:
+        sep = np.hypot(tracks[..., 0] - points_m[:, None, 0], tracks[..., 1] - points_m[:, None, 1])
+        score = float(np.min(sep)) - safety_m
     if rects:
         score = min(score, float(np.min(rect_clearance(rects, points_m))) - margin_m)
     return score

@@ -31,8 +31,8 @@ from uavcosim.planner.flatness import (
 )
 from uavcosim.planner.grid_replanner import free_cell_centres, recovery_waypoints
 from uavcosim.planner.intruders import predict_tracks
-from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD, TRACKING_ALLOWANCE_M
-from uavcosim.planner.pose_search import intruder_tracks, search_path
+from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD, TRACKING_ALLOWANCE_M, intruder_disc_radius_m, turn_radius_m
+from uavcosim.planner.pose_search import inflate_rects, intruder_tracks, search_path
 from uavcosim.planner.protocol import Plan, ReferenceBuilder, Sensed, WorldView
 from uavcosim.scenario import Fallback, Scenario
 from uavcosim.world import rect_clearance
@@ -89,14 +89,10 @@ def _passing_sides(points, times, t, intr_pos, intr_vel, r_safe) -> np.ndarray:
 def _clear(points, times, t, intr_pos, intr_vel, omega, r_safe, rects, margin_m) -> bool:
     """The path keeps the safety distance from every intruder hypothesis (line, and arc when turning) and the
     margin from every forbidden rectangle."""
-    dt = times - t
-    preds = [intr_pos[None, :, :] + dt[:, None, None] * intr_vel[None, :, :]]
-    if omega is not None and np.any(omega != 0.0):
-        preds.append(predict_tracks(intr_pos, intr_vel, omega, dt, max_turn_rad=ARC_MAX_TURN_RAD))
-    for pr in preds:
-        d = np.hypot(pr[..., 0] - points[:, None, 0], pr[..., 1] - points[:, None, 1])
-        if len(intr_pos) and np.min(d) <= r_safe:
-            return False
+    tracks = intruder_tracks(intr_pos, intr_vel, omega, times - t)
+    if tracks is not None and np.min(np.hypot(tracks[..., 0] - points[:, None, 0],
+                                              tracks[..., 1] - points[:, None, 1])) <= r_safe:
+        return False
     return not rects or bool(np.min(rect_clearance(rects, points)) >= margin_m)
 
 
@@ -174,8 +170,15 @@ def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omeg
     g_pts, g_times, roll = got
     if float(np.sum(np.hypot(*np.diff(g_pts, axis=0).T))) > LOOP_SHORTER_FRACTION * length:
         return None
-    return dataclasses.replace(res, waypoints_m=g_pts, times_s=g_times, reached_target=True, status=PlanStatus.REACHED,
-                               settings={**res.settings, "searched": True, "searched_max_roll_rad": roll})
+    return _as_searched(res, g_pts, g_times, roll)
+
+
+def _as_searched(res, points_m, times_s, roll_rad):
+    """``res`` carrying a searched path instead of its own (reached; ``settings["searched"]``, and the roll bound
+    its reference keeps, None for the scenario's)."""
+    return dataclasses.replace(res, waypoints_m=points_m, times_s=times_s, reached_target=True,
+                               status=PlanStatus.REACHED,
+                               settings={**res.settings, "searched": True, "searched_max_roll_rad": roll_rad})
 
 
 CONNECTOR_RADIUS_FACTORS = (1.2, 1.05)
@@ -320,11 +323,7 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
         if res.reached_target:
             break
     if rescued is not None:
-        pts, times, roll = rescued
-        res = dataclasses.replace(res, waypoints_m=pts, times_s=times, reached_target=True,
-                                  status=PlanStatus.REACHED,
-                                  settings={**res.settings, "searched": True, "searched_max_roll_rad": roll})
-        return res, None, None
+        return _as_searched(res, *rescued), None, None
     ok = len(res.waypoints_m) >= 2 and res.landing_times_s is not None
     return res, None, (_flown(res, np.zeros(0), np.zeros((0, 2))) if ok else None)
 
@@ -393,8 +392,7 @@ def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, tar
     Returns (points (n, 2) m, times (n,) s, the reference's roll bound (rad) or None for the scenario's) or None."""
     sc = planner.scenario
     margin = planner.margin_m
-    rects = np.array([[r.min_m[0] - margin, r.min_m[1] - margin, r.max_m[0] + margin, r.max_m[1] + margin]
-                      for r in sc.forbidden], dtype=float).reshape(-1, 4)
+    rects = inflate_rects(sc.forbidden, margin)
     ip = np.asarray(intr_pos, dtype=float).reshape(-1, 2)
     w, h = planner.nx * planner.cell_m, planner.ny * planner.cell_m
     capture = max(sc.target.capture_radius_m - TRACKING_ALLOWANCE_M, 0.5 * sc.target.capture_radius_m)
@@ -412,8 +410,8 @@ def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, tar
     if c.max_roll_deg > c.reference_max_roll_deg:
         emergency = math.radians(c.reference_max_roll_deg
                                  + SEARCH_EMERGENCY_ROLL_FRACTION * (c.max_roll_deg - c.reference_max_roll_deg))
-        tries.append((sc.uav.speed_mps ** 2 / (G_MPS2 * math.tan(emergency)), emergency))
-    safety_m = SEARCH_SAFETY_FACTOR * r_safe + 0.5 * math.sqrt(2.0) * planner.cell_m
+        tries.append((turn_radius_m(sc.uav.speed_mps, emergency), emergency))
+    safety_m = intruder_disc_radius_m(SEARCH_SAFETY_FACTOR * r_safe, planner.cell_m)
     got, roll = None, None
     for radius, bound in tries:
         for headings in SEARCH_HEADINGS:   # a coarser search only where the finer one ran out of budget
@@ -510,7 +508,7 @@ class LatticeReplanner:
                     curvature_feedforward=not failed or least_risk, times_s=None,
                     timed_points_m=self._flown.points_m if timed else None,
                     timed_times_s=self._flown.times_s if timed else None, searched=searched,
-                    max_roll_rad=self._searched[2] if searched else None, result=result)
+                    max_roll_rad=result.settings.get("searched_max_roll_rad"), result=result)
 
     def review(self, plan: Plan, reference, start, world: WorldView, build: ReferenceBuilder):
         """Nothing to review: the plan is flyable by construction."""

@@ -33,6 +33,7 @@ from uavcosim.scenario import Rect, Scenario
 __all__ = [
     "TRACKING_ALLOWANCE_M",
     "forbidden_margin_m",
+    "intruder_disc_radius_m",
     "turn_radius_m",
     "static_blocked",
     "cell_of",
@@ -53,6 +54,12 @@ drift of a 3 deg yaw tracking error (paper Sec. 5.2.2) over one 1 s planner step
 def turn_radius_m(speed_mps: float, max_roll_rad: float) -> float:
     """Coordinated-turn radius R = V^2 / (g tan(phi)) (m) at the reference roll limit."""
     return speed_mps**2 / (G_MPS2 * math.tan(max_roll_rad))
+
+
+def intruder_disc_radius_m(safety_m: float, cell_m: float) -> float:
+    """The radius (m) of an intruder's occupied disc: the safety distance plus half a cell diagonal, since a cell
+    is tested at its centre."""
+    return safety_m + 0.5 * math.sqrt(2.0) * cell_m
 
 
 def forbidden_margin_m(sc: Scenario) -> float:
@@ -149,7 +156,7 @@ def build_occupancy(static: np.ndarray, n_layers: int, step_s: float, cell_m: fl
         tracks = p[None, :, :] + times[:, None, None] * v[None, :, :]        # (T+1, K, 2)
     blocked = np.empty((n_layers, nx, ny), dtype=bool)
     blocked[:] = static[None, :, :]
-    radius = safety_m + 0.5 * math.sqrt(2.0) * cell_m
+    radius = intruder_disc_radius_m(safety_m, cell_m)
     if p.shape[0]:
         _stamp_discs(blocked, np.ascontiguousarray(tracks), radius, cell_m)
     txy = np.asarray(target_xy, dtype=float).reshape(2) + times[:, None] * np.asarray(target_vel,

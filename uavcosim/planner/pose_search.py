@@ -30,10 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from uavcosim.planner.intruders import predict_tracks
+from uavcosim.planner.intruders import hypotheses
 from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD
 
-__all__ = ["SearchResult", "search_path", "intruder_tracks"]
+__all__ = ["SearchResult", "search_path", "intruder_tracks", "inflate_rects"]
 
 
 @dataclass(frozen=True)
@@ -63,6 +63,7 @@ def intruder_tracks(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rps: np.ndarray
     """The predicted intruder positions a search checks: (T, M, 2) m at ``times_s`` (s from now), a column per
     intruder along its constant-velocity line (Eq. 7) and one more per turning intruder along its arc (rolled out
     after :data:`~uavcosim.planner.occupancy.ARC_MAX_TURN_RAD`, as the MDP's occupancy); None without intruders.
+    (:func:`~uavcosim.planner.intruders.hypotheses`, every non-zero turn rate an arc.)
 
     Args:
         pos_m: (K, 2) positions now (m); ``vel_mps`` (K, 2) velocities (m/s).
@@ -72,14 +73,16 @@ def intruder_tracks(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rps: np.ndarray
     p = np.asarray(pos_m, dtype=float).reshape(-1, 2)
     if not len(p):
         return None
-    v = np.asarray(vel_mps, dtype=float).reshape(-1, 2)
-    tau = np.asarray(times_s, dtype=float).reshape(-1)
-    tracks = p[None, :, :] + tau[:, None, None] * v[None, :, :]
-    if turn_rps is not None and np.any(np.asarray(turn_rps) != 0.0):
-        w = np.asarray(turn_rps, dtype=float).reshape(-1)
-        k = np.flatnonzero(w != 0.0)
-        tracks = np.concatenate([tracks, predict_tracks(p[k], v[k], w[k], tau, max_turn_rad=ARC_MAX_TURN_RAD)], axis=1)
-    return tracks
+    w = np.zeros(len(p)) if turn_rps is None else np.asarray(turn_rps, dtype=float).reshape(-1)
+    return hypotheses(p, vel_mps, w, np.asarray(times_s, dtype=float).reshape(-1), min_turn_rps=0.0,
+                      max_turn_rad=ARC_MAX_TURN_RAD).tracks_m
+
+
+def inflate_rects(rects, margin_m: float) -> np.ndarray:
+    """Forbidden rectangles as the (R, 4) ``[x_min, y_min, x_max, y_max]`` array :func:`search_path` takes, grown by
+    ``margin_m`` (m) on every side."""
+    return np.array([[r.min_m[0] - margin_m, r.min_m[1] - margin_m, r.max_m[0] + margin_m, r.max_m[1] + margin_m]
+                     for r in rects], dtype=float).reshape(-1, 4)
 
 
 @njit(cache=True)
@@ -257,9 +260,9 @@ def search_path(start_xy: np.ndarray, yaw_rad: float, target_xy: np.ndarray, cap
         check_m: Largest spacing (m) of the points checked (and returned) along an arc.
         bins_per_step: Position bins per step length (a bin of 4.4 m for R = 200 m, 72 headings and 4). Poses
             that share a bin and heading are pruned to the shortest, which then stands for the others: coarser
-            bins lose the extreme (hardest-turning) poses (at 1.5 a wall 124 m ahead, which a hard turn clears
-            from 135 m on, was found unavoidable up to 135 m; at 4 up to 124 m), finer ones cost time and memory
-            (a float32 per bin).
+            bins lose the extreme (hardest-turning) poses (a wall that a hard turn clears from 124.4 m ahead was
+            found unavoidable up to 135 m at 1.5, with the headings then binned by rounding, and up to 124 m at
+            4), finer ones cost time and memory (a float32 per bin).
         max_bins: Most (position, heading) bins (4 bytes each); a region that needs more at ``bins_per_step`` is
             binned more coarsely to fit (``SearchResult.bins_per_step``), and not searched (``exhausted``) when even
             1.5 bins per step do not fit.
