@@ -190,3 +190,107 @@ def test_plans_that_loop_round_narrow_gaps_give_way_to_the_search():
     s = simulate(sc, plant="simplified", progress=False).summary
     assert s.outcome == "reached_target" and s.collision_free
     assert s.search_s > 0.0
+
+
+@pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
+def test_a_start_only_an_escape_clears_is_flown_within_the_roll_limit(plant):
+    """A block 140 m ahead spanning +-90 m of the track, 97 m below the grid's edge (random seed 7 #5): no path at
+    27.5° with the reference's 25.7 m roll-in, inside the grid or out of it. The escape (29°, a 1 s roll shaping:
+    10.3 m of roll-in, up to a turn radius outside the grid) clears it; the flown roll stays within the 30° limit."""
+    sc = parse_scenario(CASES["escape"]["document"], "escape")
+    lead_m = lambda settle_s: 30.0 * 2.0 * settle_s / 5.83   # noqa: E731 - the roll filter's mean delay, flown at V
+    assert not flyable(sc, roll_deg=27.5, margin_m=5.0, lead_m=lead_m(2.5)).reachable
+    assert flyable(sc, roll_deg=29.0, margin_m=5.0, lead_m=lead_m(1.0)).reachable
+    r = simulate(sc, plant=plant, progress=False)
+    s = r.summary
+    assert s.outcome == "reached_target" and s.collision_free and s.min_forbidden_clearance_m > 0.0
+    assert s.search_s > 0.0
+    ch = r.channels
+    assert 28.5 < np.max(np.abs(ch["roll_ref_deg"])) <= 29.0 + 1e-6
+    assert s.max_abs_roll_deg <= sc.controller.max_roll_deg
+    assert np.max(ch["y_m"]) > sc.grid.extent_m[1]      # the way out is over the grid's edge
+
+
+def test_without_the_escape_that_start_clips_the_block(monkeypatch):
+    """The same start with the escape switched off (its limit no higher than the emergency one): the block is hit."""
+    from uavcosim.planner import lattice_replanner
+
+    monkeypatch.setattr(lattice_replanner, "SEARCH_ESCAPE_ROLL_MARGIN_DEG", 2.5)
+    s = simulate(parse_scenario(CASES["escape"]["document"], "escape"), plant="simplified", progress=False).summary
+    assert not s.collision_free
+
+
+def test_an_escape_brings_back_a_start_that_the_grids_edge_boxes_in(monkeypatch):
+    """Random seed 16 #10 (a seed the work was not tuned on): a start heading for the grid's edge 100 m ahead; at
+    the reference limits it left the grid and clipped a block by 13.3 m on the way back. Boxed in by the edge off
+    the grid, the escape (up to a turn radius outside it, beyond the emergency limit) brings it back clear; without
+    the escape the block is clipped again."""
+    from uavcosim.planner import lattice_replanner
+
+    sc = parse_scenario(CASES["escape_start_clip"]["document"], "escape_start_clip")
+    r = simulate(sc, plant="simplified", progress=False)
+    s = r.summary
+    assert s.outcome == "reached_target" and s.collision_free
+    assert np.max(np.abs(r.channels["roll_ref_deg"])) > 27.5 + 0.1
+    assert s.max_abs_roll_deg <= sc.controller.max_roll_deg
+    monkeypatch.setattr(lattice_replanner, "SEARCH_ESCAPE_ROLL_MARGIN_DEG", 2.5)
+    assert not simulate(sc, plant="simplified", progress=False).summary.collision_free
+
+
+def test_a_plans_roll_shaping_reaches_the_reference_builders():
+    """``Plan.roll_settling_s`` goes to the reference: a 1 s shaping rolls into a turn faster than the default 2.5 s
+    (flatness), and the paper's builder takes it as its settling floor (``min_settling_s``)."""
+    from uavcosim.planner.flatness import ReferenceStart
+    from uavcosim.planner.paper_reference import build_paper_reference
+    from uavcosim.sim import default_reference_builder
+
+    sc = parse_scenario(_wall_world(300.0), "wall")
+    build = default_reference_builder(sc, replan=True)
+    # a quarter circle of 200 m radius to the left, straight in from 20 m behind the start
+    a = np.linspace(0.0, math.pi / 2.0, 40)
+    wp = np.vstack([[[-20.0, 0.0]], np.column_stack([200.0 * np.sin(a), 200.0 * (1.0 - np.cos(a))])])
+    start = ReferenceStart(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    slow = build(wp, 0.0, start, curvature_feedforward=True)
+    fast = build(wp, 0.0, start, curvature_feedforward=True, roll_settling_s=1.0)
+    t = np.array([0.5, 1.0])
+    assert np.all(np.abs([fast.sample(x).roll_rad for x in t]) > np.abs([slow.sample(x).roll_rad for x in t]) + 0.02)
+    p_default = build_paper_reference(wp, 0.0, start, 30.0, math.radians(25.0))
+    p_asked = build_paper_reference(wp, 0.0, start, 30.0, math.radians(25.0), roll_settling_time_s=1.0)
+    p_floor = build_paper_reference(wp, 0.0, start, 30.0, math.radians(25.0), min_settling_s=1.0)
+    rolls = [[ref.sample(x).roll_rad for x in np.arange(0.0, 10.0, 0.5)] for ref in (p_default, p_asked, p_floor)]
+    assert rolls[1] == rolls[2] and rolls[1] != rolls[0]
+
+
+def test_a_sharp_capture_is_not_flown_at_the_escapes_limit():
+    """Random seed 14 #31 (unseen): 190 m from the target the searches at 25° and 27.5° find no way into its
+    capture disc, but the vehicle is not boxed in. Without that condition the escape flew the capture at 29°,
+    30 m off its path, missed the target, left the grid and took 141 s; with it the plan from the cell captures the
+    target at 32.7 s, and the roll reference stays within the emergency limit."""
+    from uavcosim.planner import lattice_replanner
+
+    sc = parse_scenario(CASES["sharp_capture"]["document"], "sharp_capture")
+    planner_pose = (721.0, 348.0, math.radians(8.0))
+    rects = lattice_replanner.inflate_rects(sc.forbidden, 5.0)
+    w, h = sc.grid.extent_m
+    r_em = turn_radius_m(30.0, math.radians(27.5))
+    assert not lattice_replanner._boxed_in(planner_pose[:2], planner_pose[2], 25.7, r_em, rects, (0.0, 0.0, w, h))
+    r = simulate(sc, plant="simplified", progress=False)
+    s = r.summary
+    assert s.outcome == "reached_target" and s.collision_free and s.time_to_target_s < 40.0
+    assert np.max(np.abs(r.channels["roll_ref_deg"])) <= 27.5 + 1e-6
+
+
+def test_boxed_in_needs_every_way_out_blocked():
+    """The escape's condition on a wall 140 m ahead and +-90 m wide: boxed in at 27.5° with the 26 m roll-in; not
+    with the wall 300 m ahead, nor with the wall narrow enough to turn past on one side, nor with no wall."""
+    from uavcosim.planner.lattice_replanner import _boxed_in
+
+    r_em = turn_radius_m(30.0, math.radians(27.5))
+    bounds = (-1e4, -1e4, 1e4, 1e4)
+    wall = lambda d, lo, hi: np.array([[d, lo, d + 60.0, hi]])   # noqa: E731
+    assert _boxed_in((0.0, 0.0), 0.0, 25.7, r_em, wall(140.0, -90.0, 90.0), bounds)
+    assert not _boxed_in((0.0, 0.0), 0.0, 25.7, r_em, wall(300.0, -90.0, 90.0), bounds)
+    assert not _boxed_in((0.0, 0.0), 0.0, 25.7, r_em, wall(140.0, -90.0, 10.0), bounds)
+    assert not _boxed_in((0.0, 0.0), 0.0, 25.7, r_em, np.zeros((0, 4)), bounds)
+    # the grid's edge counts: the same narrow wall with the edge 60 m to the left
+    assert _boxed_in((0.0, 0.0), 0.0, 25.7, r_em, wall(140.0, -90.0, 10.0), (-1e4, -1e4, 1e4, 60.0))

@@ -224,17 +224,26 @@ def test_case3_first_replans_agree_and_the_roll_reference_does_not_dither():
     assert_invariants(r)
 
 
-def test_a_vehicle_carried_off_the_grid_heads_back_for_the_target():
+@pytest.mark.parametrize("escape", [True, False])
+def test_a_vehicle_carried_off_the_grid_heads_back_for_the_target(escape, monkeypatch):
     """Starting 45 m from the grid's edge heading straight out, the turn radius (~200 m) carries the vehicle off
-    the grid; off the grid there is no plan, so it heads for the target, re-enters, and arrives."""
+    the grid. Boxed in by the edge, the kinematic planner's escape plans the excursion and the way back (a searched
+    path up to a turn radius outside the grid); without the escape there is no plan off the grid (``off-grid``), so
+    the loop heads back for the nearest free cell. Either way it re-enters and arrives."""
+    from uavcosim.planner import lattice_replanner
     from uavcosim.scenario import parse_scenario
 
+    if not escape:
+        monkeypatch.setattr(lattice_replanner, "SEARCH_ESCAPE_ROLL_MARGIN_DEG", 2.5)
     sc = parse_scenario({"duration_s": 200.0, "grid": {"size": [50, 20]},
                          "uav": {"position_m": [300.0, 45.0], "heading_deg": -90.0},
                          "target": {"position_m": [1200.0, 300.0]}, "noise": {"enabled": False}})
     r = simulate(sc, plant="simplified", progress=False)
     assert r["y_m"].min() < 0.0                       # it really left the grid
-    assert any(p.status is PlanStatus.OFF_GRID for p in r.plans)
+    if escape:
+        assert r.summary.search_s > 0.0
+    else:
+        assert any(p.status is PlanStatus.OFF_GRID for p in r.plans)
     assert r.summary.outcome == "reached_target", r.summary.reason
     assert r.success
     assert_invariants(r)

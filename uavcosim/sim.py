@@ -97,17 +97,19 @@ def default_reference_builder(sc: Scenario, replan: bool = True) -> Callable[...
             (``replan=False``) is built along the whole path.
 
     Returns:
-        ``build(waypoints_m, t_s, start, *, curvature_feedforward=False, max_roll_rad=None) -> Reference``
-        (``max_roll_rad``: the reference's roll bound for this path; None: the scenario's reference limit).
+        ``build(waypoints_m, t_s, start, *, curvature_feedforward=False, max_roll_rad=None, roll_settling_s=None)
+        -> Reference`` (``max_roll_rad``: the reference's roll bound for this path, None: the scenario's reference
+        limit; ``roll_settling_s``: its roll shaping's settling time, None: the builder's default).
     """
     speed, roll_max = sc.uav.speed_mps, math.radians(sc.controller.reference_max_roll_deg)
     horizon_s = max(REFERENCE_HORIZON_S, 10.0 * sc.planner.replan_period_s) if replan else None
     builder = reference_builder(sc.controller.reference.value)
 
     def build(waypoints_m: np.ndarray, t_s: float, start: ReferenceStart, *, curvature_feedforward: bool = False,
-              max_roll_rad: float | None = None):
+              max_roll_rad: float | None = None, roll_settling_s: float | None = None):
+        extra = {} if roll_settling_s is None else {"roll_settling_time_s": roll_settling_s}
         return builder(waypoints_m, t_s, start, speed, roll_max if max_roll_rad is None else max_roll_rad,
-                       horizon_s=horizon_s, curvature_feedforward=curvature_feedforward)
+                       horizon_s=horizon_s, curvature_feedforward=curvature_feedforward, **extra)
 
     return build
 
@@ -686,10 +688,10 @@ class ClosedLoop:
         xy = sensed.xy_m
         start = ReferenceStart(float(xy[0]), float(xy[1]), sensed.yaw_rad, sensed.yaw_rate_rps, sensed.roll_rad,
                                sensed.roll_rate_rps)
-        reference = (self.build(plan.waypoints_m, sensed.t_s, start, curvature_feedforward=plan.curvature_feedforward)
-                     if plan.max_roll_rad is None else
-                     self.build(plan.waypoints_m, sensed.t_s, start, curvature_feedforward=plan.curvature_feedforward,
-                                max_roll_rad=plan.max_roll_rad))
+        bounds = {k: v for k, v in (("max_roll_rad", plan.max_roll_rad), ("roll_settling_s", plan.roll_settling_s))
+                  if v is not None}   # a builder of the plain protocol needs neither
+        reference = self.build(plan.waypoints_m, sensed.t_s, start, curvature_feedforward=plan.curvature_feedforward,
+                               **bounds)
         if self.replan:
             plan, reference = self.planner.review(plan, reference, start, world, self.build)
         self.log.plans.append(plan.record())

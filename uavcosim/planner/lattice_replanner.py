@@ -25,6 +25,7 @@ from uavcosim.planner.connector import lattice_connectors
 from uavcosim.planner.fallback import least_risk_path, risk_score
 from uavcosim.planner.flatness import (
     DEFAULT_ROLL_SETTLING_S,
+    EQ31_CONSTANT,
     FOLLOW_MIN_CHORD_M,
     omega_from_settling_time,
     thin_polyline,
@@ -167,18 +168,19 @@ def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omeg
         got = _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe)
     if got is None:
         return None
-    g_pts, g_times, roll = got
+    g_pts = got[0]
     if float(np.sum(np.hypot(*np.diff(g_pts, axis=0).T))) > LOOP_SHORTER_FRACTION * length:
         return None
-    return _as_searched(res, g_pts, g_times, roll)
+    return _as_searched(res, *got)
 
 
-def _as_searched(res, points_m, times_s, roll_rad):
+def _as_searched(res, points_m, times_s, roll_rad, settling_s):
     """``res`` carrying a searched path instead of its own (reached; ``settings["searched"]``, and the roll bound
-    its reference keeps, None for the scenario's)."""
+    and roll-shaping settling time its reference keeps, None for the scenario's and the default)."""
     return dataclasses.replace(res, waypoints_m=points_m, times_s=times_s, reached_target=True,
                                status=PlanStatus.REACHED,
-                               settings={**res.settings, "searched": True, "searched_max_roll_rad": roll_rad})
+                               settings={**res.settings, "searched": True, "searched_max_roll_rad": roll_rad,
+                                         "searched_roll_settling_s": settling_s})
 
 
 CONNECTOR_RADIUS_FACTORS = (1.2, 1.05)
@@ -255,9 +257,9 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
     :data:`CONNECTOR_REVERSAL_PENALTY_S` per turn reversal over its first :data:`CONNECTOR_SCORE_S` and
     :data:`CONNECTOR_TIGHT_PENALTY_S` for the tighter radius. When none gives a path, the last resort is a
     bank-limited path search from the measured pose (:func:`_search_rescue`; the previous replan's searched path,
-    ``searched`` = (points, times, roll bound), is kept while the vehicle is on it and it stays clear). Only when
-    that finds nothing does the planner start from the measured state: its cell, with the nearer of the two lattice
-    headings around the measured one (the farther one when only that one finds a path).
+    ``searched`` = (points, times, roll bound, settling time), is kept while the vehicle is on it and it stays
+    clear). Only when that finds nothing does the planner start from the measured state: its cell, with the nearer
+    of the two lattice headings around the measured one (the farther one when only that one finds a path).
     """
     if flown is not None and len(flown.landing_times_s) >= 1:
         lt = flown.landing_times_s
@@ -340,6 +342,20 @@ SEARCH_EMERGENCY_ROLL_FRACTION = 0.5
 roll limit this fraction of the way from ``controller.reference_max_roll_deg`` to ``controller.max_roll_deg``
 (27.5° for 25° and 30°), and the reference of that path is bounded by it (``Plan.max_roll_rad``): the tracking
 margin is halved rather than the block hit."""
+SEARCH_ESCAPE_ROLL_MARGIN_DEG = 1.0
+"""When the emergency limit finds no path either and the vehicle is boxed in (:func:`_boxed_in`), the search tries
+an *escape*: roll up to this far below ``controller.max_roll_deg`` (29° for 30°), a faster roll-in
+(:data:`SEARCH_ESCAPE_SETTLING_S`) and up to one turn radius outside the planner's grid (checked against every
+forbidden region of the scenario, inside the grid or not). The margin keeps the flown roll within the limit (with
+a 30° bound the plants overshot it by 0.03° and 0.2°)."""
+SEARCH_ESCAPE_TRACKING_DEG = 1.0
+"""The escape's path turns no tighter than the radius of this far below its roll bound (28° for 29°): the
+reference keeps that much roll to correct the tracking error with (searched at the bound itself, a path that
+looped back to a target 190 m away was flown 30 m off, missed the target and lost)."""
+SEARCH_ESCAPE_SETTLING_S = 1.0
+"""Settling time (s) of the escape path's roll shaping (Eq. 31: omega_n = 5.83 rad/s, a roll-in lead of 10.3 m at
+30 m/s instead of 25.7 m), or 1.5 times the roll loop's own settling time (5.83 / ``roll_natural_freq_rps``) when
+that is slower, so that the loop can still track it."""
 SEARCH_SAFETY_FACTOR = 2.0
 """The last-resort search keeps this many safety distances, plus the MDP's half cell diagonal, from every predicted
 intruder position: it is a deterministic shortest path, which hugs whatever disc it is given (at the MDP's own disc
@@ -366,7 +382,7 @@ def _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel
     straight roll-in lead each time and could find the turn it is in the middle of infeasible.)"""
     if searched is None:
         return None
-    pts, _, roll = searched
+    pts, _, roll, settle = searched
     if len(pts) < 3:
         return None
     d = np.hypot(pts[:, 0] - meas_xy[0], pts[:, 1] - meas_xy[1])
@@ -379,7 +395,38 @@ def _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel
     if len(rest) < 2 or not _clear(rest, times, t, intr_pos, intr_vel, omega, r_safe, planner.scenario.forbidden,
                                    planner.margin_m):
         return None
-    return rest, times, roll
+    return rest, times, roll, settle
+
+
+BOXED_IN_TURN_RAD = math.pi / 2.0
+"""The escape's condition (:func:`_boxed_in`): the turn (rad) that meets a block or the grid's edge either way."""
+
+
+def _boxed_in(xy, yaw_rad, lead_m, radius_m, rects, bounds, step_m=4.0) -> bool:
+    """Whether the vehicle is boxed in: after a straight ``lead_m`` (m), a turn of :data:`BOXED_IN_TURN_RAD` at
+    ``radius_m`` to the left, one to the right, and straight flight as long, all meet a rectangle of ``rects``
+    ((R, 4) m, already inflated by the margin) or leave ``bounds`` (x_min, y_min, x_max, y_max m).
+
+    The escape (:data:`SEARCH_ESCAPE_ROLL_MARGIN_DEG`) is for that case only: where the vehicle can still turn away,
+    a failed search is a failure to reach the target (a sharp capture, an intruder), which the plan from the cell
+    or the least-risk fallback handles without flying at the limit (flown at the escape's limit, a path that looped
+    back to a target 190 m away was tracked 30 m off, missed the target and left the grid for 90 s)."""
+    s = np.arange(0.0, lead_m + radius_m * BOXED_IN_TURN_RAD + step_m, step_m)
+    u = np.array([math.cos(yaw_rad), math.sin(yaw_rad)])
+    n = np.array([-u[1], u[0]])
+    a = np.clip(s - lead_m, 0.0, None) / radius_m
+    along = np.minimum(s, lead_m) + radius_m * np.sin(a)
+    side = radius_m * (1.0 - np.cos(a))
+    x0, y0 = float(xy[0]), float(xy[1])
+    for sign in (1.0, -1.0, 0.0):
+        px = x0 + (along if sign else s) * u[0] + sign * side * n[0]
+        py = y0 + (along if sign else s) * u[1] + sign * side * n[1]
+        out = (px < bounds[0]) | (py < bounds[1]) | (px > bounds[2]) | (py > bounds[3])
+        for r in rects:
+            out |= (px >= r[0]) & (px <= r[2]) & (py >= r[1]) & (py <= r[3])
+        if not out.any():
+            return False
+    return True
 
 
 def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe):
@@ -388,47 +435,64 @@ def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, tar
     by ``planner.margin_m``, inside the grid, and :data:`SEARCH_SAFETY_FACTOR` times ``r_safe`` plus half a cell
     diagonal from every predicted intruder position (the line and, when the intruder turns, the arc) at the time it
     passes there (:func:`~uavcosim.planner.pose_search.search_path`, on :data:`SEARCH_RADIUS_FACTORS`), after the
-    connectors' straight roll-in lead, then on an emergency roll limit (:data:`SEARCH_EMERGENCY_ROLL_FRACTION`).
-    Returns (points (n, 2) m, times (n,) s, the reference's roll bound (rad) or None for the scenario's) or None."""
+    connectors' straight roll-in lead, then on an emergency roll limit (:data:`SEARCH_EMERGENCY_ROLL_FRACTION`),
+    then as an escape (:data:`SEARCH_ESCAPE_ROLL_MARGIN_DEG`: nearly the aircraft's limit, a faster roll-in, and up
+    to a turn radius outside the grid).
+
+    Returns:
+        (points (n, 2) m, times (n,) s, the reference's roll bound (rad) or None for the scenario's, the roll
+        shaping's settling time (s) or None for the reference's default), or None.
+    """
     sc = planner.scenario
     margin = planner.margin_m
     rects = inflate_rects(sc.forbidden, margin)
     ip = np.asarray(intr_pos, dtype=float).reshape(-1, 2)
     w, h = planner.nx * planner.cell_m, planner.ny * planner.cell_m
     capture = max(sc.target.capture_radius_m - TRACKING_ALLOWANCE_M, 0.5 * sc.target.capture_radius_m)
-    lead_m = sc.uav.speed_mps * 2.0 / omega_from_settling_time(DEFAULT_ROLL_SETTLING_S)
     u = np.array([math.cos(meas_yaw), math.sin(meas_yaw)])
-    lead = np.asarray(meas_xy, dtype=float) + np.linspace(0.0, lead_m, 8)[:, None] * u
-    if not _clear(lead, t + np.linspace(0.0, lead_m, 8) / sc.uav.speed_mps, t, ip, intr_vel, omega, r_safe,
-                  sc.forbidden, margin):
-        return None
-    # the search's clock starts at the lead's end
-    tracks = intruder_tracks(ip, intr_vel, omega, lead_m / sc.uav.speed_mps
-                             + np.arange(0.0, SEARCH_HORIZON_S + 1e-9, SEARCH_TRACK_DT_S))
     c = sc.controller
-    tries = [(f * planner.r_min_m, None) for f in SEARCH_RADIUS_FACTORS]
+    # (radius, roll bound, settling time, how far outside the grid) in turn
+    tries = [(f * planner.r_min_m, None, None, 0.0) for f in SEARCH_RADIUS_FACTORS]
     if c.max_roll_deg > c.reference_max_roll_deg:
         emergency = math.radians(c.reference_max_roll_deg
                                  + SEARCH_EMERGENCY_ROLL_FRACTION * (c.max_roll_deg - c.reference_max_roll_deg))
-        tries.append((turn_radius_m(sc.uav.speed_mps, emergency), emergency))
+        tries.append((turn_radius_m(sc.uav.speed_mps, emergency), emergency, None, 0.0))
+        escape = math.radians(c.max_roll_deg - SEARCH_ESCAPE_ROLL_MARGIN_DEG)
+        if escape > emergency and _boxed_in(meas_xy, meas_yaw, sc.uav.speed_mps * 2.0
+                                            / omega_from_settling_time(DEFAULT_ROLL_SETTLING_S),
+                                            turn_radius_m(sc.uav.speed_mps, emergency), rects, (0.0, 0.0, w, h)):
+            settle = max(SEARCH_ESCAPE_SETTLING_S, 1.5 * EQ31_CONSTANT / c.roll_natural_freq_rps)
+            radius = turn_radius_m(sc.uav.speed_mps, escape - math.radians(SEARCH_ESCAPE_TRACKING_DEG))
+            tries.append((radius, escape, settle, radius))
     safety_m = intruder_disc_radius_m(SEARCH_SAFETY_FACTOR * r_safe, planner.cell_m)
-    got, roll = None, None
-    for radius, bound in tries:
+    leads: dict = {}
+    for radius, bound, settle, outside in tries:
+        if settle not in leads:
+            lead_m = sc.uav.speed_mps * 2.0 / omega_from_settling_time(DEFAULT_ROLL_SETTLING_S if settle is None
+                                                                       else settle)
+            lead = np.asarray(meas_xy, dtype=float) + np.linspace(0.0, lead_m, 8)[:, None] * u
+            clear = _clear(lead, t + np.linspace(0.0, lead_m, 8) / sc.uav.speed_mps, t, ip, intr_vel, omega, r_safe,
+                           sc.forbidden, margin)
+            # the search's clock starts at the lead's end
+            leads[settle] = (lead, intruder_tracks(ip, intr_vel, omega, lead_m / sc.uav.speed_mps
+                                                   + np.arange(0.0, SEARCH_HORIZON_S + 1e-9, SEARCH_TRACK_DT_S))
+                             ) if clear else None
+        if leads[settle] is None:
+            continue
+        lead, tracks = leads[settle]
         for headings in SEARCH_HEADINGS:   # a coarser search only where the finer one ran out of budget
-            found = search_path(lead[-1], meas_yaw, target_xy, capture, radius, rects, (0.0, 0.0, w, h),
+            found = search_path(lead[-1], meas_yaw, target_xy, capture, radius, rects,
+                                (-outside, -outside, w + outside, h + outside),
                                 speed_mps=sc.uav.speed_mps, tracks_m=tracks, track_dt_s=SEARCH_TRACK_DT_S,
                                 safety_m=safety_m, headings=headings, bins_per_step=SEARCH_BINS_PER_STEP,
                                 max_bins=SEARCH_MAX_BINS, budget=SEARCH_BUDGET)
             if found.found or not found.exhausted:
                 break
         if found.found and len(found.points_m) >= 2:
-            got, roll = found, bound
-            break
-    if got is None:
-        return None
-    pts = np.vstack([lead[:-1], got.points_m])
-    d = np.hypot(*np.diff(pts, axis=0).T)
-    return pts, t + np.concatenate([[0.0], np.cumsum(d)]) / sc.uav.speed_mps, roll
+            pts = np.vstack([lead[:-1], found.points_m])
+            d = np.hypot(*np.diff(pts, axis=0).T)
+            return pts, t + np.concatenate([[0.0], np.cumsum(d)]) / sc.uav.speed_mps, bound, settle
+    return None
 
 
 FALLBACK_WINDOW_S = 30.0
@@ -473,7 +537,8 @@ class LatticeReplanner:
         self.core = core if core is not None else Planner(sc)
         self._free_centres = free_cell_centres(self.core, sc)
         self._flown: _Flown | None = None   # the plan being flown (its primitive in flight is kept)
-        self._searched: tuple | None = None   # the last-resort path being flown: (points, times, roll bound)
+        # the last-resort path being flown: (points, times, roll bound, settling time)
+        self._searched: tuple | None = None
 
     def plan(self, sensed: Sensed, world: WorldView) -> Plan:
         """Continue the plan in flight, or connect onto the lattice; the least-risk path when nothing is free."""
@@ -485,8 +550,8 @@ class LatticeReplanner:
                                                     world.intruder_pos_m, world.intruder_vel_mps, world.target_xy_m,
                                                     world.target_vel_mps, r_safe, omega, self._searched)
         searched = bool(result.settings.get("searched"))
-        self._searched = ((result.waypoints_m, result.times_s, result.settings["searched_max_roll_rad"])
-                          if searched else None)
+        self._searched = ((result.waypoints_m, result.times_s, result.settings["searched_max_roll_rad"],
+                           result.settings["searched_roll_settling_s"]) if searched else None)
         failed = not (result.reached_target or result.status is PlanStatus.HORIZON)
         off_grid = result.status is PlanStatus.OFF_GRID
         least_risk = False
@@ -508,7 +573,8 @@ class LatticeReplanner:
                     curvature_feedforward=not failed or least_risk, times_s=None,
                     timed_points_m=self._flown.points_m if timed else None,
                     timed_times_s=self._flown.times_s if timed else None, searched=searched,
-                    max_roll_rad=result.settings.get("searched_max_roll_rad"), result=result)
+                    max_roll_rad=result.settings.get("searched_max_roll_rad"),
+                    roll_settling_s=result.settings.get("searched_roll_settling_s"), result=result)
 
     def review(self, plan: Plan, reference, start, world: WorldView, build: ReferenceBuilder):
         """Nothing to review: the plan is flyable by construction."""

@@ -328,7 +328,7 @@ class _Layout:
 def build_paper_reference(waypoints_m: np.ndarray, t0_s: float, start: ReferenceStart, speed_mps: float,
                           max_roll_rad: float, *, horizon_s: float | None = None, curvature_feedforward: bool = False,
                           dt_s: float = DEFAULT_DT_S, min_settling_s: float = MIN_SETTLING_S,
-                          join_s: float = JOIN_S) -> PaperReference:
+                          join_s: float = JOIN_S, roll_settling_time_s: float | None = None) -> PaperReference:
     """The paper's reference (Sec. 3.4, Eq. 25-39) along ``waypoints_m`` from ``start`` at ``t0_s``.
 
     Args:
@@ -345,6 +345,9 @@ def build_paper_reference(waypoints_m: np.ndarray, t0_s: float, start: Reference
         min_settling_s: floor on each transition's settling time (s), :data:`MIN_SETTLING_S`.
         join_s: the join point's distance ahead of the start's projection, in seconds of flight at V,
             :data:`JOIN_S`.
+        roll_settling_time_s: the builder interface's roll-shaping settling time (s), asked for by the loop for a
+            path that needs a faster roll-in (the last-resort search's escape); when given, it replaces
+            ``min_settling_s`` as the floor.
 
     Returns:
         The :class:`PaperReference` (``start_projected`` is set when the start roll had to be clipped to the
@@ -354,6 +357,8 @@ def build_paper_reference(waypoints_m: np.ndarray, t0_s: float, start: Reference
         FlatnessError: a non-finite or out-of-range input, or a malformed ``waypoints_m``.
     """
     del curvature_feedforward
+    if roll_settling_time_s is not None:
+        min_settling_s = roll_settling_time_s
     vals = (t0_s, start.x_m, start.y_m, start.yaw_rad, start.roll_rad, speed_mps, max_roll_rad, dt_s,
             min_settling_s, join_s)
     if not all(math.isfinite(float(v)) for v in vals):

@@ -106,6 +106,8 @@ class Plan:
             vehicle's state; counted in ``summary.search_s``).
         max_roll_rad: the reference's roll bound for this path (rad); None: ``controller.reference_max_roll_deg``.
             The last-resort search sets a larger one when no path exists at the reference limit.
+        roll_settling_s: the settling time (s) of the reference's roll shaping for this path (Eq. 31); None: the
+            reference's default. The last-resort search's escape sets a shorter one (a faster roll-in).
         result: the planner's own result (a :class:`~uavcosim.planner.api.PlanResult` for the MDP models).
     """
 
@@ -121,6 +123,7 @@ class Plan:
     timed_times_s: np.ndarray | None = None
     searched: bool = False
     max_roll_rad: float | None = None
+    roll_settling_s: float | None = None
     result: Any = field(default=None, repr=False)
 
     def record(self) -> PlanRecord:
@@ -135,7 +138,8 @@ class Plan:
 
 
 ReferenceBuilder = Callable[..., "Reference"]
-"""``build(waypoints_m, t_s, start, *, curvature_feedforward, max_roll_rad=None) -> Reference``: how the loop
+"""``build(waypoints_m, t_s, start, *, curvature_feedforward, max_roll_rad=None, roll_settling_s=None) -> Reference``:
+how the loop
 turns a path into a reference (:func:`uavcosim.sim.default_reference_builder`)."""
 
 

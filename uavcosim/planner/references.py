@@ -2,8 +2,9 @@
 waypoints into the controller's roll and yaw references.
 
 A builder is ``build(waypoints_m, t0_s, start, speed_mps, max_roll_rad, *, horizon_s=None,
-curvature_feedforward=False) -> Reference`` (:class:`uavcosim.planner.flatness.Reference`). Adding one is one module
-and one :func:`register_reference` line; the loop does not branch on which one it flies.
+curvature_feedforward=False, roll_settling_time_s=...) -> Reference`` (:class:`uavcosim.planner.flatness.Reference`;
+``roll_settling_time_s`` is passed only for a path that asks for a faster roll-in than the builder's default).
+Adding one is one module and one :func:`register_reference` line; the loop does not branch on which one it flies.
 """
 
 from __future__ import annotations
