@@ -135,8 +135,8 @@ def test_encounter_k_is_a_pure_function_of_the_campaign_and_k():
 def test_every_encounter_keeps_the_model_guarantees():
     """Checked on the documents with the independent track code of ``uavcosim.encounters``: the straight-flying
     UAV loses separation with every intruder; each starts far enough away, at a bearing in range; a manoeuvring
-    intruder shows no conflict before its manoeuvre; a moving target is on the UAV's collision course; no block
-    covers the start or the target."""
+    intruder shows no conflict before its manoeuvre; a moving target is on the UAV's collision course and stays in
+    the grid until the time limit; no block covers the start or the target."""
     c = _tiny(intruders=[1, 3], bearing_deg=[-120.0, 120.0], maneuver_probability=0.6, blocks_per_km=1.0,
               target_moving_probability=0.5, grid_size=[80, 60])
     r_safe = c.planner().safety_distance_m
@@ -174,6 +174,11 @@ def test_every_encounter_keeps_the_model_guarantees():
             meet = start + t_int * own_v
             assert np.allclose(np.array(doc["target"]["position_m"]) + t_int * np.array(doc["target"]["velocity_mps"]),
                                meet, atol=1e-6)
+            # it stays in the planner's grid until the run's time limit (a target that left it timed out)
+            w, h = sc.grid.extent_m
+            for when in (0.0, sc.duration_s):
+                x, y = np.array(doc["target"]["position_m"]) + when * np.array(doc["target"]["velocity_mps"])
+                assert 0.0 <= x <= w and 0.0 <= y <= h, (k, when, x, y)
         for r in sc.forbidden:
             seen_blocks += 1
             assert not r.contains(*sc.uav.position_m) and not r.contains(*sc.target.position_m)

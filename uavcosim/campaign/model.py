@@ -11,7 +11,8 @@ Geometry (``docs/campaigns.md``; headings from +x toward +y, as in scenario file
    misses it by exactly the drawn distance, below the safety distance.
 3. The target lies ``after_cpa_s`` of UAV flight past the last CPA, on the line. A moving target (probability
    ``target_moving_probability``) flies at constant velocity and is placed so that the straight line is the
-   UAV's collision course to it: the geometry of step 2 holds for it too.
+   UAV's collision course to it: the geometry of step 2 holds for it too. Its track stays in the grid until the
+   encounter's time limit (step 5's placement).
 4. Static clutter: a Poisson number of rectangles (mean ``blocks_per_km`` per km of the line) near the line,
    clear of the start, the target and every CPA position of the UAV.
 5. A draw is admitted when every intruder starts at least ``min_start_separation_m`` (and the safety distance)
@@ -20,7 +21,8 @@ Geometry (``docs/campaigns.md``; headings from +x toward +y, as in scenario file
    ``require_avoidable`` a hard turn at the reference roll limit after each intruder's manoeuvre (or at t =
    ``reaction_s`` for a straight one) keeps the safety distance from it. Otherwise the same generator draws again.
 
-The picture is translated to a random place where it fits the grid. Encounter ``k`` of ``campaign.seed`` draws from
+The picture (the start, the straight line, the target's track to the time limit, the intruders' tracks near their
+CPAs) is translated to a random place where it fits the grid. Encounter ``k`` of ``campaign.seed`` draws from
 ``numpy.random.default_rng([seed, k])`` alone: any encounter can be regenerated, flown and exported by itself.
 """
 
@@ -144,10 +146,12 @@ def _draw_once(c: Campaign, rng: np.random.Generator) -> tuple[str, dict[str, An
     moving = bool(rng.random() < e.target_moving_probability)
     v_t = _u(rng, e.target_speed_mps) * _unit(float(rng.uniform(-math.pi, math.pi))) if moving else np.zeros(2)
     target0 = meet - t_int * v_t
+    duration_s = float(math.ceil(e.duration_factor * t_int + e.duration_extra_s))
 
-    # placement in the grid
+    # placement in the grid (a moving target's whole track up to the time limit: one that left the grid could
+    # not be planned to, and the run timed out)
     w, h = e.grid_size[0] * e.cell_m, e.grid_size[1] * e.cell_m
-    pts = [np.zeros(2), meet, target0]
+    pts = [np.zeros(2), meet, target0, target0 + duration_s * v_t]
     for g, it in zip(geo, local, strict=True):
         t_from = g["t_maneuver_s"] if g["maneuver"] else max(0.0, g["t_cpa_s"] - 10.0)
         ip, _ = intruder_track(it["position_m"], it["velocity_mps"], it["maneuvers"],
@@ -227,7 +231,7 @@ def _draw_once(c: Campaign, rng: np.random.Generator) -> tuple[str, dict[str, An
         return "no-conflict", None
     t_straight = t_int
     doc: dict[str, Any] = {
-        "duration_s": float(math.ceil(e.duration_factor * t_straight + e.duration_extra_s)),
+        "duration_s": duration_s,
         "seed": int(rng.integers(1, 2**31 - 1)),
         "grid": {"cell_m": e.cell_m, "size": [int(e.grid_size[0]), int(e.grid_size[1])]},
         "uav": {"position_m": [float(x) for x in start], "heading_deg": math.degrees(psi), "speed_mps": vu},
