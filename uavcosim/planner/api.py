@@ -171,8 +171,10 @@ class Planner:
         self._tail: TailSolver | None = None
         if self.kinematic and self.solver_used == "fast" and tail_solve:
             # one kept value array; its layers above the intruders are the static world's (exact, see TailSolver)
-            self._tail = TailSolver()
-            self._solver = lambda model, buffers: self._tail.solve(model)
+            tail = self._tail = TailSolver()
+            # bound to the solver, not to self: a closure over self made every planner a reference cycle, whose
+            # value arrays only the cyclic collector freed (a campaign worker grew by 40 MB/s, to gigabytes)
+            self._solver = lambda model, buffers: tail.solve(model)
         _warm_up()
         if self.kinematic:
             _warm_up_kinematic(self.prims)
