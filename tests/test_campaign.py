@@ -182,7 +182,57 @@ def test_every_encounter_keeps_the_model_guarantees():
         for r in sc.forbidden:
             seen_blocks += 1
             assert not r.contains(*sc.uav.position_m) and not r.contains(*sc.target.position_m)
+            assert _turns_away_from(r, start, psi, doc["uav"]["speed_mps"], sc.controller.reference_max_roll_deg,
+                                    c.encounter.reaction_s), (k, r)
     assert seen_moving and seen_maneuver and seen_straight and seen_blocks
+
+
+def test_a_moving_target_stays_in_the_grid_until_the_time_limit():
+    """Its track from t = 0 to ``duration_s`` (a segment: both ends in the grid suffice). Nine of the standard
+    campaign's thirteen timeouts were targets that had left the grid, which the planner cannot plan to."""
+    c = _tiny(target_moving_probability=1.0, target_speed_mps=[12.0, 15.0], grid_size=[70, 60])
+    for k in range(30):
+        doc = draw_encounter(c, k).document
+        w, h = parse_scenario(doc).grid.extent_m
+        p0, v = np.array(doc["target"]["position_m"]), np.array(doc["target"]["velocity_mps"])
+        for x, y in (p0, p0 + doc["duration_s"] * v):
+            assert 0.0 <= x <= w and 0.0 <= y <= h, (k, x, y)
+
+
+def test_no_block_is_unavoidable_from_the_start():
+    """Dense clutter on the line near the start: every rectangle admitted leaves the UAV a hard turn away from it
+    (two standard encounters had a block 140 m ahead of the start that both arms flew into whichever way they
+    turned)."""
+    c = _tiny(blocks_per_km=6.0, block_offset_m=[-40.0, 40.0], block_clearance_m=40.0, grid_size=[80, 60])
+    seen = 0
+    for k in range(30):
+        doc = draw_encounter(c, k).document
+        sc = parse_scenario(doc)
+        psi = math.radians(doc["uav"]["heading_deg"])
+        for r in sc.forbidden:
+            seen += 1
+            assert _turns_away_from(r, np.array(doc["uav"]["position_m"]), psi, doc["uav"]["speed_mps"],
+                                    sc.controller.reference_max_roll_deg, c.encounter.reaction_s), (k, r)
+    assert seen >= 30
+
+
+def _turns_away_from(r, start, psi, v, roll_deg, reaction_s, clearance_m=5.0, dt=0.01) -> bool:
+    """Euler-integrated: straight for ``reaction_s``, a 90 degree turn at ``roll_deg`` to one side, straight for a
+    turn radius; True when one side keeps ``clearance_m`` from the rectangle (the generator's own check is analytic)."""
+    w = 9.80665 * math.tan(math.radians(roll_deg)) / v
+    t_turn_end = reaction_s + 0.5 * math.pi / w
+    for sign in (1.0, -1.0):
+        x, y, yaw, t, d_min = start[0], start[1], psi, 0.0, math.inf
+        while t < t_turn_end + 1.0 / w:   # then straight for a turn radius
+            dx = max(r.min_m[0] - x, x - r.max_m[0], 0.0)
+            dy = max(r.min_m[1] - y, y - r.max_m[1], 0.0)
+            d_min = min(d_min, math.hypot(dx, dy))
+            if reaction_s <= t < t_turn_end:
+                yaw += sign * w * dt
+            x, y, t = x + v * math.cos(yaw) * dt, y + v * math.sin(yaw) * dt, t + dt
+        if d_min >= clearance_m:
+            return True
+    return False
 
 
 def test_straight_reference_is_the_collision_course_time_to_capture():

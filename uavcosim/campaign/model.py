@@ -14,7 +14,8 @@ Geometry (``docs/campaigns.md``; headings from +x toward +y, as in scenario file
    UAV's collision course to it: the geometry of step 2 holds for it too. Its track stays in the grid until the
    encounter's time limit (step 5's placement).
 4. Static clutter: a Poisson number of rectangles (mean ``blocks_per_km`` per km of the line) near the line,
-   clear of the start, the target and every CPA position of the UAV.
+   clear of the start, the target and every CPA position of the UAV, each of which the UAV can turn away from at
+   the reference roll limit after ``reaction_s`` (:func:`_can_turn_away`).
 5. A draw is admitted when every intruder starts at least ``min_start_separation_m`` (and the safety distance)
    away and within ``start_margin_m`` of the grid, lies at a bearing within ``bearing_deg``, and, for a
    manoeuvring intruder with ``surprise``, shows no conflict before its manoeuvre (Eq. 7-10); with
@@ -35,14 +36,17 @@ from typing import Any
 
 import numpy as np
 
+from uavcosim.airframe import G_MPS2
 from uavcosim.campaign.spec import Campaign
 from uavcosim.encounters import (
+    _advance,
     build_intruder,
     cv_prediction,
     hard_turn_best_sep,
     intruder_track,
 )
 from uavcosim.errors import CampaignError, ScenarioError
+from uavcosim.planner.occupancy import TRACKING_ALLOWANCE_M
 
 __all__ = ["EncounterDraw", "draw_encounter", "encounter_scenarios", "straight_reference"]
 
@@ -95,6 +99,28 @@ def _wrap_deg(a: float) -> float:
 def _rect_dist(lo: np.ndarray, hi: np.ndarray, q: np.ndarray) -> float:
     d = np.maximum(np.maximum(lo - q, q - hi), 0.0)
     return float(np.hypot(*d))
+
+
+def _can_turn_away(lo: np.ndarray, hi: np.ndarray, own_v: np.ndarray, roll_deg: float, reaction_s: float,
+                   clearance_m: float = TRACKING_ALLOWANCE_M, dt_s: float = 0.1) -> bool:
+    """Whether the UAV, starting at the origin with velocity ``own_v`` (m/s), can keep ``clearance_m`` (m) from the
+    rectangle ``lo``..``hi`` (m): straight for ``reaction_s`` (s), then a turn at the reference roll limit
+    ``roll_deg`` (deg) to the left or to the right through 90 degrees, then straight on for a turn radius; one side
+    that stays clear is enough. (A block the start flies into whichever way it turns is the generator's collision,
+    not the planner's: both arms of two standard encounters crossed one 140 m ahead of the start.)"""
+    v = float(np.hypot(*own_v))
+    w = G_MPS2 * math.tan(math.radians(roll_deg)) / v
+    t_turn = 0.5 * math.pi / w
+    t = np.arange(0.0, reaction_s + t_turn + 1.0 / w + dt_s, dt_s)
+    tau = np.clip(t - reaction_s, 0.0, t_turn)
+    after = np.clip(t - reaction_s - t_turn, 0.0, None)
+    for sign in (1.0, -1.0):
+        p, vel = _advance(reaction_s * own_v, own_v, sign * w, tau)
+        pts = np.where((t < reaction_s)[:, None], t[:, None] * own_v, p) + after[:, None] * vel
+        d = np.maximum(np.maximum(lo - pts, pts - hi), 0.0)
+        if float(np.min(np.hypot(d[:, 0], d[:, 1]))) >= clearance_m:
+            return True
+    return False
 
 
 def _scenario_section(c: Campaign, name: str) -> dict[str, Any]:
@@ -196,7 +222,7 @@ def _draw_once(c: Campaign, rng: np.random.Generator) -> tuple[str, dict[str, An
             blo = np.array([max(0.0, cen[0] - sx / 2), max(0.0, cen[1] - sy / 2)])
             bhi = np.array([min(w, cen[0] + sx / 2), min(h, cen[1] + sy / 2)])
             if np.any(bhi - blo < e.cell_m) or min(_rect_dist(blo, bhi, q) for q in keep_clear) < \
-                    e.block_clearance_m:
+                    e.block_clearance_m or not _can_turn_away(blo - start, bhi - start, own_v, roll_deg, e.reaction_s):
                 continue
             blocks.append({"min_m": [round(float(blo[0]), 3), round(float(blo[1]), 3)],
                            "max_m": [round(float(bhi[0]), 3), round(float(bhi[1]), 3)]})
