@@ -16,7 +16,7 @@ This is the paper's time-space MDP (Sec. 3.2, Eq. 11-21) with a motion model the
   more with frac(d), so its expected duration is the true one; the discount is gamma per layer elapsed;
 * rewards on the swept curve: ``reward_obstacle`` (absorbing) when any cell the primitive passes is blocked at
   the layer it is passed (or off the grid), else ``reward_target`` (absorbing) when it passes the target's cell
-  of that layer, else ``reward_step`` per layer flown;
+  of that layer, else ``reward_step`` per layer flown, discounted as the layers elapse (:func:`step_reward`);
 * beyond the horizon layer T the value is the terminal value (layers > T repeat it).
 
 :func:`solve_kinematic` is exact backward induction over the layers (compiled); :func:`solve_kinematic_pi`
@@ -49,6 +49,21 @@ __all__ = ["KinematicModel", "KinematicPath", "TailSolver", "solve_kinematic", "
 
 
 # --------------------------------------------------------------------------- masks of blocked / capturing moves
+
+
+@njit(cache=True)
+def step_reward(r_step: float, gamma: float, dur_layers: float) -> float:
+    """The step reward of a primitive of ``dur_layers`` layers: ``r_step`` per layer flown, discounted as the layers
+    elapse, r_step (1 - gamma^d) / (1 - gamma) (the sum over the layers 0 .. d - 1 for a whole d).
+
+    Charged undiscounted as r_step d at the primitive's start, a 5.5-layer turn cost 5.5 r_step where the same
+    seconds of straight flight cost 2.35 r_step at gamma = 0.6: with the default r_step = -1e-10 that difference
+    outweighed the target's reward 20 gamma^T for any target more than about 37 s away, and the policy put every
+    turn off as long as it could (a target 1 km away behind the vehicle was reached by a 3.5 km detour along the
+    grid's edges). Discounted per layer, the step reward depends only on the time elapsed, as in the paper's grid
+    MDP where every action lasts one layer (d = 1 gives r_step exactly).
+    """
+    return r_step * (1.0 - gamma ** dur_layers) / (1.0 - gamma)
 
 
 @njit(cache=True)
@@ -302,7 +317,7 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
     layer t into its end cell (obstacle, target, or the step reward plus the discounted landing value), W_side the
     same flight landing in a sideward neighbour of the end cell (an obstacle when that cell is blocked). The
     landing lasts f = floor(d) layers with probability 1 - fr, one more with fr = frac(d). Collected by landing
-    layer u and end heading h1, with rs = r_step d, g_k = gamma^k and p + 2 q = 1:
+    layer u and end heading h1, with rs = :func:`step_reward` of d, g_k = gamma^k and p + 2 q = 1:
 
         Q = rs + (r_obs - rs) q ((1 - fr) Z_{t+f} + fr Z_{t+f+1}) + (1 - fr) g_f Y_{t+f} + fr g_{f+1} Y_{t+f+1}
 
@@ -355,7 +370,7 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
                 fr = fr_t[h, b]
                 c0 = (1.0 - fr) * gamma**f
                 c1 = fr * gamma ** (f + 1)
-                rs = r_step * dur_t[h, b]
+                rs = step_reward(r_step, gamma, dur_t[h, b])
                 ro = r_obs - rs
                 z0 = (1.0 - fr) * ro * q   # times the blocked count: q n exactly as q (n = 1) or 2 q (n = 2)
                 z1 = fr * ro * q
@@ -540,7 +555,7 @@ def q_kinematic(model: KinematicModel, V: np.ndarray, t: int, h: int, i: int, j:
             continue
         f, fr = int(ps.floor_layers[h, b]), float(ps.frac[h, b])
         h1 = int(ps.h1[h, b])
-        rs = model.reward_step * ps.duration_layers[h, b]
+        rs = step_reward(model.reward_step, model.discount, ps.duration_layers[h, b])
         a, c = i + int(ps.di[h, b]), j + int(ps.dj[h, b])
 
         def land(u: int, v: int, side: bool, f: int = f, fr: float = fr, rs: float = rs, h1: int = h1) -> float:
@@ -597,7 +612,7 @@ def flatten_kinematic(model: KinematicModel) -> FlatMDP:
         swept_tgt = ~swept_obs & ((tm[tt, ii, jj].astype(np.int64) & bit) != 0)
         f, fr = ps.floor_layers[hh, a], ps.frac[hh, a]
         nh = ps.h1[hh, a]
-        rs = model.reward_step * ps.duration_layers[hh, a]
+        rs = step_reward(model.reward_step, model.discount, ps.duration_layers[hh, a])
         ei, ej = ii + ps.di[hh, a], jj + ps.dj[hh, a]
         slot = 0
         for k, w in enumerate((p, q, q)):
@@ -661,7 +676,7 @@ def _sweep_true(blocked, target_ij, sx, sy, st, s0, s1, i, j, tau, step, cell):
 
 @njit(cache=True)
 def _land_true(blocked, V, a, c, h1, tau, dur, rs, gamma, r_obs, side):
-    """r_step d + gamma^d V at a landing in (a, c) at true time tau + dur, V interpolated between the two layers
+    """rs (:func:`step_reward`) + gamma^d V at a landing in (a, c) at true time tau + dur, V interpolated between the two layers
     around it (a sideward landing in a blocked or off-grid cell: the obstacle)."""
     T = blocked.shape[0] - 1
     nx = blocked.shape[1]
@@ -702,7 +717,7 @@ def _q_true(blocked, target_ij, V, sx, sy, st, ss, sl, di_t, dj_t, h1_t, dur_t, 
         h1 = h1_t[h, b]
         a = i + di_t[h, b]
         c = j + dj_t[h, b]
-        rs = r_step * dur_t[h, b]
+        rs = step_reward(r_step, gamma, dur_t[h, b])
         w = _land_true(blocked, V, a, c, h1, tau, dur_t[h, b], rs, gamma, r_obs, False)
         side = 0.0
         for k in range(2):
