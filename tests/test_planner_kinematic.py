@@ -15,6 +15,7 @@ from uavcosim.planner.kinematic import (
     q_kinematic,
     solve_kinematic,
     solve_kinematic_pi,
+    step_reward,
 )
 from uavcosim.planner.primitives import build_primitives, min_turn_radius_m
 from uavcosim.scenario import TerminalValue
@@ -330,3 +331,31 @@ def test_the_kept_shortest_time_field_is_the_fresh_one_and_follows_the_world():
     assert np.array_equal(again, kin._dijkstra(free.copy(), 25, 5, 1.0)) and again[0, 5] > fresh[0, 5]
     assert np.array_equal(kin._shortest_times(free, 24, 5, 1.0), kin._dijkstra(free.copy(), 24, 5, 1.0))
     assert np.array_equal(kin._shortest_times(free, 25, 5, 1.5), kin._dijkstra(free.copy(), 25, 5, 1.5))
+
+
+def test_the_step_reward_is_discounted_as_the_layers_elapse():
+    """Analytic: one layer is r_step; whole layers sum r_step gamma^k; a primitive's reward is that of the same
+    time flown in two parts (so a turn costs what the same seconds of straight flight cost)."""
+    r, g = -1e-10, 0.6
+    assert step_reward(r, g, 1.0) == pytest.approx(r, rel=1e-12)
+    assert step_reward(r, g, 3.0) == pytest.approx(r * (1 + g + g * g), rel=1e-12)
+    for d1, d2 in ((1.0, 4.53), (1.414, 1.414), (2.5, 3.61)):
+        assert step_reward(r, g, d1 + d2) == pytest.approx(step_reward(r, g, d1) + g ** d1 * step_reward(r, g, d2),
+                                                           rel=1e-12)
+
+
+def test_a_target_behind_the_vehicle_is_reached_by_turning_round():
+    """A target 1016 m behind the vehicle, near the grid's bottom edge, nothing in the way: the vehicle turns round.
+    With the step reward charged undiscounted at a primitive's start (a turn then cost more than the same seconds
+    of straight flight, by more than the target's reward 61 s away is worth) the plan put its turns off and flew
+    west and north along the grid's edges: 118 s and 3.5 km instead of 61 s and 1.8 km."""
+    from uavcosim.scenario import parse_scenario
+    from uavcosim.sim import simulate
+
+    sc = parse_scenario({"duration_s": 150.0, "grid": {"cell_m": 30.0, "size": [80, 50]},
+                         "uav": {"position_m": [699.0, 283.0], "heading_deg": 180.0, "speed_mps": 30.0},
+                         "target": {"position_m": [1714.0, 230.0]}, "noise": {"enabled": False}}, "behind")
+    s = simulate(sc, plant="simplified", progress=False).summary
+    r_min = min_turn_radius_m(30.0, math.radians(sc.controller.reference_max_roll_deg))
+    assert s.outcome == "reached_target"
+    assert s.time_to_target_s <= (math.hypot(1714.0 - 699.0, 230.0 - 283.0) + 2.0 * math.pi * r_min) / 30.0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.closed_loop import detection_times_s, expected_verdict, plan_timing_errors_m
+from tests.closed_loop import assert_closed_loop_bounds, detection_times_s, expected_verdict, plan_timing_errors_m
 from tests.conftest import SCENARIOS
 from tests.test_sim_simplified import assert_invariants
 from uavcosim import load_scenario, replace, simulate
@@ -64,7 +64,10 @@ def test_c172x_flies_case1_by_name():
     sc = replace(sc, duration_s=30.0, **{"uav.aircraft": "c172x"})
     r = simulate(sc, plant="jsbsim", progress=False)
     assert r.summary.aircraft == "c172x"
-    assert_invariants(r)
+    # The Cessna at the scenario's 30 m/s is a few m/s above its stall speed: in the plan's S-reversal at t = 17 s
+    # its aileron (25 deg) and rudder (30 deg) saturate together and the roll lags its reference by 3.5 deg
+    # (Eq. 48 does not hold while saturated, docs/design-notes.md). The Aerosonde keeps the paper's 3 deg.
+    assert_closed_loop_bounds(r, bound_deg=4.0)
     assert r.summary.outcome in ("timeout", "reached_target")   # 30 s is not enough to arrive; it must fly
     assert np.max(np.abs(r["altitude_m"] - sc.uav.altitude_m)) <= ALTITUDE_BOUND_M
 

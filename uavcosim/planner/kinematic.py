@@ -676,8 +676,8 @@ def _sweep_true(blocked, target_ij, sx, sy, st, s0, s1, i, j, tau, step, cell):
 
 @njit(cache=True)
 def _land_true(blocked, V, a, c, h1, tau, dur, rs, gamma, r_obs, side):
-    """rs (:func:`step_reward`) + gamma^d V at a landing in (a, c) at true time tau + dur, V interpolated between the two layers
-    around it (a sideward landing in a blocked or off-grid cell: the obstacle)."""
+    """rs (:func:`step_reward`) + gamma^d V at a landing in (a, c) at true time tau + dur, V interpolated between
+    the two layers around it (a sideward landing in a blocked or off-grid cell: the obstacle)."""
     T = blocked.shape[0] - 1
     nx = blocked.shape[1]
     ny = blocked.shape[2]

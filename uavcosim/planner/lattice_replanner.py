@@ -148,7 +148,8 @@ LOOP_SHORTER_FRACTION = 0.5
 
 def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe, searched):
     """A reaching plan that loops: the searched path (:func:`_continue_search`, else :func:`_search_rescue`) as the
-    plan, when it is less than :data:`LOOP_SHORTER_FRACTION` of the plan's length; else None.
+    plan, when it is less than :data:`LOOP_SHORTER_FRACTION` of the plan's length; else None. A searched path in
+    flight (:func:`_continue_search`) is kept on the same condition whether the new plan loops or not.
 
     The MDP's slip into a blocked neighbour is an obstacle, and with the paper's discount (0.6 per second) a route
     through a gap one or two cells wide is worth less than a loop that never gets there: a target behind gaps of
@@ -161,9 +162,12 @@ def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omeg
         return None
     length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
     straight = math.hypot(*(np.asarray(target_xy, dtype=float) - np.asarray(meas_xy, dtype=float)))
-    if length <= LOOP_LENGTH_FACTOR * straight + 2.0 * math.pi * planner.r_min_m:
-        return None
+    looping = length > LOOP_LENGTH_FACTOR * straight + 2.0 * math.pi * planner.r_min_m
+    # a searched path in flight is kept against any plan twice its length, loop or not: the loop test alone let a
+    # 5 km plan take over again as soon as it fell under 3x the distance, and the vehicle circled for 200 s
     got = _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe)
+    if got is None and not looping:
+        return None
     if got is None:
         got = _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe)
     if got is None:
