@@ -139,8 +139,7 @@ class Plan:
 
 ReferenceBuilder = Callable[..., "Reference"]
 """``build(waypoints_m, t_s, start, *, curvature_feedforward, max_roll_rad=None, roll_settling_s=None) -> Reference``:
-how the loop
-turns a path into a reference (:func:`uavcosim.sim.default_reference_builder`)."""
+how the loop turns a path into a reference (:func:`uavcosim.sim.default_reference_builder`)."""
 
 
 @runtime_checkable
