@@ -276,17 +276,17 @@ one sideward cell), so that the compiled sweep needs no bounds tests: the paddin
 
 
 @njit(cache=True)
-def _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, s, n1):
-    """The landing terms of layer u, for every end heading h1 and padded cell c (flat index; rows of n1 cells), in
-    ring slot s: LY[s, h1, c] = Y = p V[u, h1, c] + q (sum of V[u, h1, c + lat] over the two sideward neighbours
-    free at layer u) and LZ[s, h1, c] = Z, the number of those neighbours blocked at u (uint8: an eighth of the
-    bytes a float would stream); the blocked layer is clipped to ``last``. Every inner loop reads slices by a
-    non-negative index, so that numba adds no wrap-around test and the loop vectorises."""
-    H = Vf.shape[1]
+def _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, s, n1, h_lo, h_hi):
+    """The landing terms of layer u, for the end headings h1 in [h_lo, h_hi) and every padded cell c (flat index;
+    rows of n1 cells), in ring slot s: LY[s, h1, c] = Y = p V[u, h1, c] + q (sum of V[u, h1, c + lat] over the two
+    sideward neighbours free at layer u) and LZ[s, h1, c] = Z, the number of those neighbours blocked at u (uint8:
+    an eighth of the bytes a float would stream); the blocked layer is clipped to ``last``. Every inner loop reads
+    slices by a non-negative index, so that numba adds no wrap-around test and the loop vectorises; a blocked
+    neighbour is selected out (not multiplied by 0: the same sum, up to the sign of a zero, and one multiply less)."""
     N = Vf.shape[2]
     b = min(u, last)
     Bu = bpf[b]
-    for h1 in range(H):
+    for h1 in range(h_lo, h_hi):
         oa = lat_i[h1, 0] * n1 + lat_j[h1, 0]
         oc = lat_i[h1, 1] * n1 + lat_j[h1, 1]
         lo = n1 + 1
@@ -299,10 +299,21 @@ def _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, s, n1):
         Yd = LY[s, h1, lo:lo + n]
         Zd = LZ[s, h1, lo:lo + n]
         for k in range(n):
-            fa = 1.0 - np.float64(Ba[k])
-            fc = 1.0 - np.float64(Bc[k])
-            Yd[k] = p * V0[k] + q * (fa * Va[k] + fc * Vc[k])
-            Zd[k] = np.uint8(Ba[k]) + np.uint8(Bc[k])
+            ba = Ba[k]
+            bc = Bc[k]
+            xa = 0.0 if ba else Va[k]
+            xc = 0.0 if bc else Vc[k]
+            Yd[k] = p * V0[k] + q * (xa + xc)
+            Zd[k] = np.uint8(ba) + np.uint8(bc)
+
+
+@njit(cache=True, inline="always")
+def _q_landed(Y0, Z0, Y1, Z1, d, rs, z0, z1, c0, c1, g, m, bit, r_tgt, r_obs):
+    """Q of one primitive at destination d (see :func:`_backward_kin`): the landing terms, then the target, then
+    the obstacle override (an obstacle wins over the target on the same sweep)."""
+    v = rs + z0 * Z0[d] + z1 * Z1[d] + c0 * Y0[d] + c1 * Y1[d]
+    v = r_tgt if (g & bit) != 0 else v
+    return r_obs if (m & bit) != 0 else v
 
 
 @njit(cache=True)
@@ -323,17 +334,22 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
 
     at the end cell, with Y and the blocked-neighbour count Z the landing terms of :func:`_landing_terms`, computed
     once per layer (a ring of max_layers + 1 layers) instead of once per state-action: four loads per
-    state-action instead of ten. The primitives are taken in tie order with a running maximum (ties go to the
-    earliest), so no Q table is kept.
+    state-action instead of ten. The five primitives (:data:`~uavcosim.planner.primitives.PRIM_NAMES`) are taken
+    in tie order with a running maximum (ties go to the earliest), so no Q table is kept.
 
-    Speed: the sweeps run over flat rows of the padded width (the columns >= ny are computed and dropped), each
-    array read through a slice at the primitive's offset, so that every index is a non-negative loop counter:
-    numba then adds no wrap-around test and the loops vectorise (a 4x faster solve than indexing at i + di)."""
+    Speed: the sweeps run over flat rows of the padded width (the columns >= ny are computed into V's padding,
+    where nothing reads them unmasked: a landing there is off the grid, an obstacle in the masks, and a sideward
+    neighbour there is blocked), each array read through a slice at the primitive's offset, so that every index is
+    a non-negative loop counter: numba then adds no wrap-around test and the loop vectorises. All five primitives
+    of a heading are fused into one sweep, so the maximum and its argument stay in registers and the masks are
+    loaded once per state (2.1x faster than one sweep per primitive with the maximum kept in memory)."""
     T = pol.shape[0]
     H = pol.shape[1]
     nx = pol.shape[2]
     ny = pol.shape[3]
     B = di_t.shape[1]
+    if B != 5:
+        raise ValueError("the fused kinematic kernel takes exactly five primitives per heading")
     last = bp.shape[0] - 1
     R = V.shape[0] - T + 1
     n0 = V.shape[2]
@@ -345,12 +361,21 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
     LZ = np.zeros((R, H, N), dtype=np.uint8)
     top = min(t_top, T)
     for u in range(top, min(top + R, V.shape[0])):
-        _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, u % R, n1)
+        _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, u % R, n1, 0, H)
     D = nx * n1                      # destination cells in rows of the padded width (columns >= ny unused)
+    base = pad * n1 + pad            # flat index of interior cell (0, 0) in V's padded layer
     M = np.zeros(D, dtype=np.uint64)
     TM = np.zeros(D, dtype=np.uint64)
-    best = np.empty(D)
     arg = np.empty(D, dtype=np.int8)
+    off = np.empty(5, dtype=np.int64)
+    u0 = np.empty(5, dtype=np.int64)
+    h1 = np.empty(5, dtype=np.int64)
+    c0 = np.empty(5)
+    c1 = np.empty(5)
+    z0 = np.empty(5)
+    z1 = np.empty(5)
+    rs = np.empty(5)
+    bit = np.empty(5, dtype=np.uint64)
     for t in range(top - 1, t_bot - 1, -1):
         for i in range(nx):
             mr = M[i * n1:i * n1 + ny]
@@ -362,47 +387,76 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
                 mr[j] = sr[j] | dr[j]
                 tr[j] = gr[j]
         for h in range(H):
-            for k in range(B):
+            for k in range(5):       # the primitives' constants, in tie order
                 b = tie[k]
-                off = (di_t[h, b] + pad) * n1 + dj_t[h, b] + pad
-                h1 = h1_t[h, b]
+                off[k] = (di_t[h, b] + pad) * n1 + dj_t[h, b] + pad
+                h1[k] = h1_t[h, b]
                 f = fl_t[h, b]
+                u0[k] = t + f
                 fr = fr_t[h, b]
-                c0 = (1.0 - fr) * gamma**f
-                c1 = fr * gamma ** (f + 1)
-                rs = step_reward(r_step, gamma, dur_t[h, b])
-                ro = r_obs - rs
-                z0 = (1.0 - fr) * ro * q   # times the blocked count: q n exactly as q (n = 1) or 2 q (n = 2)
-                z1 = fr * ro * q
-                Y0 = LY[(t + f) % R, h1, off:off + D]
-                Z0 = LZ[(t + f) % R, h1, off:off + D]
-                Y1 = LY[(t + f + 1) % R, h1, off:off + D]
-                Z1 = LZ[(t + f + 1) % R, h1, off:off + D]
-                bit = np.uint64(1) << np.uint64(h * B + b)
-                kb = np.int8(b)
-                if k == 0:
-                    for d in range(D):
-                        v = rs + z0 * Z0[d] + z1 * Z1[d] + c0 * Y0[d] + c1 * Y1[d]
-                        v = r_tgt if (TM[d] & bit) != 0 else v
-                        best[d] = r_obs if (M[d] & bit) != 0 else v
-                        arg[d] = kb
-                else:
-                    for d in range(D):
-                        v = rs + z0 * Z0[d] + z1 * Z1[d] + c0 * Y0[d] + c1 * Y1[d]
-                        v = r_tgt if (TM[d] & bit) != 0 else v
-                        v = r_obs if (M[d] & bit) != 0 else v
-                        better = v > best[d]
-                        best[d] = v if better else best[d]
-                        arg[d] = kb if better else arg[d]
+                c0[k] = (1.0 - fr) * gamma**f
+                c1[k] = fr * gamma ** (f + 1)
+                rs[k] = step_reward(r_step, gamma, dur_t[h, b])
+                ro = r_obs - rs[k]
+                z0[k] = (1.0 - fr) * ro * q   # times the blocked count: q n exactly as q (n = 1) or 2 q (n = 2)
+                z1[k] = fr * ro * q
+                bit[k] = np.uint64(1) << np.uint64(h * B + b)
+            Ya0 = LY[u0[0] % R, h1[0], off[0]:off[0] + D]
+            Za0 = LZ[u0[0] % R, h1[0], off[0]:off[0] + D]
+            Ya1 = LY[(u0[0] + 1) % R, h1[0], off[0]:off[0] + D]
+            Za1 = LZ[(u0[0] + 1) % R, h1[0], off[0]:off[0] + D]
+            Yb0 = LY[u0[1] % R, h1[1], off[1]:off[1] + D]
+            Zb0 = LZ[u0[1] % R, h1[1], off[1]:off[1] + D]
+            Yb1 = LY[(u0[1] + 1) % R, h1[1], off[1]:off[1] + D]
+            Zb1 = LZ[(u0[1] + 1) % R, h1[1], off[1]:off[1] + D]
+            Yc0 = LY[u0[2] % R, h1[2], off[2]:off[2] + D]
+            Zc0 = LZ[u0[2] % R, h1[2], off[2]:off[2] + D]
+            Yc1 = LY[(u0[2] + 1) % R, h1[2], off[2]:off[2] + D]
+            Zc1 = LZ[(u0[2] + 1) % R, h1[2], off[2]:off[2] + D]
+            Yd0 = LY[u0[3] % R, h1[3], off[3]:off[3] + D]
+            Zd0 = LZ[u0[3] % R, h1[3], off[3]:off[3] + D]
+            Yd1 = LY[(u0[3] + 1) % R, h1[3], off[3]:off[3] + D]
+            Zd1 = LZ[(u0[3] + 1) % R, h1[3], off[3]:off[3] + D]
+            Ye0 = LY[u0[4] % R, h1[4], off[4]:off[4] + D]
+            Ze0 = LZ[u0[4] % R, h1[4], off[4]:off[4] + D]
+            Ye1 = LY[(u0[4] + 1) % R, h1[4], off[4]:off[4] + D]
+            Ze1 = LZ[(u0[4] + 1) % R, h1[4], off[4]:off[4] + D]
+            ra, rb, rc, rd, re = rs[0], rs[1], rs[2], rs[3], rs[4]
+            ga, gb, gc, gd, ge = c0[0], c0[1], c0[2], c0[3], c0[4]
+            ka, kb, kc, kd, ke = c1[0], c1[1], c1[2], c1[3], c1[4]
+            ya, yb, yc, yd, ye = z0[0], z0[1], z0[2], z0[3], z0[4]
+            wa, wb, wc, wd, we = z1[0], z1[1], z1[2], z1[3], z1[4]
+            ba, bb, bc, bd, be = bit[0], bit[1], bit[2], bit[3], bit[4]
+            pa, pb, pc, pd, pe = (np.int8(tie[0]), np.int8(tie[1]), np.int8(tie[2]), np.int8(tie[3]),
+                                  np.int8(tie[4]))
+            Vo = Vf[t, h, base:base + D]
+            for d in range(D):
+                g = TM[d]
+                m = M[d]
+                best = _q_landed(Ya0, Za0, Ya1, Za1, d, ra, ya, wa, ga, ka, g, m, ba, r_tgt, r_obs)
+                a = pa
+                v = _q_landed(Yb0, Zb0, Yb1, Zb1, d, rb, yb, wb, gb, kb, g, m, bb, r_tgt, r_obs)
+                better = v > best
+                best = v if better else best
+                a = pb if better else a
+                v = _q_landed(Yc0, Zc0, Yc1, Zc1, d, rc, yc, wc, gc, kc, g, m, bc, r_tgt, r_obs)
+                better = v > best
+                best = v if better else best
+                a = pc if better else a
+                v = _q_landed(Yd0, Zd0, Yd1, Zd1, d, rd, yd, wd, gd, kd, g, m, bd, r_tgt, r_obs)
+                better = v > best
+                best = v if better else best
+                a = pd if better else a
+                v = _q_landed(Ye0, Ze0, Ye1, Ze1, d, re, ye, we, ge, ke, g, m, be, r_tgt, r_obs)
+                better = v > best
+                Vo[d] = v if better else best
+                arg[d] = pe if better else a
             for i in range(nx):
-                vr = V[t, h, i + pad, pad:pad + ny]
                 pr = pol[t, h, i]
-                br = best[i * n1:i * n1 + ny]
                 ar = arg[i * n1:i * n1 + ny]
                 for j in range(ny):
-                    vr[j] = br[j]
                     pr[j] = ar[j]
-        _landing_terms(Vf, bpf, lat_i, lat_j, p, q, t, last, LY, LZ, t % R, n1)
+            _landing_terms(Vf, bpf, lat_i, lat_j, p, q, t, last, LY, LZ, t % R, n1, h, h + 1)  # V[t, h] in cache
 
 
 def _padded_blocked(blocked: np.ndarray, pad: int) -> np.ndarray:
