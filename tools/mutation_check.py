@@ -288,8 +288,8 @@ MUTATIONS: tuple[Mutation, ...] = (
              ("tests/test_regression_plants.py::test_closed_loop_golden_trace",)),
     Mutation("kinematic-side-landing-ignores-blocks", "uavcosim/planner/kinematic.py",
              "the kinematic solver's landing terms take one sideward neighbour as free even when it is blocked",
-             "            fa = 1.0 - np.float64(Ba[k])",
-             "            fa = 1.0",
+             "            xa = 0.0 if ba else Va[k]",
+             "            xa = Va[k]",
              ("tests/test_planner_kinematic.py",)),
     Mutation("kinematic-extraction-ignores-occupancy", "uavcosim/planner/kinematic.py",
              "the time-true extraction no longer checks a primitive's curve against the occupied cells",
@@ -393,6 +393,15 @@ MUTATIONS: tuple[Mutation, ...] = (
              "the tail solver takes the static world's values one layer too low (the last intruder mask's layer)",
              "int(d[-1]) + 1 if d.size else 0", "int(d[-1]) if d.size else 0",
              ("tests/test_planner_kinematic.py::test_tail_solver_equals_the_full_solve_bit_for_bit",)),
+    Mutation("fused-kernel-drops-the-last-primitive", "uavcosim/planner/kinematic.py",
+             "the fused kinematic sweep never takes the last primitive of the tie order",
+             "                Vo[d] = v if better else best\n                arg[d] = pe if better else a",
+             "                Vo[d] = best\n                arg[d] = a",
+             ("tests/test_planner_kinematic.py",)),
+    Mutation("path-curve-lags-a-sample", "uavcosim/planner/kinematic.py",
+             "the kinematic path's timed curve gives each sample the previous sample's time",
+             "            tms[r] = t0 + st[s]", "            tms[r] = t0 + st[s - 1]",
+             ("tests/test_planner_kinematic.py", "tests/test_sim_kinematic.py")),
 )
 
 @dataclass

@@ -991,11 +991,33 @@ def extract_kinematic(model: KinematicModel, V: np.ndarray, start_ij: tuple[int,
                             model.reward_step, model.discount, max_steps, bool(backtracking), pi_, pj, ph, pb, pt)
     cells = np.column_stack([pi_[:n + 1], pj[:n + 1]])
     heads, prims, taus = ph[:n + 1].copy(), pb[:n].copy(), pt[:n + 1].copy() - float(tau0)
-    pts = [((cells[0] + 0.5) * ps.cell_m)[None, :]]
-    tms = [np.zeros(1)]
+    pts, tms = _path_curve(cells, heads, prims, taus, sx, sy, st, ss, sl, ps.cell_m, ps.step_s)
+    return KinematicPath(cells=cells, headings=heads, prims=prims, tau_layers=taus, points_m=pts, times_s=tms,
+                         status=_STATUS[code], expansions=int(exp))
+
+
+@njit(cache=True)
+def _path_curve(cells, heads, prims, taus, sx, sy, st, ss, sl, cell, step):
+    """The timed curve of a primitive path: the first cell's centre at time 0, then each primitive's samples after
+    its first (which is the previous one's last), offset to its start cell's centre and start time (m, s)."""
+    n = prims.shape[0]
+    m = 1
     for k in range(n):
-        pr = ps.prims[heads[k]][prims[k]]
-        pts.append((cells[k] + 0.5) * ps.cell_m + pr.samples_m[1:])
-        tms.append(taus[k] * ps.step_s + pr.samples_t[1:])
-    return KinematicPath(cells=cells, headings=heads, prims=prims, tau_layers=taus, points_m=np.vstack(pts),
-                         times_s=np.concatenate(tms), status=_STATUS[code], expansions=int(exp))
+        m += sl[heads[k], prims[k]] - 1
+    pts = np.empty((m, 2))
+    tms = np.empty(m)
+    pts[0, 0] = (cells[0, 0] + 0.5) * cell
+    pts[0, 1] = (cells[0, 1] + 0.5) * cell
+    tms[0] = 0.0
+    r = 1
+    for k in range(n):
+        cx = (cells[k, 0] + 0.5) * cell
+        cy = (cells[k, 1] + 0.5) * cell
+        t0 = taus[k] * step
+        s0 = ss[heads[k], prims[k]]
+        for s in range(s0 + 1, s0 + sl[heads[k], prims[k]]):
+            pts[r, 0] = cx + sx[s]
+            pts[r, 1] = cy + sy[s]
+            tms[r] = t0 + st[s]
+            r += 1
+    return pts, tms
