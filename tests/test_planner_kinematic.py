@@ -359,3 +359,30 @@ def test_a_target_behind_the_vehicle_is_reached_by_turning_round():
     r_min = min_turn_radius_m(30.0, math.radians(sc.controller.reference_max_roll_deg))
     assert s.outcome == "reached_target"
     assert s.time_to_target_s <= (math.hypot(1714.0 - 699.0, 230.0 - 283.0) + 2.0 * math.pi * r_min) / 30.0
+
+
+def test_shortest_times_are_octile_distances_and_detour_round_a_wall():
+    """Analytic cases of the cost-to-go field (compiled Dijkstra): on a free grid the flight time from a cell to the
+    target is the octile distance, axis (|di| + |dj|) + (sqrt 2 - 2) axis min(|di|, |dj|); a wall with one gap
+    makes the far side's times the detour through the gap; a cell walled in is unreachable (inf)."""
+    from uavcosim.planner import kinematic as kin
+
+    nx, ny, ti, tj, axis = 24, 17, 6, 11, 0.8
+    free = np.ones((nx, ny), dtype=bool)
+    di = np.abs(np.arange(nx)[:, None] - ti)
+    dj = np.abs(np.arange(ny)[None, :] - tj)
+    octile = axis * (di + dj) + (math.sqrt(2.0) - 2.0) * axis * np.minimum(di, dj)
+    np.testing.assert_allclose(kin._dijkstra(free, ti, tj, axis), octile, rtol=1e-12, atol=1e-12)
+
+    free[12, :] = False            # a wall across x = 12 with one gap at y = 0
+    free[12, 0] = True
+    free[20:23, 3:6] = False       # a ring of blocks round (21, 4)
+    free[21, 4] = True
+    d = kin._dijkstra(free, ti, tj, axis)
+    assert np.isinf(d[21, 4])
+    gap = octile[12, 0]            # the near side is unchanged; beyond the wall the way runs through the gap
+    np.testing.assert_allclose(d[:12], octile[:12], rtol=1e-12)
+    far = axis * (np.arange(nx)[:, None] - 12 + np.arange(ny)[None, :]) + (math.sqrt(2.0) - 2.0) * axis * np.minimum(
+        np.arange(nx)[:, None] - 12, np.arange(ny)[None, :])
+    assert d[18, 1] == pytest.approx(gap + far[18, 1], rel=1e-12)
+    assert d[23, 16] == pytest.approx(gap + far[23, 16], rel=1e-12)

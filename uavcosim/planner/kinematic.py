@@ -180,22 +180,28 @@ def _shortest_times(free: np.ndarray, ti: int, tj: int, axis: float) -> np.ndarr
     return d
 
 
+@njit(cache=True)
 def _dijkstra(free: np.ndarray, ti: int, tj: int, axis: float) -> np.ndarray:
+    """Shortest 8-connected flight times (layers) from every free cell to (ti, tj); inf where unreachable.
+    Compiled (numba's heapq on (time, i, j) tuples, the same order as Python's): 36 ms a field in Python."""
     nx, ny = free.shape
     dist = np.full((nx, ny), np.inf)
     dist[ti, tj] = 0.0
     heap = [(0.0, ti, tj)]
     diag = axis * math.sqrt(2.0)
-    steps = [(a, b, diag if a and b else axis) for a in (-1, 0, 1) for b in (-1, 0, 1) if a or b]
     while heap:
         d, i, j = heapq.heappop(heap)
         if d > dist[i, j]:
             continue
-        for a, b, w in steps:
-            u, v = i + a, j + b
-            if 0 <= u < nx and 0 <= v < ny and free[u, v] and d + w < dist[u, v]:
-                dist[u, v] = d + w
-                heapq.heappush(heap, (d + w, u, v))
+        for a in range(-1, 2):
+            for b in range(-1, 2):
+                if a == 0 and b == 0:
+                    continue
+                w = diag if a != 0 and b != 0 else axis
+                u, v = i + a, j + b
+                if 0 <= u < nx and 0 <= v < ny and free[u, v] and d + w < dist[u, v]:
+                    dist[u, v] = d + w
+                    heapq.heappush(heap, (d + w, u, v))
     return dist
 
 
@@ -493,6 +499,35 @@ def solve_kinematic(model: KinematicModel) -> Solution:
                     solve_ms=(time.perf_counter() - t0) * 1e3)
 
 
+@njit(cache=True)
+def _last_dynamic_layer(blocked, static):
+    """The last layer of ``blocked`` (T+1, nx, ny) with a cell blocked that ``static`` (nx, ny) is not; -1 if none.
+    Scanned from the top, so a world whose intruders stay to the horizon costs one layer."""
+    for t in range(blocked.shape[0] - 1, -1, -1):
+        bt = blocked[t]
+        for i in range(bt.shape[0]):
+            for j in range(bt.shape[1]):
+                if bt[i, j] and not static[i, j]:
+                    return t
+    return -1
+
+
+@njit(cache=True)
+def _last_differing_layer(masks, other):
+    """The last layer t of ``masks`` (T, nx, ny) uint64 with a cell != ``other[t]`` (nonzero when ``other`` is
+    None); -1 if none. Scanned from the top."""
+    for t in range(masks.shape[0] - 1, -1, -1):
+        mt = masks[t]
+        for i in range(mt.shape[0]):
+            for j in range(mt.shape[1]):
+                if other is None:
+                    if mt[i, j] != 0:
+                        return t
+                elif mt[i, j] != other[t, i, j]:
+                    return t
+    return -1
+
+
 class TailSolver:
     """:func:`solve_kinematic`, bit for bit, computing only the layers that see the intruders (the planner's solver).
 
@@ -564,11 +599,9 @@ class TailSolver:
         Requires the static world of ``model`` to be the kept one."""
         T = model.horizon
         _, dm, tm = model.masks()
-        dyn = np.flatnonzero((model.blocked & ~model.static[None]).any(axis=(1, 2)))
-        a = int(dyn[-1]) if dyn.size else 0                       # bp[t + f >= t + 1] static for t >= a
-        d = np.flatnonzero(dm.any(axis=(1, 2)))
-        e = np.flatnonzero((tm != self._w["tm"]).any(axis=(1, 2)))
-        return min(T, max(a, int(d[-1]) + 1 if d.size else 0, int(e[-1]) + 1 if e.size else 0))
+        a = _last_dynamic_layer(model.blocked, np.ascontiguousarray(model.static, dtype=np.bool_))
+        a = max(a, 0)                                             # bp[t + f >= t + 1] static for t >= a
+        return min(T, max(a, _last_differing_layer(dm, None) + 1, _last_differing_layer(tm, self._w["tm"]) + 1))
 
     def solve(self, model: KinematicModel) -> Solution:
         t0 = time.perf_counter()
