@@ -77,7 +77,12 @@ def test_bench_loop_quick(tmp_path):
         rt = row["sim_time_s"] / loop
         assert abs(row["realtime_factor"] - rt) <= 0.05 + rt * 5e-5 / loop + 1e-9, row
         assert sum(row["wall_time_breakdown_s"].values()) >= row["loop_wall_s"] * 0.5
-    assert "loop/bare" in r.stdout and "reference build" in r.stdout
+        # JSBSim's own steps are part of the plant's time in the loop, and the reported ratio is theirs over bare
+        engine = row["jsbsim_in_loop_s"]
+        assert 0.0 < engine <= row["wall_time_breakdown_s"]["plant"] + 1e-4, row
+        assert abs(row["jsbsim_in_loop_over_bare"] - engine / bare) <= 0.005 + engine / bare * (5e-5 / engine
+                                                                                              + 5e-5 / bare), row
+    assert "loop/bare" in r.stdout and "reference build" in r.stdout and "JSBSim in loop/bare" in r.stdout
 
 
 @pytest.mark.parametrize("flag", [["--flightgear", "localhost:99999"], ["--flightgear", "nohost"]])

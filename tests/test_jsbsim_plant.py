@@ -83,6 +83,25 @@ def test_initial_position_is_exact(plant):
     assert s.x_m == pytest.approx(60.0, abs=0.05) and s.y_m == pytest.approx(750.0, abs=0.01)
 
 
+def test_engine_wall_time_counts_jsbsims_steps_since_the_reset(plant):
+    """``engine_wall_s`` (what ``bench loop`` sets beside bare stepping) is the wall time inside JSBSim's steps:
+    zero after a reset, growing with each step, never more than the steps' own wall time, and zero again at the
+    next reset."""
+    import time
+
+    plant.reset(IC)
+    assert plant.engine_wall_s == 0.0
+    t0 = time.perf_counter()
+    plant.step(plant.trim_command, 1.0)          # 200 JSBSim steps
+    wall = time.perf_counter() - t0
+    first = plant.engine_wall_s
+    assert 0.0 < first <= wall
+    plant.step(plant.trim_command, 0.02)
+    assert plant.engine_wall_s > first
+    plant.reset(IC)
+    assert plant.engine_wall_s == 0.0
+
+
 def test_step_must_be_whole_jsbsim_steps(plant):
     plant.reset(IC)
     plant.step(plant.trim_command, 0.02)       # 4 steps at 200 Hz

@@ -7,6 +7,10 @@ no Python per step beyond the call). Both exclude the setup (loading the model, 
 which the loop reports separately as ``setup``. The ratio of the two is what the loop adds; both are measured
 in the same process, interleaved, so machine noise affects both alike. Reported as ratios, never asserted in
 tests.
+
+Beside them, JSBSim's own time inside the loop (``JSBSimPlant.engine_wall_s``: the ``FGFDMExec.run()`` calls of
+the loop's steps) over bare stepping: inside a loop the same steps cost more (the manoeuvre, and the loop's work
+between the steps evicting JSBSim's code and data from the caches), so the loop over bare cannot fall below it.
 """
 
 from __future__ import annotations
@@ -23,6 +27,15 @@ from uavcosim.scenario import load_scenario, replace
 __all__ = ["run_loop_bench", "reference_timing", "LOOP_CASES"]
 
 LOOP_CASES = ("case1_static", "case2_tracking", "case3_cluttered", "local_minimum")
+
+
+def _kept(plants: list, sc):
+    """A JSBSim plant for ``sc``, kept in ``plants`` so that its ``engine_wall_s`` can be read after the run."""
+    from uavcosim.plants import make_plant
+
+    p = make_plant("jsbsim", sc)
+    plants.append(p)
+    return p
 
 
 def _bare_seconds(sc, sim_time_s: float) -> float:
@@ -85,30 +98,36 @@ def run_loop_bench(out_json: str | Path, quick: bool = False, repeats: int = 5) 
         sc = load_scenario(scenario_path(case))
         if quick:
             sc = replace(sc, duration_s=5.0)
-        loops, bares, results = [], [], []
+        loops, bares, results, engines = [], [], [], []
         for _ in range(1 if quick else repeats):
-            r = simulate(sc, plant="jsbsim", progress=False)
+            plants = []
+            r = simulate(sc, progress=False, plant_factory=lambda s_, plants=plants: _kept(plants, s_))
             results.append(r)
             loops.append(r.summary.wall_time_s - r.summary.wall_time_breakdown_s["setup"])
+            engines.append(plants[0].engine_wall_s)
             bares.append(_bare_seconds(sc, r.summary.sim_time_s))
         loop, bare = min(loops), min(bares)
-        s = results[loops.index(loop)].summary
+        best = loops.index(loop)
+        s = results[best].summary
         rows.append({"case": case, "outcome": s.outcome, "sim_time_s": s.sim_time_s, "loop_wall_s": round(loop, 4),
                      "realtime_factor": round(s.sim_time_s / loop, 1),
                      "realtime_factor_with_setup": round(s.sim_time_s / (loop + s.wall_time_breakdown_s["setup"]), 1),
                      "bare_jsbsim_wall_s": round(bare, 4),
                      "loop_over_bare": round(loop / bare, 2),
+                     "jsbsim_in_loop_s": round(engines[best], 4),
+                     "jsbsim_in_loop_over_bare": round(engines[best] / bare, 2),
                      "median_loop_over_bare": round(statistics.median(loops) / statistics.median(bares), 2),
                      "repeats": len(loops), "replans": s.replans,
                      "mean_replan_ms": round(s.mean_replan_ms, 3), "wall_time_breakdown_s": s.wall_time_breakdown_s})
     Path(out_json).parent.mkdir(parents=True, exist_ok=True)
     Path(out_json).write_text(json.dumps(rows, indent=2) + "\n")
     print(f"{'case':<18}{'sim s':>8}{'loop s':>9}{'x real time':>13}{'bare s':>9}{'loop/bare':>11}{'(median)':>10}"
-          "  breakdown of the best loop (s)")
+          f"{'JSBSim in loop/bare':>21}  breakdown of the best loop (s)")
     for r in rows:
         b = ", ".join(f"{k} {v:.3f}" for k, v in r["wall_time_breakdown_s"].items())
         print(f"{r['case']:<18}{r['sim_time_s']:>8.1f}{r['loop_wall_s']:>9.3f}{r['realtime_factor']:>13.0f}"
-              f"{r['bare_jsbsim_wall_s']:>9.3f}{r['loop_over_bare']:>11.2f}{r['median_loop_over_bare']:>10.2f}  {b}")
+              f"{r['bare_jsbsim_wall_s']:>9.3f}{r['loop_over_bare']:>11.2f}{r['median_loop_over_bare']:>10.2f}"
+              f"{r['jsbsim_in_loop_over_bare']:>21.2f}  {b}")
     ref = reference_timing(5 if quick else 20)
     print(f"flatness reference build {ref['build_ms']:.2f} ms ({ref['waypoints']} waypoints; budget "
           f"{REFERENCE_BUDGET['build_ms']:g} ms), sample {ref['sample_us']:.2f} us (budget "

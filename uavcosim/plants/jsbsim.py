@@ -38,6 +38,7 @@ import logging
 import math
 import re
 import tempfile
+import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
@@ -310,6 +311,10 @@ class JSBSimPlant:
     :class:`~uavcosim.errors.PlantStateError` (as on every plant). The applied deflections are not read back:
     commands are saturated at ``limits`` in :func:`surface_norms` before JSBSim sees them.
 
+    ``engine_wall_s`` is the wall time (s) spent inside ``FGFDMExec.run()`` by :meth:`step` since the last
+    :meth:`reset`: JSBSim's own share of the plant's time in a loop, which ``uavcosim bench loop`` sets beside bare
+    stepping (inside a loop JSBSim's steps cost more than bare, ``docs/performance.md``).
+
     Args:
         aircraft: the model name (:func:`resolve_aircraft`); None for :data:`DEFAULT_AIRCRAFT`.
         rate_hz: JSBSim's integration rate (Hz), > 0.
@@ -370,6 +375,7 @@ class JSBSimPlant:
         self._tmp: tempfile.TemporaryDirectory | None = None
         self._ic: InitialCondition | None = None
         self._dxy = (0.0, 0.0)  # IC round-off correction, set at reset
+        self.engine_wall_s = 0.0
 
         first = [aircraft_dir] if aircraft_dir is not None else []
         self._path = resolve_aircraft(self.aircraft, _aircraft_search([*first, *(aircraft_dirs or ())]))
@@ -574,6 +580,7 @@ class JSBSimPlant:
         x0, y0 = self.geo.to_local(self._r[1].get_double_value(), self._r[2].get_double_value())
         self._dxy = (ic.x_m - x0, ic.y_m - y0)
         self._max_speed_mps = self.max_speed_factor * ic.speed_mps
+        self.engine_wall_s = 0.0
         return self._read_state()
 
     def _trim(self, ic: InitialCondition) -> None:
@@ -764,8 +771,10 @@ class JSBSimPlant:
         wr.set_double_value(r)
         wt.set_double_value(t)
         run = self._fdm.run
+        t0 = time.perf_counter()
         for _ in range(steps):
             run()
+        self.engine_wall_s += time.perf_counter() - t0
         return self._read_state(check=True)
 
     def _read_state(self, check: bool = False) -> VehicleState:
