@@ -314,6 +314,21 @@ def _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, s, n1, h_lo, h_
 
 
 @njit(cache=True, inline="always")
+def _landing_slices(LY, LZ, u, h1, off, D):
+    """The landing terms Y, Z of layers u and u + 1 (ring slots) for end heading h1, from flat offset ``off``."""
+    R = LY.shape[0]
+    return (LY[u % R, h1, off:off + D], LZ[u % R, h1, off:off + D], LY[(u + 1) % R, h1, off:off + D],
+            LZ[(u + 1) % R, h1, off:off + D])
+
+
+@njit(cache=True, inline="always")
+def _keep_max(v, best, arg, k):
+    """The running maximum over the primitives in tie order: (v, k) when v is strictly larger, else (best, arg)."""
+    better = v > best
+    return (v if better else best), (k if better else arg)
+
+
+@njit(cache=True, inline="always")
 def _q_landed(Y0, Z0, Y1, Z1, d, rs, z0, z1, c0, c1, g, m, bit, r_tgt, r_obs):
     """Q of one primitive at destination d (see :func:`_backward_kin`): the landing terms, then the target, then
     the obstacle override (an obstacle wins over the target on the same sweep)."""
@@ -407,26 +422,11 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
                 z0[k] = (1.0 - fr) * ro * q   # times the blocked count: q n exactly as q (n = 1) or 2 q (n = 2)
                 z1[k] = fr * ro * q
                 bit[k] = np.uint64(1) << np.uint64(h * B + b)
-            Ya0 = LY[u0[0] % R, h1[0], off[0]:off[0] + D]
-            Za0 = LZ[u0[0] % R, h1[0], off[0]:off[0] + D]
-            Ya1 = LY[(u0[0] + 1) % R, h1[0], off[0]:off[0] + D]
-            Za1 = LZ[(u0[0] + 1) % R, h1[0], off[0]:off[0] + D]
-            Yb0 = LY[u0[1] % R, h1[1], off[1]:off[1] + D]
-            Zb0 = LZ[u0[1] % R, h1[1], off[1]:off[1] + D]
-            Yb1 = LY[(u0[1] + 1) % R, h1[1], off[1]:off[1] + D]
-            Zb1 = LZ[(u0[1] + 1) % R, h1[1], off[1]:off[1] + D]
-            Yc0 = LY[u0[2] % R, h1[2], off[2]:off[2] + D]
-            Zc0 = LZ[u0[2] % R, h1[2], off[2]:off[2] + D]
-            Yc1 = LY[(u0[2] + 1) % R, h1[2], off[2]:off[2] + D]
-            Zc1 = LZ[(u0[2] + 1) % R, h1[2], off[2]:off[2] + D]
-            Yd0 = LY[u0[3] % R, h1[3], off[3]:off[3] + D]
-            Zd0 = LZ[u0[3] % R, h1[3], off[3]:off[3] + D]
-            Yd1 = LY[(u0[3] + 1) % R, h1[3], off[3]:off[3] + D]
-            Zd1 = LZ[(u0[3] + 1) % R, h1[3], off[3]:off[3] + D]
-            Ye0 = LY[u0[4] % R, h1[4], off[4]:off[4] + D]
-            Ze0 = LZ[u0[4] % R, h1[4], off[4]:off[4] + D]
-            Ye1 = LY[(u0[4] + 1) % R, h1[4], off[4]:off[4] + D]
-            Ze1 = LZ[(u0[4] + 1) % R, h1[4], off[4]:off[4] + D]
+            Ya0, Za0, Ya1, Za1 = _landing_slices(LY, LZ, u0[0], h1[0], off[0], D)
+            Yb0, Zb0, Yb1, Zb1 = _landing_slices(LY, LZ, u0[1], h1[1], off[1], D)
+            Yc0, Zc0, Yc1, Zc1 = _landing_slices(LY, LZ, u0[2], h1[2], off[2], D)
+            Yd0, Zd0, Yd1, Zd1 = _landing_slices(LY, LZ, u0[3], h1[3], off[3], D)
+            Ye0, Ze0, Ye1, Ze1 = _landing_slices(LY, LZ, u0[4], h1[4], off[4], D)
             ra, rb, rc, rd, re = rs[0], rs[1], rs[2], rs[3], rs[4]
             ga, gb, gc, gd, ge = c0[0], c0[1], c0[2], c0[3], c0[4]
             ka, kb, kc, kd, ke = c1[0], c1[1], c1[2], c1[3], c1[4]
@@ -441,22 +441,14 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
                 m = M[d]
                 best = _q_landed(Ya0, Za0, Ya1, Za1, d, ra, ya, wa, ga, ka, g, m, ba, r_tgt, r_obs)
                 a = pa
-                v = _q_landed(Yb0, Zb0, Yb1, Zb1, d, rb, yb, wb, gb, kb, g, m, bb, r_tgt, r_obs)
-                better = v > best
-                best = v if better else best
-                a = pb if better else a
-                v = _q_landed(Yc0, Zc0, Yc1, Zc1, d, rc, yc, wc, gc, kc, g, m, bc, r_tgt, r_obs)
-                better = v > best
-                best = v if better else best
-                a = pc if better else a
-                v = _q_landed(Yd0, Zd0, Yd1, Zd1, d, rd, yd, wd, gd, kd, g, m, bd, r_tgt, r_obs)
-                better = v > best
-                best = v if better else best
-                a = pd if better else a
-                v = _q_landed(Ye0, Ze0, Ye1, Ze1, d, re, ye, we, ge, ke, g, m, be, r_tgt, r_obs)
-                better = v > best
-                Vo[d] = v if better else best
-                arg[d] = pe if better else a
+                best, a = _keep_max(_q_landed(Yb0, Zb0, Yb1, Zb1, d, rb, yb, wb, gb, kb, g, m, bb, r_tgt, r_obs), best,
+                                    a, pb)
+                best, a = _keep_max(_q_landed(Yc0, Zc0, Yc1, Zc1, d, rc, yc, wc, gc, kc, g, m, bc, r_tgt, r_obs), best,
+                                    a, pc)
+                best, a = _keep_max(_q_landed(Yd0, Zd0, Yd1, Zd1, d, rd, yd, wd, gd, kd, g, m, bd, r_tgt, r_obs), best,
+                                    a, pd)
+                Vo[d], arg[d] = _keep_max(_q_landed(Ye0, Ze0, Ye1, Ze1, d, re, ye, we, ge, ke, g, m, be, r_tgt, r_obs),
+                                          best, a, pe)
             for i in range(nx):
                 pr = pol[t, h, i]
                 ar = arg[i * n1:i * n1 + ny]
