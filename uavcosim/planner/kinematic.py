@@ -183,7 +183,8 @@ def _shortest_times(free: np.ndarray, ti: int, tj: int, axis: float) -> np.ndarr
 @njit(cache=True)
 def _dijkstra(free: np.ndarray, ti: int, tj: int, axis: float) -> np.ndarray:
     """Shortest 8-connected flight times (layers) from every free cell to (ti, tj); inf where unreachable.
-    Compiled (numba's heapq on (time, i, j) tuples, the same order as Python's): 36 ms a field in Python."""
+    Compiled (numba's heapq on (time, i, j) tuples, the same order as Python's): 32-36 ms a 120² field in Python,
+    1.7 ms compiled."""
     nx, ny = free.shape
     dist = np.full((nx, ny), np.inf)
     dist[ti, tj] = 0.0
