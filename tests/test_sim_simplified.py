@@ -318,19 +318,17 @@ def test_saturation_scenario_drives_both_surfaces_to_their_limits(plant):
 def test_a_flipped_surface_sign_fails_the_tracking_bound(monkeypatch, surface, plant):
     """The tracking predicate of the acceptance tests is not vacuous: with the controller's aileron (or rudder)
     sign flipped, Case 1 no longer tracks within 3 deg, although the run may still reach the target."""
-    from uavcosim.control import pbc
+    import uavcosim.sim
 
     sc = load_scenario("uavcosim/scenarios/case1_static.toml")
     good = simulate(sc, plant=plant, progress=False)
     assert tracks_within(good)
-    original = pbc.PBCController.command
+    original = uavcosim.sim.surface_chain   # the surface controller's compiled PBC + holds
 
-    def flipped(self, meas, ref, terms):
-        out = original(self, meas, ref, terms)
-        if surface == "aileron":
-            return out._replace(aileron_rad=-out.aileron_rad)
-        return out._replace(rudder_rad=-out.rudder_rad)
+    def flipped(*args):
+        status, da, dr, de, th = original(*args)
+        return (status, -da, dr, de, th) if surface == "aileron" else (status, da, -dr, de, th)
 
-    monkeypatch.setattr(pbc.PBCController, "command", flipped)
+    monkeypatch.setattr(uavcosim.sim, "surface_chain", flipped)
     bad = simulate(sc, plant=plant, progress=False)
     assert not tracks_within(bad), tracking_errors_deg(bad)

@@ -39,6 +39,7 @@ import numpy as np
 
 from uavcosim import stop
 from uavcosim.angles import wrap_pi
+from uavcosim.control.chain import surface_chain
 from uavcosim.control.holds import HoldGains, LongitudinalHolds
 from uavcosim.control.noise import SensorNoise
 from uavcosim.control.pbc import Measurement, PBCController
@@ -156,13 +157,28 @@ class SurfaceController:
                                        1.0 / sc.controller.rate_hz, gains=gains)
 
     def command(self, meas: Measured, state: VehicleState, ref: RefSample, plant: Plant):
-        """The PBC's deflections for the measured attitude and the plant's model terms (Eq. 5), and the holds'."""
+        """The PBC's deflections for the measured attitude and the plant's model terms (Eq. 5), and the holds', in
+        one compiled call (:func:`~uavcosim.control.chain.surface_chain`: the same arithmetic as
+        :meth:`PBCController.command` and :meth:`LongitudinalHolds.command`).
+
+        Raises:
+            ControllerError: as :meth:`PBCController.command`.
+        """
         terms = plant.model_terms(state)
-        out = self.pbc.command(Measurement(meas.roll_rad, state.roll_rate_rps, meas.yaw_rad, state.yaw_rate_rps),
-                               ref, terms)
-        elevator, throttle = self.holds.command(state)
-        return (Command(out.aileron_rad, out.rudder_rad, elevator, throttle),
-                (out.aileron_rad, out.rudder_rad, elevator, throttle))
+        i00, i01, i10, i11, d0, d1, m00, m01, m10, m11 = terms.scalars
+        holds = self.holds
+        if holds.theta_trim_rad is None:
+            holds.theta_trim_rad = state.pitch_rad
+        status, da, dr, de, th = surface_chain(
+            meas.roll_rad, state.roll_rate_rps, meas.yaw_rad, state.yaw_rate_rps, ref.roll_rad, ref.roll_rate_rps,
+            ref.roll_acc_rps2, ref.yaw_rad, ref.yaw_rate_rps, ref.yaw_acc_rps2, i00, i01, i10, i11, d0, d1, m00, m01,
+            m10, m11, self.pbc.gain_array(terms), state.altitude_m, state.roll_rad, state.climb_rate_mps,
+            state.pitch_rad, state.pitch_rate_rps, state.speed_mps, holds.theta_trim_rad, holds.constants(),
+            holds.integrators)
+        if status:
+            raise PBCController.failure(status, Measurement(meas.roll_rad, state.roll_rate_rps, meas.yaw_rad,
+                                                            state.yaw_rate_rps), ref, terms)
+        return Command(da, dr, de, th), (da, dr, de, th)
 
 
 class AttitudeController:

@@ -26,6 +26,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numba import njit
+
 from uavcosim.airframe import G_MPS2, Airframe
 from uavcosim.plants.base import Command, VehicleState
 
@@ -104,41 +107,67 @@ class LongitudinalHolds:
         self.dt_s = dt_s
         self.gains = gains or HoldGains()
         self.theta_trim_rad = theta_trim_rad
-        self._int_h = 0.0
-        self._int_v = 0.0
+        self.integrators = np.zeros(2)   # altitude (m s) and airspeed (m) error integrals
+        self._const: np.ndarray | None = None
+
+    def constants(self) -> np.ndarray:
+        """What :func:`holds_core` reads besides the state: the gains, the references, the trim and the period, as
+        a float64 (16,) array, built on first use (the holds' settings are fixed once they fly)."""
+        if self._const is None:
+            g, tr = self.gains, self.trim
+            self._const = np.array([g.k_h, g.k_hi, g.k_hd, g.theta_max_rad, g.k_theta, g.k_q, g.k_v, g.k_vi,
+                                    g.elevator_max_rad, g.elevator_per_g_rad, g.alpha_per_g_rad, self.altitude_ref_m,
+                                    self.speed_ref_mps, tr.elevator_rad, tr.throttle, self.dt_s],
+                                   dtype=np.float64)
+        return self._const
 
     def command(self, state: VehicleState) -> tuple[float, float]:
-        """(elevator_rad, throttle 0..1) for the next control period."""
-        g = self.gains
+        """(elevator_rad, throttle 0..1) for the next control period (:func:`holds_core`)."""
         if self.theta_trim_rad is None:
             self.theta_trim_rad = state.pitch_rad
-        # --- altitude -> pitch command
-        e_h = self.altitude_ref_m - state.altitude_m
-        n_minus_1 = 1.0 / max(math.cos(state.roll_rad), 0.2) - 1.0
-        raw = g.k_h * e_h + g.k_hi * self._int_h - g.k_hd * state.climb_rate_mps
-        dtheta = min(max(raw, -g.theta_max_rad), g.theta_max_rad)
-        saturated = dtheta != raw
-        if not (saturated and (raw > 0.0) == (e_h > 0.0)):
-            self._int_h += e_h * self.dt_s
-            if g.k_hi > 0.0:
-                bound = g.theta_max_rad / g.k_hi
-                self._int_h = min(max(self._int_h, -bound), bound)
-        theta_c = self.theta_trim_rad + dtheta + g.alpha_per_g_rad * n_minus_1
-        # --- pitch loop -> elevator (positive elevator = nose down)
-        de_raw = (
-            self.trim.elevator_rad
-            + g.elevator_per_g_rad * n_minus_1
-            - g.k_theta * (theta_c - state.pitch_rad)
-            + g.k_q * state.pitch_rate_rps
-        )
-        elevator = min(max(de_raw, -g.elevator_max_rad), g.elevator_max_rad)
-        # --- airspeed -> throttle
-        e_v = self.speed_ref_mps - state.speed_mps
-        t_raw = self.trim.throttle + g.k_v * e_v + g.k_vi * self._int_v
-        throttle = min(max(t_raw, 0.0), 1.0)
-        if not (t_raw != throttle and (t_raw > throttle) == (e_v > 0.0)):
-            self._int_v += e_v * self.dt_s
-            if g.k_vi > 0.0:
-                bound = 1.0 / g.k_vi
-                self._int_v = min(max(self._int_v, -bound), bound)
-        return elevator, throttle
+        return holds_core(state.altitude_m, state.roll_rad, state.climb_rate_mps, state.pitch_rad,
+                          state.pitch_rate_rps, state.speed_mps, self.theta_trim_rad, self.constants(),
+                          self.integrators)
+
+
+@njit(cache=True)
+def holds_core(altitude_m, roll_rad, climb_rate_mps, pitch_rad, pitch_rate_rps, speed_mps, theta_trim_rad, c, integ):
+    """One tick of the altitude and airspeed holds (the module docstring's laws): the one implementation.
+
+    Args:
+        altitude_m, roll_rad, climb_rate_mps, pitch_rad, pitch_rate_rps, speed_mps: the vehicle's state.
+        theta_trim_rad: the trimmed pitch attitude (rad).
+        c: :meth:`LongitudinalHolds.constants`.
+        integ: (2,) the altitude and airspeed integrators (m s, m), updated in place.
+
+    Returns:
+        (elevator_rad, throttle 0..1).
+    """
+    k_h, k_hi, k_hd, theta_max, k_theta, k_q, k_v, k_vi = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+    elevator_max, elevator_per_g, alpha_per_g = c[8], c[9], c[10]
+    altitude_ref, speed_ref, trim_elevator, trim_throttle, dt = c[11], c[12], c[13], c[14], c[15]
+    # --- altitude -> pitch command
+    e_h = altitude_ref - altitude_m
+    n_minus_1 = 1.0 / max(math.cos(roll_rad), 0.2) - 1.0
+    raw = k_h * e_h + k_hi * integ[0] - k_hd * climb_rate_mps
+    dtheta = min(max(raw, -theta_max), theta_max)
+    saturated = dtheta != raw
+    if not (saturated and (raw > 0.0) == (e_h > 0.0)):
+        integ[0] += e_h * dt
+        if k_hi > 0.0:
+            bound = theta_max / k_hi
+            integ[0] = min(max(integ[0], -bound), bound)
+    theta_c = theta_trim_rad + dtheta + alpha_per_g * n_minus_1
+    # --- pitch loop -> elevator (positive elevator = nose down)
+    de_raw = trim_elevator + elevator_per_g * n_minus_1 - k_theta * (theta_c - pitch_rad) + k_q * pitch_rate_rps
+    elevator = min(max(de_raw, -elevator_max), elevator_max)
+    # --- airspeed -> throttle
+    e_v = speed_ref - speed_mps
+    t_raw = trim_throttle + k_v * e_v + k_vi * integ[1]
+    throttle = min(max(t_raw, 0.0), 1.0)
+    if not (t_raw != throttle and (t_raw > throttle) == (e_v > 0.0)):
+        integ[1] += e_v * dt
+        if k_vi > 0.0:
+            bound = 1.0 / k_vi
+            integ[1] = min(max(integ[1], -bound), bound)
+    return elevator, throttle

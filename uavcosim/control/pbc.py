@@ -27,13 +27,15 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from uavcosim.angles import wrap_pi
 from uavcosim.errors import ControllerError
 from uavcosim.plants.base import Limits, ModelTerms
 from uavcosim.scenario import ControllerSpec
 
-__all__ = ["Measurement", "ControlOutput", "PBCController", "storage_function", "wrap_pi", "ControllerError"]
+__all__ = ["Measurement", "ControlOutput", "PBCController", "pbc_core", "storage_function", "wrap_pi",
+           "ControllerError"]
 
 
 class Measurement(NamedTuple):
@@ -96,6 +98,8 @@ class PBCController:
         self._lim = np.array([limits.max_aileron_rad, limits.max_rudder_rad])
         self._lim_f = (float(limits.max_aileron_rad), float(limits.max_rudder_rad))
         self._gain_cache: dict[tuple[float, ...], tuple[float, ...]] = {}
+        self._gain_key: tuple[float, ...] | None = None
+        self._gain_arr = np.zeros(10)
 
     def gains_for(self, terms: ModelTerms) -> tuple[np.ndarray, np.ndarray]:
         """(k1, k2), both symmetric positive definite: k2 = S W^2 S, k1 = 2 zeta S W S, S = I^(1/2).
@@ -137,12 +141,26 @@ class PBCController:
             self._gain_cache[key] = g
         return g
 
+    def gain_array(self, terms: ModelTerms) -> np.ndarray:
+        """The gains and limits :func:`pbc_core` reads, for the inertia of ``terms``: (k1 row-major, k2 row-major,
+        aileron limit, rudder limit) as a float64 (10,) array, cached (I is constant for a rigid airframe).
+
+        Raises:
+            ControllerError: I is not positive definite.
+        """
+        s = terms.scalars
+        key = (s[0], s[1], s[2], s[3])
+        if key != self._gain_key:
+            self._gain_arr = np.array(self._gains_scalar(key) + self._lim_f, dtype=np.float64)
+            self._gain_key = key
+        return self._gain_arr
+
     def command(self, meas: Measurement, ref, terms: ModelTerms) -> ControlOutput:
         """Eq. 42 for the reference sample ``ref`` (a ``RefSample``: roll_rad, roll_rate_rps, roll_acc_rps2, yaw_rad,
         yaw_rate_rps, yaw_acc_rps2), saturated by direction-preserving scaling to the Eq. 6 limits.
 
-        Called at the control rate, so the 2x2 algebra is written out in floats (numpy's per-call overhead
-        on 2x2 arrays is ten times the arithmetic); ``tests/test_pbc.py`` checks it against the matrix form.
+        The arithmetic is :func:`pbc_core` (compiled: called at the control rate, where numpy's per-call overhead on
+        2x2 arrays is ten times the arithmetic); ``tests/test_pbc.py`` checks it against the matrix form.
 
         Args:
             meas: the measured roll, roll rate, yaw, yaw rate (rad, rad/s); the yaw error is wrapped.
@@ -157,27 +175,61 @@ class PBCController:
             ControllerError: a non-finite measurement or reference, a singular input matrix M, or an inertia
                 that is not positive definite.
         """
-        e0 = meas.roll_rad - ref.roll_rad
-        e1 = wrap_pi(meas.yaw_rad - ref.yaw_rad)
-        ed0 = meas.roll_rate_rps - ref.roll_rate_rps
-        ed1 = meas.yaw_rate_rps - ref.yaw_rate_rps
-        if not (math.isfinite(e0) and math.isfinite(e1) and math.isfinite(ed0) and math.isfinite(ed1)):
-            raise ControllerError(f"non-finite measurement or reference: {meas!r}, {ref!r}")
         i00, i01, i10, i11, d0, d1, m00, m01, m10, m11 = terms.scalars
-        a00, a01, a10, a11, b00, b01, b10, b11 = self._gains_scalar((i00, i01, i10, i11))
-        acc0, acc1 = ref.roll_acc_rps2, ref.yaw_acc_rps2
-        tau0 = i00 * acc0 + i01 * acc1 + d0 - (a00 * ed0 + a01 * ed1) - (b00 * e0 + b01 * e1)
-        tau1 = i10 * acc0 + i11 * acc1 + d1 - (a10 * ed0 + a11 * ed1) - (b10 * e0 + b11 * e1)
-        det = m00 * m11 - m01 * m10
-        scale = max(abs(m00), abs(m01), abs(m10), abs(m11)) ** 2
-        if not math.isfinite(det) or abs(det) <= 1e-12 * scale:
-            raise ControllerError(f"input matrix M is singular: {terms.input_matrix!r}")
-        u0 = (m11 * tau0 - m01 * tau1) / det
-        u1 = (m00 * tau1 - m10 * tau0) / det
-        la, lr = self._lim_f
-        ratio = max(abs(u0) / la, abs(u1) / lr)
-        if ratio > 1.0:
-            s0 = min(la, max(-la, u0 / ratio))  # the clip only removes rounding (<= 1 ulp)
-            s1 = min(lr, max(-lr, u1 / ratio))
-            return ControlOutput(s0, s1, np.array([u0, u1]), True)
-        return ControlOutput(u0, u1, np.array([u0, u1]), False)
+        status, s0, s1, u0, u1, saturated = pbc_core(
+            meas.roll_rad, meas.roll_rate_rps, meas.yaw_rad, meas.yaw_rate_rps, ref.roll_rad, ref.roll_rate_rps,
+            ref.roll_acc_rps2, ref.yaw_rad, ref.yaw_rate_rps, ref.yaw_acc_rps2, i00, i01, i10, i11, d0, d1, m00, m01,
+            m10, m11, self.gain_array(terms))
+        if status:
+            raise self.failure(status, meas, ref, terms)
+        return ControlOutput(s0, s1, np.array([u0, u1]), saturated)
+
+    @staticmethod
+    def failure(status: int, meas, ref, terms: ModelTerms) -> ControllerError:
+        """The :class:`ControllerError` of a non-zero :func:`pbc_core` status."""
+        if status == PBC_NOT_FINITE:
+            return ControllerError(f"non-finite measurement or reference: {meas!r}, {ref!r}")
+        return ControllerError(f"input matrix M is singular: {terms.input_matrix!r}")
+
+
+PBC_OK, PBC_NOT_FINITE, PBC_SINGULAR = 0, 1, 2
+"""The status codes of :func:`pbc_core`."""
+
+
+@njit(cache=True)
+def pbc_core(roll_rad, roll_rate_rps, yaw_rad, yaw_rate_rps, r_roll_rad, r_roll_rate_rps, r_roll_acc_rps2, r_yaw_rad,
+             r_yaw_rate_rps, r_yaw_acc_rps2, i00, i01, i10, i11, d0, d1, m00, m01, m10, m11, g):
+    """Eq. 42 with the saturation of Eq. 6, in floats: the one implementation of the control law.
+
+    Args:
+        roll_rad, roll_rate_rps, yaw_rad, yaw_rate_rps: the measurement (rad, rad/s).
+        r_*: the reference sample: roll, its rate and acceleration; yaw, its rate and acceleration.
+        i00..m11: the Eq. 5 terms, row-major I (kg m^2), dF (N m), M (N m/rad).
+        g: :meth:`PBCController.gain_array` (k1, k2 row-major; the aileron and rudder limits, rad).
+
+    Returns:
+        (status, aileron_rad, rudder_rad, unsaturated aileron_rad, unsaturated rudder_rad, saturated):
+        status :data:`PBC_OK`, :data:`PBC_NOT_FINITE` (a non-finite error) or :data:`PBC_SINGULAR` (M singular),
+        the deflections zero unless OK.
+    """
+    e0 = roll_rad - r_roll_rad
+    e1 = math.pi - (math.pi - (yaw_rad - r_yaw_rad)) % (2.0 * math.pi)   # wrap_pi
+    ed0 = roll_rate_rps - r_roll_rate_rps
+    ed1 = yaw_rate_rps - r_yaw_rate_rps
+    if not (math.isfinite(e0) and math.isfinite(e1) and math.isfinite(ed0) and math.isfinite(ed1)):
+        return PBC_NOT_FINITE, 0.0, 0.0, 0.0, 0.0, False
+    tau0 = i00 * r_roll_acc_rps2 + i01 * r_yaw_acc_rps2 + d0 - (g[0] * ed0 + g[1] * ed1) - (g[4] * e0 + g[5] * e1)
+    tau1 = i10 * r_roll_acc_rps2 + i11 * r_yaw_acc_rps2 + d1 - (g[2] * ed0 + g[3] * ed1) - (g[6] * e0 + g[7] * e1)
+    det = m00 * m11 - m01 * m10
+    scale = max(abs(m00), abs(m01), abs(m10), abs(m11)) ** 2
+    if not math.isfinite(det) or abs(det) <= 1e-12 * scale:
+        return PBC_SINGULAR, 0.0, 0.0, 0.0, 0.0, False
+    u0 = (m11 * tau0 - m01 * tau1) / det
+    u1 = (m00 * tau1 - m10 * tau0) / det
+    la, lr = g[8], g[9]
+    ratio = max(abs(u0) / la, abs(u1) / lr)
+    if ratio > 1.0:
+        s0 = min(la, max(-la, u0 / ratio))  # the clip only removes rounding (<= 1 ulp)
+        s1 = min(lr, max(-lr, u1 / ratio))
+        return PBC_OK, s0, s1, u0, u1, True
+    return PBC_OK, u0, u1, u0, u1, False
