@@ -76,6 +76,13 @@ CASES = [
     ("vec-shape", ("position_m = [60.0, 300.0]", "position_m = [60.0]"), "uav.position_m", "two numbers"),
     ("enum", ("discount = 0.6", 'discount = 0.6\nterminal_value = "far"'), "planner.terminal_value",
      "expected one of"),
+    # the aircraft is looked up as <dir>/<name>/<name>.xml: a path or an empty name is not a model's name
+    ("aircraft-path", ("speed_mps = 30.0", 'speed_mps = 30.0\naircraft = "../../etc/passwd"'), "uav.aircraft",
+     "model name"),
+    ("aircraft-empty", ("speed_mps = 30.0", 'speed_mps = 30.0\naircraft = ""'), "uav.aircraft", "model name"),
+    # the flatness reference bounds its roll below 80 deg: both limits at 80 used to validate and then fail the run
+    ("roll-limit-80", ("rate_hz = 50.0", "rate_hz = 50.0\nmax_roll_deg = 80.0\nreference_max_roll_deg = 80.0"),
+     "controller.reference_max_roll_deg", "(0, 80)"),
 ]
 
 

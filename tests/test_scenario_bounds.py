@@ -91,7 +91,8 @@ CASES.update({
                       (200.001, False), (2000.0, True), (2050.0, False), (1e300, False)],
     "controller.max_roll_deg": [(-30.0, False), (0.0, False), (down(25.0), "controller.reference_max_roll_deg"),
                                 (25.0, True), (60.0, True),
-                                (down(90.0), True), (90.0, False), (up(90.0), False), (180.0, False)],
+                                # below 80: the flatness reference and the search's emergency limits stay under it
+                                (down(80.0), True), (80.0, False), (85.0, False), (up(90.0), False), (180.0, False)],
     "planner.horizon_steps": [(-1, False), (0, False), (1, True), (120, True), (10_001, False),
                               (10**400, False)],
     "planner.p_forward": [(-0.5, False), (0.0, False), (EPS, True), (0.9, True), (1.0, True), (up(1.0), False),

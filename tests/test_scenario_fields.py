@@ -275,7 +275,7 @@ def test_every_key_is_read_from_a_file(key, cls, f, base):
     ("planner.headings", 16, "must be 8"),
     ("planner.reward_obstacle", 0.0, "must be < 0"),
     ("plant.origin_lon_deg", 180.5, "must be in [-180, 180]"),
-    ("controller.max_roll_deg", 90.0, "must be in (0, 90)"),
+    ("controller.max_roll_deg", 80.0, "must be in (0, 80)"),
     ("noise.position_std_m", -1.0, "must be >= 0"),
 ])
 def test_replace_refuses_what_a_file_may_not_hold_naming_the_key(key, value, words, base):

@@ -161,22 +161,20 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _load_with_overrides(args: argparse.Namespace):
-    """Load the scenario and apply the planner flags common to ``plan`` and ``run``."""
-    from uavcosim.scenario import replace
-
-    sc = load_scenario(_scenario_file(args.scenario))
+    """Load the scenario with the planner flags common to ``plan`` and ``run`` set in it before it is validated
+    (the file is checked as it will be flown: ``--model paper`` admits a speed the kinematic model refuses)."""
     changes: dict[str, object] = {}
     if getattr(args, "no_backtracking", False):
         changes["planner.backtracking"] = False
     if getattr(args, "solver", None):
-        changes["planner.solver"] = Solver(args.solver)
+        changes["planner.solver"] = Solver(args.solver).value
     if getattr(args, "terminal", None):
-        changes["planner.terminal_value"] = TerminalValue(args.terminal)
+        changes["planner.terminal_value"] = TerminalValue(args.terminal).value
     if getattr(args, "model", None):
         changes["planner.model"] = args.model
     if getattr(args, "seed", None) is not None:
         changes["seed"] = args.seed
-    return replace(sc, **changes) if changes else sc
+    return load_scenario(_scenario_file(args.scenario), overrides=changes)
 
 
 def _check_out(out: Path) -> None:
@@ -317,16 +315,23 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
+    from uavcosim.io.atomic import check_output_file
     from uavcosim.io.export import write_geojson, write_kml
 
-    if args.every is not None and not args.every > 0:
+    if args.every is not None and not (math.isfinite(args.every) and args.every > 0):
         raise UsageError(f"--every {args.every:g}: must be a positive number of seconds")
     both = args.geojson is None and args.kml is None   # neither flag: both files, at their default paths
+    for flag, path in (("--geojson", args.geojson), ("--kml", args.kml)):
+        if path:
+            check_output_file(path, flag)
     written = []
-    if both or args.geojson is not None:
-        written.append(write_geojson(args.run_dir, args.geojson or None, every_s=args.every))
-    if both or args.kml is not None:
-        written.append(write_kml(args.run_dir, args.kml or None, every_s=args.every))
+    try:
+        if both or args.geojson is not None:
+            written.append(write_geojson(args.run_dir, args.geojson or None, every_s=args.every))
+        if both or args.kml is not None:
+            written.append(write_kml(args.run_dir, args.kml or None, every_s=args.every))
+    except OSError as e:
+        raise UsageError(f"{e.filename or args.run_dir}: cannot be written ({e.strerror or e})") from None
     _say(f"{args.run_dir}: exported -> {', '.join(str(p) for p in written)}")
     return EXIT_OK
 
@@ -350,23 +355,25 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
     from uavcosim.campaign import export_encounter, load_campaign, run
 
-    c = load_campaign(_campaign_file(args.campaign))
+    c = load_campaign(_campaign_file(args.campaign),
+                      overrides=None if args.model is None else {"scenario.planner.model": args.model})
     if args.n is not None:
         if not 1 <= args.n <= c.campaign.n:
             raise UsageError(f"-n {args.n}: must be in 1..{c.campaign.n} (campaign.n)")
         c = dataclasses.replace(c, campaign=dataclasses.replace(c.campaign, n=args.n))
-    if args.model is not None:
-        from uavcosim.campaign import parse_campaign
-
-        doc = c.document()
-        doc.setdefault("scenario", {}).setdefault("planner", {})["model"] = args.model
-        c = parse_campaign(doc, source=c.source)
     if args.export is not None:
         if not 0 <= args.export < c.campaign.n:
             raise UsageError(f"--export {args.export}: must be in 0..{c.campaign.n - 1}")
-        if args.out.exists() and not args.out.is_dir():
-            raise UsageError(f"--out {args.out}: exists and is not a directory")
-        for p in export_encounter(c, args.export, args.out):
+        from uavcosim.io.atomic import check_target_dir
+
+        check_target_dir(args.out)
+        try:
+            written = export_encounter(c, args.export, args.out)
+        except OSError as e:
+            raise UsageError(f"--out {args.out}: {e.filename2 or e.filename or args.out} cannot be written "
+                             f"({e.strerror or e})"
+                             ) from None
+        for p in written:
             _say(f"wrote {p}")
         return EXIT_OK
     if args.workers is not None and args.dask:
@@ -390,6 +397,9 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    from uavcosim.io.atomic import check_output_file
+
+    check_output_file(args.out)   # before the benchmark runs: its rows must not be lost at the end
     if args.what == "planner":
         from uavcosim.bench.planner import run_planner_bench
 

@@ -332,7 +332,7 @@ def build_intruder(own_v: np.ndarray, psi: float, t_cpa: float, t_m: float, cros
     v_cpa = si * _unit(psi + cross)          # intruder velocity at the CPA
     vr = v_cpa - own_v
     closing = float(np.hypot(*vr))
-    if closing < min_closing_speed_mps:
+    if closing < min_closing_speed_mps or closing < 1e-9:   # no relative motion: no CPA to build from
         return None
     n_hat = np.array([-vr[1], vr[0]]) / closing
     own_cpa = t_cpa * own_v

@@ -330,6 +330,18 @@ def _text(max_chars: int, *, lines: bool = False, printable: bool = True) -> _Co
     return conv
 
 
+def _model_name(v: Any, key: str, pr: _Problems) -> str | None:
+    """An aircraft model's name: ``<dir>/<name>/<name>.xml`` is looked up by it, so no path separator, no leading dot
+    and not empty (``docs/aircraft.md``)."""
+    s = _text(MAX_NAME_CHARS)(v, key, pr)
+    if s is None:
+        return None
+    if not s.strip() or any(c in s for c in "/\\") or s.startswith("."):
+        pr.add(key, f"must be a model name (a directory name: no '/' or '\\', no leading '.', not empty), got {s!r}")
+        return None
+    return s
+
+
 def _vec2(v: Any, key: str, pr: _Problems) -> tuple[float, float] | None:
     if not isinstance(v, list) or len(v) != 2 or not all(_is_num(e) for e in v):
         pr.add(key, f"expected a list of two numbers [x, y], got {_show(v)}")
@@ -484,7 +496,7 @@ class UavSpec:
     heading_deg: float = spec(0.0, convert=_float, lo=-360.0, hi=360.0, doc="initial heading, from +x toward +y")
     speed_mps: float = _positive(30.0, "airspeed", hi=MAX_SPEED_MPS)
     altitude_m: float = _positive(300.0, "flight altitude", note="above ground", hi=MAX_ALTITUDE_M)
-    aircraft: str | None = spec(None, convert=_text(MAX_NAME_CHARS),
+    aircraft: str | None = spec(None, convert=_model_name,
                                 doc="aircraft model; None: the project's default model")
 
     @property
@@ -612,15 +624,22 @@ class PlannerSpec:
                                      "the avoidance-off arm of a campaign's risk ratio")
 
 
+MAX_ROLL_LIMIT_DEG = 80.0
+"""Roll limits (``controller.max_roll_deg``, ``reference_max_roll_deg``) must stay below this (deg): the flatness
+reference's coordinated-turn roll is bounded below it (:func:`uavcosim.planner.flatness.build_reference`), and so
+are the last-resort search's emergency and escape limits, which lie between the two."""
+
+
 @dataclass(frozen=True, slots=True)
 class ControllerSpec:
     """Lateral controller (Sec. 4) and the limits of Eq. 6 and Table 1."""
 
     rate_hz: float = _positive(50.0, "control rate; divides plant.rate_hz", hi=MAX_RATE_HZ)
-    max_roll_deg: float = spec(30.0, convert=_float, lo=0.0, hi=90.0, lo_open=True, hi_open=True,
+    max_roll_deg: float = spec(30.0, convert=_float, lo=0.0, hi=MAX_ROLL_LIMIT_DEG, lo_open=True, hi_open=True,
                                doc="roll limit")
-    reference_max_roll_deg: float = _positive(25.0, "the flatness reference keeps this margin below max_roll_deg",
-                                              hi=90.0)
+    reference_max_roll_deg: float = spec(25.0, convert=_float, lo=0.0, hi=MAX_ROLL_LIMIT_DEG, lo_open=True,
+                                         hi_open=True,
+                                         doc="the flatness reference keeps this margin below max_roll_deg")
     max_aileron_deg: float = _positive(25.0, "aileron limit", hi=90.0)
     max_rudder_deg: float = _positive(30.0, "rudder limit", hi=90.0)
     roll_natural_freq_rps: float = _positive(10.0, "roll loop natural frequency", hi=1000.0)
@@ -888,11 +907,37 @@ def parse_scenario(doc: Mapping[str, Any], source: str = "<scenario>") -> Scenar
     return validate(sc)
 
 
-def load_scenario(path: str | Path) -> Scenario:
+def apply_overrides(doc: Mapping[str, Any], overrides: Mapping[str, Any] | None) -> Mapping[str, Any]:
+    """A parsed document with ``overrides`` (dotted keys: ``"planner.model"``, ``"seed"``; values in file form) set in
+    it, so that the document is validated once, as it will be flown (an option such as ``--model paper`` can make a
+    file valid that is not valid as written). A section that is not a table is left for the parser to refuse.
+
+    Args:
+        doc: the document, as ``tomllib`` returns it.
+        overrides: the keys to set (None or empty: ``doc`` itself).
+
+    Returns:
+        A copy of ``doc`` with the keys set (``doc`` itself when there are none).
+    """
+    if not overrides or not isinstance(doc, Mapping):
+        return doc
+    out = dict(doc)
+    for key, value in overrides.items():
+        sec, dot, name = key.partition(".")
+        if not dot:
+            out[key] = value
+        elif isinstance(out.get(sec, {}), Mapping):
+            out[sec] = {**out.get(sec, {}), name: value}
+    return out
+
+
+def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
     """Read, parse and validate a scenario file.
 
     Args:
         path: The TOML file.
+        overrides: keys set in the document before it is validated (:func:`apply_overrides`: the command line's
+            ``--model``, ``--seed`` ...).
 
     Returns:
         The scenario (``source`` is ``str(path)``; ``name`` defaults to the file's stem).
@@ -920,7 +965,7 @@ def load_scenario(path: str | Path) -> Scenario:
                                       f"scenario nests at most 6 levels, {MAX_NESTING} are allowed)")]) from None
     except ValueError as e:   # an integer longer than Python converts (sys.get_int_max_str_digits)
         raise _error(str(path), [("", _parse_failure(text, e))]) from None
-    return parse_scenario(doc, source=str(path))
+    return parse_scenario(apply_overrides(doc, overrides), source=str(path))
 
 
 def _parse_failure(text: str, e: ValueError) -> str:

@@ -99,9 +99,26 @@ def run(c: Campaign, out: str | Path, *, workers: int | None = None, dask: str |
     return doc
 
 
+def file_stem(name: str) -> str:
+    """``name`` as a file name inside a directory: every character but letters, digits, ``-``, ``_`` and ``.``
+    replaced by ``_``, and leading dots too (a campaign's name is free text: ``../x`` or ``/tmp/x`` must not write
+    outside ``--out``).
+
+    Args:
+        name: a scenario's or a campaign's name.
+
+    Returns:
+        A non-empty file stem without a path separator, never ``.`` or ``..``.
+    """
+    stem = "".join(ch if (ch.isascii() and ch.isalnum()) or ch in "-_." else "_" for ch in name)
+    stripped = stem.lstrip(".")
+    return "_" * (len(stem) - len(stripped)) + stripped if stripped else "_" * max(1, len(stem))
+
+
 def export_encounter(c: Campaign, k: int, out: str | Path) -> list[Path]:
     """Write encounter ``k`` as ordinary scenario files: ``<name>_k<K>.toml`` (avoidance on) and
-    ``<name>_k<K>_off.toml`` (the intruders ignored), which ``uavcosim run`` flies as the campaign does.
+    ``<name>_k<K>_off.toml`` (the intruders ignored), which ``uavcosim run`` flies as the campaign does; the name
+    made a file name by :func:`file_stem`, so the files are always inside ``out``.
 
     Args:
         c: the campaign.
@@ -123,7 +140,7 @@ def export_encounter(c: Campaign, k: int, out: str | Path) -> list[Path]:
     for sc in (on, off):
         if sc is None:
             continue
-        path = out / f"{sc.name}.toml"
+        path = out / f"{file_stem(sc.name)}.toml"
         _write_atomic(path, dump_scenario(sc))
         written.append(path)
     return written

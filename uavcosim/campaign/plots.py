@@ -91,7 +91,8 @@ def plot_campaign(doc: dict[str, Any], records: list[dict[str, Any]], out: str |
     ax1.set_ylabel("rate (95 % Wilson interval)")
     ax1.set_ylim(-0.02, 1.02)
     ax1.grid(alpha=0.3)
-    ax1.legend(fontsize=8)
+    if ax1.get_legend_handles_labels()[0]:   # no interval at all when every encounter failed
+        ax1.legend(fontsize=8)
     for i, (_, key) in enumerate((("NMAC", "risk_ratio"), ("loss of separation",
                                                                  "risk_ratio_loss_of_separation"))):
         rr = doc.get(key)

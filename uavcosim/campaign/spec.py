@@ -167,8 +167,9 @@ class EncounterModel:
     duration_factor: float = spec(1.5, convert=_float, lo=1.0, hi=10.0,
                                   doc="duration_s = factor x the straight-line time + duration_extra_s")
     duration_extra_s: float = spec(60.0, convert=_float, lo=0.0, hi=3600.0, doc="see duration_factor")
-    max_draws: int = spec(2000, convert=_int, lo=1, hi=1_000_000, rule="in [1, 1,000,000]",
-                          doc="draws of one encounter before the campaign is refused as inadmissible")
+    max_draws: int = spec(2000, convert=_int, lo=1, hi=20_000, rule="in [1, 20,000]",
+                          doc="draws of one encounter before the campaign is refused as inadmissible (a draw takes "
+                              "about 0.5 ms: encounter 0 is drawn at load)")
 
 
 def _scenario_table(v: Any, key: str, pr: _Problems) -> dict[str, Any] | None:
@@ -253,14 +254,20 @@ def _section_values(cls: type, raw: dict[str, Any]) -> dict[str, Any]:
 
 
 def _cross_checks(c: Campaign, pr: _Problems) -> None:
-    """Relations between fields: ranges ordered, the miss below the safety distance, the encounter inside the
-    grid."""
+    """Relations between fields: ranges ordered, the NMAC distance and the miss below the safety distance, the
+    avoidance left to the arms, the encounter inside the grid."""
     e = c.encounter
     for f in dataclasses.fields(EncounterModel):
         v = getattr(e, f.name)
         if f.name != "grid_size" and isinstance(v, tuple) and v[0] > v[1]:
             pr.add(f"encounter.{f.name}", f"[lo, hi] must have lo <= hi, got {list(v)}")
     r_safe = c.planner().safety_distance_m
+    if c.campaign.nmac_m > r_safe:
+        pr.add("campaign.nmac_m", f"must not exceed planner.safety_distance_m ({r_safe:g} m): a near mid-air "
+                                  f"collision is a loss of separation, got {c.campaign.nmac_m:g}")
+    if "avoid_intruders" in (c.scenario or {}).get("planner", {}):
+        pr.add("scenario.planner.avoid_intruders", "is set by the campaign for each arm (true with avoidance on, "
+                                                   "false off); remove it")
     if not e.miss_distance_m[1] < r_safe:
         pr.add("encounter.miss_distance_m", f"must stay below planner.safety_distance_m ({r_safe:g} m) for the "
                                             f"straight-flying UAV to lose separation, got {list(e.miss_distance_m)}")
@@ -321,11 +328,13 @@ def parse_campaign(doc: dict[str, Any], source: str = "<campaign>") -> Campaign:
     return c
 
 
-def load_campaign(path: str | Path) -> Campaign:
+def load_campaign(path: str | Path, overrides: dict[str, Any] | None = None) -> Campaign:
     """Read, parse and validate a campaign file.
 
     Args:
         path: the TOML file.
+        overrides: dotted keys set in the document before it is validated (``{"scenario.planner.model":
+            "paper"}``: the command line's ``--model``), so that the campaign is checked as it will be flown.
 
     Returns:
         The campaign (``source`` is ``str(path)``).
@@ -347,4 +356,14 @@ def load_campaign(path: str | Path) -> Campaign:
         raise _error(str(path), [("", f"not UTF-8 text: {e.reason} at byte {e.start}")], CampaignError) from None
     except (tomllib.TOMLDecodeError, RecursionError, ValueError) as e:
         raise _error(str(path), [("", f"TOML syntax error: {e}")], CampaignError) from None
+    for key, value in (overrides or {}).items():
+        *head, last = key.split(".")
+        node = doc
+        for part in head:
+            nxt = node.setdefault(part, {}) if isinstance(node, dict) else None
+            if not isinstance(nxt, dict):   # not a table: the parser refuses the section itself
+                break
+            node = nxt
+        else:
+            node[last] = value
     return parse_campaign(doc, source=str(path))

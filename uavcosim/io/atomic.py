@@ -24,13 +24,50 @@ from pathlib import Path
 from uavcosim import stop
 from uavcosim.errors import UsageError
 
-__all__ = ["MANIFEST", "output_dir", "check_output_dir", "draw_figures", "own"]
+__all__ = ["MANIFEST", "output_dir", "check_output_dir", "check_target_dir", "check_output_file", "draw_figures", "own"]
 
 MANIFEST = ".uavcosim-outputs.json"
 """The file, in an output directory, that lists the files the last run wrote there (and so owns)."""
 _TMP_PREFIX = ".uavcosim-tmp-"
 _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
+
+
+def _resolved(out: str | Path, flag: str) -> Path:
+    """``out`` absolute and normalised, symbolic links resolved; a link that does not resolve (a loop, a target in a
+    directory that refuses lookups) is refused."""
+    if not str(out).strip():
+        raise UsageError(f"{flag}: a path is required (got an empty one)")
+    try:
+        p = Path(os.path.realpath(Path(out).expanduser(), strict=False))
+    except (OSError, RuntimeError) as e:
+        raise UsageError(f"{flag} {out}: cannot be resolved ({e})") from None
+    if p.is_symlink():
+        raise UsageError(f"{flag} {out}: is a symbolic link that does not resolve (a loop?)")
+    return p
+
+
+def _nearest_existing(p: Path, out: str | Path, flag: str) -> Path:
+    """The nearest existing ancestor of ``p`` (``p`` itself when it exists), which must be a directory."""
+    anc = p
+    while not anc.exists():
+        if anc.is_symlink():
+            raise UsageError(f"{flag} {out}: {anc} is a symbolic link that does not resolve")
+        anc = anc.parent
+    if not anc.is_dir():
+        raise UsageError(f"{flag} {out}: {anc} is a file, not a directory")
+    return anc
+
+
+def _probe(d: Path, out: str | Path, flag: str, what: str = "") -> None:
+    """Write and remove a file in directory ``d``: permission bits do not bind the superuser and some file systems
+    (``/proc``) refuse files whatever they say, so only a write tells."""
+    try:
+        fd, name = tempfile.mkstemp(prefix=".uavcosim-probe-", dir=d)
+        os.close(fd)
+        os.unlink(name)
+    except OSError as e:
+        raise UsageError(f"{flag} {out}: {d} is not writable{what} ({e.strerror or e})") from None
 
 
 def check_output_dir(out: str | Path) -> Path:
@@ -45,12 +82,10 @@ def check_output_dir(out: str | Path) -> Path:
 
     Raises:
         UsageError: ``out`` is empty, is (or is under) a file, is ``/``, a mount point, the working directory or
-            one of its ancestors (a run replaces its directory as a whole), or its nearest existing ancestor is not
-            writable.
+            one of its ancestors (a run replaces its directory as a whole), a symbolic link that does not resolve,
+            or a file cannot be written in its nearest existing ancestor (and in its parent when it exists).
     """
-    if not str(out).strip():
-        raise UsageError("--out: an output directory is required (got an empty path)")
-    p = Path(os.path.realpath(Path(out).expanduser()))
+    p = _resolved(out, "--out")
     if p.exists() and not p.is_dir():
         raise UsageError(f"--out {out}: exists and is not a directory")
     if p == p.parent or (p.exists() and os.path.ismount(p)):
@@ -61,15 +96,52 @@ def check_output_dir(out: str | Path) -> Path:
         cwd = None
     if cwd is not None and (p == cwd or p in cwd.parents):
         raise UsageError(f"--out {out}: is the working directory or one of its ancestors; give a subdirectory")
-    anc = p if p.exists() else p.parent
-    while not anc.exists():
-        anc = anc.parent
-    if not anc.is_dir():
-        raise UsageError(f"--out {out}: {anc} is a file, not a directory")
-    if not os.access(anc, os.W_OK | os.X_OK):
-        raise UsageError(f"--out {out}: {anc} is not writable")
-    if p.exists() and not os.access(p.parent, os.W_OK | os.X_OK):
-        raise UsageError(f"--out {out}: its parent {p.parent} is not writable (the outputs are swapped in there)")
+    anc = _nearest_existing(p if p.exists() else p.parent, out, "--out")
+    _probe(anc, out, "--out")
+    if p.exists():
+        _probe(p.parent, out, "--out", " (the outputs are swapped in there)")
+    return p
+
+
+def check_target_dir(out: str | Path, flag: str = "--out") -> Path:
+    """Check that files can be written into directory ``out`` (created if missing), keeping what it holds.
+
+    Args:
+        out: the directory.
+        flag: the option that gave it, for the message.
+
+    Returns:
+        ``out`` absolute and normalised (symbolic links resolved).
+
+    Raises:
+        UsageError: ``out`` is empty, a file or under one, a symbolic link that does not resolve, or a file cannot be
+            written in it or in its nearest existing ancestor.
+    """
+    p = _resolved(out, flag)
+    if p.exists() and not p.is_dir():
+        raise UsageError(f"{flag} {out}: exists and is not a directory")
+    _probe(_nearest_existing(p, out, flag), out, flag)
+    return p
+
+
+def check_output_file(path: str | Path, flag: str = "--out") -> Path:
+    """Check, before the work that produces it, that file ``path`` can be written (its directories created).
+
+    Args:
+        path: the file.
+        flag: the option that gave it, for the message.
+
+    Returns:
+        ``path`` absolute and normalised (symbolic links resolved).
+
+    Raises:
+        UsageError: ``path`` is empty, an existing directory, under a file, a symbolic link that does not resolve,
+            or a file cannot be written in its nearest existing directory.
+    """
+    p = _resolved(path, flag)
+    if p.is_dir():
+        raise UsageError(f"{flag} {path}: is a directory; give a file name")
+    _probe(_nearest_existing(p.parent, path, flag), path, flag)
     return p
 
 

@@ -151,8 +151,8 @@ def run_features(sc, channels, every_s: float | None = None) -> list[Feature]:
     Args:
         sc: the scenario.
         channels: the time series (``SimResult.channels`` or :attr:`RunData.channels`).
-        every_s: keep one sample per this many seconds on the tracks (None or 0: every tick; the last sample is
-            always kept).
+        every_s: keep one sample per this many seconds on the tracks (None, 0 or at most a tick: every tick; the
+            last sample is always kept).
 
     Returns:
         The features, in the order: flown, reference, intruders, target, start, forbidden.
@@ -161,9 +161,10 @@ def run_features(sc, channels, every_s: float | None = None) -> list[Feature]:
         InputError: ``every_s`` is negative or not finite.
     """
     t = np.asarray(channels["t_s"], dtype=float)
-    if every_s:
-        if not (math.isfinite(every_s) and every_s > 0):
-            raise InputError(f"every_s {every_s!r}: must be a positive number of seconds")
+    if every_s and not (math.isfinite(every_s) and every_s > 0):
+        raise InputError(f"every_s {every_s!r}: must be a positive number of seconds")
+    ticks = np.diff(t)
+    if every_s and len(t) > 1 and every_s > float(np.min(ticks)):   # at most one tick apart: every sample kept
         keep = np.unique(np.concatenate([np.searchsorted(t, np.arange(t[0], t[-1], every_s) - 1e-9),
                                          [len(t) - 1]]))
     else:
@@ -330,6 +331,7 @@ def write_geojson(run_dir: str | Path, path: str | Path | None = None, every_s: 
     """
     run = load_run(run_dir)
     out = _target(run.path, path, "track.geojson")
+    out.parent.mkdir(parents=True, exist_ok=True)
     doc = to_geojson(run_features(run.scenario, run.channels, every_s), run.scenario.name)
     out.write_text(json.dumps(doc, separators=(",", ":"), ensure_ascii=False, allow_nan=False) + "\n", encoding="utf-8")
     _owned_by_run(run.path, out)
@@ -352,6 +354,7 @@ def write_kml(run_dir: str | Path, path: str | Path | None = None, every_s: floa
     """
     run = load_run(run_dir)
     out = _target(run.path, path, "track.kml")
+    out.parent.mkdir(parents=True, exist_ok=True)
     to_kml(run_features(run.scenario, run.channels, every_s), run.scenario.name).write(
         out, encoding="utf-8", xml_declaration=True)
     _owned_by_run(run.path, out)

@@ -393,12 +393,18 @@ class JSBSimPlant:
         fdm.set_debug_level(0)
         fdm.set_aircraft_path(str(self._path))
         fdm.set_output_path(self._tmp.name)
-        try:
-            ok = fdm.load_model(self.aircraft)
-        except jsbsim.BaseError as exc:
-            raise PlantSetupError(f"aircraft {self.aircraft!r}: JSBSim could not load it: {exc}") from exc
-        if not ok:
-            raise PlantSetupError(f"aircraft {self.aircraft!r}: JSBSim could not load {self._path / self.aircraft}")
+        bridge = jsbsim.get_logger()
+        capture = bridge.capture() if isinstance(bridge, JSBSimLogBridge) else contextlib.nullcontext([])
+        with capture as said:   # a model that does not load: JSBSim's messages go into the one-line error
+            try:
+                ok = fdm.load_model(self.aircraft)
+            except jsbsim.BaseError as exc:
+                raise PlantSetupError(f"aircraft {self.aircraft!r}: JSBSim could not load it: {exc}") from exc
+            if not ok:
+                raise PlantSetupError(f"aircraft {self.aircraft!r}: JSBSim could not load {self._path / self.aircraft}"
+                                      + (f" [JSBSim: {' / '.join(said)}]" if said else ""))
+        for text in said:
+            _LOG.info("loading %s: %s", self.aircraft, text)
         self._fdm = fdm
         fdm.set_dt(1.0 / self.rate_hz)
         self._pm = fdm.get_property_manager()
