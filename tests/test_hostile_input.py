@@ -523,8 +523,7 @@ PLANT_CASES = [
     pytest.param({"uav.altitude_m": 15_000.0}, "JSBSim trim failed", id="altitude-untrimmable"),
     pytest.param({"uav.speed_mps": 70.0, "planner.model": "paper"}, "JSBSim trim failed", id="speed-untrimmable"),
     pytest.param({"uav.aircraft": "no_such_plane"}, "no_such_plane", id="aircraft-unknown"),
-    pytest.param({"uav.aircraft": "../../etc"}, "aircraft", id="aircraft-path"),
-]
+]   # (an aircraft name that is a path is refused by the loader itself: tests/test_cli_bad_input.py)
 
 
 @pytest.mark.parametrize(("changes", "words"), PLANT_CASES)

@@ -61,15 +61,26 @@ def test_with_no_free_path_the_least_risk_fallback_turns_away():
 
 
 @pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
-def test_off_the_grid_the_fallback_is_not_overridden_by_a_way_back_into_the_intruder(plant):
+def test_off_the_grid_the_fallback_is_not_overridden_by_a_way_back_into_the_intruder(monkeypatch, plant):
     """Turning encounter k = 22 (seed 1): the intruder turns 51 deg toward the UAV 8 s before a 6.5 m closest
     approach; no path is free for 20 s and the fallback leaves the grid. The way back onto the grid, which knows no
     intruder, then overrode the fallback and turned the UAV into the intruder (5.3 m, an NMAC). Scored as flown, the
-    way back now gives way to the fallback when it would lose separation."""
+    way back now gives way to the fallback when it would lose separation.
+
+    With the turn seen sooner (the loop's 0.5 s tracker span and its replan on a detected turn) JSBSim no longer
+    needs the fallback here (1 s of it, no longer off the grid), so the case is flown as it was found: the tracker on
+    its 1 s span and no turn-triggered replans. With today's settings it keeps the safety distance too."""
+    import math
+
+    import uavcosim.sim
     from uavcosim.encounters import EncounterParams, generate
 
-    doc = generate(EncounterParams(turns=True), 1, 22).document
-    s = simulate(parse_scenario(doc, "encounter k=22"), plant=plant, progress=False).summary
+    sc = parse_scenario(generate(EncounterParams(turns=True), 1, 22).document, "encounter k=22")
+    now = simulate(sc, plant=plant, progress=False).summary
+    assert now.outcome == "reached_target" and now.min_intruder_separation_m > 50.0, now.min_intruder_separation_m
+    monkeypatch.setattr(uavcosim.sim, "TRACKER_MIN_SPAN_S", 1.0)
+    monkeypatch.setattr(uavcosim.sim, "MIN_TURN_RATE_RPS", math.inf)
+    s = simulate(sc, plant=plant, progress=False).summary
     assert s.outcome == "reached_target"
     assert s.fallback_s > 10.0                                   # the case is the fallback's, off the grid
     assert s.min_intruder_separation_m > 50.0, s.min_intruder_separation_m   # measured 63 m

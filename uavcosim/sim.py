@@ -49,7 +49,7 @@ from uavcosim.mavlink.shim import MAX_ELEVATOR_RAD, Setpoint
 from uavcosim.metrics import ROLL_REVERSAL_DEADBAND_DEG, roll_reversals, summarise
 from uavcosim.planner.flatness import ReferenceStart, RefSample, build_reference
 from uavcosim.planner.grid_replanner import plan_origin
-from uavcosim.planner.intruders import IntruderTracker
+from uavcosim.planner.intruders import MIN_TURN_RATE_RPS, IntruderTracker
 from uavcosim.planner.predict import predict_conflicts
 from uavcosim.planner.protocol import Plan, ReplanningPlanner, Sensed, WorldView, make_planner
 from uavcosim.planner.references import reference_builder
@@ -62,12 +62,19 @@ from uavcosim.world import World, intruder_state, rect_clearance
 
 __all__ = ["ClosedLoop", "simulate", "make_plant", "limits_of", "plan_origin", "roll_reversals",
            "default_reference_builder", "SurfaceController", "AttitudeController", "MavlinkOutput", "Terminate",
-           "ROLL_REVERSAL_DEADBAND_DEG", "REFERENCE_HORIZON_S", "CONFLICT_CHECK_HZ"]
+           "ROLL_REVERSAL_DEADBAND_DEG", "REFERENCE_HORIZON_S", "CONFLICT_CHECK_HZ", "TRACKER_MIN_SPAN_S"]
 
 REFERENCE_HORIZON_S = 10.0
 """Length (s) of each reference built while replanning."""
 CONFLICT_CHECK_HZ = 10.0
-"""Rate (Hz) of the closest-approach check that triggers an immediate replan on a new conflict."""
+"""Rate (Hz) of the closest-approach check that triggers an immediate replan on a new conflict (and of the
+intruder tracker's samples, whose newly detected turn also triggers one)."""
+TRACKER_MIN_SPAN_S = 0.5
+"""The loop's intruder tracker (:class:`~uavcosim.planner.intruders.IntruderTracker`) estimates a turn rate from
+samples spanning at least this long (s) after a window restart: the loop's intruder tracks are exact (no sensor
+noise), so the tracker's default of 1 s, sized for 0.1 deg of course noise, only delays the estimate (by 1.4-2.2 s
+in the standard campaign's turning encounters, past the last moment a turn could keep the safety distance in
+five of them). ``docs/intruder-prediction.md``."""
 
 
 def make_plant(kind: str, sc: Scenario, flightgear: str | None = None) -> Plant:
@@ -509,8 +516,10 @@ class ClosedLoop:
         self.on_fallback = False   # the reference flown is a fallback (no free path was found)
         self.on_search = False     # the reference flown is the kinematic model's last-resort path search
         self.failures = 0
-        self.tracker = IntruderTracker(self.n_intr) if sc.planner.turning_intruders and self.n_intr else None
+        self.tracker = (IntruderTracker(self.n_intr, min_span_s=TRACKER_MIN_SPAN_S)
+                        if sc.planner.turning_intruders and self.n_intr else None)
         self.in_conflict = np.zeros(self.n_intr, dtype=bool)
+        self.turning = np.zeros(self.n_intr, dtype=bool)   # the intruders whose turn the tracker has detected
         self.check_every = max(1, int(round(sc.controller.rate_hz / CONFLICT_CHECK_HZ)))
         self.replan_every = int(round(sc.planner.replan_period_s * sc.controller.rate_hz))
         self.outcome, self.t_reached = Outcome.TIMEOUT, None
@@ -620,7 +629,8 @@ class ClosedLoop:
         return Measured(state.x_m + d_x, state.y_m + d_y, wrap_pi(state.yaw_rad + d_yaw), state.roll_rad + d_roll)
 
     def replan_if_due(self, k: int, t: float, meas: Measured, state: VehicleState) -> Measured:
-        """Check conflicts (Eq. 7-10) at 10 Hz; replan when due or on a new conflict, and build the reference.
+        """Check conflicts (Eq. 7-10) at 10 Hz; replan when due, on a new conflict or on an intruder's newly detected
+        turn, and build the reference.
 
         Args:
             k: the tick index.
@@ -634,19 +644,23 @@ class ClosedLoop:
         """
         sc = self.sc
         t0 = time.perf_counter()
-        new_conflict = False
+        news = False   # a new conflict, or a turn newly detected
         if self.n_intr and k % self.check_every == 0:
             intr_pos, intr_vel = self.truth.intruders(k)
             known = self.known_intruders(meas, intr_pos)
             if self.tracker is not None:
                 self.tracker.observe(t, intr_pos, intr_vel, seen=known)
+                # an intruder seen to start turning is new information, as a new conflict is: replan at once
+                turning = (np.abs(self.tracker.turn_rates_rps()) > MIN_TURN_RATE_RPS) & known
+                news = bool(np.any(turning & ~self.turning))
+                self.turning = turning
             pred = predict_conflicts(np.array([meas.x_m, meas.y_m]), state.velocity_mps, intr_pos[known],
                                      intr_vel[known], sc.planner.safety_distance_m, sc.planner.lookahead_s)
             conflict = np.zeros(self.n_intr, dtype=bool)
             conflict[known] = pred.conflict
-            new_conflict = bool(np.any(conflict & ~self.in_conflict))
+            news = news or bool(np.any(conflict & ~self.in_conflict))
             self.in_conflict = conflict
-        if not (self.reference is None or (self.replan and (k % self.replan_every == 0 or new_conflict))):
+        if not (self.reference is None or (self.replan and (k % self.replan_every == 0 or news))):
             return meas
         if not self.replan:
             (x, y), yaw = sc.uav.position_m, sc.uav.heading_rad

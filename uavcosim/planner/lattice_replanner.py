@@ -39,7 +39,7 @@ from uavcosim.scenario import Fallback, Scenario
 from uavcosim.world import rect_clearance
 
 __all__ = ["LatticeReplanner", "COMMIT_TOLERANCE_M", "COMMIT_HEADING_TOLERANCE_RAD", "KEEP_SIDE_MARGIN_S",
-           "CONNECTOR_TRIES"]
+           "CONNECTOR_TRIES", "CLEARANCE_ALLOWANCE_M"]
 
 
 COMMIT_TOLERANCE_M = 30.0
@@ -99,7 +99,9 @@ def _clear(points, times, t, intr_pos, intr_vel, omega, r_safe, rects, margin_m)
 
 def _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, rects, margin_m):
     """planner.keep_side: (PlanResult, prefix, flown) to fly, the plan being flown kept when the new one would pass
-    an intruder on the other side and is not :data:`KEEP_SIDE_MARGIN_S` faster, while the old one stays clear."""
+    an intruder on the other side and is not :data:`KEEP_SIDE_MARGIN_S` faster, while the old one stays clear of the
+    intruders by the safety distance plus :data:`CLEARANCE_ALLOWANCE_M` (kept while clear by the safety distance
+    alone, a plan passing 0.2 m outside it was flown 8 m inside)."""
     if flown is None or not flown.reached or not len(intr_pos):
         return None
     keep = flown.times_s >= t - 1e-9
@@ -114,7 +116,7 @@ def _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, rects, 
         return None
     if res.reached_target and new_t[-1] < old_t[-1] - KEEP_SIDE_MARGIN_S:
         return None
-    if not _clear(old_pts, old_t, t, intr_pos, intr_vel, omega, r_safe, rects, margin_m):
+    if not _clear(old_pts, old_t, t, intr_pos, intr_vel, omega, r_safe + CLEARANCE_ALLOWANCE_M, rects, margin_m):
         return None
     kept = dataclasses.replace(res, waypoints_m=old_pts, times_s=old_t)
     return kept, None, flown
@@ -199,6 +201,17 @@ state plans from; the plan that reaches the target first is flown. Only when non
 start from the vehicle's cell as if it were at its centre. (The later landings reuse the first one's solution,
 :meth:`~uavcosim.planner.api.Planner.plan`: one solve and up to 24 roll-outs.)"""
 
+CLEARANCE_ALLOWANCE_M = 10.0
+"""The rest of the primitive in flight, the connectors and the plan kept on its side (``planner.keep_side``) are
+checked against the predicted intruders at the safety distance plus this allowance (m) first, and at the safety
+distance alone only when nothing clears the allowance. Checked at the safety distance itself, the paths accepted
+passed the intruders 0.2-2.7 m outside it and were flown 1-12 m closer (the tracking error of a connector or a
+turn, and the vehicle up to :data:`COMMIT_TOLERANCE_M` off the plan it continues): in 9 of the standard campaign's
+24 losses of separation the closest point lay on such a path, and with the allowance 4 of them keep the safety
+distance that otherwise do not (``docs/kinematic-planner.md``, "Late manoeuvres"). Required outright, the allowance
+left fewer connectors and sent more replans to the plan from the vehicle's cell, which lost separation in
+encounters that had kept it."""
+
 CONNECTOR_REVERSAL_PENALTY_S = 3.0
 """Among the connectors' plans, each reversal of the turn direction (the connector's S-curve, or a turn one way and
 then the other in the plan) over their first :data:`CONNECTOR_SCORE_S` costs this many seconds of arrival time: a
@@ -243,6 +256,34 @@ def _plan_from_landing(planner, t_land, cell, heading, prefix, prefix_t, t, intr
     return None
 
 
+def _continuation(flown, t, meas_xy, meas_yaw):
+    """The rest of the primitive in flight of the plan being flown: (prefix (n, 2) m, its times (n,) s, the index of
+    the landing it ends at), while the vehicle is within :data:`COMMIT_TOLERANCE_M` and
+    :data:`COMMIT_HEADING_TOLERANCE_RAD` of where that plan has it now; else None."""
+    if flown is None or len(flown.landing_times_s) < 1:
+        return None
+    lt = flown.landing_times_s
+    ahead = np.flatnonzero(lt > t + 1e-9)
+    tw = flown.times_s
+    if not (ahead.size and tw[0] <= t):
+        return None
+    kk = int(ahead[0])
+    # the curve from now to the landing: its point now, the samples between, the landing
+    inner = (tw > t + 1e-9) & (tw < lt[kk] - 1e-9)
+    ends = np.array([t, lt[kk]])
+    ends_xy = np.column_stack([np.interp(ends, tw, flown.points_m[:, 0]), np.interp(ends, tw, flown.points_m[:, 1])])
+    prefix = np.vstack([ends_xy[:1], flown.points_m[inner], ends_xy[1:]])
+    prefix_t = np.concatenate([ends[:1], tw[inner], ends[1:]])
+    if math.hypot(*(ends_xy[0] - meas_xy)) > COMMIT_TOLERANCE_M:
+        return None
+    # the curve's direction now: from its point now to a sample at least a few metres on
+    j = min(int(np.searchsorted(tw, t + 0.2, side="left")), len(tw) - 1)
+    d = flown.points_m[j] - ends_xy[0] if tw[j] > t + 1e-9 else prefix[-1] - prefix[0]
+    if abs(wrap_pi(math.atan2(d[1], d[0]) - meas_yaw)) > COMMIT_HEADING_TOLERANCE_RAD:
+        return None
+    return prefix, prefix_t, kk
+
+
 def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe,
                         omega=None, searched=None):
     """A kinematic replan at ``t``: (PlanResult, prefix (n, 2) m or None, the new :class:`_Flown` or None).
@@ -265,54 +306,52 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
     clear). Only when that finds nothing does the planner start from the measured state: its cell, with the nearer
     of the two lattice headings around the measured one (the farther one when only that one finds a path).
     """
-    if flown is not None and len(flown.landing_times_s) >= 1:
-        lt = flown.landing_times_s
-        ahead = np.flatnonzero(lt > t + 1e-9)
-        tw = flown.times_s
-        if ahead.size and tw[0] <= t:
-            kk = int(ahead[0])
-            # the curve from now to the landing: its point now, the samples between, the landing
-            inner = (tw > t + 1e-9) & (tw < lt[kk] - 1e-9)
-            ends = np.array([t, lt[kk]])
-            ends_xy = np.column_stack([np.interp(ends, tw, flown.points_m[:, 0]),
-                                       np.interp(ends, tw, flown.points_m[:, 1])])
-            prefix = np.vstack([ends_xy[:1], flown.points_m[inner], ends_xy[1:]])
-            prefix_t = np.concatenate([ends[:1], tw[inner], ends[1:]])
-            near = math.hypot(*(ends_xy[0] - meas_xy)) <= COMMIT_TOLERANCE_M
-            if near:
-                # the curve's direction now: from its point now to a sample at least a few metres on
-                j = min(int(np.searchsorted(tw, t + 0.2, side="left")), len(tw) - 1)
-                d = flown.points_m[j] - ends_xy[0] if tw[j] > t + 1e-9 else prefix[-1] - prefix[0]
-                near = abs(wrap_pi(math.atan2(d[1], d[0]) - meas_yaw)) <= COMMIT_HEADING_TOLERANCE_RAD
-            if near and _clear(prefix, prefix_t, t, intr_pos, intr_vel, omega, r_safe, (), 0.0):
-                got = _plan_from_landing(planner, lt[kk], flown.cells[kk], int(flown.headings[kk]), prefix, prefix_t,
-                                         t, intr_pos, intr_vel, target_xy, target_vel, omega)
-                if got is not None:
-                    return got
+    continuation = _continuation(flown, t, meas_xy, meas_yaw)
     sc = planner.scenario
-    lead_m = sc.uav.speed_mps * 2.0 / omega_from_settling_time(DEFAULT_ROLL_SETTLING_S)
-    conns = sorted((c for f in CONNECTOR_RADIUS_FACTORS
-                    for c in lattice_connectors(meas_xy, meas_yaw, planner.cell_m, f * planner.r_min_m,
-                                                sc.uav.speed_mps, (planner.nx, planner.ny), lead_m=lead_m)),
-                   key=lambda c: c.duration_s)
-    tried, best, best_key = 0, None, None
-    for cn in conns:
-        if tried >= CONNECTOR_TRIES:
-            break
-        pts, pt = cn.points_m, t + cn.times_s
-        if planner.static[cn.cell] or not _clear(pts, pt, t, intr_pos, intr_vel, omega, r_safe, sc.forbidden,
-                                                 planner.margin_m):
-            continue
-        tried += 1
-        got = _plan_from_landing(planner, t + cn.duration_s, cn.cell, cn.heading, pts, pt, t, intr_pos, intr_vel,
-                                 target_xy, target_vel, omega)
-        if got is not None:
-            rev = _path_reversals(np.vstack([pts, got[0].waypoints_m]), sc.uav.speed_mps, CONNECTOR_SCORE_S)
-            tight = cn.radius_m < CONNECTOR_RADIUS_FACTORS[0] * planner.r_min_m - 1e-6
-            key = (not got[0].reached_target, float(got[0].times_s[-1]) + CONNECTOR_REVERSAL_PENALTY_S * rev
-                   + CONNECTOR_TIGHT_PENALTY_S * tight)
-            if best_key is None or key < best_key:
+    conns = None
+    planned: dict = {}   # the plans from the continuation and the connectors' landings (the same at either clearance)
+    best = None
+    # the intruders are checked with the allowance first, at the safety distance only when nothing clears that
+    for r_check in ((r_safe + CLEARANCE_ALLOWANCE_M, r_safe) if len(intr_pos) else (r_safe,)):
+        if continuation is not None:
+            prefix, prefix_t, kk = continuation
+            if _clear(prefix, prefix_t, t, intr_pos, intr_vel, omega, r_check, (), 0.0):
+                if "continuation" not in planned:
+                    planned["continuation"] = _plan_from_landing(
+                        planner, flown.landing_times_s[kk], flown.cells[kk], int(flown.headings[kk]), prefix,
+                        prefix_t, t, intr_pos, intr_vel, target_xy, target_vel, omega)
+                if planned["continuation"] is not None:
+                    return planned["continuation"]
+        if conns is None:
+            lead_m = sc.uav.speed_mps * 2.0 / omega_from_settling_time(DEFAULT_ROLL_SETTLING_S)
+            conns = sorted((c for f in CONNECTOR_RADIUS_FACTORS
+                            for c in lattice_connectors(meas_xy, meas_yaw, planner.cell_m, f * planner.r_min_m,
+                                                        sc.uav.speed_mps, (planner.nx, planner.ny), lead_m=lead_m)),
+                           key=lambda c: c.duration_s)
+        tried, best, best_key = 0, None, None
+        for n, cn in enumerate(conns):
+            if tried >= CONNECTOR_TRIES:
+                break
+            pts, pt = cn.points_m, t + cn.times_s
+            if planner.static[cn.cell] or not _clear(pts, pt, t, intr_pos, intr_vel, omega, r_check, sc.forbidden,
+                                                     planner.margin_m):
+                continue
+            tried += 1
+            if n not in planned:
+                got = _plan_from_landing(planner, t + cn.duration_s, cn.cell, cn.heading, pts, pt, t, intr_pos,
+                                         intr_vel, target_xy, target_vel, omega)
+                key = None
+                if got is not None:
+                    rev = _path_reversals(np.vstack([pts, got[0].waypoints_m]), sc.uav.speed_mps, CONNECTOR_SCORE_S)
+                    tight = cn.radius_m < CONNECTOR_RADIUS_FACTORS[0] * planner.r_min_m - 1e-6
+                    key = (not got[0].reached_target, float(got[0].times_s[-1]) + CONNECTOR_REVERSAL_PENALTY_S * rev
+                           + CONNECTOR_TIGHT_PENALTY_S * tight)
+                planned[n] = (got, key)
+            got, key = planned[n]
+            if got is not None and (best_key is None or key < best_key):
                 best, best_key = got, key
+        if best is not None:
+            break
     if best is not None:
         return best
     rescued = _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe)

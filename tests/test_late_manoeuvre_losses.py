@@ -1,0 +1,49 @@
+"""Losses of separation of the standard campaign that came from the planner, not from physics, stay fixed.
+
+Each case is an encounter of ``campaign_standard`` (an intruder that changes course a few seconds before closest
+approach) that lost separation before the fix (``docs/kinematic-planner.md``, "Late manoeuvres"), flown with
+avoidance on as the campaign flies it. With the fix it keeps the safety distance; with that one fix switched off
+it loses it again, so each test guards its own mechanism:
+
+- ``CLEARANCE_ALLOWANCE_M``: the continuation, the connectors and the plan kept on its side are checked 10 m
+  beyond the safety distance first (checked at the safety distance, the accepted paths were flown inside it);
+- the replan on an intruder's newly detected turn and the tracker's 0.5 s span (``TRACKER_MIN_SPAN_S``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+import uavcosim.planner.lattice_replanner as lattice
+import uavcosim.sim as sim
+from uavcosim.campaign.fly import arm_metrics
+from uavcosim.campaign.model import encounter_scenarios
+from uavcosim.campaign.spec import load_campaign
+from uavcosim.resources import SHIPPED_SCENARIO_DIR
+
+STANDARD = SHIPPED_SCENARIO_DIR / "campaigns" / "campaign_standard.toml"
+SAFETY_M = 50.0
+
+
+def min_separation_m(k: int) -> float:
+    c = load_campaign(STANDARD)
+    on, _, d = encounter_scenarios(c, k)
+    res = sim.simulate(on, plant="simplified", progress=False)
+    m = arm_metrics(res, d.document, c.campaign.nmac_m)
+    assert m["reached"], m
+    return m["min_sep_m"]
+
+
+@pytest.mark.parametrize("k, switch_off", [
+    (595, lambda mp: mp.setattr(lattice, "CLEARANCE_ALLOWANCE_M", 0.0)),
+    (938, lambda mp: mp.setattr(lattice, "CLEARANCE_ALLOWANCE_M", 0.0)),
+    (1598, lambda mp: (mp.setattr(sim, "MIN_TURN_RATE_RPS", math.inf),
+                                        mp.setattr(sim, "TRACKER_MIN_SPAN_S", 1.0))),
+], ids=["allowance-595", "allowance-938", "turn-onset-1598"])
+def test_a_planner_made_loss_stays_fixed_and_comes_back_without_its_fix(monkeypatch, k, switch_off):
+    fixed = min_separation_m(k)
+    assert fixed >= SAFETY_M, fixed
+    switch_off(monkeypatch)
+    assert min_separation_m(k) < SAFETY_M
