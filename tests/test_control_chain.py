@@ -1,6 +1,6 @@
 """The compiled surface-controller chain (PBC of Eq. 42 + longitudinal holds) is the Python laws to the bit.
 
-:func:`uavcosim.control.chain.surface_chain` replaces two Python methods per tick. These tests hold it to
+:func:`uavcosim.control.laws.surface_chain` replaces two Python methods per tick. These tests hold it to
 (a) a plain-Python transcription of the control laws (the matrix form of Eq. 42 with the Eq. 6 scaling, and the
 holds' conditional integration), on random ticks that cross every branch: saturated and unsaturated PBC, the
 altitude loop saturated both ways, the throttle at both ends; (b) the per-component methods; (c) the failure

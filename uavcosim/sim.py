@@ -39,8 +39,8 @@ import numpy as np
 
 from uavcosim import stop
 from uavcosim.angles import wrap_pi
-from uavcosim.control.chain import surface_chain
 from uavcosim.control.holds import HoldGains, LongitudinalHolds
+from uavcosim.control.laws import surface_chain
 from uavcosim.control.noise import SensorNoise
 from uavcosim.control.pbc import Measurement, PBCController
 from uavcosim.errors import PlantDiverged, RunFailure, SetupError
@@ -165,7 +165,7 @@ class SurfaceController:
 
     def command(self, meas: Measured, state: VehicleState, ref: RefSample, plant: Plant):
         """The PBC's deflections for the measured attitude and the plant's model terms (Eq. 5), and the holds', in
-        one compiled call (:func:`~uavcosim.control.chain.surface_chain`: the same arithmetic as
+        one compiled call (:func:`~uavcosim.control.laws.surface_chain`: the same arithmetic as
         :meth:`PBCController.command` and :meth:`LongitudinalHolds.command`).
 
         Raises:

@@ -27,9 +27,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from uavcosim.airframe import G_MPS2, Airframe
+from uavcosim.control.laws import holds_core
 from uavcosim.plants.base import Command, VehicleState
 
 
@@ -128,46 +128,3 @@ class LongitudinalHolds:
         return holds_core(state.altitude_m, state.roll_rad, state.climb_rate_mps, state.pitch_rad,
                           state.pitch_rate_rps, state.speed_mps, self.theta_trim_rad, self.constants(),
                           self.integrators)
-
-
-@njit(cache=True)
-def holds_core(altitude_m, roll_rad, climb_rate_mps, pitch_rad, pitch_rate_rps, speed_mps, theta_trim_rad, c, integ):
-    """One tick of the altitude and airspeed holds (the module docstring's laws): the one implementation.
-
-    Args:
-        altitude_m, roll_rad, climb_rate_mps, pitch_rad, pitch_rate_rps, speed_mps: the vehicle's state.
-        theta_trim_rad: the trimmed pitch attitude (rad).
-        c: :meth:`LongitudinalHolds.constants`.
-        integ: (2,) the altitude and airspeed integrators (m s, m), updated in place.
-
-    Returns:
-        (elevator_rad, throttle 0..1).
-    """
-    k_h, k_hi, k_hd, theta_max, k_theta, k_q, k_v, k_vi = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
-    elevator_max, elevator_per_g, alpha_per_g = c[8], c[9], c[10]
-    altitude_ref, speed_ref, trim_elevator, trim_throttle, dt = c[11], c[12], c[13], c[14], c[15]
-    # --- altitude -> pitch command
-    e_h = altitude_ref - altitude_m
-    n_minus_1 = 1.0 / max(math.cos(roll_rad), 0.2) - 1.0
-    raw = k_h * e_h + k_hi * integ[0] - k_hd * climb_rate_mps
-    dtheta = min(max(raw, -theta_max), theta_max)
-    saturated = dtheta != raw
-    if not (saturated and (raw > 0.0) == (e_h > 0.0)):
-        integ[0] += e_h * dt
-        if k_hi > 0.0:
-            bound = theta_max / k_hi
-            integ[0] = min(max(integ[0], -bound), bound)
-    theta_c = theta_trim_rad + dtheta + alpha_per_g * n_minus_1
-    # --- pitch loop -> elevator (positive elevator = nose down)
-    de_raw = trim_elevator + elevator_per_g * n_minus_1 - k_theta * (theta_c - pitch_rad) + k_q * pitch_rate_rps
-    elevator = min(max(de_raw, -elevator_max), elevator_max)
-    # --- airspeed -> throttle
-    e_v = speed_ref - speed_mps
-    t_raw = trim_throttle + k_v * e_v + k_vi * integ[1]
-    throttle = min(max(t_raw, 0.0), 1.0)
-    if not (t_raw != throttle and (t_raw > throttle) == (e_v > 0.0)):
-        integ[1] += e_v * dt
-        if k_vi > 0.0:
-            bound = 1.0 / k_vi
-            integ[1] = min(max(integ[1], -bound), bound)
-    return elevator, throttle

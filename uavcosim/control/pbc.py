@@ -27,9 +27,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from uavcosim.angles import wrap_pi
+from uavcosim.control.laws import PBC_NOT_FINITE, pbc_core
 from uavcosim.errors import ControllerError
 from uavcosim.plants.base import Limits, ModelTerms
 from uavcosim.scenario import ControllerSpec
@@ -190,46 +190,3 @@ class PBCController:
         if status == PBC_NOT_FINITE:
             return ControllerError(f"non-finite measurement or reference: {meas!r}, {ref!r}")
         return ControllerError(f"input matrix M is singular: {terms.input_matrix!r}")
-
-
-PBC_OK, PBC_NOT_FINITE, PBC_SINGULAR = 0, 1, 2
-"""The status codes of :func:`pbc_core`."""
-
-
-@njit(cache=True)
-def pbc_core(roll_rad, roll_rate_rps, yaw_rad, yaw_rate_rps, r_roll_rad, r_roll_rate_rps, r_roll_acc_rps2, r_yaw_rad,
-             r_yaw_rate_rps, r_yaw_acc_rps2, i00, i01, i10, i11, d0, d1, m00, m01, m10, m11, g):
-    """Eq. 42 with the saturation of Eq. 6, in floats: the one implementation of the control law.
-
-    Args:
-        roll_rad, roll_rate_rps, yaw_rad, yaw_rate_rps: the measurement (rad, rad/s).
-        r_*: the reference sample: roll, its rate and acceleration; yaw, its rate and acceleration.
-        i00..m11: the Eq. 5 terms, row-major I (kg m^2), dF (N m), M (N m/rad).
-        g: :meth:`PBCController.gain_array` (k1, k2 row-major; the aileron and rudder limits, rad).
-
-    Returns:
-        (status, aileron_rad, rudder_rad, unsaturated aileron_rad, unsaturated rudder_rad, saturated):
-        status :data:`PBC_OK`, :data:`PBC_NOT_FINITE` (a non-finite error) or :data:`PBC_SINGULAR` (M singular),
-        the deflections zero unless OK.
-    """
-    e0 = roll_rad - r_roll_rad
-    e1 = math.pi - (math.pi - (yaw_rad - r_yaw_rad)) % (2.0 * math.pi)   # wrap_pi
-    ed0 = roll_rate_rps - r_roll_rate_rps
-    ed1 = yaw_rate_rps - r_yaw_rate_rps
-    if not (math.isfinite(e0) and math.isfinite(e1) and math.isfinite(ed0) and math.isfinite(ed1)):
-        return PBC_NOT_FINITE, 0.0, 0.0, 0.0, 0.0, False
-    tau0 = i00 * r_roll_acc_rps2 + i01 * r_yaw_acc_rps2 + d0 - (g[0] * ed0 + g[1] * ed1) - (g[4] * e0 + g[5] * e1)
-    tau1 = i10 * r_roll_acc_rps2 + i11 * r_yaw_acc_rps2 + d1 - (g[2] * ed0 + g[3] * ed1) - (g[6] * e0 + g[7] * e1)
-    det = m00 * m11 - m01 * m10
-    scale = max(abs(m00), abs(m01), abs(m10), abs(m11)) ** 2
-    if not math.isfinite(det) or abs(det) <= 1e-12 * scale:
-        return PBC_SINGULAR, 0.0, 0.0, 0.0, 0.0, False
-    u0 = (m11 * tau0 - m01 * tau1) / det
-    u1 = (m00 * tau1 - m10 * tau0) / det
-    la, lr = g[8], g[9]
-    ratio = max(abs(u0) / la, abs(u1) / lr)
-    if ratio > 1.0:
-        s0 = min(la, max(-la, u0 / ratio))  # the clip only removes rounding (<= 1 ulp)
-        s1 = min(lr, max(-lr, u1 / ratio))
-        return PBC_OK, s0, s1, u0, u1, True
-    return PBC_OK, u0, u1, u0, u1, False
