@@ -258,7 +258,7 @@ MUTATIONS: tuple[Mutation, ...] = (
              "if ratio > 1.0:", "if ratio > 1e9:",
              ("tests/test_sim_simplified.py::test_saturation_scenario_drives_both_surfaces_to_their_limits",
               "tests/test_pbc.py")),
-    Mutation("simplified-roll-damping-sign", "uavcosim/plants/simplified.py",
+    Mutation("simplified-roll-damping-sign", "uavcosim/plants/lateral.py",
              "the simplified plant adds the dissipative roll moment instead of subtracting it",
              "phi_dd = (m00 * da + m01 * dr - df0) / ix", "phi_dd = (m00 * da + m01 * dr + df0) / ix",
              ("tests/test_simplified.py", "tests/test_sim_simplified.py")),

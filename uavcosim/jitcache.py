@@ -32,7 +32,7 @@ KERNELS: dict[str, tuple[str, ...]] = {
     "reference:kinematic": ("uavcosim.planner.flatness:_simulate_ff",),
     "reference:paper": ("uavcosim.planner.flatness:_simulate",),
     "plant:jsbsim": ("uavcosim.plants.lateral:terms_core",),
-    "plant:simplified": ("uavcosim.plants.simplified:_rk4_run", "uavcosim.plants.lateral:terms_core"),
+    "plant:simplified": ("uavcosim.plants.lateral:simplified_rk4_run", "uavcosim.plants.lateral:terms_core"),
 }
 """One representative compiled kernel (``"module:function"``) per part a command compiles: the planner's
 common kernels, the planner model's, the reference's (per model; flying only) and each plant's."""

@@ -31,11 +31,11 @@ import math
 import numpy as np
 from numba import njit
 
-from uavcosim.airframe import Airframe
+from uavcosim.airframe import G_MPS2, Airframe
 from uavcosim.plants.base import ModelTerms
 
 __all__ = ["lateral_model_terms", "lateral_terms_scalar", "airframe_constants", "terms_core", "MIN_SPEED_MPS",
-           "MAX_ROLL_FOR_TERMS_RAD"]
+           "MAX_ROLL_FOR_TERMS_RAD", "simplified_rhs_core", "simplified_rk4_run"]
 
 MIN_SPEED_MPS = 1.0
 """Below this airspeed (m/s) the aerodynamic model is meaningless; :func:`lateral_model_terms` refuses."""
@@ -149,3 +149,56 @@ def lateral_model_terms(af: Airframe, roll_rad: float, roll_rate_rps: float, yaw
     ix, iz, df0, df1, m00, m01, m10, m11 = lateral_terms_scalar(af, roll_rad, roll_rate_rps, yaw_rate_rps,
                                                                 sideslip_rad, speed_mps, rho_kgpm3)
     return ModelTerms.from_scalars(ix, 0.0, 0.0, iz, df0, df1, m00, m01, m10, m11)
+
+
+@njit(cache=True)
+def simplified_rhs_core(c, chi, phi, phi_dot, psi, psi_dot, da, dr, v, rho):
+    """xdot of the simplified plant's 7-state (Eq. 1, 4, 5; ``uavcosim.plants.simplified``) from
+    airframe_constants ``c`` (compiled: four calls per RK4 substep). Here, beside :func:`terms_core`, because numba's
+    on-disk cache keys a compiled function on its own file only: in the plant's module its cached copy would keep
+    the old terms after an edit of this one."""
+    beta = math.pi - (math.pi - (chi - psi)) % (2.0 * math.pi)   # wrap to (-pi, pi]
+    ix, iz, df0, df1, m00, m01, m10, m11 = terms_core(c, phi, phi_dot, psi_dot, beta, v, rho)
+    phi_dd = (m00 * da + m01 * dr - df0) / ix
+    psi_dd = (m10 * da + m11 * dr - df1) / iz
+    side = 0.5 * rho * v * v * c[4] * c[17] * beta / (c[16] * v)    # S, C_Y_beta, mass
+    chi_dot = G_MPS2 * math.tan(phi) / v + side
+    return v * math.cos(chi), v * math.sin(chi), chi_dot, phi_dot, phi_dd, psi_dot, psi_dd
+
+
+@njit(cache=True)
+def simplified_rk4_run(c, x, da, dr, v, rho, h, n, max_roll):
+    """``n`` RK4 substeps of ``h`` s from ``x`` (7,) holding (da, dr). Returns (x, code, substep): code 0 ok,
+    1 non-finite state, 2 |roll| beyond ``max_roll``, at ``substep`` (0-based)."""
+    y = x.copy()
+    k1 = np.empty(7)
+    k2 = np.empty(7)
+    k3 = np.empty(7)
+    k4 = np.empty(7)
+    t = np.empty(7)
+    for i in range(n):
+        r = simplified_rhs_core(c, y[2], y[3], y[4], y[5], y[6], da, dr, v, rho)
+        for m in range(7):
+            k1[m] = r[m]
+            t[m] = y[m] + 0.5 * h * k1[m]
+        r = simplified_rhs_core(c, t[2], t[3], t[4], t[5], t[6], da, dr, v, rho)
+        for m in range(7):
+            k2[m] = r[m]
+            t[m] = y[m] + 0.5 * h * k2[m]
+        r = simplified_rhs_core(c, t[2], t[3], t[4], t[5], t[6], da, dr, v, rho)
+        for m in range(7):
+            k3[m] = r[m]
+            t[m] = y[m] + h * k3[m]
+        r = simplified_rhs_core(c, t[2], t[3], t[4], t[5], t[6], da, dr, v, rho)
+        for m in range(7):
+            k4[m] = r[m]
+        finite = True
+        for m in range(7):
+            y[m] = y[m] + (h / 6.0) * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m])
+            if not math.isfinite(y[m]):
+                finite = False
+        if not finite:
+            return y, 1, i
+        if abs(y[3]) > max_roll:
+            return y, 2, i
+    return y, 0, n

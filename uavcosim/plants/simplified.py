@@ -25,9 +25,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit
 
-from uavcosim.airframe import AEROSONDE, G_MPS2, Airframe
+from uavcosim.airframe import AEROSONDE, Airframe
 from uavcosim.angles import wrap_pi
 from uavcosim.errors import InputError, SetupError
 from uavcosim.plants.base import (
@@ -41,7 +40,7 @@ from uavcosim.plants.base import (
     PlantStateError,
     VehicleState,
 )
-from uavcosim.plants.lateral import airframe_constants, lateral_model_terms, terms_core
+from uavcosim.plants.lateral import airframe_constants, lateral_model_terms, simplified_rhs_core, simplified_rk4_run
 from uavcosim.plants.registry import limits_of
 
 if TYPE_CHECKING:
@@ -71,60 +70,10 @@ def _saturate(u0: float, u1: float, lim: Limits) -> tuple[float, float]:
             min(max(u1, -lim.max_rudder_rad), lim.max_rudder_rad))
 
 
-@njit(cache=True)
-def _rhs_core(c, chi, phi, phi_dot, psi, psi_dot, da, dr, v, rho):
-    """xdot of the 7-state from airframe_constants ``c`` (compiled: four calls per RK4 substep)."""
-    beta = math.pi - (math.pi - (chi - psi)) % (2.0 * math.pi)   # wrap to (-pi, pi]
-    ix, iz, df0, df1, m00, m01, m10, m11 = terms_core(c, phi, phi_dot, psi_dot, beta, v, rho)
-    phi_dd = (m00 * da + m01 * dr - df0) / ix
-    psi_dd = (m10 * da + m11 * dr - df1) / iz
-    side = 0.5 * rho * v * v * c[4] * c[17] * beta / (c[16] * v)    # S, C_Y_beta, mass
-    chi_dot = G_MPS2 * math.tan(phi) / v + side
-    return v * math.cos(chi), v * math.sin(chi), chi_dot, phi_dot, phi_dd, psi_dot, psi_dd
-
-
-@njit(cache=True)
-def _rk4_run(c, x, da, dr, v, rho, h, n, max_roll):
-    """``n`` RK4 substeps of ``h`` s from ``x`` (7,) holding (da, dr). Returns (x, code, substep): code 0 ok,
-    1 non-finite state, 2 |roll| beyond ``max_roll``, at ``substep`` (0-based)."""
-    y = x.copy()
-    k1 = np.empty(7)
-    k2 = np.empty(7)
-    k3 = np.empty(7)
-    k4 = np.empty(7)
-    t = np.empty(7)
-    for i in range(n):
-        r = _rhs_core(c, y[2], y[3], y[4], y[5], y[6], da, dr, v, rho)
-        for m in range(7):
-            k1[m] = r[m]
-            t[m] = y[m] + 0.5 * h * k1[m]
-        r = _rhs_core(c, t[2], t[3], t[4], t[5], t[6], da, dr, v, rho)
-        for m in range(7):
-            k2[m] = r[m]
-            t[m] = y[m] + 0.5 * h * k2[m]
-        r = _rhs_core(c, t[2], t[3], t[4], t[5], t[6], da, dr, v, rho)
-        for m in range(7):
-            k3[m] = r[m]
-            t[m] = y[m] + h * k3[m]
-        r = _rhs_core(c, t[2], t[3], t[4], t[5], t[6], da, dr, v, rho)
-        for m in range(7):
-            k4[m] = r[m]
-        finite = True
-        for m in range(7):
-            y[m] = y[m] + (h / 6.0) * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m])
-            if not math.isfinite(y[m]):
-                finite = False
-        if not finite:
-            return y, 1, i
-        if abs(y[3]) > max_roll:
-            return y, 2, i
-    return y, 0, n
-
-
 def _rhs(x: np.ndarray | list[float], da: float, dr: float, p: SimplifiedParams) -> list[float]:
     _, _, chi, phi, phi_dot, psi, psi_dot = (float(v) for v in x)
-    return list(_rhs_core(airframe_constants(p.airframe), chi, phi, phi_dot, psi, psi_dot, float(da), float(dr),
-                          float(p.speed_mps), float(p.rho_kgpm3)))
+    return list(simplified_rhs_core(airframe_constants(p.airframe), chi, phi, phi_dot, psi, psi_dot, float(da),
+                                    float(dr), float(p.speed_mps), float(p.rho_kgpm3)))
 
 
 def simplified_dynamics(t: float, x: np.ndarray, u: np.ndarray, params: SimplifiedParams) -> np.ndarray:
@@ -237,8 +186,8 @@ class SimplifiedPlant:
         if not (math.isfinite(da) and math.isfinite(dr)):
             raise PlantDiverged(f"non-finite command aileron={cmd.aileron_rad!r} rudder={cmd.rudder_rad!r}")
         p = self._params
-        x, code, i = _rk4_run(airframe_constants(p.airframe), self._x, da, dr, p.speed_mps, p.rho_kgpm3, dt_s / n, n,
-                              MAX_ROLL_RAD)
+        x, code, i = simplified_rk4_run(airframe_constants(p.airframe), self._x, da, dr, p.speed_mps, p.rho_kgpm3,
+                                        dt_s / n, n, MAX_ROLL_RAD)
         if code == 1:
             raise PlantDiverged(f"simplified plant: non-finite state at t={self._t + i * dt_s / n:.3f} s")
         if code == 2:
