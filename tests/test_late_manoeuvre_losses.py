@@ -47,3 +47,19 @@ def test_a_planner_made_loss_stays_fixed_and_comes_back_without_its_fix(monkeypa
     assert fixed >= SAFETY_M, fixed
     switch_off(monkeypatch)
     assert min_separation_m(k) < SAFETY_M
+
+
+def test_the_paper_model_does_not_replan_on_a_detected_turn(monkeypatch):
+    """The paper model predicts straight lines (its grid has no arcs), so a detected turn is no news to it: its flight
+    of the turning-intruder scenario is the same to the bit with the turn trigger switched off."""
+    import numpy as np
+
+    from uavcosim.scenario import load_scenario, replace
+
+    sc = replace(load_scenario("uavcosim/scenarios/turning_intruder.toml"), **{"planner.model": "paper"})
+    default = sim.simulate(sc, plant="simplified", progress=False)
+    monkeypatch.setattr(sim, "MIN_TURN_RATE_RPS", math.inf)
+    without = sim.simulate(sc, plant="simplified", progress=False)
+    assert len(default.plans) == len(without.plans)
+    for name in ("x_m", "y_m", "roll_deg"):
+        np.testing.assert_array_equal(default[name], without[name])

@@ -520,6 +520,8 @@ class ClosedLoop:
                         if sc.planner.turning_intruders and self.n_intr else None)
         self.in_conflict = np.zeros(self.n_intr, dtype=bool)
         self.turning = np.zeros(self.n_intr, dtype=bool)   # the intruders whose turn the tracker has detected
+        # a planner that predicts turning intruders (``predicts_turns``) replans when a turn is first detected
+        self.replan_on_turn = bool(getattr(self.planner, "predicts_turns", False))
         self.check_every = max(1, int(round(sc.controller.rate_hz / CONFLICT_CHECK_HZ)))
         self.replan_every = int(round(sc.planner.replan_period_s * sc.controller.rate_hz))
         self.outcome, self.t_reached = Outcome.TIMEOUT, None
@@ -629,8 +631,8 @@ class ClosedLoop:
         return Measured(state.x_m + d_x, state.y_m + d_y, wrap_pi(state.yaw_rad + d_yaw), state.roll_rad + d_roll)
 
     def replan_if_due(self, k: int, t: float, meas: Measured, state: VehicleState) -> Measured:
-        """Check conflicts (Eq. 7-10) at 10 Hz; replan when due, on a new conflict or on an intruder's newly detected
-        turn, and build the reference.
+        """Check conflicts (Eq. 7-10) at 10 Hz; replan when due, on a new conflict or (for a planner that
+        ``predicts_turns``) on an intruder's newly detected turn, and build the reference.
 
         Args:
             k: the tick index.
@@ -650,10 +652,12 @@ class ClosedLoop:
             known = self.known_intruders(meas, intr_pos)
             if self.tracker is not None:
                 self.tracker.observe(t, intr_pos, intr_vel, seen=known)
-                # an intruder seen to start turning is new information, as a new conflict is: replan at once
-                turning = (np.abs(self.tracker.turn_rates_rps()) > MIN_TURN_RATE_RPS) & known
-                news = bool(np.any(turning & ~self.turning))
-                self.turning = turning
+                if self.replan_on_turn:
+                    # an intruder seen to start turning is new information for a planner that predicts turns, as a
+                    # new conflict is: replan at once
+                    turning = (np.abs(self.tracker.turn_rates_rps()) > MIN_TURN_RATE_RPS) & known
+                    news = bool(np.any(turning & ~self.turning))
+                    self.turning = turning
             pred = predict_conflicts(np.array([meas.x_m, meas.y_m]), state.velocity_mps, intr_pos[known],
                                      intr_vel[known], sc.planner.safety_distance_m, sc.planner.lookahead_s)
             conflict = np.zeros(self.n_intr, dtype=bool)

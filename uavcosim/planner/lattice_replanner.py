@@ -575,6 +575,9 @@ class LatticeReplanner:
         core: the MDP planner to use (built from ``sc`` when None).
     """
 
+    predicts_turns = True
+    """It predicts turning intruders along their arcs: the loop replans when a turn is first detected."""
+
     def __init__(self, sc: Scenario, *, core: Planner | None = None):
         self.scenario = sc
         self.core = core if core is not None else Planner(sc)

@@ -149,6 +149,10 @@ class ReplanningPlanner(Protocol):
     ``plan`` is called at every replan; it may keep state between calls (the plan in flight, a solution to reuse).
     ``review`` is called on the reference the loop built from the plan, and may return another plan and reference
     (the paper model's plan-check-repair); a model with nothing to review returns its arguments.
+
+    Optional: a model whose plans use ``WorldView.intruder_turn_rps`` sets ``predicts_turns = True``, and the loop
+    then also replans when it first detects an intruder's turn (the kinematic model); without it the loop replans on
+    the 1 Hz schedule and on new conflicts only (the paper model, whose grid predicts straight lines).
     """
 
     def plan(self, sensed: Sensed, world: WorldView) -> Plan:
