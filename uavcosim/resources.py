@@ -20,7 +20,7 @@ from pathlib import Path
 from uavcosim.errors import ScenarioError
 
 __all__ = ["AIRCRAFT_PATH_ENV", "SHIPPED_AIRCRAFT_DIR", "SHIPPED_SCENARIO_DIR", "scenario_names", "scenario_path",
-           "aircraft_dirs"]
+           "aircraft_dirs", "is_model_name"]
 
 AIRCRAFT_PATH_ENV = "UAVCOSIM_AIRCRAFT_PATH"
 """Environment variable: extra aircraft directories, separated by :data:`os.pathsep`, searched before the shipped
@@ -65,6 +65,19 @@ def scenario_path(name: str) -> Path:
     if stem in scenario_names():
         return SHIPPED_SCENARIO_DIR / f"{stem}.toml"
     raise ScenarioError(f"{name}: no such file, nor a shipped scenario (shipped: {', '.join(scenario_names())})")
+
+
+def is_model_name(name: str) -> bool:
+    """Whether ``name`` can name an aircraft model: it is looked up as ``<dir>/<name>/<name>.xml``, so it must be a
+    plain directory name (not empty, no ``/`` or ``\\``, no leading ``.``).
+
+    Args:
+        name: the aircraft's name.
+
+    Returns:
+        True when it is one.
+    """
+    return bool(name.strip()) and not any(c in name for c in "/\\") and not name.startswith(".")
 
 
 def aircraft_dirs(extra: Iterable[str | os.PathLike[str]] | None = None) -> tuple[Path, ...]:

@@ -37,6 +37,7 @@ from typing import Any
 
 from uavcosim.airframe import G_MPS2
 from uavcosim.errors import InputError, ScenarioError
+from uavcosim.resources import is_model_name
 
 __all__ = [
     "ScenarioError",
@@ -336,7 +337,7 @@ def _model_name(v: Any, key: str, pr: _Problems) -> str | None:
     s = _text(MAX_NAME_CHARS)(v, key, pr)
     if s is None:
         return None
-    if not s.strip() or any(c in s for c in "/\\") or s.startswith("."):
+    if not is_model_name(s):
         pr.add(key, f"must be a model name (a directory name: no '/' or '\\', no leading '.', not empty), got {s!r}")
         return None
     return s
@@ -908,26 +909,32 @@ def parse_scenario(doc: Mapping[str, Any], source: str = "<scenario>") -> Scenar
 
 
 def apply_overrides(doc: Mapping[str, Any], overrides: Mapping[str, Any] | None) -> Mapping[str, Any]:
-    """A parsed document with ``overrides`` (dotted keys: ``"planner.model"``, ``"seed"``; values in file form) set in
-    it, so that the document is validated once, as it will be flown (an option such as ``--model paper`` can make a
-    file valid that is not valid as written). A section that is not a table is left for the parser to refuse.
+    """A parsed document with ``overrides`` (dotted keys: ``"planner.model"``, ``"seed"``,
+    ``"scenario.planner.model"``; values in file form) set in it, so that the document is validated once, as it will
+    be flown (an option such as ``--model paper`` can make a file valid that is not valid as written). A table on the
+    way that is not a table is left for the parser to refuse.
 
     Args:
         doc: the document, as ``tomllib`` returns it.
         overrides: the keys to set (None or empty: ``doc`` itself).
 
     Returns:
-        A copy of ``doc`` with the keys set (``doc`` itself when there are none).
+        A copy of ``doc`` with the keys set, the tables on their paths copied (``doc`` itself when there are none).
     """
     if not overrides or not isinstance(doc, Mapping):
         return doc
     out = dict(doc)
     for key, value in overrides.items():
-        sec, dot, name = key.partition(".")
-        if not dot:
-            out[key] = value
-        elif isinstance(out.get(sec, {}), Mapping):
-            out[sec] = {**out.get(sec, {}), name: value}
+        *head, last = key.split(".")
+        node = out
+        for part in head:
+            sub = node.get(part, {})
+            if not isinstance(sub, Mapping):
+                break
+            node[part] = sub = dict(sub)
+            node = sub
+        else:
+            node[last] = value
     return out
 
 

@@ -46,6 +46,7 @@ from uavcosim.scenario import (
     _text,
     _too_deep,
     _vec2,
+    apply_overrides,
     section,
     spec,
 )
@@ -356,14 +357,4 @@ def load_campaign(path: str | Path, overrides: dict[str, Any] | None = None) -> 
         raise _error(str(path), [("", f"not UTF-8 text: {e.reason} at byte {e.start}")], CampaignError) from None
     except (tomllib.TOMLDecodeError, RecursionError, ValueError) as e:
         raise _error(str(path), [("", f"TOML syntax error: {e}")], CampaignError) from None
-    for key, value in (overrides or {}).items():
-        *head, last = key.split(".")
-        node = doc
-        for part in head:
-            nxt = node.setdefault(part, {}) if isinstance(node, dict) else None
-            if not isinstance(nxt, dict):   # not a table: the parser refuses the section itself
-                break
-            node = nxt
-        else:
-            node[last] = value
-    return parse_campaign(doc, source=str(path))
+    return parse_campaign(apply_overrides(doc, overrides), source=str(path))

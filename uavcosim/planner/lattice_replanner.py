@@ -207,10 +207,10 @@ checked against the predicted intruders at the safety distance plus this allowan
 distance alone only when nothing clears the allowance. Checked at the safety distance itself, the paths accepted
 passed the intruders 0.2-2.7 m outside it and were flown 1-12 m closer (the tracking error of a connector or a
 turn, and the vehicle up to :data:`COMMIT_TOLERANCE_M` off the plan it continues): in 9 of the standard campaign's
-24 losses of separation the closest point lay on such a path, and with the allowance 4 of them keep the safety
-distance that otherwise do not (``docs/kinematic-planner.md``, "Late manoeuvres"). Required outright, the allowance
-left fewer connectors and sent more replans to the plan from the vehicle's cell, which lost separation in
-encounters that had kept it."""
+24 losses of separation the closest point lay on such a path, and switching the allowance off alone brought 4 of
+them back (measured with a since-dropped rule also on; ``docs/kinematic-planner.md``, "Late manoeuvres").
+Required outright, the allowance left fewer connectors and sent more replans to the plan from the vehicle's cell,
+which lost separation in encounters that had kept it."""
 
 CONNECTOR_REVERSAL_PENALTY_S = 3.0
 """Among the connectors' plans, each reversal of the turn direction (the connector's S-curve, or a turn one way and

@@ -65,7 +65,7 @@ from uavcosim.plants.geo import LocalTangentPlane
 from uavcosim.plants.jsbsim_props import BOOK_PREFIX, FT_M, SLUGFT2_KGM2, P, Prop
 from uavcosim.plants.lateral import lateral_model_terms
 from uavcosim.plants.registry import limits_of
-from uavcosim.resources import SHIPPED_AIRCRAFT_DIR
+from uavcosim.resources import SHIPPED_AIRCRAFT_DIR, is_model_name
 from uavcosim.resources import aircraft_dirs as _aircraft_search
 
 if TYPE_CHECKING:
@@ -287,7 +287,7 @@ def resolve_aircraft(name: str, search: Path | Sequence[Path] | None = None) -> 
     Raises:
         PlantSetupError: not a model name, or no such model in any of the directories nor in JSBSim's.
     """
-    if not name or any(c in name for c in "/\\") or name.startswith("."):
+    if not is_model_name(name):
         raise PlantSetupError(f"aircraft {name!r}: not a model name")
     dirs = _aircraft_search() if search is None else (Path(search),) if isinstance(search, str | Path) else tuple(
         Path(d) for d in search)
