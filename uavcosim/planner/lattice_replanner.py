@@ -542,6 +542,40 @@ FALLBACK_WINDOW_S = 30.0
 """The window (s) over which the least-risk fallback scores its candidates, and the way back onto the grid."""
 
 
+FALLBACK_SWITCH_MARGIN_M = 5.0
+"""While the least-risk fallback flies, the rest of its path is kept unless a new candidate scores this much (m)
+better. Chosen afresh every replan, a manoeuvre that starts with a few seconds of straight flight (a turn that is
+best begun later) was put off again at each replan and never flown: encounter 1109 of the standard campaign,
+with no turn for 2 s while every choice was "straight for 3 s, then turn"."""
+
+
+def _fallback_rest(kept, t, meas_xy, world, omega, sc, margin_m):
+    """The rest of the least-risk path being flown, ``kept`` = (points, absolute times), from ``t`` on, run on
+    straight to :data:`FALLBACK_WINDOW_S` ahead and scored as a new candidate is: (points, times from now, score);
+    None when there is none or the vehicle is more than :data:`COMMIT_TOLERANCE_M` from where it has it now."""
+    if kept is None:
+        return None
+    pts, tms = kept
+    ahead = np.flatnonzero(tms > t + 1e-9)
+    if not ahead.size or tms[0] > t or len(pts) < 2:
+        return None
+    now = np.array([np.interp(t, tms, pts[:, 0]), np.interp(t, tms, pts[:, 1])])
+    if math.hypot(*(now - np.asarray(meas_xy, dtype=float))) > COMMIT_TOLERANCE_M:
+        return None
+    rest = np.vstack([now, pts[ahead]])
+    rest_t = np.concatenate([[0.0], tms[ahead] - t])
+    dt = float(np.median(np.diff(tms)))
+    if rest_t[-1] < FALLBACK_WINDOW_S - 1e-9:   # on straight along its last direction
+        d = pts[-1] - pts[-2]
+        d = d / max(float(np.hypot(*d)), 1e-9)
+        extra = np.arange(dt, FALLBACK_WINDOW_S - rest_t[-1] + 1e-9, dt)
+        rest = np.vstack([rest, rest[-1] + (extra * sc.uav.speed_mps)[:, None] * d[None, :]])
+        rest_t = np.concatenate([rest_t, rest_t[-1] + extra])
+    score = risk_score(rest, rest_t, world.intruder_pos_m, world.intruder_vel_mps, omega, sc.forbidden,
+                       sc.planner.safety_distance_m, margin_m)
+    return rest, rest_t, score
+
+
 def _fallback_beats_recovery(score, meas_xy, meas_yaw, free_centres, world, omega, sc, r_min_m, margin_m) -> bool:
     """Off the grid with no plan: the way back to the nearest free cell centre is flown unless it would lose
     separation (a negative least-risk score) and the least-risk manoeuvre scores better. The way back is scored as
@@ -585,6 +619,7 @@ class LatticeReplanner:
         self._flown: _Flown | None = None   # the plan being flown (its primitive in flight is kept)
         # the last-resort path being flown: (points, times, roll bound, settling time)
         self._searched: tuple | None = None
+        self._fallback: tuple | None = None   # the least-risk path being flown: (points, absolute times)
 
     def plan(self, sensed: Sensed, world: WorldView) -> Plan:
         """Continue the plan in flight, or connect onto the lattice; the least-risk path when nothing is free."""
@@ -603,9 +638,16 @@ class LatticeReplanner:
         least_risk = False
         if not failed:
             self._flown = new_flown
+            self._fallback = None
         elif sc.planner.fallback is Fallback.LEAST_RISK:
-            fb, score = least_risk_path(core.prims, meas_xy, meas_yaw, world.intruder_pos_m, world.intruder_vel_mps,
-                                        omega, sc.forbidden, r_safe, core.margin_m)
+            fb, fb_t, score = least_risk_path(core.prims, meas_xy, meas_yaw, world.intruder_pos_m,
+                                              world.intruder_vel_mps, omega, sc.forbidden, r_safe, core.margin_m,
+                                              window_s=FALLBACK_WINDOW_S, roll_rad=sensed.roll_rad,
+                                              roll_rate_rps=sensed.roll_rate_rps)
+            kept = _fallback_rest(self._fallback, sensed.t_s, meas_xy, world, omega, sc, core.margin_m)
+            if kept is not None and kept[2] >= score - FALLBACK_SWITCH_MARGIN_M:
+                fb, fb_t, score = kept
+            self._fallback = (fb, sensed.t_s + fb_t)
             result = dataclasses.replace(result, waypoints_m=fb)
             self._flown = None
             least_risk = not off_grid or _fallback_beats_recovery(score, meas_xy, meas_yaw, self._free_centres,
