@@ -429,9 +429,10 @@ def test_a_killed_campaign_resumes_to_the_same_result(serial, tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
-    assert "Traceback" not in err and "run the same command again to resume" in err, err
     before = read_records(jsonl)
     assert 1 <= len(before) < 3
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert f"{len(before)} of 3 encounters are recorded" in err and "run the same command again to resume" in err, err
     with jsonl.open("ab") as fh:
         fh.write(b'{"k": 2, "status": "ok", "on": {"nmac"')   # torn by a crash
     r = _cli("campaign", str(f), "--out", str(d), "--workers", "1", "--no-plots")
@@ -444,6 +445,29 @@ def test_a_killed_campaign_resumes_to_the_same_result(serial, tmp_path):
     assert _result(resumed) == {**_result(doc), "campaign": {**_result(doc)["campaign"], "source": str(f)}}
     a = {r["k"]: _deterministic(r) for r in read_records(out / "encounters.jsonl")}
     assert {r["k"]: _deterministic(r) for r in after} == a
+
+
+def test_an_interrupted_campaign_says_what_a_rerun_will_do(serial, tmp_path):
+    """The interrupt line counts the encounters recorded: none (nothing to resume), some (the rest is flown), or
+    all of them (only the outputs are written)."""
+    import shutil
+
+    from uavcosim.cli import _campaign_interrupted
+
+    out, _ = serial
+    c = _tiny()
+    assert "nothing to resume" in _campaign_interrupted(c, tmp_path / "never", None)
+    d = tmp_path / "part"
+    d.mkdir()
+    lines = (out / "encounters.jsonl").read_text().splitlines()
+    (d / "encounters.jsonl").write_text("\n".join(lines[:2]) + "\n")   # the header and one record
+    msg = _campaign_interrupted(c, d, None)
+    assert "1 of 3 encounters are recorded" in msg and "resume" in msg, msg
+    assert "every encounter asked for (1) is recorded" in _campaign_interrupted(
+        c, d, [read_records(d / "encounters.jsonl")[0]["k"]])
+    full = tmp_path / "full"
+    shutil.copytree(out, full)
+    assert "every encounter asked for (3) is recorded" in _campaign_interrupted(c, full, None)
 
 
 def test_another_campaigns_directory_is_refused(serial, tmp_path):

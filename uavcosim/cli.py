@@ -350,6 +350,28 @@ def _campaign_file(arg: str) -> Path:
     raise UsageError(f"{arg}: no such file (shipped campaigns: {', '.join(names)})")
 
 
+def _campaign_interrupted(c: Any, out: Path, only: list[int] | None) -> str:
+    """The one line an interrupted campaign ends with: how many of its encounters are recorded in ``out``, and
+    what a rerun does (nothing recorded: nothing to resume)."""
+    from uavcosim.campaign.execute import JSONL, read_records
+    from uavcosim.errors import UavcosimError
+
+    path = Path(out) / JSONL
+    try:
+        have = {r["k"] for r in read_records(path, c)} if path.exists() else set()
+    except (OSError, ValueError, UavcosimError):
+        return f"interrupted: run the same command again to resume from {path}"
+    wanted = set(only) if only is not None else set(range(c.campaign.n))
+    n = len(have & wanted)
+    if not n:
+        return "interrupted before any encounter was recorded: nothing to resume"
+    if n == len(wanted):
+        return (f"interrupted: every encounter asked for ({n}) is recorded in {path}; run the same command again "
+                "to write campaign.json and the figures")
+    return (f"interrupted: {n} of {len(wanted)} encounters are recorded in {path}; run the same command again to "
+            "resume (only the rest is flown)")
+
+
 def cmd_campaign(args: argparse.Namespace) -> int:
     import dataclasses
 
@@ -378,8 +400,12 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         return EXIT_OK
     if args.workers is not None and args.dask:
         raise UsageError("--workers and --dask: the Dask cluster has its own workers; give one of them")
-    doc = run(c, args.out, workers=args.workers, dask=args.dask, progress=args.progress, plots=not args.no_plots,
-              figure_format=args.figure_format, only=args.only)
+    try:
+        doc = run(c, args.out, workers=args.workers, dask=args.dask, progress=args.progress,
+                  plots=not args.no_plots, figure_format=args.figure_format, only=args.only)
+    except KeyboardInterrupt:
+        args.interrupted = _campaign_interrupted(c, args.out, args.only)
+        raise
 
     def iv(d: dict | None) -> str:
         if not d or d.get("estimate") is None:
@@ -596,8 +622,7 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--figure-format", choices=("png", "svg", "pdf"), default="png")
     cp.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                     help="a progress bar on stderr (default: when stderr is a terminal)")
-    cp.set_defaults(func=cmd_campaign, interrupted="interrupted: every finished encounter is in "
-                                                    "encounters.jsonl; run the same command again to resume")
+    cp.set_defaults(func=cmd_campaign, interrupted="interrupted before any encounter was flown: nothing to resume")
     return p
 
 
