@@ -519,6 +519,7 @@ class ClosedLoop:
         self.tracker = (IntruderTracker(self.n_intr, min_span_s=TRACKER_MIN_SPAN_S)
                         if sc.planner.turning_intruders and self.n_intr else None)
         self.in_conflict = np.zeros(self.n_intr, dtype=bool)
+        self.any_conflict = False   # in_conflict.any(), kept with it (the controller logs it every tick)
         self.turning = np.zeros(self.n_intr, dtype=bool)   # the intruders whose turn the tracker has detected
         # a planner that predicts turning intruders (``predicts_turns``) replans when a turn is first detected
         self.replan_on_turn = bool(getattr(self.planner, "predicts_turns", False))
@@ -664,6 +665,7 @@ class ClosedLoop:
             conflict[known] = pred.conflict
             news = news or bool(np.any(conflict & ~self.in_conflict))
             self.in_conflict = conflict
+            self.any_conflict = bool(conflict.any())
         if not (self.reference is None or (self.replan and (k % self.replan_every == 0 or news))):
             return meas
         if not self.replan:
@@ -746,7 +748,7 @@ class ClosedLoop:
         ref = self.reference.sample(t)
         cmd, (da, dr, de, th) = self.controller.command(meas, state, ref, self.plant)
         self.log.cmd_rows.append((ref.roll_rad, ref.yaw_rad, ref.x_m, ref.y_m, da, dr, de, th))
-        self.log.flag_rows.append((bool(self.in_conflict.any()), self.on_fallback, self.on_search))
+        self.log.flag_rows.append((self.any_conflict, self.on_fallback, self.on_search))
         for out in self.outputs:
             out.emit(t, ref, cmd)
         self._t_commanded = time.perf_counter()   # the plant's wall time runs from here (advance)
