@@ -163,6 +163,7 @@ def test_the_replanner_keeps_its_fallback_path_within_the_switch_margin(monkeypa
 
     monkeypatch.setattr(LR, "_plan_kinematic", failing)
     monkeypatch.setattr(LR, "least_risk_path", offer)
+    monkeypatch.setattr(LR, "CELL_PLAN_MAX_HEADING_ERROR_RAD", math.inf)   # the offers are the fallback's alone
     monkeypatch.setattr(LR, "risk_score", lambda *a, **kw: -30.0)   # the path in flight scores as before
     world = WorldView(0.0, np.array([[400.0, 455.0]]), np.array([[-30.0, 0.0]]), None, np.array([1100.0, 450.0]),
                       np.zeros(2))
@@ -187,3 +188,29 @@ def test_the_replanner_keeps_its_fallback_path_within_the_switch_margin(monkeypa
 def _rot_about(xy: np.ndarray, ang: float) -> np.ndarray:
     c, s = math.cos(ang), math.sin(ang)
     return np.column_stack([c * xy[:, 0] - s * xy[:, 1], s * xy[:, 0] + c * xy[:, 1]])
+
+
+def test_off_the_grid_the_way_back_gives_way_to_the_fallback_only_when_it_would_lose_separation():
+    """Off the grid the replanner has no plan: it flies back to the nearest free cell centre (two waypoints), unless
+    that way back, scored as flown, would lose separation and the least-risk manoeuvre scores better. The vehicle
+    is 100 m outside the grid's -x edge heading away from it; an intruder comes down the edge toward it, across the
+    turn the way back would fly. (The closed-loop case that found this, turning encounter k = 22, no longer leaves
+    the grid since the fallback flies from the measured roll.)"""
+    import dataclasses
+
+    from test_sim_kinematic import FALLBACK
+
+    import uavcosim.planner.lattice_replanner as LR
+    from uavcosim.planner.protocol import Sensed, WorldView
+    from uavcosim.scenario import parse_scenario
+
+    sc = parse_scenario(FALLBACK, "fallback")
+    sensed = Sensed(10.0, np.array([-100.0, 450.0]), math.pi, 0.0, 0.0, 0.0, np.array([-V, 0.0]))
+    world = WorldView(10.0, np.array([[-100.0, 600.0]]), np.array([[0.0, -30.0]]), None, np.array([1100.0, 450.0]),
+                      np.zeros(2))
+    p = LR.LatticeReplanner(sc).plan(sensed, world)
+    assert p.failed and len(p.waypoints_m) > 2                   # the least-risk manoeuvre, not the way back
+    far = dataclasses.replace(world, intruder_pos_m=np.array([[1000.0, 50.0]]),
+                              intruder_vel_mps=np.array([[0.0, -30.0]]))
+    q = LR.LatticeReplanner(sc).plan(sensed, far)
+    assert q.failed and len(q.waypoints_m) == 2 and q.waypoints_m[1, 0] > 0.0   # no conflict: straight back

@@ -7,7 +7,10 @@ it loses it again, so each test guards its own mechanism:
 
 - ``CLEARANCE_ALLOWANCE_M``: the continuation, the connectors and the plan kept on its side are checked 10 m
   beyond the safety distance first (checked at the safety distance, the accepted paths were flown inside it);
-- the replan on an intruder's newly detected turn and the tracker's 0.5 s span (``TRACKER_MIN_SPAN_S``).
+- the replan on an intruder's newly detected turn and the tracker's 0.5 s span (``TRACKER_MIN_SPAN_S``);
+- an unflyable plan from the vehicle's cell gives way to the least-risk fallback when that keeps the safety
+  distance less the allowance (``CELL_PLAN_MAX_HEADING_ERROR_RAD``, ``CELL_PLAN_FALLBACK_MIN_SCORE_M``; session 13:
+  1153 was an NMAC at 20.5 m).
 """
 
 from __future__ import annotations
@@ -41,12 +44,22 @@ def min_separation_m(k: int) -> float:
     (938, lambda mp: mp.setattr(lattice, "CLEARANCE_ALLOWANCE_M", 0.0)),
     (1598, lambda mp: (mp.setattr(sim, "MIN_TURN_RATE_RPS", math.inf),
                                         mp.setattr(sim, "TRACKER_MIN_SPAN_S", 1.0))),
-], ids=["allowance-595", "allowance-938", "turn-onset-1598"])
+    (1153, lambda mp: mp.setattr(lattice, "CELL_PLAN_MAX_HEADING_ERROR_RAD", math.inf)),
+], ids=["allowance-595", "allowance-938", "turn-onset-1598", "cell-plan-1153"])
 def test_a_planner_made_loss_stays_fixed_and_comes_back_without_its_fix(monkeypatch, k, switch_off):
     fixed = min_separation_m(k)
     assert fixed >= SAFETY_M, fixed
     switch_off(monkeypatch)
     assert min_separation_m(k) < SAFETY_M
+
+
+def test_an_unflyable_cell_plan_gives_way_only_to_a_fallback_that_keeps_clear(monkeypatch):
+    """Encounter 1109: failing every unflyable plan from the cell, whatever the fallback scores, flew it to 16.4 m
+    (62.4 m without the rule); with the fallback's score required to be within the allowance of the safety distance
+    it keeps 55.7 m."""
+    assert min_separation_m(1109) >= SAFETY_M
+    monkeypatch.setattr(lattice, "CELL_PLAN_FALLBACK_MIN_SCORE_M", -math.inf)
+    assert min_separation_m(1109) < SAFETY_M
 
 
 def test_the_paper_model_does_not_replan_on_a_detected_turn(monkeypatch):

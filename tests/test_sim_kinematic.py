@@ -69,7 +69,10 @@ def test_off_the_grid_the_fallback_is_not_overridden_by_a_way_back_into_the_intr
 
     With the turn seen sooner (the loop's 0.5 s tracker span and its replan on a detected turn) JSBSim no longer
     needs the fallback here (1 s of it, no longer off the grid), so the case is flown as it was found: the tracker on
-    its 1 s span and no turn-triggered replans. With today's settings it keeps the safety distance too."""
+    its 1 s span and no turn-triggered replans. With today's settings it keeps the safety distance too. Since the
+    fallback flies from the measured roll (session 13) the case no longer leaves the grid (72.9 m / 70.2 m, 17-18 s on
+    the fallback): the off-grid decision itself is held by
+    ``tests/test_fallback.py::test_off_the_grid_the_way_back_gives_way_to_the_fallback_only_when_it_would_lose_separation``."""
     import math
 
     import uavcosim.sim
@@ -82,7 +85,7 @@ def test_off_the_grid_the_fallback_is_not_overridden_by_a_way_back_into_the_intr
     monkeypatch.setattr(uavcosim.sim, "MIN_TURN_RATE_RPS", math.inf)
     s = simulate(sc, plant=plant, progress=False).summary
     assert s.outcome == "reached_target"
-    assert s.fallback_s > 10.0                                   # the case is the fallback's, off the grid
+    assert s.fallback_s > 10.0                                   # the case is the fallback's
     assert s.min_intruder_separation_m > 50.0, s.min_intruder_separation_m   # measured 63 m
 
 

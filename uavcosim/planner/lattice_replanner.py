@@ -123,11 +123,11 @@ def _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, rects, 
 
 
 def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe,
-                    omega=None, searched=None):
+                    omega=None, searched=None, roll=(0.0, 0.0)):
     """:func:`_plan_kinematic_new`, then ``planner.keep_side`` (:func:`_keep_side`) when the new plan reaches, then
     the loop check (:func:`_unloop`) on a reaching plan."""
     res, prefix, new_flown = _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel,
-                                                 target_xy, target_vel, r_safe, omega, searched)
+                                                 target_xy, target_vel, r_safe, omega, searched, roll)
     sc = planner.scenario
     if sc.planner.keep_side and (res.reached_target or res.status is PlanStatus.HORIZON):
         kept = _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, sc.forbidden, planner.margin_m)
@@ -285,7 +285,7 @@ def _continuation(flown, t, meas_xy, meas_yaw):
 
 
 def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe,
-                        omega=None, searched=None):
+                        omega=None, searched=None, roll=(0.0, 0.0)):
     """A kinematic replan at ``t``: (PlanResult, prefix (n, 2) m or None, the new :class:`_Flown` or None).
 
     A lattice plan is a chain of primitives; restarting it from the vehicle's cell every second would restart the
@@ -304,7 +304,10 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
     bank-limited path search from the measured pose (:func:`_search_rescue`; the previous replan's searched path,
     ``searched`` = (points, times, roll bound, settling time), is kept while the vehicle is on it and it stays
     clear). Only when that finds nothing does the planner start from the measured state: its cell, with the nearer
-    of the two lattice headings around the measured one (the farther one when only that one finds a path).
+    of the two lattice headings around the measured one (the farther one when only that one finds a path). With an
+    intruder known, such a plan on a heading more than :data:`CELL_PLAN_MAX_HEADING_ERROR_RAD` off the measured one
+    is failed when the least-risk fallback, flown from the measured ``roll`` = (roll rad, roll rate rad/s), scores
+    at least :data:`CELL_PLAN_FALLBACK_MIN_SCORE_M`: the fallback then flies instead.
     """
     continuation = _continuation(flown, t, meas_xy, meas_yaw)
     sc = planner.scenario
@@ -369,9 +372,28 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
             break
     if rescued is not None:
         return _as_searched(res, *rescued), None, None
+    if (len(intr_pos) and (res.reached_target or res.status is PlanStatus.HORIZON)
+            and abs(wrap_pi(heading - meas_yaw)) > CELL_PLAN_MAX_HEADING_ERROR_RAD):
+        _, _, score = least_risk_path(planner.prims, meas_xy, meas_yaw, intr_pos, intr_vel, omega, sc.forbidden,
+                                      r_safe, planner.margin_m, window_s=FALLBACK_WINDOW_S, roll_rad=roll[0],
+                                      roll_rate_rps=roll[1])
+        if score >= CELL_PLAN_FALLBACK_MIN_SCORE_M:
+            res = dataclasses.replace(res, reached_target=False, status=PlanStatus.NO_ADMISSIBLE_PATH)
     ok = len(res.waypoints_m) >= 2 and res.landing_times_s is not None
     return res, None, (_flown(res, np.zeros(0), np.zeros((0, 2))) if ok else None)
 
+
+CELL_PLAN_MAX_HEADING_ERROR_RAD = math.radians(22.5)
+"""A plan from the vehicle's cell centre starts on a lattice heading up to 45 deg off the vehicle's (the farther of
+the two around it when only that one finds a path), a cell's half diagonal away: the vehicle cannot fly its start.
+With an intruder known, one more than this far off gives way to the least-risk fallback when that scores at
+least :data:`CELL_PLAN_FALLBACK_MIN_SCORE_M`. In the standard campaign such plans were flown 50-130 m off within
+5 s in four of its losses of separation (``docs/kinematic-planner.md``, "Late manoeuvres")."""
+CELL_PLAN_FALLBACK_MIN_SCORE_M = -CLEARANCE_ALLOWANCE_M
+"""The least-risk fallback replaces an unflyable plan from the cell centre (:data:`CELL_PLAN_MAX_HEADING_ERROR_RAD`)
+only when its best manoeuvre is predicted to keep the safety distance less this (m, the clearance allowance):
+unconditionally, the fallback flew encounter 1109 to 16.4 m where the plan from the cell kept 62.4 m; at 0 m it
+cleared fewer (1153, an NMAC at 20.5 m, stayed one); at -10 m 1153 keeps 77.8 m and 1109 55.7 m."""
 
 SEARCH_HORIZON_S = 60.0
 """How far ahead (s) the last-resort search (:func:`_search_rescue`) checks the predicted intruders."""
@@ -629,7 +651,8 @@ class LatticeReplanner:
         meas_xy, meas_yaw = sensed.xy_m, sensed.yaw_rad
         result, prefix, new_flown = _plan_kinematic(core, self._flown, sensed.t_s, meas_xy, meas_yaw,
                                                     world.intruder_pos_m, world.intruder_vel_mps, world.target_xy_m,
-                                                    world.target_vel_mps, r_safe, omega, self._searched)
+                                                    world.target_vel_mps, r_safe, omega, self._searched,
+                                                    (sensed.roll_rad, sensed.roll_rate_rps))
         searched = bool(result.settings.get("searched"))
         self._searched = ((result.waypoints_m, result.times_s, result.settings["searched_max_roll_rad"],
                            result.settings["searched_roll_settling_s"]) if searched else None)
