@@ -214,3 +214,24 @@ def test_off_the_grid_the_way_back_gives_way_to_the_fallback_only_when_it_would_
                               intruder_vel_mps=np.array([[0.0, -30.0]]))
     q = LR.LatticeReplanner(sc).plan(sensed, far)
     assert q.failed and len(q.waypoints_m) == 2 and q.waypoints_m[1, 0] > 0.0   # no conflict: straight back
+
+
+def test_with_the_hold_fallback_no_plan_is_failed_for_a_least_risk_manoeuvre_that_will_not_fly(monkeypatch):
+    """The cell-plan rule hands an unflyable plan to the least-risk fallback; with ``planner.fallback = "hold"``
+    there is none to hand it to, so the least-risk manoeuvre is never even computed."""
+    from test_sim_kinematic import FALLBACK
+
+    import uavcosim.planner.lattice_replanner as LR
+    from uavcosim.planner.protocol import Sensed, WorldView
+    from uavcosim.scenario import parse_scenario
+
+    def forbidden(*a, **kw):
+        raise AssertionError("least_risk_path called with the hold fallback")
+
+    monkeypatch.setattr(LR, "least_risk_path", forbidden)
+    sc = parse_scenario({**FALLBACK, "planner": {"fallback": "hold"}}, "fallback-hold")
+    lr = LR.LatticeReplanner(sc)
+    for t in (0.0, 1.0, 2.0, 3.0):   # the head-on intruder: failed replans and plans from the cell among them
+        lr.plan(Sensed(t, np.array([150.0 + V * t, 450.0]), 0.2, 0.0, 0.0, 0.0, np.array([V, 0.0])),
+                WorldView(t, np.array([[400.0 - V * t, 455.0]]), np.array([[-30.0, 0.0]]), None,
+                          np.array([1100.0, 450.0]), np.zeros(2)))

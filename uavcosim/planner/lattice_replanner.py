@@ -12,6 +12,7 @@ feeds its curvature forward (``build_reference(curvature_feedforward=True)``).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -123,11 +124,11 @@ def _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, rects, 
 
 
 def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe,
-                    omega=None, searched=None, roll=(0.0, 0.0)):
+                    omega=None, searched=None, least_risk=None):
     """:func:`_plan_kinematic_new`, then ``planner.keep_side`` (:func:`_keep_side`) when the new plan reaches, then
     the loop check (:func:`_unloop`) on a reaching plan."""
     res, prefix, new_flown = _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel,
-                                                 target_xy, target_vel, r_safe, omega, searched, roll)
+                                                 target_xy, target_vel, r_safe, omega, searched, least_risk)
     sc = planner.scenario
     if sc.planner.keep_side and (res.reached_target or res.status is PlanStatus.HORIZON):
         kept = _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, sc.forbidden, planner.margin_m)
@@ -285,7 +286,7 @@ def _continuation(flown, t, meas_xy, meas_yaw):
 
 
 def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, target_xy, target_vel, r_safe,
-                        omega=None, searched=None, roll=(0.0, 0.0)):
+                        omega=None, searched=None, least_risk=None):
     """A kinematic replan at ``t``: (PlanResult, prefix (n, 2) m or None, the new :class:`_Flown` or None).
 
     A lattice plan is a chain of primitives; restarting it from the vehicle's cell every second would restart the
@@ -306,8 +307,9 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
     clear). Only when that finds nothing does the planner start from the measured state: its cell, with the nearer
     of the two lattice headings around the measured one (the farther one when only that one finds a path). With an
     intruder known, such a plan on a heading more than :data:`CELL_PLAN_MAX_HEADING_ERROR_RAD` off the measured one
-    is failed when the least-risk fallback, flown from the measured ``roll`` = (roll rad, roll rate rad/s), scores
-    at least :data:`CELL_PLAN_FALLBACK_MIN_SCORE_M`: the fallback then flies instead.
+    is failed when the least-risk fallback (``least_risk``: a call giving :func:`least_risk_path` from the measured
+    state, None when the scenario has no such fallback) scores at least :data:`CELL_PLAN_FALLBACK_MIN_SCORE_M`: the
+    fallback then flies instead.
     """
     continuation = _continuation(flown, t, meas_xy, meas_yaw)
     sc = planner.scenario
@@ -372,13 +374,10 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
             break
     if rescued is not None:
         return _as_searched(res, *rescued), None, None
-    if (len(intr_pos) and (res.reached_target or res.status is PlanStatus.HORIZON)
-            and abs(wrap_pi(heading - meas_yaw)) > CELL_PLAN_MAX_HEADING_ERROR_RAD):
-        _, _, score = least_risk_path(planner.prims, meas_xy, meas_yaw, intr_pos, intr_vel, omega, sc.forbidden,
-                                      r_safe, planner.margin_m, window_s=FALLBACK_WINDOW_S, roll_rad=roll[0],
-                                      roll_rate_rps=roll[1])
-        if score >= CELL_PLAN_FALLBACK_MIN_SCORE_M:
-            res = dataclasses.replace(res, reached_target=False, status=PlanStatus.NO_ADMISSIBLE_PATH)
+    if (least_risk is not None and len(intr_pos) and (res.reached_target or res.status is PlanStatus.HORIZON)
+            and abs(wrap_pi(heading - meas_yaw)) > CELL_PLAN_MAX_HEADING_ERROR_RAD
+            and least_risk()[2] >= CELL_PLAN_FALLBACK_MIN_SCORE_M):
+        res = dataclasses.replace(res, reached_target=False, status=PlanStatus.NO_ADMISSIBLE_PATH)
     ok = len(res.waypoints_m) >= 2 and res.landing_times_s is not None
     return res, None, (_flown(res, np.zeros(0), np.zeros((0, 2))) if ok else None)
 
@@ -649,10 +648,16 @@ class LatticeReplanner:
         r_safe = sc.planner.safety_distance_m
         omega = world.intruder_turn_rps
         meas_xy, meas_yaw = sensed.xy_m, sensed.yaw_rad
+        # the least-risk manoeuvre from the measured state, computed at most once a replan (the cell-plan rule and
+        # the fallback both ask for it)
+        fallback_path = functools.cache(lambda: least_risk_path(
+            core.prims, meas_xy, meas_yaw, world.intruder_pos_m, world.intruder_vel_mps, omega, sc.forbidden, r_safe,
+            core.margin_m, window_s=FALLBACK_WINDOW_S, roll_rad=sensed.roll_rad, roll_rate_rps=sensed.roll_rate_rps))
+        with_least_risk = sc.planner.fallback is Fallback.LEAST_RISK
         result, prefix, new_flown = _plan_kinematic(core, self._flown, sensed.t_s, meas_xy, meas_yaw,
                                                     world.intruder_pos_m, world.intruder_vel_mps, world.target_xy_m,
                                                     world.target_vel_mps, r_safe, omega, self._searched,
-                                                    (sensed.roll_rad, sensed.roll_rate_rps))
+                                                    fallback_path if with_least_risk else None)
         searched = bool(result.settings.get("searched"))
         self._searched = ((result.waypoints_m, result.times_s, result.settings["searched_max_roll_rad"],
                            result.settings["searched_roll_settling_s"]) if searched else None)
@@ -662,11 +667,8 @@ class LatticeReplanner:
         if not failed:
             self._flown = new_flown
             self._fallback = None
-        elif sc.planner.fallback is Fallback.LEAST_RISK:
-            fb, fb_t, score = least_risk_path(core.prims, meas_xy, meas_yaw, world.intruder_pos_m,
-                                              world.intruder_vel_mps, omega, sc.forbidden, r_safe, core.margin_m,
-                                              window_s=FALLBACK_WINDOW_S, roll_rad=sensed.roll_rad,
-                                              roll_rate_rps=sensed.roll_rate_rps)
+        elif with_least_risk:
+            fb, fb_t, score = fallback_path()
             kept = _fallback_rest(self._fallback, sensed.t_s, meas_xy, world, omega, sc, core.margin_m)
             if kept is not None and kept[2] >= score - FALLBACK_SWITCH_MARGIN_M:
                 fb, fb_t, score = kept
