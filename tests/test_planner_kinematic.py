@@ -122,6 +122,60 @@ def _random_model(rng, nx=14, ny=12, T=14, moving=False):
     return KinematicModel(blocked, static, tij.astype(np.int64), term, ps)
 
 
+def _masks_by_definition(blocked, static, target_ij, ps):
+    """The dynamic and target move masks from their definition, shift by shift (independent of the compiled
+    marking): bit h*B+b of (t, i, j) is set when a cell that primitive (h, b) sweeps from (i, j) at layer t, taken
+    at the layer t + dl it is passed (the last layer for any later one), is an intruder's (dynamic) or the target's
+    cell of that layer (a target cell blocked at its layer is no target)."""
+    Tp1, nx, ny = blocked.shape
+    T = Tp1 - 1
+    H, B = ps.sweep_start.shape
+    dyn = blocked & ~static[None]
+    tgt = np.zeros_like(blocked)
+    for L in range(Tp1):
+        ti, tj = target_ij[L]
+        if ti >= 0 and not blocked[L, ti, tj]:
+            tgt[L, ti, tj] = True
+    out = [np.zeros((T, nx, ny), dtype=np.uint64) for _ in range(2)]
+    t = np.arange(T)[:, None, None]
+    i = np.arange(nx)[None, :, None]
+    j = np.arange(ny)[None, None, :]
+    for h in range(H):
+        for b in range(B):
+            bit = np.uint64(1 << (h * B + b))
+            s0 = int(ps.sweep_start[h, b])
+            for s in range(s0, s0 + int(ps.sweep_len[h, b])):
+                a, c = i + int(ps.sweep_di[s]), j + int(ps.sweep_dj[s])
+                on = (a >= 0) & (a < nx) & (c >= 0) & (c < ny)
+                lay = np.minimum(t + int(ps.sweep_dl[s]), T)
+                for k, occ in enumerate((dyn, tgt)):
+                    hit = on & occ[lay, np.clip(a, 0, nx - 1), np.clip(c, 0, ny - 1)]
+                    out[k][hit] |= bit
+    return out
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_move_masks_are_their_definition(seed):
+    """The compiled, grouped marking (:func:`dynamic_masks`, :func:`layer_masks`) against the masks' definition:
+    intruder cells on every layer (the last one too, which stands for the layers beyond it) and on the grid's
+    edges, a moving target that is blocked on some layers."""
+    rng = np.random.default_rng(700 + seed)
+    m = _random_model(rng, nx=11, ny=9, T=12, moving=True)
+    blocked = m.blocked.copy()
+    blocked |= rng.random(blocked.shape) < 0.03
+    blocked[:, 0, :] |= rng.random((blocked.shape[0], 9)) < 0.3
+    blocked[-1, -1, :] = True
+    tij = m.target_ij.copy()
+    tij[-2:] = -1                                            # the target leaves the grid
+    blocked[4, tij[4, 0], tij[4, 1]] = True                  # and is blocked at one layer
+    model = KinematicModel(blocked, m.static, tij, m.terminal, m.prims)
+    _, dm, tm = model.masks()
+    want_dm, want_tm = _masks_by_definition(blocked, m.static, tij, m.prims)
+    assert dm.any() and tm.any()
+    assert np.array_equal(dm, want_dm)
+    assert np.array_equal(tm, want_tm)
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_fast_solver_equals_policy_iteration(seed):
     m = _random_model(np.random.default_rng(seed), moving=seed % 2 == 1)

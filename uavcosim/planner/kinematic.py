@@ -29,6 +29,7 @@ never runs ahead of the flight.
 from __future__ import annotations
 
 import collections
+import functools
 import hashlib
 import heapq
 import math
@@ -45,7 +46,7 @@ from uavcosim.scenario import PlannerSpec, TerminalValue
 
 __all__ = ["KinematicModel", "KinematicPath", "TailSolver", "solve_kinematic", "solve_kinematic_pi",
            "flatten_kinematic", "extract_kinematic", "kinematic_terminal_values", "static_masks", "layer_masks",
-           "q_kinematic"]
+           "dynamic_masks", "sweep_groups", "q_kinematic"]
 
 
 # --------------------------------------------------------------------------- masks of blocked / capturing moves
@@ -94,32 +95,62 @@ def static_masks(static: np.ndarray, ps: PrimitiveSet) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
-def _mark_layers(cells_t, cells_i, cells_j, T, sweep_di, sweep_dj, sweep_dl, sweep_start, sweep_len, max_dl,
-                 out):
-    """For each marked (layer, cell), set the bit of every (start layer, start cell, primitive) whose sweep passes
-    it. A mark at layer T also stands for the layers beyond T (occupancy is held at its last layer)."""
+@njit(cache=True, inline="always")
+def _mark_cell(L, ci, cj, T, g_dl, g_di, g_dj, g_bits, max_dl, out):
+    """Set, for the blocked (layer L, cell (ci, cj)), the bits of every (start layer, start cell) whose primitive
+    sweeps it: the sweep offsets grouped by (layer, cell) offset (:func:`sweep_groups`), each group's bits at once.
+    A mark at layer T also stands for the layers beyond T (occupancy is held at its last layer)."""
     n_layers, nx, ny = out.shape
-    H, B = sweep_start.shape
+    top = L if L < T else T + max_dl
+    for LL in range(L, top + 1):
+        for g in range(g_dl.shape[0]):
+            t = LL - g_dl[g]
+            if t < 0 or t >= n_layers:
+                continue
+            i = ci - g_di[g]
+            j = cj - g_dj[g]
+            if 0 <= i < nx and 0 <= j < ny:
+                out[t, i, j] |= g_bits[g]
+
+
+@njit(cache=True)
+def _mark_layers(cells_t, cells_i, cells_j, T, g_dl, g_di, g_dj, g_bits, max_dl, out):
+    """:func:`_mark_cell` for each listed (layer, cell)."""
     for n in range(cells_t.shape[0]):
-        L = cells_t[n]
-        ci = cells_i[n]
-        cj = cells_j[n]
-        top = L if L < T else T + max_dl
-        for LL in range(L, top + 1):
-            for h in range(H):
-                for b in range(B):
-                    bit = np.uint64(1) << np.uint64(h * B + b)
-                    s0 = sweep_start[h, b]
-                    for s in range(s0, s0 + sweep_len[h, b]):
-                        dl = sweep_dl[s]
-                        t = LL - dl
-                        if t < 0 or t >= n_layers:
-                            continue
-                        i = ci - sweep_di[s]
-                        j = cj - sweep_dj[s]
-                        if 0 <= i < nx and 0 <= j < ny:
-                            out[t, i, j] |= bit
+        _mark_cell(cells_t[n], cells_i[n], cells_j[n], T, g_dl, g_di, g_dj, g_bits, max_dl, out)
+
+
+@njit(cache=True)
+def _mark_dynamic(blocked, static, T, g_dl, g_di, g_dj, g_bits, max_dl, out):
+    """:func:`_mark_cell` for each cell of ``blocked`` (T+1, nx, ny) that ``static`` (nx, ny) does not block, found
+    by one compiled scan (the same marks as listing the cells first: the bits are OR-ed, in any order)."""
+    for L in range(blocked.shape[0]):
+        bl = blocked[L]
+        for ci in range(bl.shape[0]):
+            for cj in range(bl.shape[1]):
+                if bl[ci, cj] and not static[ci, cj]:
+                    _mark_cell(L, ci, cj, T, g_dl, g_di, g_dj, g_bits, max_dl, out)
+
+
+@functools.lru_cache(maxsize=32)
+def sweep_groups(ps: PrimitiveSet) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """The primitives' sweeps grouped by offset: (dl, di, dj) int64 and bits uint64 (G,), one entry per distinct
+    (layer, cell) offset of a swept cell from its primitive's start, ``bits`` the OR of the primitives (bit h*B+b)
+    that sweep it; and the largest layer offset. 195 groups for the 422 swept cells at 30 m/s, 25 deg and 30 m
+    cells: a blocked cell marks each group once. Cached per primitive set (sets are kept per geometry)."""
+    H, B = ps.sweep_start.shape
+    groups: dict[tuple[int, int, int], int] = {}
+    for h in range(H):
+        for b in range(B):
+            s0 = int(ps.sweep_start[h, b])
+            for s in range(s0, s0 + int(ps.sweep_len[h, b])):
+                key = (int(ps.sweep_dl[s]), int(ps.sweep_di[s]), int(ps.sweep_dj[s]))
+                groups[key] = groups.get(key, 0) | (1 << (h * B + b))
+    keys = sorted(groups)
+    off = np.array(keys, dtype=np.int64).reshape(-1, 3)
+    bits = np.array([groups[k] for k in keys], dtype=np.uint64)
+    return (np.ascontiguousarray(off[:, 0]), np.ascontiguousarray(off[:, 1]), np.ascontiguousarray(off[:, 2]), bits,
+            int(ps.sweep_dl.max()))
 
 
 def layer_masks(cells_tij: np.ndarray, n_layers: int, shape: tuple[int, int], ps: PrimitiveSet) -> np.ndarray:
@@ -130,8 +161,18 @@ def layer_masks(cells_tij: np.ndarray, n_layers: int, shape: tuple[int, int], ps
     c = np.asarray(cells_tij, dtype=np.int64).reshape(-1, 3)
     if len(c):
         _mark_layers(np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1]), np.ascontiguousarray(c[:, 2]),
-                     T, ps.sweep_di, ps.sweep_dj, ps.sweep_dl, ps.sweep_start, ps.sweep_len,
-                     int(ps.sweep_dl.max()), out)
+                     T, *sweep_groups(ps), out)
+    return out
+
+
+def dynamic_masks(blocked: np.ndarray, static: np.ndarray, ps: PrimitiveSet) -> np.ndarray:
+    """(T, nx, ny) uint64 masks of the primitives whose sweep passes a cell of ``blocked`` (T+1, nx, ny) that
+    ``static`` (nx, ny) leaves free (the intruders' cells): :func:`layer_masks` of those cells, without listing
+    them."""
+    T = blocked.shape[0] - 1
+    out = np.zeros((T, blocked.shape[1], blocked.shape[2]), dtype=np.uint64)
+    _mark_dynamic(np.ascontiguousarray(blocked, dtype=np.bool_), np.ascontiguousarray(static, dtype=np.bool_), T,
+                  *sweep_groups(ps), out)
     return out
 
 
@@ -261,9 +302,7 @@ class KinematicModel:
         if self._masks:
             return self._masks[0]
         sm = self.static_mask if self.static_mask is not None else static_masks(self.static, self.prims)
-        dyn = self.blocked & ~self.static[None]
-        cells = np.argwhere(dyn)
-        dm = layer_masks(cells, self.horizon + 1, self.shape, self.prims)
+        dm = dynamic_masks(self.blocked, self.static, self.prims)
         tl = np.flatnonzero(self.target_ij[:, 0] >= 0)
         tc = np.column_stack([tl, self.target_ij[tl]]) if tl.size else np.zeros((0, 3), dtype=np.int64)
         # a target cell that is blocked at its layer is no target there (the obstacle comes first)
