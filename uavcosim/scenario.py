@@ -1102,7 +1102,7 @@ def memory_estimate(sc: Scenario) -> tuple[MemoryTerm, ...]:
     if p.model is PlannerModel.KINEMATIC:
         H = float(p.headings)
         D = _kinematic_extra_layers(sc)
-        padded = (nx + 2.0 * KINEMATIC_PAD_CELLS) * (ny + 2.0 * KINEMATIC_PAD_CELLS)
+        padded = (nx + 2.0 * KINEMATIC_PAD_CELLS) * (ny + KINEMATIC_PAD_CELLS)   # rows share their padding
         key, advice, span = "grid.size", grid_advice, ""
         if D > L:   # a slow aircraft on large cells: a primitive spans more layers than the horizon
             key, advice = "uav.speed_mps", "raise uav.speed_mps or planner.step_s, or lower grid.cell_m"

@@ -317,8 +317,11 @@ class KinematicModel:
 
 
 PAD = 8
-"""Cells of padding around the grid in the solver's value and occupancy arrays (>= the largest landing offset plus
-one sideward cell), so that the compiled sweep needs no bounds tests: the padding is blocked."""
+"""Cells of padding in the solver's value and occupancy arrays (>= the largest landing offset plus one sideward
+cell), so that the compiled sweep needs no bounds tests: the padding is blocked. PAD rows above and below the grid,
+and PAD columns after each row only: in the flat layout a row's padding columns are also the next row's padding
+before it (a cell PAD columns left of column 0 is the previous row's first padding column), so that the sweeps run
+over rows of ny + PAD cells, not ny + 2 PAD (12 % fewer at 80 x 50 cells)."""
 
 
 @njit(cache=True)
@@ -380,8 +383,8 @@ def _q_landed(Y0, Z0, Y1, Z1, d, rs, z0, z1, c0, c1, g, m, bit, r_tgt, r_obs):
 @njit(cache=True)
 def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, lat_j, tie, p, q, r_tgt, r_obs,
                   r_step, gamma, V, pol, pad, t_bot, t_top):
-    """Backward induction on padded arrays: V (T+D, H, nx+2P, ny+2P) with V[t_top:] (interior) already set
-    (V[T:] = terminal), bp (T+1, nx+2P, ny+2P) blocked with the padding blocked; fills V[t_bot:t_top] and
+    """Backward induction on padded arrays (:data:`PAD`): V (T+D, H, nx+2P, ny+P) with V[t_top:] (interior)
+    already set (V[T:] = terminal), bp (T+1, nx+2P, ny+P) blocked with the padding blocked; fills V[t_bot:t_top] and
     pol[t_bot:t_top] (pol (T, H, nx, ny)), layer t_top - 1 first. Layer t reads only dm[t], tm[t], bp[t + f],
     bp[t + f + 1] and V[t + f], V[t + f + 1] (1 <= f, f + 1 <= max_layers): the layers above t.
 
@@ -424,7 +427,7 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
     for u in range(top, min(top + R, V.shape[0])):
         _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, u % R, n1, 0, H)
     D = nx * n1                      # destination cells in rows of the padded width (columns >= ny unused)
-    base = pad * n1 + pad            # flat index of interior cell (0, 0) in V's padded layer
+    base = pad * n1                  # flat index of interior cell (0, 0) in V's padded layer
     M = np.zeros(D, dtype=np.uint64)
     TM = np.zeros(D, dtype=np.uint64)
     arg = np.empty(D, dtype=np.int8)
@@ -450,7 +453,7 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
         for h in range(H):
             for k in range(5):       # the primitives' constants, in tie order
                 b = tie[k]
-                off[k] = (di_t[h, b] + pad) * n1 + dj_t[h, b] + pad
+                off[k] = (di_t[h, b] + pad) * n1 + dj_t[h, b]
                 h1[k] = h1_t[h, b]
                 f = fl_t[h, b]
                 u0[k] = t + f
@@ -498,11 +501,22 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
 
 
 def _padded_blocked(blocked: np.ndarray, pad: int) -> np.ndarray:
-    """(T+1, nx+2P, ny+2P) bool: ``blocked`` (T+1, nx, ny), or (nx, ny) for every layer, with the padding blocked."""
+    """(T+1, nx+2P, ny+P) bool: ``blocked`` (T+1, nx, ny), or (nx, ny) for every layer, with the padding blocked
+    (:data:`PAD`: P rows above and below, P columns after each row)."""
     nx, ny = blocked.shape[-2:]
-    bp = np.ones((blocked.shape[0] if blocked.ndim == 3 else 1, nx + 2 * pad, ny + 2 * pad), dtype=np.bool_)
-    bp[:, pad:pad + nx, pad:pad + ny] = blocked
+    bp = np.ones((blocked.shape[0] if blocked.ndim == 3 else 1, nx + 2 * pad, ny + pad), dtype=np.bool_)
+    bp[:, pad:pad + nx, :ny] = blocked
     return bp
+
+
+def _padded_values(T: int, D: int, H: int, nx: int, ny: int) -> np.ndarray:
+    """Zeroed padded values (T+D, H, nx+2P, ny+P) (:data:`PAD`); the interior of a layer is [P:P+nx, :ny]."""
+    return np.zeros((T + D, H, nx + 2 * PAD, ny + PAD))
+
+
+def _interior(Vp: np.ndarray, nx: int, ny: int) -> np.ndarray:
+    """The view of the padded values ``Vp`` (:func:`_padded_values`) on the grid's cells."""
+    return Vp[:, :, PAD:PAD + nx, :ny]
 
 
 def _kernel(model: KinematicModel, bp: np.ndarray, sm: np.ndarray, dm: np.ndarray, tm: np.ndarray, Vp: np.ndarray,
@@ -522,12 +536,11 @@ def solve_kinematic(model: KinematicModel) -> Solution:
     ps = model.prims
     T = model.horizon
     nx, ny = model.shape
-    P = PAD
-    Vp = np.zeros((T + ps.max_layers, model.n_headings, nx + 2 * P, ny + 2 * P))
-    Vp[T:, :, P:P + nx, P:P + ny] = model.terminal[None, None]
+    Vp = _padded_values(T, ps.max_layers, model.n_headings, nx, ny)
+    _interior(Vp, nx, ny)[T:] = model.terminal[None, None]
     pol = np.empty((T, model.n_headings, nx, ny), dtype=np.int8)
-    _kernel(model, _padded_blocked(model.blocked, P), sm, dm, tm, Vp, pol, 0, T)
-    return Solution(Vp[:, :, P:P + nx, P:P + ny], pol, "kinematic", iterations=1,
+    _kernel(model, _padded_blocked(model.blocked, PAD), sm, dm, tm, Vp, pol, 0, T)
+    return Solution(_interior(Vp, nx, ny), pol, "kinematic", iterations=1,
                     solve_ms=(time.perf_counter() - t0) * 1e3)
 
 
@@ -586,7 +599,7 @@ class TailSolver:
     def __init__(self) -> None:
         self._world_key: tuple | None = None
         self._w: dict | None = None       # the static world: static, target, terminal, bp, dm, tm of W
-        self._V: np.ndarray | None = None  # padded values (T+D, H, nx+2P, ny+2P)
+        self._V: np.ndarray | None = None  # padded values (T+D, H, nx+2P, ny+P)
         self._pol: np.ndarray | None = None
         self.tail_from = 0                 # layers >= tail_from of the kept arrays are W's
         self.last_tail_layer = 0           # L of the last solve
@@ -618,12 +631,12 @@ class TailSolver:
                    "static": static, "terminal": np.array(model.terminal, dtype=float),
                    "bp": np.repeat(_padded_blocked(static[None], P), T + 1, axis=0),
                    "dm": dmw, "tm": tmw}
-        shape = (T + model.prims.max_layers, model.n_headings, nx + 2 * P, ny + 2 * P)
+        shape = (T + model.prims.max_layers, model.n_headings, nx + 2 * P, ny + P)
         if self._V is None or self._V.shape != shape:
             self._V = self._pol = None
-            self._V = np.zeros(shape)
+            self._V = _padded_values(T, model.prims.max_layers, model.n_headings, nx, ny)
             self._pol = np.empty((T, model.n_headings, nx, ny), dtype=np.int8)
-        self._V[T:, :, P:P + nx, P:P + ny] = model.terminal[None, None]
+        _interior(self._V, nx, ny)[T:] = model.terminal[None, None]
         self.tail_from = T
 
     def tail_layer(self, model: KinematicModel) -> int:
@@ -650,7 +663,7 @@ class TailSolver:
         self.last_tail_layer = L
         self.last_layers_computed = L + max(0, top - L)
         nx, ny = model.shape
-        return Solution(V[:, :, PAD:PAD + nx, PAD:PAD + ny], pol, "kinematic", iterations=1,
+        return Solution(_interior(V, nx, ny), pol, "kinematic", iterations=1,
                         solve_ms=(time.perf_counter() - t0) * 1e3)
 
 
