@@ -477,6 +477,26 @@ def test_another_campaigns_directory_is_refused(serial, tmp_path):
         run(other, out, workers=1, plots=False)
 
 
+def test_the_plant_option_flies_another_campaign_and_is_refused_in_the_first_ones_directory(serial, tmp_path):
+    """``uavcosim campaign FILE --plant jsbsim`` flies every encounter on JSBSim (campaign.json says so, and the
+    records differ from the simplified plant's), and is another campaign: its directory refuses the simplified one."""
+    from uavcosim.campaign import dump_campaign
+    from uavcosim.cli import main
+
+    out, _ = serial
+    f = tmp_path / "tiny.toml"
+    f.write_text(dump_campaign(_tiny()))
+    d = tmp_path / "jsb"
+    assert main(["campaign", str(f), "--plant", "jsbsim", "-n", "1", "--out", str(d), "--no-plots",
+                 "--no-progress"]) == 0
+    doc = json.loads((d / "campaign.json").read_text())
+    assert doc["campaign"]["plant"] == "jsbsim"
+    jsb = read_records(d / "encounters.jsonl")[0]
+    simp = next(r for r in read_records(out / "encounters.jsonl") if r["k"] == 0)
+    assert jsb["on"]["min_sep_m"] != simp["on"]["min_sep_m"]
+    assert main(["campaign", str(f), "-n", "1", "--out", str(d), "--no-plots", "--no-progress"]) == 2
+
+
 def test_a_failing_encounter_is_recorded_and_the_campaign_goes_on(tmp_path, monkeypatch):
     import uavcosim.campaign.fly as fly
 

@@ -377,8 +377,9 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
     from uavcosim.campaign import export_encounter, load_campaign, run
 
-    c = load_campaign(_campaign_file(args.campaign),
-                      overrides=None if args.model is None else {"scenario.planner.model": args.model})
+    overrides = {key: v for key, v in (("scenario.planner.model", args.model), ("campaign.plant", args.plant))
+                 if v is not None}
+    c = load_campaign(_campaign_file(args.campaign), overrides=overrides or None)
     if args.n is not None:
         if not 1 <= args.n <= c.campaign.n:
             raise UsageError(f"-n {args.n}: must be in 1..{c.campaign.n} (campaign.n)")
@@ -618,6 +619,9 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("-n", type=int, metavar="N", help="fly only the first N encounters (campaign.n = N)")
     cp.add_argument("--model", choices=planner_models(), help="planner.model of every encounter (a different "
                                                              "campaign: give it its own --out)")
+    cp.add_argument("--plant", choices=plant_kinds(standalone=True),
+                    help="campaign.plant: the plant every encounter is flown on (a different campaign: give it its "
+                         "own --out)")
     cp.add_argument("--no-plots", action="store_true")
     cp.add_argument("--figure-format", choices=("png", "svg", "pdf"), default="png")
     cp.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
