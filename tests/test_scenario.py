@@ -105,7 +105,7 @@ def test_memory_estimate_is_cells_times_layers():
     sc = parse_scenario({**MINIMAL, "grid": {"size": [100, 50]}, "planner": {"horizon_steps": 99, "model": "paper"}})
     assert planner_memory_bytes(sc) == 100 * 50 * 100 * (9 + 4)
     kin = parse_scenario({**MINIMAL, "grid": {"size": [100, 50]}, "planner": {"horizon_steps": 99}})
-    padded = 116 * 66
+    padded = 116 * 58   # 8 rows above and below, 8 columns after each row (shared with the next row)
     assert planner_memory_bytes(kin) == (2 * ((99 + 12) * 8 * padded * 8 + 99 * 8 * 100 * 50)
                                          + 100 * 100 * 50 * 40 + 100 * padded)
 

@@ -464,7 +464,7 @@ MUTATIONS: tuple[Mutation, ...] = (
              ("tests/test_late_manoeuvre_losses.py",)),
     Mutation("no-replan-on-detected-turn", "uavcosim/sim.py",
              "an intruder's newly detected turn waits for the next periodic replan",
-             "                news = bool(np.any(turning & ~self.turning))",
+             "                news = bool((turning & ~self.turning).any())",
              "                news = False",
              ("tests/test_late_manoeuvre_losses.py",)),
     Mutation("turn-replan-for-every-planner", "uavcosim/sim.py",

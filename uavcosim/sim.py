@@ -524,6 +524,8 @@ class ClosedLoop:
         # a planner that predicts turning intruders (``predicts_turns``) replans when a turn is first detected
         self.replan_on_turn = bool(getattr(self.planner, "predicts_turns", False))
         self.check_every = max(1, int(round(sc.controller.rate_hz / CONFLICT_CHECK_HZ)))
+        # with avoid_intruders = false no intruder is ever known (known_intruders): nothing to observe or check
+        self.checks_conflicts = bool(self.n_intr and sc.planner.avoid_intruders)
         self.replan_every = int(round(sc.planner.replan_period_s * sc.controller.rate_hz))
         self.outcome, self.t_reached = Outcome.TIMEOUT, None
         self.reason = f"target not reached within {sc.duration_s:g} s"
@@ -648,7 +650,7 @@ class ClosedLoop:
         sc = self.sc
         t0 = time.perf_counter()
         news = False   # a new conflict, or a turn newly detected
-        if self.n_intr and k % self.check_every == 0:
+        if self.checks_conflicts and k % self.check_every == 0:
             intr_pos, intr_vel = self.truth.intruders(k)
             known = self.known_intruders(meas, intr_pos)
             if self.tracker is not None:
@@ -657,13 +659,13 @@ class ClosedLoop:
                     # an intruder seen to start turning is new information for a planner that predicts turns, as a
                     # new conflict is: replan at once
                     turning = (np.abs(self.tracker.turn_rates_rps()) > MIN_TURN_RATE_RPS) & known
-                    news = bool(np.any(turning & ~self.turning))
+                    news = bool((turning & ~self.turning).any())
                     self.turning = turning
             pred = predict_conflicts(np.array([meas.x_m, meas.y_m]), state.velocity_mps, intr_pos[known],
                                      intr_vel[known], sc.planner.safety_distance_m, sc.planner.lookahead_s)
             conflict = np.zeros(self.n_intr, dtype=bool)
             conflict[known] = pred.conflict
-            news = news or bool(np.any(conflict & ~self.in_conflict))
+            news = news or bool((conflict & ~self.in_conflict).any())
             self.in_conflict = conflict
             self.any_conflict = bool(conflict.any())
         if not (self.reference is None or (self.replan and (k % self.replan_every == 0 or news))):
