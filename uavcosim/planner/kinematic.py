@@ -509,9 +509,14 @@ def _padded_blocked(blocked: np.ndarray, pad: int) -> np.ndarray:
     return bp
 
 
+def _padded_shape(T: int, D: int, H: int, nx: int, ny: int) -> tuple[int, int, int, int]:
+    """The padded value array's shape (T+D, H, nx+2P, ny+P) (:data:`PAD`); a layer's interior is [P:P+nx, :ny]."""
+    return (T + D, H, nx + 2 * PAD, ny + PAD)
+
+
 def _padded_values(T: int, D: int, H: int, nx: int, ny: int) -> np.ndarray:
-    """Zeroed padded values (T+D, H, nx+2P, ny+P) (:data:`PAD`); the interior of a layer is [P:P+nx, :ny]."""
-    return np.zeros((T + D, H, nx + 2 * PAD, ny + PAD))
+    """Zeroed padded values of :func:`_padded_shape`."""
+    return np.zeros(_padded_shape(T, D, H, nx, ny))
 
 
 def _interior(Vp: np.ndarray, nx: int, ny: int) -> np.ndarray:
@@ -620,7 +625,6 @@ class TailSolver:
     def _new_world(self, model: KinematicModel, sm: np.ndarray) -> None:
         T = model.horizon
         nx, ny = model.shape
-        P = PAD
         static = np.array(model.static, dtype=bool)
         target = np.tile(np.asarray(model.target_ij[T], dtype=np.int64), (T + 1, 1))
         wm = KinematicModel(np.broadcast_to(static, (T + 1, nx, ny)), static, target, model.terminal, model.prims,
@@ -629,10 +633,9 @@ class TailSolver:
         _, dmw, tmw = wm.masks()
         self._w = {"params": self._params(model), "prims": model.prims, "target": tuple(model.target_ij[T]),
                    "static": static, "terminal": np.array(model.terminal, dtype=float),
-                   "bp": np.repeat(_padded_blocked(static[None], P), T + 1, axis=0),
+                   "bp": np.repeat(_padded_blocked(static[None], PAD), T + 1, axis=0),
                    "dm": dmw, "tm": tmw}
-        shape = (T + model.prims.max_layers, model.n_headings, nx + 2 * P, ny + P)
-        if self._V is None or self._V.shape != shape:
+        if self._V is None or self._V.shape != _padded_shape(T, model.prims.max_layers, model.n_headings, nx, ny):
             self._V = self._pol = None
             self._V = _padded_values(T, model.prims.max_layers, model.n_headings, nx, ny)
             self._pol = np.empty((T, model.n_headings, nx, ny), dtype=np.int8)
