@@ -82,6 +82,9 @@ def _result(doc: dict) -> dict:
     ({"scenario": {"planner": {"modle": "paper"}}}, "scenario.planner.modle", "model"),
     ({"encounter": {"target_speed_mps": [5.0, 40.0], "target_moving_probability": 0.5}},
      "encounter.target_speed_mps", "slower than the UAV"),
+    # a drawn encounter that the scenario schema refuses: named by the campaign's keys, not the scenario's
+    ({"encounter": {"uav_speed_mps": 60.0, "grid_size": [200, 150]}}, "encounter.uav_speed_mps",
+     "raise scenario.controller.reference_max_roll_deg or encounter.cell_m"),
 ])
 def test_a_bad_campaign_file_is_refused_naming_its_key(change, key, words):
     doc = copy.deepcopy(TINY)
@@ -91,6 +94,24 @@ def test_a_bad_campaign_file_is_refused_naming_its_key(change, key, words):
         parse_campaign(doc, source="bad.toml")
     assert isinstance(e.value, InputError)
     assert f"{key}:" in str(e.value) and words in str(e.value), str(e.value)
+
+
+def test_a_campaign_with_no_admissible_draw_names_the_check_and_its_keys():
+    with pytest.raises(CampaignError) as e:
+        _tiny(edge_margin_m=350.0, t_cpa_s=[30.0, 36.0])   # the tracks no longer fit in the 50 x 34 grid
+    msg = str(e.value)
+    assert "no admissible draw" in msg and "most often limits: the tracks do not fit in the grid" in msg, msg
+    assert "encounter.grid_size" in msg and "encounter.edge_margin_m" in msg, msg
+
+
+def test_every_check_of_the_draw_is_explained():
+    import inspect
+    import re
+
+    from uavcosim.campaign import model
+
+    reasons = set(re.findall(r'return "([a-z-]+)", None', inspect.getsource(model._draw_once)))
+    assert len(reasons) >= 8 and reasons == set(model.REFUSALS), reasons ^ set(model.REFUSALS)
 
 
 def test_the_cli_refuses_a_bad_campaign_with_exit_2_and_one_line(tmp_path):

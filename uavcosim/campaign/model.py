@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -48,7 +49,23 @@ from uavcosim.encounters import (
 from uavcosim.errors import CampaignError, ScenarioError
 from uavcosim.planner.occupancy import TRACKING_ALLOWANCE_M
 
-__all__ = ["EncounterDraw", "draw_encounter", "encounter_scenarios", "straight_reference"]
+__all__ = ["EncounterDraw", "REFUSALS", "draw_encounter", "encounter_scenarios", "straight_reference"]
+
+REFUSALS: dict[str, str] = {
+    "geometry": "a manoeuvre before t = 0 (encounter.maneuver_lead_s against encounter.t_cpa_s)",
+    "closing-speed": "an intruder closing slower than encounter.min_closing_speed_mps",
+    "limits": "the tracks do not fit in the grid less encounter.edge_margin_m, or an intruder starts more than "
+              "encounter.start_margin_m outside it (encounter.grid_size, encounter.cell_m, encounter.uav_speed_mps, "
+              "encounter.t_cpa_s, encounter.after_cpa_s)",
+    "start-separation": "an intruder starts nearer than encounter.min_start_separation_m or the safety distance",
+    "bearing": "an intruder starts outside encounter.bearing_deg",
+    "surprise": "a conflict is predicted before the manoeuvre (encounter.surprise)",
+    "unavoidable": "no hard turn after the manoeuvre keeps the safety distance (encounter.require_avoidable, "
+                   "encounter.reaction_s)",
+    "no-conflict": "the straight-flying UAV keeps the safety distance",
+}
+"""What each of the draw's checks refuses (the names in an encounter's ``geometry.refused``), and the campaign
+keys that govern it: a campaign with no admissible draw names them in its error."""
 
 
 @dataclass(frozen=True)
@@ -310,9 +327,10 @@ def draw_encounter(c: Campaign, k: int) -> EncounterDraw:
                               f"{cand['geometry']['unavoided_min_sep_m']:.1f} m.", **doc}
         geometry = {**cand["geometry"], "draws": draw, "refused": dict(sorted(refused.items()))}
         return EncounterDraw(k=int(k), document=doc, geometry=geometry)
+    top = max(refused, key=lambda w: (refused[w], w))
     raise CampaignError(f"{c.source}: encounter {k}: no admissible draw in {c.encounter.max_draws} "
-                        f"(refused: {', '.join(f'{n} {w}' for w, n in sorted(refused.items()))}); widen the "
-                        f"distributions or the grid")
+                        f"(refused: {', '.join(f'{n} {w}' for w, n in sorted(refused.items()))}); most often "
+                        f"{top}: {REFUSALS.get(top, 'see docs/campaigns.md')}; widen the distributions or the grid")
 
 
 def encounter_scenarios(c: Campaign, k: int) -> tuple[Any, Any | None, EncounterDraw]:
@@ -337,8 +355,28 @@ def encounter_scenarios(c: Campaign, k: int) -> tuple[Any, Any | None, Encounter
         off = parse_scenario(d.avoidance_off(), source=f"{c.source}#encounter{k}-off") \
             if c.campaign.avoidance_off else None
     except ScenarioError as err:
-        raise CampaignError(str(err)) from None
+        problems = getattr(err, "problems", None)
+        if not problems:
+            raise CampaignError(_campaign_keys(str(err))) from None
+        text = "; ".join(f"{_campaign_keys(key)}: {_campaign_keys(m)}" if key else _campaign_keys(m)
+                         for key, m in problems)
+        raise CampaignError(f"{err.source}: {text}") from None
     return on, off, d
+
+
+_DRAWN_KEYS = {"uav.speed_mps": "encounter.uav_speed_mps", "uav.heading_deg": "encounter.uav_heading_deg",
+               "grid.cell_m": "encounter.cell_m", "grid.size": "encounter.grid_size",
+               "target.velocity_mps": "encounter.target_speed_mps",
+               "duration_s": "encounter.duration_factor and encounter.duration_extra_s"}
+"""Scenario keys the encounter model sets, and the campaign keys they come from."""
+_KEY = re.compile(r"(?<![\w.])(uav\.speed_mps|uav\.heading_deg|grid\.cell_m|grid\.size|target\.velocity_mps|duration_s|"
+                  r"(?:controller|planner|noise|plant)\.[a-z_]+)(?![\w.])")
+
+
+def _campaign_keys(text: str) -> str:
+    """``text`` (a scenario's error about a drawn encounter) with each scenario key named as the campaign's key it
+    comes from: ``uav.speed_mps`` as ``encounter.uav_speed_mps``, ``controller.x`` as ``scenario.controller.x``."""
+    return _KEY.sub(lambda m: _DRAWN_KEYS.get(m.group(1), f"scenario.{m.group(1)}"), text)
 
 
 def straight_reference(sc: Any) -> tuple[float, float]:
