@@ -17,5 +17,10 @@ def test_quick_bench(tmp_path, capsys):
         assert {"solver", "nx", "ny", "layers", "median_ms", "ns_per_state_action", "peak_mb"} <= r.keys()
         if "max_rel_diff_vs_fast" in r:
             assert r["max_rel_diff_vs_fast"] <= 1e-9, r
+    by = {r["solver"]: r for r in rows}
+    # the kernel on kept arrays is the solver's, and its load floor is reported against it
+    assert by["kinematic-kernel-warm"]["bit_identical"] is True
+    for name in ("kinematic-load-floor", "kinematic-load-floor-resident"):
+        assert by[name]["kernel_over_floor"] > 0 and by[name]["median_ms"] > 0, by[name]
     assert "fast" in capsys.readouterr().out
     assert [layers_for(s) for s in (25, 50, 100, 200)] == [60, 120, 240, 300]

@@ -308,8 +308,9 @@ def _bench_replan(side: int, layers: int, reps: int, model: str = "paper", reuse
 def _bench_kinematic(side: int, layers: int, reps: int, with_pi: bool) -> list[dict[str, Any]]:
     """The kinematic solver on the replan scenario's MDP (8 headings, 5 primitives); policy iteration beside it
     on small instances (agreement reported)."""
+    from uavcosim.bench.kernel_floor import floor_solve, kernel_solve, solver_arrays
     from uavcosim.planner.api import Planner
-    from uavcosim.planner.kinematic import solve_kinematic, solve_kinematic_pi
+    from uavcosim.planner.kinematic import _interior, solve_kinematic, solve_kinematic_pi
 
     sc = _replan_scenario(side, layers, "kinematic")
     planner = Planner(sc)
@@ -329,6 +330,28 @@ def _bench_kinematic(side: int, layers: int, reps: int, with_pi: bool) -> list[d
     value_mb = sol.value.base.nbytes / 1e6 if sol.value.base is not None else sol.value.nbytes / 1e6
     rows = [_row("kinematic", side, layers + 1, statistics.median(times), sa, None, headings=8, primitives=5,
                  policy_table_mb=round(policy_mb, 1), value_table_mb=round(value_mb, 1))]
+    arrays = solver_arrays(model)
+    runs = {"kernel": lambda: kernel_solve(model, arrays), "floor": lambda: floor_solve(model, arrays, False),
+            "resident": lambda: floor_solve(model, arrays, True)}
+    warm: dict[str, list[float]] = {k: [] for k in runs}
+    for f in runs.values():
+        f()   # compile / load
+    for _ in range(reps):   # interleaved: the machine's load moves all three alike
+        for k, f in runs.items():
+            t0 = time.perf_counter()
+            f()
+            warm[k].append((time.perf_counter() - t0) * 1e3)
+    k_ms = statistics.median(warm["kernel"])
+    kernel_solve(model, arrays)   # the floor overwrote the arrays: the kernel's own result, against the solver's
+    same = bool(np.array_equal(_interior(arrays[4], side, side), sol.value) and np.array_equal(arrays[5], sol.policy))
+    rows.append(_row("kinematic-kernel-warm", side, layers + 1, k_ms, sa, None, headings=8, primitives=5,
+                     bit_identical=same,
+                     note="the same kernel on kept arrays (no allocation), as the planner's TailSolver runs it"))
+    for k, name, what in (("floor", "kinematic-load-floor", "its loads and stores, one add per load"),
+                          ("resident", "kinematic-load-floor-resident", "its loads at one offset, cache-resident")):
+        f_ms = statistics.median(warm[k])
+        rows.append(_row(name, side, layers + 1, f_ms, sa, None, headings=8, primitives=5,
+                         kernel_over_floor=round(k_ms / f_ms, 2), note=f"{what} (uavcosim.bench.kernel_floor)"))
     rows.append(_bench_tail(planner, sc, side, layers, max(reps, 10), sol))
     if with_pi:
         ms, peak, pi_sol = _peak_mb(lambda: solve_kinematic_pi(model))
@@ -416,6 +439,10 @@ def _print_table(rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
             note.append(f"{r['headings']} headings x {r['primitives']} primitives")
         if "value_table_mb" in r:
             note.append(f"value table {r['value_table_mb']:.1f} MB")
+        if "kernel_over_floor" in r:
+            note.append(f"{r['note']}: the warm kernel takes {r['kernel_over_floor']:.2f} x this")
+        elif r["solver"] == "kinematic-kernel-warm":
+            note.append(r["note"])
         print(f"{r['solver']:<36}{grid:>9}{r['layers']:>7}{r['median_ms']:>12.3f}{r['ns_per_state_action']:>10.3f}"
               f"{peak:>9}  {', '.join(note)}")
     for k, v in summary.items():
