@@ -69,3 +69,49 @@ def test_time_backwards_rejected():
 def test_bad_spec():
     with pytest.raises(NoiseError):
         SensorNoise(NoiseSpec(sample_time_s=0.0), np.random.default_rng(0))
+
+
+def _one_interval_at_a_time(spec, seed, ts):
+    """The noise as first written: each new hold interval draws the skipped intervals and its own, (n, 4) rows at
+    once, its value the last row (the reference the drawn-ahead buffer must reproduce to the bit)."""
+    rng, std = np.random.default_rng(seed), np.array([math.radians(spec.roll_std_deg), math.radians(spec.yaw_std_deg),
+                                                      spec.position_std_m, spec.position_std_m])
+    k, value, out = -1, (0.0, 0.0, 0.0, 0.0), []
+    for t in ts:
+        i = int(math.floor(t / spec.sample_time_s + 1e-9))
+        if i > k:
+            value = tuple(float(v) for v in rng.standard_normal((i - k, 4))[-1] * std)
+            k = i
+        out.append(value)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("ts", [np.arange(3000) * 0.02, np.arange(0, 300, 0.7), np.array([0.0, 0.05, 7.3, 7.31, 9e3]),
+                                np.array([1.0, 6600.0, 6600.05, 6607.0])],
+                         ids=["50Hz", "sparse", "gaps", "past-the-chunk"])
+def test_the_drawn_ahead_values_are_the_one_interval_at_a_time_values(ts):
+    np.testing.assert_array_equal(series(SPEC, 21, ts), _one_interval_at_a_time(SPEC, 21, ts))
+
+
+def _read(table, t):
+    """A time's value read from :meth:`SensorNoise.table` as the compiled ticks read it."""
+    enabled, T, k, value, buf, b0 = table
+    i = int(math.floor(t / T + 1e-9))
+    return tuple(buf[i - b0]) if enabled and i > k else value
+
+
+def test_the_table_gives_what_sample_will_and_takes_nothing():
+    ts = np.arange(2000) * 0.02
+    want = _one_interval_at_a_time(SPEC, 8, ts)
+    n = SensorNoise(SPEC, np.random.default_rng(8))
+    k = 0
+    for seg in [1, 4, 49, 4, 1, 300, 49, 4, 90, 7, 1491]:   # segments of the loop's compiled ticks, and a long one
+        a, b = k, min(k + seg, len(ts))
+        for _ in range(2):   # twice: nothing was taken
+            table = n.table(ts[b - 1])
+            np.testing.assert_array_equal([_read(table, t) for t in ts[a:b]], want[a:b])
+        n.sample(ts[b - 1])                                          # what the loop samples after the segment
+        k = b
+    assert k == len(ts)
+    disabled = SensorNoise(NoiseSpec(enabled=False), np.random.default_rng(8))
+    assert all(_read(disabled.table(t), t) == (0.0, 0.0, 0.0, 0.0) for t in ts[:10])

@@ -15,10 +15,14 @@ that the run imports anyway. It reads numba internals (``Dispatcher._cache``); i
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 from collections.abc import Iterable
+from pathlib import Path
+from types import ModuleType
+from typing import Any
 
-__all__ = ["KERNELS", "kernels_cold", "kernel_names", "COMPILE_NOTICE"]
+__all__ = ["KERNELS", "kernels_cold", "kernel_names", "COMPILE_NOTICE", "DEPENDENT_KERNELS", "cache_with"]
 
 COMPILE_NOTICE = ("uavcosim: compiling the planner and plant kernels with numba (first run only, 10-30 s; "
                   "later runs load them from the cache)...")
@@ -75,3 +79,37 @@ def kernels_cold(model: str, plants: Iterable[str] = (), fly: bool = True) -> bo
         return any(_index_empty(k) for k in kernel_names(model, plants, fly))
     except Exception:   # numba internals moved, an unreadable index: no notice rather than a failed run
         return False
+
+
+DEPENDENT_KERNELS: dict[str, tuple[str, ...]] = {}
+"""Cached kernels (``"module:function"``) that call compiled functions of other modules, with those modules
+(:func:`cache_with`): ``tests/test_jit_cache_deps.py`` allows their calls into these modules only."""
+
+
+def cache_with(dispatcher: Any, *modules: ModuleType) -> None:
+    """Key the on-disk cache of ``dispatcher`` (an ``@njit(cache=True)`` function) on the sources of ``modules`` as
+    well as on its own.
+
+    numba keys a cached function on its own source file only, so that a kernel which calls (and inlines) compiled
+    functions of another module would keep their old machine code after that module is edited. Here the key becomes a
+    hash of numba's own key and of every byte of the modules' sources: an edit of any of them compiles the kernel
+    afresh. numba's key lives in its internals (``FunctionCache._cache_file._source_stamp``, numba 0.5x-0.6x); if
+    they have moved, the kernel is not cached on disk at all (compiled once per process), which is slow but never
+    stale.
+
+    Args:
+        dispatcher: the cached kernel.
+        modules: the modules whose compiled functions it calls.
+    """
+    py = dispatcher.py_func
+    DEPENDENT_KERNELS[f"{py.__module__}:{py.__name__}"] = tuple(m.__name__ for m in modules)
+    try:
+        cache_file = dispatcher._cache._cache_file
+        h = hashlib.sha256(repr(cache_file._source_stamp).encode())
+        for m in modules:
+            h.update(Path(m.__file__).read_bytes())
+        cache_file._source_stamp = h.hexdigest()
+    except Exception:   # numba internals moved, an unreadable source: no disk cache rather than a stale kernel
+        from numba.core.caching import NullCache
+
+        dispatcher._cache = NullCache()

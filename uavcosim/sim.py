@@ -39,6 +39,7 @@ import numpy as np
 
 from uavcosim import stop
 from uavcosim.angles import wrap_pi
+from uavcosim.compiled_ticks import CompiledTicks
 from uavcosim.control.holds import HoldGains, LongitudinalHolds
 from uavcosim.control.laws import surface_chain
 from uavcosim.control.noise import SensorNoise
@@ -186,6 +187,26 @@ class SurfaceController:
             raise PBCController.failure(status, Measurement(meas.roll_rad, state.roll_rate_rps, meas.yaw_rad,
                                                             state.yaw_rate_rps), ref, terms)
         return Command(da, dr, de, th), (da, dr, de, th)
+
+
+    def compiled_law(self) -> tuple[np.ndarray, float, float, np.ndarray, np.ndarray, float] | None:
+        """What the loop's compiled ticks (:mod:`uavcosim.compiled_ticks`) run :func:`surface_chain` with.
+
+        Returns:
+            (the PBC gains, the I_x and I_z they were computed for, the holds' constants, their integrators (updated
+            in place), the trimmed pitch); None before the first :meth:`command`, for an inertia with cross terms,
+            or for a subclass that overrides :meth:`command`.
+        """
+        if type(self).command is not SurfaceController.command:
+            return None   # a subclass's own law
+        g = self.pbc.cached_gains()
+        holds = self.holds
+        if g is None or holds is None or holds.theta_trim_rad is None:
+            return None
+        key, gains = g
+        if key[1] != 0.0 or key[2] != 0.0:
+            return None
+        return gains, key[0], key[3], holds.constants(), holds.integrators, holds.theta_trim_rad
 
 
 class AttitudeController:
@@ -355,6 +376,21 @@ class GroundTruth:
         if k >= self._k1:
             self._next()
 
+    @property
+    def chunk_start(self) -> int:
+        """The first tick of the current chunk."""
+        return self._k0
+
+    @property
+    def chunk_end(self) -> int:
+        """One past the last tick of the current chunk (:meth:`reach` moves on there)."""
+        return self._k1
+
+    @property
+    def chunk_target(self) -> np.ndarray:
+        """(ticks, 2) the target's positions (m) over the current chunk, from :attr:`chunk_start`."""
+        return self._target
+
     def intruders(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """(positions (K, 2) m, velocities (K, 2) m/s) of the intruders at tick ``k``.
 
@@ -454,6 +490,8 @@ class ClosedLoop:
         realtime: pace the loop to the wall clock (a live FlightGear view, SITL): simulated time never runs ahead.
         speed: with ``realtime``, simulated seconds per wall-clock second (``--speed``; 1: real time).
         progress: show a progress bar on stderr (None: when stderr is a terminal).
+        compiled_ticks: fly the ticks between events in one compiled call where every part has a compiled form
+            (:mod:`uavcosim.compiled_ticks`; the records are identical to the bit); False: every tick in Python.
 
     Raises:
         SetupError: an unknown plant kind or planner model, or a plant option the kind does not take.
@@ -464,8 +502,9 @@ class ClosedLoop:
                  controller: Controller | None = None, noise: SensorNoise | None = None,
                  outputs: Sequence[Output] = (), terminate: Terminate | None = None,
                  plant_options: dict[str, Any] | None = None, replan: bool = True, realtime: bool = False,
-                 progress: bool | None = None, speed: float = 1.0):
+                 progress: bool | None = None, speed: float = 1.0, compiled_ticks: bool = True):
         self.sc = sc
+        self._compiled_ticks = bool(compiled_ticks)
         self.dt = 1.0 / sc.controller.rate_hz
         self.n_ticks = int(round(sc.duration_s * sc.controller.rate_hz))
         if not (math.isfinite(speed) and speed > 0.0):
@@ -530,7 +569,8 @@ class ClosedLoop:
         self.outcome, self.t_reached = Outcome.TIMEOUT, None
         self.reason = f"target not reached within {sc.duration_s:g} s"
         self.log = _Log([], [], [], [], [], {"setup": 0.0, "planner": 0.0, "reference": 0.0, "controller": 0.0,
-                                             "plant": 0.0})
+                                             "plant": 0.0, "compiled_ticks": 0.0})
+        self.compiled = CompiledTicks.of(self) if self._compiled_ticks else None
         return state
 
     # -- the loop ------------------------------------------------------------------------------------------
@@ -558,7 +598,7 @@ class ClosedLoop:
             self.t_loop0 = time.perf_counter()
             self.log.wall["setup"] = self.t_loop0 - t_wall0  # building the plant, initial conditions, trim
             k = 0
-            for k in range(self.n_ticks + 1):
+            while True:   # ticks 0 .. n_ticks: ended() is true at the last
                 t = k * self.dt
                 self.truth.reach(k)
                 self.record_state(state)
@@ -576,6 +616,10 @@ class ClosedLoop:
                 bar.update(k)
                 self.pace(t)
                 stop.check()   # a signal whose KeyboardInterrupt was swallowed (uavcosim.stop) ends the run here
+                k += 1
+                if self.compiled is not None:   # the ticks up to the next event, in one compiled call
+                    k, state = self.compiled.fly(k, state)
+                    bar.update(k - 1)
             self.k_last = k
             self.aircraft, self.plant_name = plant.aircraft, plant.name
             self.run_info = {"plant": plant.name, "aircraft": plant.aircraft,
@@ -835,7 +879,8 @@ class ClosedLoop:
 def simulate(sc: Scenario, plant: str = "jsbsim", *, flightgear: str | None = None, progress: bool | None = None,
              plant_factory: Callable[[Scenario], Plant] | None = None, replan: bool = True, mavlink: Any | None = None,
              realtime: bool = False, speed: float = 1.0, planner: str | ReplanningPlanner | None = None,
-             terminate: Terminate | None = None, plant_options: dict[str, Any] | None = None) -> SimResult:
+             terminate: Terminate | None = None, plant_options: dict[str, Any] | None = None,
+             compiled_ticks: bool = True) -> SimResult:
     """Fly ``sc`` in closed loop on ``plant``: the one-call API over :class:`ClosedLoop`.
 
     Args:
@@ -852,6 +897,7 @@ def simulate(sc: Scenario, plant: str = "jsbsim", *, flightgear: str | None = No
         terminate: a user end condition ``terminate(t_s, state) -> bool | str``.
         plant_options: options for the registered plant's factory (``{"aircraft_dirs": [...]}``; ``flightgear``
             is one too).
+        compiled_ticks: as :class:`ClosedLoop`'s (False: every tick in Python; the records are the same).
 
     Returns:
         The :class:`~uavcosim.io.results.SimResult` (outputs complete on every path).
@@ -865,6 +911,6 @@ def simulate(sc: Scenario, plant: str = "jsbsim", *, flightgear: str | None = No
                       planner=planner, outputs=outputs, terminate=terminate,
                       plant_options={**(plant_options or {}), **({"flightgear": flightgear} if flightgear else {})},
                       replan=replan,
-                      realtime=realtime, progress=progress, speed=speed)
+                      realtime=realtime, progress=progress, speed=speed, compiled_ticks=compiled_ticks)
     return loop.run()
 

@@ -22,6 +22,8 @@ from uavcosim.scenario import NoiseSpec
 __all__ = ["SensorNoise", "NoiseError"]
 
 _CHUNK = 65536
+_AHEAD = 64
+"""Hold intervals drawn ahead of need at a time (:meth:`SensorNoise._cover`)."""
 
 
 class SensorNoise:
@@ -48,6 +50,9 @@ class SensorNoise:
                               spec.position_std_m, spec.position_std_m])
         self._k = -1
         self._value = (0.0, 0.0, 0.0, 0.0)
+        self._buf = np.zeros((0, 4))   # values of the hold intervals [_b0, _b1), drawn ahead of need
+        self._rows: list[list[float]] = []
+        self._b0 = self._b1 = 0
 
     def hold_index(self, t_s: float) -> int:
         """Index of the hold interval containing ``t_s`` (robust to t = k * dt rounding just below k * T)."""
@@ -73,12 +78,53 @@ class SensorNoise:
         if k < self._k:
             raise NoiseError(f"noise: time went backwards (t={t_s!r} s is before hold interval {self._k})")
         if k > self._k:
-            # draw every skipped interval too, so the value depends on the index only, not on the call pattern
-            n = k - self._k
-            while n > _CHUNK:  # skip long gaps in bounded memory
-                self._rng.standard_normal((_CHUNK, 4))
-                n -= _CHUNK
-            z = self._rng.standard_normal((n, 4))[-1]
-            self._value = tuple(float(v) for v in z * self._std)
+            self._cover(k)
+            self._value = tuple(self._rows[k - self._b0])
             self._k = k
         return self._value
+
+    def _cover(self, hi: int) -> None:
+        """Draw ahead so that the buffer holds the values of every hold interval from the next one to ``hi``.
+
+        Interval m's value is row m of the generator's stream of (4,) standard normal rows, times the standard
+        deviations, however the rows are drawn: every skipped interval is drawn too (in bounded chunks), so that
+        the value depends on the index only, not on the call pattern. Drawing :data:`_AHEAD` intervals at a time
+        only moves the generator sooner (it is this object's alone)."""
+        if hi < self._b1:
+            return
+        lo = self._k + 1
+        rng = self._rng
+        if lo >= self._b1:   # none of the buffered values is needed any more
+            skip = lo - self._b1
+            while skip > _CHUNK:   # skip long gaps in bounded memory
+                rng.standard_normal((_CHUNK, 4))
+                skip -= _CHUNK
+            self._buf = rng.standard_normal((skip + hi - lo + 1 + _AHEAD, 4))[skip:] * self._std
+        else:                 # keep the values from lo on, draw the rest
+            more = rng.standard_normal((hi - self._b1 + 1 + _AHEAD, 4)) * self._std
+            self._buf = np.concatenate([self._buf[lo - self._b0:], more])
+        self._b0 = lo
+        self._b1 = lo + len(self._buf)
+        self._rows = self._buf.tolist()
+
+    def table(self, t_last_s: float) -> tuple[bool, float, int, tuple[float, ...], np.ndarray, int] | None:
+        """What :meth:`sample` reads up to ``t_last_s``, for the loop's compiled ticks, which sample with the same
+        arithmetic: ``(enabled, sample_time_s, current interval, its value, values of the intervals from the next
+        one through that of t_last_s and on, their first interval)``. What later calls of :meth:`sample` return is
+        unchanged (the compiled ticks then :meth:`sample` the last tick they flew, as the tick-by-tick loop does).
+
+        Args:
+            t_last_s: the last time (s) the caller will read, finite and >= 0.
+
+        Returns:
+            The tuple above (a disabled noise has an empty table: its value is zeros), or None for a subclass with
+            its own :meth:`sample`.
+        """
+        if type(self).sample is not SensorNoise.sample:
+            return None
+        if not self.spec.enabled:
+            return False, self.spec.sample_time_s, self._k, self._value, self._buf, self._b0
+        hi = self.hold_index(t_last_s)
+        if hi > self._k:
+            self._cover(hi)
+        return True, self.spec.sample_time_s, self._k, self._value, self._buf, self._b0

@@ -141,6 +141,11 @@ class PBCController:
             self._gain_cache[key] = g
         return g
 
+    def cached_gains(self) -> tuple[tuple[float, ...], np.ndarray] | None:
+        """The inertia (I00, I01, I10, I11) the last :meth:`gain_array` was computed for, and that array; None before
+        the first (the loop's compiled ticks reuse it while the inertia stays the same)."""
+        return None if self._gain_key is None else (self._gain_key, self._gain_arr)
+
     def gain_array(self, terms: ModelTerms) -> np.ndarray:
         """The gains and limits :func:`pbc_core` reads, for the inertia of ``terms``: (k1 row-major, k2 row-major,
         aileron limit, rudder limit) as a float64 (10,) array, cached (I is constant for a rigid airframe).

@@ -149,6 +149,14 @@ class Reference:
                          a[3] + f * (b[3] - a[3]), a[4] + f * (b[4] - a[4]), a[5] + f * (b[5] - a[5]),
                          a[6] + f * (b[6] - a[6]), a[7] + f * (b[7] - a[7]))
 
+    def table(self) -> tuple[float, float, np.ndarray, float, float] | None:
+        """What :meth:`sample` reads: ``(t0_s, dt_s, grid, speed_mps, t_end_s)``, the grid (n, 8) in the order of
+        ``x_m, y_m, yaw_rad, yaw_rate_rps, yaw_acc_rps2, roll_rad, roll_rate_rps, roll_acc_rps2`` (the loop's
+        compiled ticks sample it with the same arithmetic); None for a subclass with its own :meth:`sample`."""
+        if type(self).sample is not Reference.sample:
+            return None
+        return self.t0_s, self.dt_s, self._grid, self.speed_mps, self.t_end_s
+
     def xy_many(self, ts: np.ndarray) -> np.ndarray:
         """Reference positions (m) at the times ``ts`` (s), shape (n, 2): :meth:`sample_many`'s x and y only
         (the loop checks every new reference against the forbidden rectangles with it)."""

@@ -28,6 +28,7 @@ import numpy as np
 
 from uavcosim.airframe import AEROSONDE, Airframe
 from uavcosim.angles import wrap_pi
+from uavcosim.compiled_ticks import SimplifiedTicks
 from uavcosim.errors import InputError, SetupError
 from uavcosim.plants.base import (
     Command,
@@ -197,6 +198,43 @@ class SimplifiedPlant:
         self._t += dt_s
         return self._state()
 
+    def simplified_ticks(self, dt_s: float) -> SimplifiedTicks | None:
+        """This plant as the loop's compiled ticks integrate it (:mod:`uavcosim.compiled_ticks`) for a control period
+        of ``dt_s``: its constants, substeps and limits, and its state and clock now (the state array itself: the
+        compiled ticks copy it). None for a subclass that overrides :meth:`step`, :meth:`model_terms` or the state
+        it reports: its ticks are not this arithmetic.
+
+        Raises:
+            PlantSetupError: ``dt_s`` is not a whole number of substeps (as :meth:`step`).
+            PlantStateError: before :meth:`reset` or after :meth:`close`.
+        """
+        if self._x is None or self._params is None:
+            raise self._misuse("simplified_ticks()")
+        if any(getattr(type(self), m) is not getattr(SimplifiedPlant, m) for m in _TICK_METHODS):
+            return None
+        n_f = dt_s * self.rate_hz
+        n = int(round(n_f))
+        if n < 1 or abs(n_f - n) > 1e-9 * max(1.0, n_f):
+            raise PlantSetupError(f"simplified plant: dt_s={dt_s!r} is not an integer number of "
+                                  f"{1.0 / self.rate_hz:g} s substeps (rate {self.rate_hz:g} Hz)")
+        p = self._params
+        return SimplifiedTicks(airframe_constants(p.airframe), float(p.speed_mps), float(p.rho_kgpm3),
+                               self._altitude, n, dt_s / n, MAX_ROLL_RAD, float(self.limits.max_aileron_rad),
+                               float(self.limits.max_rudder_rad), self._x, self._t)
+
+    def commit_raw(self, x: np.ndarray, t_s: float) -> VehicleState:
+        """Take the 7-state ``x`` and clock ``t_s`` that the compiled ticks flew to (no checks: they are
+        :meth:`step`'s own arithmetic). Returns the state reported there.
+
+        Raises:
+            PlantStateError: before :meth:`reset` or after :meth:`close`.
+        """
+        if self._x is None:
+            raise self._misuse("commit_raw()")
+        self._x = x
+        self._t = t_s
+        return self._state()
+
     def model_terms(self, state: VehicleState) -> ModelTerms:
         """Eq. 5 terms at ``state`` for the PBC of Eq. 42, evaluated at zero sideslip as Appendix A does.
 
@@ -291,6 +329,10 @@ class SimplifiedPlant:
                             speed_mps=self._params.speed_mps, course_rad=wrap_pi(float(x[2])),
                             roll_rad=float(x[3]), roll_rate_rps=float(x[4]), yaw_rad=wrap_pi(float(x[5])),
                             yaw_rate_rps=float(x[6]))
+
+
+_TICK_METHODS = ("step", "model_terms", "_state", "commit_raw")
+"""What :meth:`SimplifiedPlant.simplified_ticks` stands for: a subclass that overrides one has other ticks."""
 
 
 def from_scenario(sc: Scenario, **options: object) -> SimplifiedPlant:
