@@ -330,5 +330,5 @@ def test_a_flipped_surface_sign_fails_the_tracking_bound(monkeypatch, surface, p
         return (status, -da, dr, de, th) if surface == "aileron" else (status, da, -dr, de, th)
 
     monkeypatch.setattr(uavcosim.sim, "surface_chain", flipped)
-    bad = simulate(sc, plant=plant, progress=False)
+    bad = simulate(sc, plant=plant, progress=False, compiled_ticks=False)   # the compiled ticks have their own call
     assert not tracks_within(bad), tracking_errors_deg(bad)

@@ -485,6 +485,19 @@ MUTATIONS: tuple[Mutation, ...] = (
              "the kinematic path's timed curve gives each sample the previous sample's time",
              "            tms[r] = t0 + st[s]", "            tms[r] = t0 + st[s - 1]",
              ("tests/test_planner_kinematic.py", "tests/test_sim_kinematic.py")),
+    Mutation("compiled-ticks-reference-not-interpolated", "uavcosim/compiled_ticks.py",
+             "the compiled ticks hold the reference at its last grid row instead of interpolating",
+             "                f = u - i\n", "                f = 0.0\n",
+             ("tests/test_compiled_ticks.py",)),
+    Mutation("compiled-ticks-measured-roll-noiseless", "uavcosim/compiled_ticks.py",
+             "the compiled ticks control on the true roll, without its measurement noise",
+             "        m_roll = roll + d_roll\n", "        m_roll = roll\n",
+             ("tests/test_compiled_ticks.py",)),
+    Mutation("noise-drawn-ahead-skips-a-row", "uavcosim/control/noise.py",
+             "the noise drawn ahead skips one row of the generator's stream when it extends its buffer",
+             "            more = rng.standard_normal((hi - self._b1 + 1 + _AHEAD, 4)) * self._std\n",
+             "            more = rng.standard_normal((hi - self._b1 + 2 + _AHEAD, 4))[1:] * self._std\n",
+             ("tests/test_noise.py",)),
 )
 
 @dataclass

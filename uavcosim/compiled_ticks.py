@@ -2,19 +2,20 @@
 
 Most ticks of a run do the same few things: record the state, test the capture, add the sensor noise, sample the
 reference, evaluate the plant's Eq. 5 terms, run the PBC of Eq. 42 and the holds (:func:`surface_chain`), and step
-the plant. In Python that is about 40 µs a tick, half an encounter's time on the simplified plant. Between two
+the plant. In Python that is about 30 µs a tick. Between two
 events (a 10 Hz conflict check, a replan, a new chunk of ground truth, the last tick) nothing else happens, so
 :func:`fly_ticks` runs those ticks in one compiled call, with the same arithmetic in the same order: the records
 are identical to the bit (``tests/test_compiled_ticks.py``).
 
 It takes over only where its arithmetic is the parts' own:
 
-* the plant offers ``simplified_ticks()`` (:class:`SimplifiedTicks`: the simplified model of
-  :mod:`uavcosim.plants.lateral`, integrated by :func:`simplified_rk4_run`, its terms :func:`terms_core` at zero
-  sideslip) and ``commit_raw(x, t_s)``;
+* the plant offers ``simplified_ticks(dt_s)`` (:class:`~uavcosim.plants.lateral.SimplifiedTicks`: the simplified
+  model of :mod:`uavcosim.plants.lateral`, integrated by :func:`simplified_rk4_run`, its terms :func:`terms_core` at
+  zero sideslip) and ``commit_raw(x, t_s)``;
 * the controller offers ``compiled_law()`` (the surface controller's gains, hold constants and integrators);
 * the reference offers ``table()`` (the flatness reference's grid, sampled by linear interpolation);
 * the noise offers ``table(t_s)`` (the values :meth:`sample` will give up to ``t_s``, drawn ahead);
+* each returns None where a subclass has its own arithmetic (an overridden ``step``, ``command`` or ``sample``);
 * nothing else is attached: no outputs (MAVLink), no ``terminate``, no real-time pacing.
 
 Otherwise (the JSBSim or MAVLink plant, an attitude controller, a custom part) the loop runs tick by tick, as it
@@ -27,7 +28,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -38,35 +38,14 @@ from uavcosim.control.laws import surface_chain
 from uavcosim.jitcache import cache_with
 from uavcosim.plants import lateral
 from uavcosim.plants.base import VehicleState
-from uavcosim.plants.lateral import MAX_ROLL_FOR_TERMS_RAD, MIN_SPEED_MPS, simplified_rk4_run, terms_core
+from uavcosim.plants.lateral import (
+    MAX_ROLL_FOR_TERMS_RAD,
+    MIN_SPEED_MPS,
+    simplified_rk4_run,
+    terms_core,
+)
 
-__all__ = ["SimplifiedTicks", "CompiledTicks", "fly_ticks"]
-
-
-@dataclass(frozen=True)
-class SimplifiedTicks:
-    """What :func:`fly_ticks` needs of a plant whose dynamics are the simplified model (SI units, rad).
-
-    Attributes:
-        constants: :func:`~uavcosim.plants.lateral.airframe_constants` of its airframe.
-        speed_mps: the constant airspeed; ``rho_kgpm3`` the air density; ``altitude_m`` the constant altitude.
-        substeps: RK4 substeps per control period, of ``substep_s`` seconds each.
-        max_roll_rad: the roll beyond which it diverges.
-        max_aileron_rad, max_rudder_rad: the deflection limits it saturates the command to (Eq. 6).
-        x: its 7-state now (:data:`~uavcosim.plants.simplified.STATE_NAMES`); ``t_s`` its clock.
-    """
-
-    constants: np.ndarray
-    speed_mps: float
-    rho_kgpm3: float
-    altitude_m: float
-    substeps: int
-    substep_s: float
-    max_roll_rad: float
-    max_aileron_rad: float
-    max_rudder_rad: float
-    x: np.ndarray
-    t_s: float
+__all__ = ["CompiledTicks", "fly_ticks"]
 
 
 @njit(cache=True)
@@ -204,14 +183,10 @@ cache_with(fly_ticks, laws, lateral)
 
 
 class CompiledTicks:
-    """The compiled ticks of one :class:`~uavcosim.sim.ClosedLoop` run (see the module).
+    """The compiled ticks of one :class:`~uavcosim.sim.ClosedLoop` run (see the module): their work arrays and how
+    many ticks they flew. The loop is passed to :meth:`fly`, not kept (no reference cycle with the loop)."""
 
-    Args:
-        loop: the loop, started (its plant reset, its controller started).
-    """
-
-    def __init__(self, loop: Any):
-        self.loop = loop
+    def __init__(self) -> None:
         self._ip = np.zeros(11, dtype=np.int64)
         self._fp = np.zeros(18)
         self._out_state = np.empty((0, 7))
@@ -220,25 +195,32 @@ class CompiledTicks:
 
     @classmethod
     def of(cls, loop: Any) -> CompiledTicks | None:
-        """The compiled ticks for ``loop``, or None when one of its parts has no compiled form (see the module)."""
+        """The compiled ticks for ``loop``, or None when one of its parts has no compiled form (see the module).
+
+        Args:
+            loop: the :class:`~uavcosim.sim.ClosedLoop`, started (its plant reset, its controller started).
+
+        Returns:
+            A :class:`CompiledTicks`, or None.
+        """
         ok = (not loop.outputs and loop.terminate is None and not loop.realtime
               and callable(getattr(loop.plant, "simplified_ticks", None))
               and callable(getattr(loop.plant, "commit_raw", None))
               and callable(getattr(loop.controller, "compiled_law", None))
               and callable(getattr(loop.noise, "table", None)))
-        return cls(loop) if ok else None
+        return cls() if ok else None
 
-    def fly(self, k: int, state: VehicleState) -> tuple[int, VehicleState]:
+    def fly(self, lp: Any, k: int, state: VehicleState) -> tuple[int, VehicleState]:
         """Fly from tick ``k`` up to the next event, recording as the Python ticks do.
 
         Args:
+            lp: the :class:`~uavcosim.sim.ClosedLoop` (started).
             k: the next tick.
             state: the plant's state at tick ``k``.
 
         Returns:
             ``(k, state)``: the first tick not flown (the loop runs it in Python) and the plant's state there.
         """
-        lp = self.loop
         truth = lp.truth
         k_end = min(truth.chunk_end, lp.n_ticks)
         if k_end - k < 2:

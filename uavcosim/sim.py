@@ -618,7 +618,7 @@ class ClosedLoop:
                 stop.check()   # a signal whose KeyboardInterrupt was swallowed (uavcosim.stop) ends the run here
                 k += 1
                 if self.compiled is not None:   # the ticks up to the next event, in one compiled call
-                    k, state = self.compiled.fly(k, state)
+                    k, state = self.compiled.fly(self, k, state)
                     bar.update(k - 1)
             self.k_last = k
             self.aircraft, self.plant_name = plant.aircraft, plant.name

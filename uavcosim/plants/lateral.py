@@ -27,6 +27,7 @@ the paper's form; nothing is linearised.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -35,7 +36,7 @@ from uavcosim.airframe import G_MPS2, Airframe
 from uavcosim.plants.base import ModelTerms
 
 __all__ = ["lateral_model_terms", "lateral_terms_scalar", "airframe_constants", "terms_core", "MIN_SPEED_MPS",
-           "MAX_ROLL_FOR_TERMS_RAD", "simplified_rhs_core", "simplified_rk4_run"]
+           "MAX_ROLL_FOR_TERMS_RAD", "simplified_rhs_core", "simplified_rk4_run", "SimplifiedTicks"]
 
 MIN_SPEED_MPS = 1.0
 """Below this airspeed (m/s) the aerodynamic model is meaningless; :func:`lateral_model_terms` refuses."""
@@ -202,3 +203,30 @@ def simplified_rk4_run(c, x, da, dr, v, rho, h, n, max_roll):
         if abs(y[3]) > max_roll:
             return y, 2, i
     return y, 0, n
+
+
+@dataclass(frozen=True)
+class SimplifiedTicks:
+    """What the loop's compiled ticks (:func:`uavcosim.compiled_ticks.fly_ticks`) need of a plant whose dynamics are
+    the simplified model of this module (SI units, rad).
+
+    Attributes:
+        constants: :func:`~uavcosim.plants.lateral.airframe_constants` of its airframe.
+        speed_mps: the constant airspeed; ``rho_kgpm3`` the air density; ``altitude_m`` the constant altitude.
+        substeps: RK4 substeps per control period, of ``substep_s`` seconds each.
+        max_roll_rad: the roll beyond which it diverges.
+        max_aileron_rad, max_rudder_rad: the deflection limits it saturates the command to (Eq. 6).
+        x: its 7-state now (:data:`~uavcosim.plants.simplified.STATE_NAMES`); ``t_s`` its clock.
+    """
+
+    constants: np.ndarray
+    speed_mps: float
+    rho_kgpm3: float
+    altitude_m: float
+    substeps: int
+    substep_s: float
+    max_roll_rad: float
+    max_aileron_rad: float
+    max_rudder_rad: float
+    x: np.ndarray
+    t_s: float

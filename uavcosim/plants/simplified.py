@@ -28,7 +28,6 @@ import numpy as np
 
 from uavcosim.airframe import AEROSONDE, Airframe
 from uavcosim.angles import wrap_pi
-from uavcosim.compiled_ticks import SimplifiedTicks
 from uavcosim.errors import InputError, SetupError
 from uavcosim.plants.base import (
     Command,
@@ -41,7 +40,13 @@ from uavcosim.plants.base import (
     PlantStateError,
     VehicleState,
 )
-from uavcosim.plants.lateral import airframe_constants, lateral_model_terms, simplified_rhs_core, simplified_rk4_run
+from uavcosim.plants.lateral import (
+    SimplifiedTicks,
+    airframe_constants,
+    lateral_model_terms,
+    simplified_rhs_core,
+    simplified_rk4_run,
+)
 from uavcosim.plants.registry import limits_of
 
 if TYPE_CHECKING:
