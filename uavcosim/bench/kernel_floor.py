@@ -15,7 +15,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from uavcosim.planner.kinematic import PAD, KinematicModel, _interior, _kernel, _padded_blocked, _padded_values
+from uavcosim.jitcache import cache_with
+from uavcosim.planner import kinematic
+from uavcosim.planner.kinematic import (
+    PAD,
+    KinematicModel,
+    _interior,
+    _kernel,
+    _layer_masks,
+    _padded_blocked,
+    _padded_values,
+)
 
 __all__ = ["floor_solve", "kernel_solve", "solver_arrays"]
 
@@ -45,15 +55,7 @@ def floor_sweep(sm, dm, tm, di_t, dj_t, h1_t, fl_t, tie, p, q, V, pol, pad, resi
     h1 = np.empty(5, dtype=np.int64)
     total = 0.0
     for t in range(T - 1, -1, -1):
-        for i in range(nx):
-            mr = M[i * n1:i * n1 + ny]
-            tr = TM[i * n1:i * n1 + ny]
-            sr = sm[i]
-            dr = dm[t, i]
-            gr = tm[t, i]
-            for j in range(ny):
-                mr[j] = sr[j] | dr[j]
-                tr[j] = gr[j]
+        _layer_masks(sm, dm, tm, t, n1, M, TM)   # the kernel's own
         for h in range(H):
             for k in range(5):
                 b = tie[k]
@@ -93,6 +95,9 @@ def floor_sweep(sm, dm, tm, di_t, dj_t, h1_t, fl_t, tie, p, q, V, pol, pad, resi
                 Yw[k] = p * V0[k] + q * (Va[k] + Vc[k])
             total += Vo[0]
     return total
+
+
+cache_with(floor_sweep, kinematic)
 
 
 def solver_arrays(model: KinematicModel) -> tuple[np.ndarray, ...]:

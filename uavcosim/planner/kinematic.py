@@ -357,6 +357,22 @@ def _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, s, n1, h_lo, h_
 
 
 @njit(cache=True, inline="always")
+def _layer_masks(sm, dm, tm, t, n1, M, TM):
+    """Layer t's move masks into the flat rows of the padded width: M = static | dynamic, TM = target (the columns
+    >= ny of each row are left as they are)."""
+    nx, ny = sm.shape
+    for i in range(nx):
+        mr = M[i * n1:i * n1 + ny]
+        tr = TM[i * n1:i * n1 + ny]
+        sr = sm[i]
+        dr = dm[t, i]
+        gr = tm[t, i]
+        for j in range(ny):
+            mr[j] = sr[j] | dr[j]
+            tr[j] = gr[j]
+
+
+@njit(cache=True, inline="always")
 def _landing_slices(LY, LZ, u, h1, off, D):
     """The landing terms Y, Z of layers u and u + 1 (ring slots) for end heading h1, from flat offset ``off``."""
     R = LY.shape[0]
@@ -441,15 +457,7 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
     rs = np.empty(5)
     bit = np.empty(5, dtype=np.uint64)
     for t in range(top - 1, t_bot - 1, -1):
-        for i in range(nx):
-            mr = M[i * n1:i * n1 + ny]
-            tr = TM[i * n1:i * n1 + ny]
-            sr = sm[i]
-            dr = dm[t, i]
-            gr = tm[t, i]
-            for j in range(ny):
-                mr[j] = sr[j] | dr[j]
-                tr[j] = gr[j]
+        _layer_masks(sm, dm, tm, t, n1, M, TM)
         for h in range(H):
             for k in range(5):       # the primitives' constants, in tie order
                 b = tie[k]
