@@ -101,8 +101,10 @@ def cache_with(dispatcher: Any, *modules: ModuleType) -> None:
         dispatcher: the cached kernel.
         modules: the modules whose compiled functions it calls.
     """
-    py = dispatcher.py_func
+    py = getattr(dispatcher, "py_func", dispatcher)   # a plain function under NUMBA_DISABLE_JIT
     DEPENDENT_KERNELS[f"{py.__module__}:{py.__name__}"] = tuple(m.__name__ for m in modules)
+    if not hasattr(dispatcher, "_cache"):
+        return
     try:
         cache_file = dispatcher._cache._cache_file
         h = hashlib.sha256(repr(cache_file._source_stamp).encode())
