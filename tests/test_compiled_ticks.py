@@ -56,8 +56,10 @@ def test_every_shipped_scenario_flies_the_same_with_compiled_ticks(path, model):
 
 @pytest.mark.parametrize("change", [{"noise.enabled": False}, {"noise.sample_time_s": 0.07},
                                     {"controller.rate_hz": 100.0, "plant.rate_hz": 200.0},
-                                    {"planner.detection_range_m": 600.0}],
-                         ids=["no-noise", "odd-hold", "100Hz", "detection-range"])
+                                    {"planner.detection_range_m": 600.0},
+                                    {"controller.reference": "paper", "planner.model": "paper"},
+                                    {"noise.roll_std_deg": 3.0, "noise.yaw_std_deg": 3.0, "uav.speed_mps": 22.0}],
+                         ids=["no-noise", "odd-hold", "100Hz", "detection-range", "paper-reference", "noisy-slow"])
 def test_other_rates_noise_and_detection_fly_the_same(change):
     assert_same_run(replace(load_scenario("uavcosim/scenarios/case3_cluttered.toml"), **change), min_share=0.3)
 
