@@ -136,7 +136,7 @@ def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, ta
             res, prefix, new_flown = kept
     if res.reached_target and not res.settings.get("searched"):
         unlooped = _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe,
-                           searched)
+                           searched, target_vel)
         if unlooped is not None:
             return unlooped, None, None
     return res, prefix, new_flown
@@ -147,12 +147,55 @@ LOOP_LENGTH_FACTOR = 3.0
 :func:`_unloop` then tries the path search."""
 LOOP_SHORTER_FRACTION = 0.5
 """The searched path replaces a looping plan when it is at most this fraction of the plan's length."""
+NEAR_PASS_RADII = 0.5
+"""A reaching plan that passes within this many minimum turn radii of the target, outside its capture disc, before it
+reaches it (:func:`first_near_pass`) also gets the path search (:func:`_unloop`). The lattice cannot always steer
+into the target's cell on a pass (45-degree turns on R_min from cell centres, one-cell sidesteps): an encounter at
+40 m/s on 40 m cells passed its target 68 m off, then planned a second pass 63 s later and timed out; a point inside
+the turn circle is out of reach once it is near, so the search starts from the vehicle while the pass is ahead."""
+NEAR_PASS_GAIN_S = 5.0
+"""The searched path replaces a plan with such a pass when it reaches the target at least this long (s) sooner."""
+NEAR_PASS_WITHIN_S = 60.0
+"""Only a pass at most this far ahead (s) is searched for (the search checks the intruders 60 s ahead)."""
 
 
-def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe, searched):
+def first_near_pass(points_m: np.ndarray, times_s: np.ndarray, target_xy: np.ndarray, target_vel: np.ndarray,
+                    t_s: float, near_m: float, capture_m: float) -> float | None:
+    """The time (s) of a path's first pass within ``near_m`` of the target, when that pass misses the capture disc
+    (``capture_m``) and the path comes nearer to the target later; else None.
+
+    Args:
+        points_m: (n, 2) the path (m).
+        times_s: (n,) their times (s).
+        target_xy: the target's position at ``t_s`` (m).
+        target_vel: its velocity (m/s).
+        t_s: now (s).
+        near_m: the pass radius (m).
+        capture_m: the radius within which a pass captures (m).
+
+    Returns:
+        The time of the pass's closest point, or None.
+    """
+    txy = np.asarray(target_xy, dtype=float)[None, :] + (times_s - t_s)[:, None] * np.asarray(target_vel)[None, :]
+    dist = np.hypot(*(points_m - txy).T)
+    idx = np.flatnonzero(dist <= near_m)
+    if not idx.size:
+        return None
+    gaps = np.flatnonzero(np.diff(idx) > 1)
+    i0, i1 = int(idx[0]), int(idx[gaps[0]] if gaps.size else idx[-1])
+    m = i0 + int(np.argmin(dist[i0:i1 + 1]))
+    if dist[m] <= capture_m or dist[m] <= float(np.min(dist[i1 + 1:], initial=math.inf)):
+        return None
+    return float(times_s[m])
+
+
+def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe, searched,
+            target_vel=(0.0, 0.0)):
     """A reaching plan that loops: the searched path (:func:`_continue_search`, else :func:`_search_rescue`) as the
     plan, when it is less than :data:`LOOP_SHORTER_FRACTION` of the plan's length; else None. A searched path in
-    flight (:func:`_continue_search`) is kept on the same condition whether the new plan loops or not.
+    flight (:func:`_continue_search`) is kept on the same condition whether the new plan loops or not. A plan that
+    passes near the target before it reaches it (:data:`NEAR_PASS_RADII`) is searched too, and the searched path
+    replaces it when it reaches the target :data:`NEAR_PASS_GAIN_S` sooner.
 
     The MDP's slip into a blocked neighbour is an obstacle, and with the paper's discount (0.6 per second) a route
     through a gap one or two cells wide is worth less than a loop that never gets there: a target behind gaps of
@@ -168,7 +211,23 @@ def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omeg
     looping = length > LOOP_LENGTH_FACTOR * straight + 2.0 * math.pi * planner.r_min_m
     # a searched path in flight is kept against any plan twice its length, loop or not: the loop test alone let a
     # 5 km plan take over again as soon as it fell under 3x the distance, and the vehicle circled for 200 s
+    limit = LOOP_SHORTER_FRACTION * length
+    near = False
+    if not looping:
+        times = np.asarray(res.times_s, dtype=float)
+        if prefix is not None and len(prefix):
+            times = np.concatenate([np.linspace(t, res.t_s, len(prefix)), times])
+        sc = planner.scenario
+        t_pass = first_near_pass(pts, times, target_xy, target_vel, t, NEAR_PASS_RADII * planner.r_min_m,
+                                 sc.target.capture_radius_m - TRACKING_ALLOWANCE_M)
+        if t_pass is not None and t_pass - t <= NEAR_PASS_WITHIN_S:
+            looping = near = True
+            limit = max(limit, length - NEAR_PASS_GAIN_S * sc.uav.speed_mps)
     got = _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe)
+    if got is not None and searched[4]:
+        # a searched path into the capture disc in flight, begun for a near pass: kept unless the plan is shorter
+        # (the plan's next pass may again miss the disc: a reaching plan's end is only its target's cell)
+        near, limit = True, max(limit, length)
     if got is None and not looping:
         return None
     if got is None:
@@ -176,18 +235,19 @@ def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omeg
     if got is None:
         return None
     g_pts = got[0]
-    if float(np.sum(np.hypot(*np.diff(g_pts, axis=0).T))) > LOOP_SHORTER_FRACTION * length:
+    if float(np.sum(np.hypot(*np.diff(g_pts, axis=0).T))) > limit:
         return None
-    return _as_searched(res, *got)
+    return _as_searched(res, *got, near_pass=near)
 
 
-def _as_searched(res, points_m, times_s, roll_rad, settling_s):
+def _as_searched(res, points_m, times_s, roll_rad, settling_s, near_pass=False):
     """``res`` carrying a searched path instead of its own (reached; ``settings["searched"]``, and the roll bound
-    and roll-shaping settling time its reference keeps, None for the scenario's and the default)."""
+    and roll-shaping settling time its reference keeps, None for the scenario's and the default;
+    ``settings["searched_near_pass"]`` when it was searched for a pass near the target, :data:`NEAR_PASS_RADII`)."""
     return dataclasses.replace(res, waypoints_m=points_m, times_s=times_s, reached_target=True,
                                status=PlanStatus.REACHED,
                                settings={**res.settings, "searched": True, "searched_max_roll_rad": roll_rad,
-                                         "searched_roll_settling_s": settling_s})
+                                         "searched_roll_settling_s": settling_s, "searched_near_pass": near_pass})
 
 
 CONNECTOR_RADIUS_FACTORS = (1.2, 1.05)
@@ -303,13 +363,13 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
     :data:`CONNECTOR_REVERSAL_PENALTY_S` per turn reversal over its first :data:`CONNECTOR_SCORE_S` and
     :data:`CONNECTOR_TIGHT_PENALTY_S` for the tighter radius. When none gives a path, the last resort is a
     bank-limited path search from the measured pose (:func:`_search_rescue`; the previous replan's searched path,
-    ``searched`` = (points, times, roll bound, settling time), is kept while the vehicle is on it and it stays
-    clear). Only when that finds nothing does the planner start from the measured state: its cell, with the nearer
-    of the two lattice headings around the measured one (the farther one when only that one finds a path). With an
-    intruder known, such a plan on a heading more than :data:`CELL_PLAN_MAX_HEADING_ERROR_RAD` off the measured one
-    is failed when the least-risk fallback (``least_risk``: a call giving :func:`least_risk_path` from the measured
-    state, None when the scenario has no such fallback) scores at least :data:`CELL_PLAN_FALLBACK_MIN_SCORE_M`: the
-    fallback then flies instead.
+    ``searched`` = (points, times, roll bound, settling time, begun for a near pass), is kept while the vehicle is
+    on it and it stays clear). Only when that finds nothing does the planner start from the measured state: its
+    cell, with the nearer of the two lattice headings around the measured one (the farther one when only that one
+    finds a path). With an intruder known, such a plan on a heading more than
+    :data:`CELL_PLAN_MAX_HEADING_ERROR_RAD` off the measured one is failed when the least-risk fallback
+    (``least_risk``: a call giving :func:`least_risk_path` from the measured state, None when the scenario has no
+    such fallback) scores at least :data:`CELL_PLAN_FALLBACK_MIN_SCORE_M`: the fallback then flies instead.
     """
     continuation = _continuation(flown, t, meas_xy, meas_yaw)
     sc = planner.scenario
@@ -446,7 +506,7 @@ def _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel
     straight roll-in lead each time and could find the turn it is in the middle of infeasible.)"""
     if searched is None:
         return None
-    pts, _, roll, settle = searched
+    pts, _, roll, settle, _ = searched
     if len(pts) < 3:
         return None
     d = np.hypot(pts[:, 0] - meas_xy[0], pts[:, 1] - meas_xy[1])
@@ -638,7 +698,7 @@ class LatticeReplanner:
         self.core = core if core is not None else Planner(sc)
         self._free_centres = free_cell_centres(self.core, sc)
         self._flown: _Flown | None = None   # the plan being flown (its primitive in flight is kept)
-        # the last-resort path being flown: (points, times, roll bound, settling time)
+        # the last-resort path being flown: (points, times, roll bound, settling time, begun for a near pass)
         self._searched: tuple | None = None
         self._fallback: tuple | None = None   # the least-risk path being flown: (points, absolute times)
 
@@ -660,7 +720,8 @@ class LatticeReplanner:
                                                     fallback_path if with_least_risk else None)
         searched = bool(result.settings.get("searched"))
         self._searched = ((result.waypoints_m, result.times_s, result.settings["searched_max_roll_rad"],
-                           result.settings["searched_roll_settling_s"]) if searched else None)
+                           result.settings["searched_roll_settling_s"], result.settings["searched_near_pass"])
+                          if searched else None)
         failed = not (result.reached_target or result.status is PlanStatus.HORIZON)
         off_grid = result.status is PlanStatus.OFF_GRID
         least_risk = False

@@ -1,0 +1,90 @@
+"""A kinematic plan that passes near its target before it reaches it is searched into the capture disc.
+
+The lattice cannot always steer into the target's cell on a pass (45-degree turns on R_min from cell centres,
+one-cell sidesteps). ``tests/data/near_pass_40mps.toml`` (a generated encounter at 40 m/s on 40 m cells, R_min
+350 m) passed its target 68 m off, inside the turn circle, after avoiding its intruder; every plan then reached the
+target's cell only on a second lap, 63 s later, and the run timed out. ``NEAR_PASS_RADII``
+(:func:`uavcosim.planner.lattice_replanner.first_near_pass`) sends such a plan to the path search while the pass is
+still ahead, and the searched path is kept in flight unless a plan is shorter.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import uavcosim.planner.lattice_replanner as lattice
+from uavcosim.planner.lattice_replanner import first_near_pass
+from uavcosim.scenario import load_scenario
+from uavcosim.sim import simulate
+
+NEAR_PASS = Path(__file__).parent / "data" / "near_pass_40mps.toml"
+
+
+def _line(y_m: float, x0_m: float, x1_m: float, n: int = 201) -> np.ndarray:
+    return np.column_stack([np.linspace(x0_m, x1_m, n), np.full(n, y_m)])
+
+
+def test_the_first_of_two_passes_is_found_when_the_second_is_nearer():
+    # past the target at 60 m, out to x = 400, back through it: the first pass's closest point is at x = 0
+    out, back = _line(60.0, -200.0, 400.0), _line(0.0, 400.0, -200.0)
+    pts = np.vstack([out, back])
+    times = np.arange(len(pts)) * 0.1
+    t = first_near_pass(pts, times, np.zeros(2), np.zeros(2), 0.0, near_m=100.0, capture_m=25.0)
+    assert t == pytest.approx(times[int(np.argmin(np.abs(out[:, 0])))])
+
+
+@pytest.mark.parametrize("pass_y_m, near_m, capture_m", [
+    (60.0, 50.0, 25.0),    # the pass is farther than the pass radius
+    (20.0, 100.0, 25.0),   # the pass already captures
+])
+def test_no_pass_is_reported_outside_the_radius_or_inside_the_capture_disc(pass_y_m, near_m, capture_m):
+    pts = np.vstack([_line(pass_y_m, -200.0, 400.0), _line(0.0, 400.0, -200.0)])
+    times = np.arange(len(pts)) * 0.1
+    assert first_near_pass(pts, times, np.zeros(2), np.zeros(2), 0.0, near_m, capture_m) is None
+
+
+def test_a_single_pass_that_is_the_closest_is_not_a_near_pass():
+    pts = _line(60.0, -200.0, 200.0)
+    times = np.arange(len(pts)) * 0.1
+    assert first_near_pass(pts, times, np.zeros(2), np.zeros(2), 0.0, near_m=100.0, capture_m=25.0) is None
+
+
+def test_a_moving_target_is_met_where_it_will_be():
+    # the vehicle waits at (100, 0) while the target runs from (0, 0) along +x at 10 m/s, passes under it and then
+    # along y = 0; a second lap brings the vehicle nearer later: the pass is where the target is, at t = 10 s
+    t_s = np.linspace(0.0, 40.0, 401)
+    pts = np.column_stack([np.full_like(t_s, 100.0), np.where(t_s < 20.0, 40.0, 0.0)])
+    pts[t_s >= 20.0, 0] = 10.0 * t_s[t_s >= 20.0]
+    t = first_near_pass(pts, t_s, np.zeros(2), np.array([10.0, 0.0]), 0.0, near_m=50.0, capture_m=25.0)
+    assert t == pytest.approx(10.0, abs=0.11)
+
+
+def _fly(plant: str):
+    return simulate(load_scenario(NEAR_PASS), plant=plant, progress=False).summary
+
+
+@pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
+def test_a_target_passed_inside_the_turn_circle_is_captured_on_the_first_pass(plant):
+    s = _fly(plant)
+    assert s.outcome == "reached_target", s.reason
+    # the first pass is at about 64 s; the second lap would arrive after 120 s
+    assert s.time_to_target_s < 70.0, s.time_to_target_s
+    assert s.min_intruder_separation_m >= 50.0
+
+
+def test_without_the_near_pass_search_the_target_waits_for_a_second_lap(monkeypatch):
+    monkeypatch.setattr(lattice, "NEAR_PASS_RADII", 0.0)
+    s = _fly("simplified")
+    assert s.outcome != "reached_target" or s.time_to_target_s > 100.0, (s.outcome, s.time_to_target_s)
+
+
+def test_a_searched_near_pass_path_in_flight_is_kept_against_a_longer_plan(monkeypatch):
+    """Marked as an ordinary searched path (kept only against a plan twice its length), the path searched for the
+    near pass gives way to the next plan, whose end is again only the target's cell, and the target is missed."""
+    real = lattice._as_searched
+    monkeypatch.setattr(lattice, "_as_searched", lambda res, *a, near_pass=False: real(res, *a, near_pass=False))
+    s = _fly("simplified")
+    assert s.outcome != "reached_target" or s.time_to_target_s > 100.0, (s.outcome, s.time_to_target_s)
