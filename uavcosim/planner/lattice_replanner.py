@@ -155,8 +155,11 @@ into the target's cell on a pass (45-degree turns on R_min from cell centres, on
 the turn circle is out of reach once it is near, so the search starts from the vehicle while the pass is ahead."""
 NEAR_PASS_GAIN_S = 5.0
 """The searched path replaces a plan with such a pass when it reaches the target at least this long (s) sooner."""
-NEAR_PASS_WITHIN_S = 60.0
-"""Only a pass at most this far ahead (s) is searched for (the search checks the intruders 60 s ahead)."""
+NEAR_PASS_WITHIN_S = 30.0
+"""Only a pass at most this far ahead (s) is searched for. Farther ahead, later replans often find a quicker
+plan themselves, and the searched path, kept once in flight, pre-empts them: of the six encounters at 40 m/s that
+the rule changed, with 60 s one arrived 9 s later (54.7 to 63.8 s) and one 3 s later; with 30 s none arrived later
+and the timeout still became a capture (``docs/kinematic-planner.md``, "Near passes")."""
 
 
 def first_near_pass(points_m: np.ndarray, times_s: np.ndarray, target_xy: np.ndarray, target_vel: np.ndarray,
