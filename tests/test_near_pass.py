@@ -1,4 +1,4 @@
-"""A kinematic plan that passes near its target before it reaches it is searched into the capture disc.
+"""A kinematic plan that passes near its target before it reaches it, or loops, is searched into the capture disc.
 
 The lattice cannot always steer into the target's cell on a pass (45-degree turns on R_min from cell centres,
 one-cell sidesteps). ``tests/data/near_pass_40mps.toml`` (a generated encounter at 40 m/s on 40 m cells, R_min
@@ -16,11 +16,15 @@ import numpy as np
 import pytest
 
 import uavcosim.planner.lattice_replanner as lattice
+from uavcosim.campaign.model import encounter_scenarios
+from uavcosim.campaign.spec import load_campaign
 from uavcosim.planner.lattice_replanner import first_near_pass
+from uavcosim.resources import SHIPPED_SCENARIO_DIR
 from uavcosim.scenario import load_scenario
 from uavcosim.sim import simulate
 
 NEAR_PASS = Path(__file__).parent / "data" / "near_pass_40mps.toml"
+STANDARD = SHIPPED_SCENARIO_DIR / "campaigns" / "campaign_standard.toml"
 
 
 def _line(y_m: float, x0_m: float, x1_m: float, n: int = 201) -> np.ndarray:
@@ -88,3 +92,17 @@ def test_a_searched_near_pass_path_in_flight_is_kept_against_a_longer_plan(monke
     monkeypatch.setattr(lattice, "_as_searched", lambda res, *a, near_pass=False: real(res, *a, near_pass=False))
     s = _fly("simplified")
     assert s.outcome != "reached_target" or s.time_to_target_s > 100.0, (s.outcome, s.time_to_target_s)
+
+
+def test_a_loop_of_three_times_the_distance_gives_way_to_the_search(monkeypatch):
+    """Standard campaign encounter 6: after avoiding an intruder 250 m away, the plan became a 4.3 km loop to the
+    grid's edge and back, 3.4 times the distance to the target, under the old loop threshold of 3x (plus a turn
+    circle); the vehicle flew it and timed out at 153 s. With the threshold at 2x the searched path, under half as
+    long, is flown; back at 3x the timeout returns."""
+    c = load_campaign(STANDARD)
+    on, _, _ = encounter_scenarios(c, 6)
+    s = simulate(on, plant="simplified", progress=False).summary
+    assert s.outcome == "reached_target" and s.time_to_target_s < 80.0, (s.outcome, s.time_to_target_s)
+    assert s.min_intruder_separation_m >= 50.0
+    monkeypatch.setattr(lattice, "LOOP_LENGTH_FACTOR", 3.0)
+    assert simulate(on, plant="simplified", progress=False).summary.outcome == "timeout"

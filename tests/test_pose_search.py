@@ -184,7 +184,7 @@ def test_a_target_inside_a_blocks_margin_is_still_reached():
 
 def test_plans_that_loop_round_narrow_gaps_give_way_to_the_search():
     """A target behind gaps of 40-50 m: with the slip risk past the blocks the MDP's every plan reached it by a
-    loop of about 5 km, and the vehicle circled for 200 s. A reaching plan longer than 3x the straight distance
+    loop of about 5 km, and the vehicle circled for 200 s. A reaching plan longer than 2x the straight distance
     (plus a turn circle) gives way to the searched path when that is under half as long, and the searched path in
     flight is kept against any plan twice its length (without that, once the step reward was discounted per layer,
     the 5 km plans fell under the loop threshold after each lap, took over again, and the vehicle circled)."""

@@ -375,7 +375,7 @@ MUTATIONS: tuple[Mutation, ...] = (
              ("tests/test_pose_search.py::test_a_target_inside_a_blocks_margin_is_still_reached",)),
     Mutation("kinematic-looping-plan-kept", "uavcosim/planner/lattice_replanner.py",
              "a reaching plan that loops is never replaced by the searched path",
-             "LOOP_LENGTH_FACTOR = 3.0", "LOOP_LENGTH_FACTOR = 1e9",
+             "LOOP_LENGTH_FACTOR = 2.0", "LOOP_LENGTH_FACTOR = 1e9",
              ("tests/test_pose_search.py::test_plans_that_loop_round_narrow_gaps_give_way_to_the_search",)),
     Mutation("kinematic-near-pass-ignored", "uavcosim/planner/lattice_replanner.py",
              "a plan that passes near the target before it reaches it is never searched into the capture disc",

@@ -142,9 +142,13 @@ def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, ta
     return res, prefix, new_flown
 
 
-LOOP_LENGTH_FACTOR = 3.0
+LOOP_LENGTH_FACTOR = 2.0
 """A reaching plan longer than this many times the straight distance to the target, plus one turn circle, loops:
-:func:`_unloop` then tries the path search."""
+:func:`_unloop` then tries the path search (whose path must be under half as long). It was 3 until session 16:
+after an avoidance a plan flew a 4.3 km loop to the grid's edge and back (3.4 times the distance) and timed out
+(standard campaign encounter 6). At 2, over the standard campaign's 2000 encounters, 7 captures came sooner by more
+than 1 s (6 from a timeout, three by 45-50 s), none later, with the same separations lost
+(``docs/kinematic-planner.md``, "Near passes")."""
 LOOP_SHORTER_FRACTION = 0.5
 """The searched path replaces a looping plan when it is at most this fraction of the plan's length."""
 NEAR_PASS_RADII = 0.5
@@ -215,17 +219,16 @@ def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omeg
     # a searched path in flight is kept against any plan twice its length, loop or not: the loop test alone let a
     # 5 km plan take over again as soon as it fell under 3x the distance, and the vehicle circled for 200 s
     limit = LOOP_SHORTER_FRACTION * length
-    near = False
-    if not looping:
-        times = np.asarray(res.times_s, dtype=float)
-        if prefix is not None and len(prefix):
-            times = np.concatenate([np.linspace(t, res.t_s, len(prefix)), times])
-        sc = planner.scenario
-        t_pass = first_near_pass(pts, times, target_xy, target_vel, t, NEAR_PASS_RADII * planner.r_min_m,
-                                 sc.target.capture_radius_m - TRACKING_ALLOWANCE_M)
-        if t_pass is not None and t_pass - t <= NEAR_PASS_WITHIN_S:
-            looping = near = True
-            limit = max(limit, length - NEAR_PASS_GAIN_S * sc.uav.speed_mps)
+    times = np.asarray(res.times_s, dtype=float)
+    if prefix is not None and len(prefix):
+        times = np.concatenate([np.linspace(t, res.t_s, len(prefix)), times])
+    sc = planner.scenario
+    t_pass = first_near_pass(pts, times, target_xy, target_vel, t, NEAR_PASS_RADII * planner.r_min_m,
+                             sc.target.capture_radius_m - TRACKING_ALLOWANCE_M)
+    near = t_pass is not None and t_pass - t <= NEAR_PASS_WITHIN_S
+    if near:   # a loop or not, a near pass ahead: searched, and flown when NEAR_PASS_GAIN_S sooner
+        looping = True
+        limit = max(limit, length - NEAR_PASS_GAIN_S * sc.uav.speed_mps)
     got = _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe)
     if got is not None and searched[4]:
         # a searched path into the capture disc in flight, begun for a near pass: kept unless the plan is shorter
