@@ -148,7 +148,7 @@ LOOP_LENGTH_FACTOR = 2.0
 after an avoidance a plan flew a 4.3 km loop to the grid's edge and back (3.4 times the distance) and timed out
 (standard campaign encounter 6). At 2, over the standard campaign's 2000 encounters, 7 captures came sooner by more
 than 1 s (6 from a timeout, three by 45-50 s), none later, with the same separations lost
-(``docs/kinematic-planner.md``, "Near passes")."""
+(``docs/kinematic-planner.md``, "Near passes and long loops")."""
 LOOP_SHORTER_FRACTION = 0.5
 """The searched path replaces a looping plan when it is at most this fraction of the plan's length."""
 NEAR_PASS_RADII = 0.5
@@ -163,7 +163,7 @@ NEAR_PASS_WITHIN_S = 30.0
 """Only a pass at most this far ahead (s) is searched for. Farther ahead, later replans often find a quicker
 plan themselves, and the searched path, kept once in flight, pre-empts them: of the six encounters at 40 m/s that
 the rule changed, with 60 s one arrived 9 s later (54.7 to 63.8 s) and one 3 s later; with 30 s none arrived later
-and the timeout still became a capture (``docs/kinematic-planner.md``, "Near passes")."""
+and the timeout still became a capture (``docs/kinematic-planner.md``, "Near passes and long loops")."""
 
 
 def first_near_pass(points_m: np.ndarray, times_s: np.ndarray, target_xy: np.ndarray, target_vel: np.ndarray,
