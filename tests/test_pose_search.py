@@ -163,11 +163,12 @@ def test_the_memory_estimate_holds_the_search_at_its_largest():
 def test_a_reaching_plan_that_misses_the_capture_disc_is_searched_into_it(monkeypatch):
     """A target 58 m below a block, approached in a sustained turn: the lattice plan passed 24.7 m from it (inside
     the capture radius less the 5 m allowance) and JSBSim flew 35-39 m from it on every lap until the timeout. The
-    plan's end is now searched into half the capture radius. (The loop check, which also catches the laps once a
-    plan loops back, is switched off here, so that the test is the terminal search's.)"""
+    plan's end is now searched into half the capture radius. (The loop check and the near-pass search, which also
+    catch the laps once a plan loops back, are switched off here, so that the test is the terminal search's.)"""
     from uavcosim.planner import lattice_replanner
 
     monkeypatch.setattr(lattice_replanner, "LOOP_LENGTH_FACTOR", 1e9)
+    monkeypatch.setattr(lattice_replanner, "NEAR_PASS_RADII", 0.0)
     sc = parse_scenario(CASES["target_below_block"]["document"], "target_below_block")
     s = simulate(sc, plant="jsbsim", progress=False).summary
     assert s.outcome == "reached_target" and s.collision_free
@@ -182,12 +183,18 @@ def test_a_target_inside_a_blocks_margin_is_still_reached():
     assert s.outcome == "reached_target" and s.collision_free
 
 
-def test_plans_that_loop_round_narrow_gaps_give_way_to_the_search():
+@pytest.mark.parametrize("loop_factor", [None, 3.0], ids=["default", "threshold-3x"])
+def test_plans_that_loop_round_narrow_gaps_give_way_to_the_search(monkeypatch, loop_factor):
     """A target behind gaps of 40-50 m: with the slip risk past the blocks the MDP's every plan reached it by a
     loop of about 5 km, and the vehicle circled for 200 s. A reaching plan longer than 2x the straight distance
     (plus a turn circle) gives way to the searched path when that is under half as long, and the searched path in
     flight is kept against any plan twice its length (without that, once the step reward was discounted per layer,
-    the 5 km plans fell under the loop threshold after each lap, took over again, and the vehicle circled)."""
+    the 5 km plans fell under the loop threshold of the time, 3x, after each lap, took over again, and the vehicle
+    circled: the second case flies at that threshold, where only the rule in flight brings it in)."""
+    from uavcosim.planner import lattice_replanner
+
+    if loop_factor is not None:
+        monkeypatch.setattr(lattice_replanner, "LOOP_LENGTH_FACTOR", loop_factor)
     sc = parse_scenario(CASES["looping_plans"]["document"], "looping_plans")
     s = simulate(sc, plant="simplified", progress=False).summary
     assert s.outcome == "reached_target" and s.collision_free
