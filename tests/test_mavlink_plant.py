@@ -273,7 +273,9 @@ def test_replay_streams_a_runs_commands_on_its_schedule_to_the_autopilots_ids(tm
     ail = np.degrees([(m.chan1_raw - 1500) / 400 * lim_a for m in got])
     assert np.all(np.abs(ail - run["aileron_deg"]) <= math.degrees(0.5 / 400 * lim_a) + 1e-9)
     span = run["t_s"][-1] - run["t_s"][0]
-    assert times[-1] - times[0] == pytest.approx(span / 10, rel=0.1)   # paced: the run's schedule at 10x
+    # paced at 10x: never ahead of the schedule (no burst), and far from 1x; a loaded machine only makes it later
+    # (each tick more than half a period late moves the schedule on: a CI run took 9.8 s for 7.9)
+    assert 0.9 * span / 10 <= times[-1] - times[0] <= 3.0 * span / 10, (times[-1] - times[0], span / 10)
     m = mavutil.mavlink_connection(str(tmp_path / "replay.tlog"))
     n = 0
     while m.recv_match(type="RC_CHANNELS_OVERRIDE") is not None:
