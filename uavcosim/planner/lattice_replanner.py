@@ -98,6 +98,15 @@ def _clear(points, times, t, intr_pos, intr_vel, omega, r_safe, rects, margin_m)
     return not rects or bool(np.min(rect_clearance(rects, points)) >= margin_m)
 
 
+def _with_prefix(res, prefix, t):
+    """The plan with the rest of the primitive in flight before it: (points (n, 2) m, times (n,) s), the prefix's
+    points spread evenly in time from ``t`` to the plan's start."""
+    if prefix is None or not len(prefix):
+        return np.asarray(res.waypoints_m, dtype=float), np.asarray(res.times_s, dtype=float)
+    return (np.vstack([prefix, res.waypoints_m]),
+            np.concatenate([np.linspace(t, res.t_s, len(prefix)), res.times_s]))
+
+
 def _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, rects, margin_m):
     """planner.keep_side: (PlanResult, prefix, flown) to fly, the plan being flown kept when the new one would pass
     an intruder on the other side and is not :data:`KEEP_SIDE_MARGIN_S` faster, while the old one stays clear of the
@@ -109,8 +118,7 @@ def _keep_side(flown, res, prefix, t, intr_pos, intr_vel, omega, r_safe, rects, 
     old_pts, old_t = flown.points_m[keep], flown.times_s[keep]
     if len(old_pts) < 2:
         return None
-    new_pts = res.waypoints_m if prefix is None else np.vstack([prefix, res.waypoints_m])
-    new_t = res.times_s if prefix is None else np.concatenate([np.linspace(t, res.t_s, len(prefix)), res.times_s])
+    new_pts, new_t = _with_prefix(res, prefix, t)
     s_old = _passing_sides(old_pts, old_t, t, intr_pos, intr_vel, r_safe)
     s_new = _passing_sides(new_pts, new_t, t, intr_pos, intr_vel, r_safe)
     if not np.any(s_old * s_new < 0):
@@ -208,9 +216,7 @@ def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omeg
     through a gap one or two cells wide is worth less than a loop that never gets there: a target behind gaps of
     40-50 m was circled for 200 s with every plan "reaching" it by a loop of about 5 km (random_sweep seed 16 #28).
     The search, deterministic and clear of the margins, flies through."""
-    pts = np.asarray(res.waypoints_m, dtype=float)
-    if prefix is not None and len(prefix):
-        pts = np.vstack([prefix, pts])
+    pts, times = _with_prefix(res, prefix, t)
     if len(pts) < 2:
         return None
     length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
@@ -219,9 +225,6 @@ def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omeg
     # a searched path in flight is kept against any plan twice its length, loop or not: the loop test alone let a
     # 5 km plan take over again as soon as it fell under 3x the distance, and the vehicle circled for 200 s
     limit = LOOP_SHORTER_FRACTION * length
-    times = np.asarray(res.times_s, dtype=float)
-    if prefix is not None and len(prefix):
-        times = np.concatenate([np.linspace(t, res.t_s, len(prefix)), times])
     sc = planner.scenario
     t_pass = first_near_pass(pts, times, target_xy, target_vel, t, NEAR_PASS_RADII * planner.r_min_m,
                              sc.target.capture_radius_m - TRACKING_ALLOWANCE_M)
