@@ -106,3 +106,18 @@ def test_a_loop_of_three_times_the_distance_gives_way_to_the_search(monkeypatch)
     assert s.min_intruder_separation_m >= 50.0
     monkeypatch.setattr(lattice, "LOOP_LENGTH_FACTOR", 3.0)
     assert simulate(on, plant="simplified", progress=False).summary.outcome == "timeout"
+
+
+def test_a_loop_a_turn_circle_longer_than_the_searched_path_gives_way_to_it(monkeypatch):
+    """Standard campaign encounter 254: its intruder turned across the UAV's path and rolled out; every plan after
+    that reached the target by a 4 km loop, and the searched path was 0.51-0.55 of its length, just over the half
+    that alone let it replace a loop. The run timed out at 159 s. A searched path a turn circle (2 pi R_min, 1.24 km
+    here) shorter replaces the loop too: the target is captured after about 115 s; with that rule off, the timeout
+    returns."""
+    c = load_campaign(STANDARD)
+    on, _, _ = encounter_scenarios(c, 254)
+    s = simulate(on, plant="simplified", progress=False).summary
+    assert s.outcome == "reached_target" and s.time_to_target_s < 130.0, (s.outcome, s.time_to_target_s)
+    assert s.min_intruder_separation_m >= 50.0
+    monkeypatch.setattr(lattice, "LOOP_SHORTER_BY_TURNS", 1e9)   # the half alone
+    assert simulate(on, plant="simplified", progress=False).summary.outcome == "timeout"

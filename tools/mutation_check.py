@@ -378,6 +378,12 @@ MUTATIONS: tuple[Mutation, ...] = (
              "a reaching plan that loops is never replaced by the searched path",
              "LOOP_LENGTH_FACTOR = 2.0", "LOOP_LENGTH_FACTOR = 1e9",
              ("tests/test_pose_search.py::test_plans_that_loop_round_narrow_gaps_give_way_to_the_search",)),
+    Mutation("kinematic-loop-a-lap-longer-kept", "uavcosim/planner/lattice_replanner.py",
+             "a looping plan a turn circle longer than the searched path is kept unless it is twice as long",
+             "    limit = max(LOOP_SHORTER_FRACTION * length, length - LOOP_SHORTER_BY_TURNS * 2.0 * math.pi"
+             " * planner.r_min_m)",
+             "    limit = LOOP_SHORTER_FRACTION * length",
+             ("tests/test_near_pass.py::test_a_loop_a_turn_circle_longer_than_the_searched_path_gives_way_to_it",)),
     Mutation("kinematic-near-pass-ignored", "uavcosim/planner/lattice_replanner.py",
              "a plan that passes near the target before it reaches it is never searched into the capture disc",
              "    if dist[m] <= capture_m or dist[m] <= float(np.min(dist[i1 + 1:], initial=math.inf)):",

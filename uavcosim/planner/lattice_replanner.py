@@ -159,6 +159,13 @@ than 1 s (6 from a timeout, three by 45-50 s), none later, with the same separat
 (``docs/kinematic-planner.md``, "Near passes and long loops")."""
 LOOP_SHORTER_FRACTION = 0.5
 """The searched path replaces a looping plan when it is at most this fraction of the plan's length."""
+LOOP_SHORTER_BY_TURNS = 1.0
+"""... or when it is shorter by at least this many turn circles (2 pi R_min each): a lap the aircraft need not fly.
+After an intruder turned across its way, every plan of standard campaign encounter 254 reached the target by a 4.1 km
+loop and the searched path was 0.51-0.55 of it; the plans shrank by the distance flown, the ratio never fell under
+a half, and the run timed out. With this rule it is captured at 114.6 s; over the standard campaign's 2000
+encounters one other capture changed by more than 1 s (3.4 s sooner), and none came later
+(``docs/kinematic-planner.md``, "A loop a turn circle longer than the searched path")."""
 NEAR_PASS_RADII = 0.5
 """A reaching plan that passes within this many minimum turn radii of the target, outside its capture disc, before it
 reaches it (:func:`first_near_pass`) also gets the path search (:func:`_unloop`). The lattice cannot always steer
@@ -207,7 +214,8 @@ def first_near_pass(points_m: np.ndarray, times_s: np.ndarray, target_xy: np.nda
 def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe, searched,
             target_vel=(0.0, 0.0)):
     """A reaching plan that loops: the searched path (:func:`_continue_search`, else :func:`_search_rescue`) as the
-    plan, when it is less than :data:`LOOP_SHORTER_FRACTION` of the plan's length; else None. A searched path in
+    plan, when it is less than :data:`LOOP_SHORTER_FRACTION` of the plan's length or shorter by
+    :data:`LOOP_SHORTER_BY_TURNS` turn circles; else None. A searched path in
     flight (:func:`_continue_search`) is kept on the same condition whether the new plan loops or not. A plan that
     passes near the target before it reaches it (:data:`NEAR_PASS_RADII`) is searched too, and the searched path
     replaces it when it reaches the target :data:`NEAR_PASS_GAIN_S` sooner.
@@ -222,9 +230,9 @@ def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omeg
     length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
     straight = math.hypot(*(np.asarray(target_xy, dtype=float) - np.asarray(meas_xy, dtype=float)))
     looping = length > LOOP_LENGTH_FACTOR * straight + 2.0 * math.pi * planner.r_min_m
-    # a searched path in flight is kept against any plan twice its length, loop or not: the loop test alone let a
-    # 5 km plan take over again as soon as it fell under 3x the distance, and the vehicle circled for 200 s
-    limit = LOOP_SHORTER_FRACTION * length
+    # a searched path in flight is kept against any plan twice its length (or a lap longer), loop or not: the loop
+    # test alone let a 5 km plan take over again as soon as it fell under 3x the distance, and the vehicle circled
+    limit = max(LOOP_SHORTER_FRACTION * length, length - LOOP_SHORTER_BY_TURNS * 2.0 * math.pi * planner.r_min_m)
     sc = planner.scenario
     t_pass = first_near_pass(pts, times, target_xy, target_vel, t, NEAR_PASS_RADII * planner.r_min_m,
                              sc.target.capture_radius_m - TRACKING_ALLOWANCE_M)
