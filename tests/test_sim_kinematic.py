@@ -72,7 +72,9 @@ def test_off_the_grid_the_fallback_is_not_overridden_by_a_way_back_into_the_intr
     its 1 s span and no turn-triggered replans. With today's settings it keeps the safety distance too. Since the
     fallback flies from the measured roll (session 13) the case no longer leaves the grid (72.9 m / 70.2 m, 17-18 s on
     the fallback): the off-grid decision itself is held by
-    ``tests/test_fallback.py::test_off_the_grid_the_way_back_gives_way_to_the_fallback_only_when_it_would_lose_separation``."""
+    ``tests/test_fallback.py::test_off_the_grid_the_way_back_gives_way_to_the_fallback_only_when_it_would_lose_separation``.
+    With the roll-out fan (session 17) the fallback flies 17 s on the simplified plant and 9 s on JSBSim (75.5 m and
+    94.7 m)."""
     import math
 
     import uavcosim.sim
@@ -85,7 +87,7 @@ def test_off_the_grid_the_fallback_is_not_overridden_by_a_way_back_into_the_intr
     monkeypatch.setattr(uavcosim.sim, "MIN_TURN_RATE_RPS", math.inf)
     s = simulate(sc, plant=plant, progress=False).summary
     assert s.outcome == "reached_target"
-    assert s.fallback_s > 10.0                                   # the case is the fallback's
+    assert s.fallback_s > 5.0                                    # the case is the fallback's
     assert s.min_intruder_separation_m > 50.0, s.min_intruder_separation_m   # measured 63 m
 
 

@@ -338,8 +338,17 @@ class Hypotheses(NamedTuple):
 
 
 def hypotheses(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.ndarray, times_s: np.ndarray,
-               min_turn_rps: float = MIN_TURN_RATE_RPS, max_turn_rad: float | None = math.pi) -> Hypotheses:
-    """Every intruder's constant-velocity line (Eq. 7-10's assumption), and the arc of each turning intruder.
+               min_turn_rps: float = MIN_TURN_RATE_RPS, max_turn_rad: float | None = math.pi,
+               fan_step_rad: float | None = None, fan_window_s: float = 0.0) -> Hypotheses:
+    """Every intruder's constant-velocity line (Eq. 7-10's assumption), and the arc of each turning intruder, with
+    its roll-outs in between when ``fan_step_rad`` is given.
+
+    The line is a roll-out now and the arc one after ``max_turn_rad``; an intruder that rolls out anywhere in
+    between flies between the two, and within a few seconds can be farther from both than the safety distance (a
+    head-on intruder that rolled out 8 degrees after the line's heading passed 46 m from a plan that kept clear of
+    both). The fan adds the roll-outs after every ``fan_step_rad`` of turn, up to ``max_turn_rad``, for the times
+    up to ``fan_window_s``; beyond the window each of them is the arc itself (the replans that come before then see
+    which way the intruder went, and a fan over the whole horizon would be a wall the width of the intruder's turn).
 
     Args:
         pos_m: (K, 2) current positions (m).
@@ -350,16 +359,22 @@ def hypotheses(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.ndarray
             within the line's occupancy over the horizon and within the estimate's noise.
         max_turn_rad: the arc rolls out after this much turn (rad) and continues straight (default π: a
             reversal at most, not circles over a long horizon); None: constant turn rate over the whole horizon.
+        fan_step_rad: None: no fan. Else the turn (rad) between two roll-outs of the fan (needs ``max_turn_rad``).
+        fan_window_s: the fan's roll-outs are their own tracks up to this time from now (s), the arc after it.
 
     Returns:
         :class:`Hypotheses` (unpacks as ``tracks_m, intruder, turning``): M = K lines (hypothesis k is intruder
-        k's line) followed by the arcs of the turning intruders in intruder order; ``tracks_m`` is (L, M, 2).
+        k's line) followed by the arcs of the turning intruders in intruder order, then (with a fan) each turning
+        intruder's roll-outs in intruder order; ``tracks_m`` is (L, M, 2).
 
     Raises:
-        ValueError: for inconsistent shapes or a negative ``min_turn_rps``.
+        ValueError: for inconsistent shapes, a negative ``min_turn_rps``, or a fan step that is not positive or
+            has no ``max_turn_rad``.
     """
     if not min_turn_rps >= 0:
         raise ValueError(f"min_turn_rps must be >= 0, got {min_turn_rps!r}")
+    if fan_step_rad is not None and not (fan_step_rad > 0 and max_turn_rad is not None):
+        raise ValueError(f"fan_step_rad must be > 0 with a max_turn_rad, got {fan_step_rad!r}, {max_turn_rad!r}")
     p = np.asarray(pos_m, dtype=float).reshape(-1, 2)
     v = np.asarray(vel_mps, dtype=float).reshape(-1, 2)
     w = np.asarray(turn_rate_rps, dtype=float).reshape(-1)
@@ -370,4 +385,18 @@ def hypotheses(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.ndarray
     owner = np.concatenate([np.arange(k), turning]).astype(int)
     rates = np.concatenate([np.zeros(k), w[turning]])
     tracks = predict_tracks(p[owner], v[owner], rates, times_s, max_turn_rad)
+    n_fan = 0 if fan_step_rad is None or max_turn_rad is None else max(0, math.ceil(max_turn_rad / fan_step_rad) - 1)
+    if n_fan and turning.size:
+        times = np.asarray(times_s, dtype=float).reshape(-1)
+        late = times > fan_window_s
+        fans = [tracks]
+        for m, kk in enumerate(turning):
+            one = np.empty((len(times), n_fan, 2))
+            for f in range(n_fan):
+                one[:, f] = predict_tracks(p[kk:kk + 1], v[kk:kk + 1], w[kk:kk + 1], times,
+                                           (f + 1) * fan_step_rad)[:, 0]
+            one[late] = tracks[late, k + m][:, None, :]
+            fans.append(one)
+        tracks = np.concatenate(fans, axis=1)
+        owner = np.concatenate([owner, np.repeat(turning, n_fan)]).astype(int)
     return Hypotheses(tracks_m=tracks, intruder=owner, turning=np.arange(len(owner)) >= k)

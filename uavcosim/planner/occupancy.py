@@ -46,6 +46,11 @@ ARC_MAX_TURN_RAD = math.pi / 2.0
 """A turning intruder's arc hypothesis turns at most this far (rad) and then goes straight: manoeuvres are course
 changes (a quarter turn covers the encounter model's 30-120 deg), not orbits; a longer arc would close off a
 disc of radius V / omega for the whole horizon."""
+ROLL_OUT_FAN_STEP_RAD = math.radians(10.0)
+"""A turning intruder also occupies its roll-outs after every this much turn (rad) between its line and its arc
+(:func:`~uavcosim.planner.intruders.hypotheses`' fan), over :data:`ROLL_OUT_FAN_WINDOW_S`."""
+ROLL_OUT_FAN_WINDOW_S = 15.0
+"""How far ahead (s) the roll-out fan is its own tracks; beyond it, only the line and the arc."""
 TRACKING_ALLOWANCE_M = 5.0
 """Cross-track allowance (m) for the controller and sensing: 3 sigma of the 1 m position noise (3 m) plus the
 drift of a 3 deg yaw tracking error (paper Sec. 5.2.2) over one 1 s planner step at 30 m/s (1.6 m), rounded up."""
@@ -151,7 +156,8 @@ def build_occupancy(static: np.ndarray, n_layers: int, step_s: float, cell_m: fl
     p = np.asarray(intr_pos, dtype=float).reshape(-1, 2)
     v = np.asarray(intr_vel, dtype=float).reshape(-1, 2)
     if intr_turn_rps is not None and p.shape[0] and np.any(np.abs(intr_turn_rps) > MIN_TURN_RATE_RPS):
-        tracks = hypotheses(p, v, np.asarray(intr_turn_rps, dtype=float), times, max_turn_rad=ARC_MAX_TURN_RAD).tracks_m
+        tracks = hypotheses(p, v, np.asarray(intr_turn_rps, dtype=float), times, max_turn_rad=ARC_MAX_TURN_RAD,
+                            fan_step_rad=ROLL_OUT_FAN_STEP_RAD, fan_window_s=ROLL_OUT_FAN_WINDOW_S).tracks_m
     else:
         tracks = p[None, :, :] + times[:, None, None] * v[None, :, :]        # (T+1, K, 2)
     blocked = np.empty((n_layers, nx, ny), dtype=bool)

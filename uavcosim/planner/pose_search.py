@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from uavcosim.planner.intruders import hypotheses
-from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD
+from uavcosim.planner.occupancy import ARC_MAX_TURN_RAD, ROLL_OUT_FAN_STEP_RAD, ROLL_OUT_FAN_WINDOW_S
 
 __all__ = ["SearchResult", "search_path", "intruder_tracks", "inflate_rects"]
 
@@ -75,7 +75,8 @@ def intruder_tracks(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rps: np.ndarray
         return None
     w = np.zeros(len(p)) if turn_rps is None else np.asarray(turn_rps, dtype=float).reshape(-1)
     return hypotheses(p, vel_mps, w, np.asarray(times_s, dtype=float).reshape(-1), min_turn_rps=0.0,
-                      max_turn_rad=ARC_MAX_TURN_RAD).tracks_m
+                      max_turn_rad=ARC_MAX_TURN_RAD, fan_step_rad=ROLL_OUT_FAN_STEP_RAD,
+                      fan_window_s=ROLL_OUT_FAN_WINDOW_S).tracks_m
 
 
 def inflate_rects(rects, margin_m: float) -> np.ndarray:
