@@ -293,7 +293,7 @@ def predict_tracks(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.nda
         turn_rate_rps: (K,) turn rates (rad/s); 0 for a straight line.
         times_s: (L,) times from now (s).
         max_turn_rad: None: the turn goes on for ever (circles). Else the intruder rolls out once it has
-            turned this far (rad) and flies on along the tangent.
+            turned this far (rad) and flies on along the tangent: one turn for every intruder, or (K,) one each.
 
     Returns:
         (L, K, 2) positions (m).
@@ -310,7 +310,7 @@ def predict_tracks(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.nda
     if max_turn_rad is None:
         t_arc = tau
     else:
-        if not max_turn_rad >= 0:
+        if not np.all(np.asarray(max_turn_rad) >= 0):
             raise ValueError(f"max_turn_rad must be >= 0, got {max_turn_rad!r}")
         aw = np.abs(w)
         t_roll = np.divide(max_turn_rad, aw, out=np.full_like(aw, np.inf), where=aw > 0)   # (K,)
@@ -387,16 +387,11 @@ def hypotheses(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.ndarray
     tracks = predict_tracks(p[owner], v[owner], rates, times_s, max_turn_rad)
     n_fan = 0 if fan_step_rad is None or max_turn_rad is None else max(0, math.ceil(max_turn_rad / fan_step_rad) - 1)
     if n_fan and turning.size:
-        times = np.asarray(times_s, dtype=float).reshape(-1)
-        late = times > fan_window_s
-        fans = [tracks]
-        for m, kk in enumerate(turning):
-            one = np.empty((len(times), n_fan, 2))
-            for f in range(n_fan):
-                one[:, f] = predict_tracks(p[kk:kk + 1], v[kk:kk + 1], w[kk:kk + 1], times,
-                                           (f + 1) * fan_step_rad)[:, 0]
-            one[late] = tracks[late, k + m][:, None, :]
-            fans.append(one)
-        tracks = np.concatenate(fans, axis=1)
-        owner = np.concatenate([owner, np.repeat(turning, n_fan)]).astype(int)
+        late = np.asarray(times_s, dtype=float).reshape(-1) > fan_window_s
+        fan_of = np.repeat(turning, n_fan)                               # each turning intruder's n_fan roll-outs
+        turns = np.tile(np.arange(1, n_fan + 1) * fan_step_rad, len(turning))
+        fan = predict_tracks(p[fan_of], v[fan_of], w[fan_of], times_s, turns)
+        fan[late] = np.repeat(tracks[late][:, k:], n_fan, axis=1)           # beyond the window: the arc itself
+        tracks = np.concatenate([tracks, fan], axis=1)
+        owner = np.concatenate([owner, fan_of]).astype(int)
     return Hypotheses(tracks_m=tracks, intruder=owner, turning=np.arange(len(owner)) >= k)
