@@ -52,7 +52,13 @@ def test_the_fan_adds_each_turning_intruders_roll_outs_and_leaves_the_rest_as_th
             np.testing.assert_array_equal(got[early], want[early])
             np.testing.assert_array_equal(got[late], arc[late])   # beyond the window: the arc itself
     # no turning intruder: no fan; a step that does not divide the turn still ends on the arc
-    assert hypotheses(p, v, np.zeros(3), ts, max_turn_rad=math.pi / 2, fan_step_rad=step).tracks_m.shape == (61, 3, 2)
+    assert hypotheses(p, v, np.zeros(3), ts, max_turn_rad=math.pi / 2, fan_step_rad=step,
+                      fan_window_s=window).tracks_m.shape == (61, 3, 2)
+    # an intruder turning below MIN_TURN_RATE_RPS gets an arc (with a zero threshold) but no roll-outs
+    slow = hypotheses(p, v, np.array([1e-14, 0.0, w[2]]), ts, min_turn_rps=0.0, max_turn_rad=math.pi / 2,
+                      fan_step_rad=step, fan_window_s=window)
+    np.testing.assert_array_equal(slow.intruder, [0, 1, 2, 0, 2] + [2] * n_fan)
+    np.testing.assert_array_equal(slow.tracks_m[late, 5:], np.repeat(slow.tracks_m[late][:, 4:5], n_fan, axis=1))
     odd = hypotheses(p, v, w, ts, max_turn_rad=math.pi / 2, fan_step_rad=math.radians(25.0), fan_window_s=window)
     assert odd.tracks_m.shape == (61, 5 + 2 * 3, 2)                          # 25, 50, 75; then the arc at 90
 
@@ -86,6 +92,11 @@ def test_a_bad_fan_is_refused():
         hypotheses(p, v, w, ts, max_turn_rad=math.pi / 2, fan_step_rad=0.0)
     with pytest.raises(ValueError, match="fan_step_rad"):
         hypotheses(p, v, w, ts, max_turn_rad=None, fan_step_rad=0.1)
+    for window in (None, -1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="fan_window_s"):
+            hypotheses(p, v, w, ts, max_turn_rad=math.pi / 2, fan_step_rad=0.1, fan_window_s=window)
+    with pytest.raises(ValueError, match="max_turn_rad"):
+        predict_tracks(p, v, w, ts, np.ones((3, 1)))
 
 
 def _fly(plant: str):
@@ -104,3 +115,21 @@ def test_without_the_fan_the_roll_out_between_line_and_arc_loses_separation(monk
         monkeypatch.setattr(mod, "ROLL_OUT_FAN_WINDOW_S", 0.0)   # every roll-out is the arc: line and arc alone
     s = _fly("simplified")
     assert s.min_intruder_separation_m < 50.0, s.min_intruder_separation_m
+
+
+def test_the_fans_known_loss_in_the_standard_campaign_stays_above_an_nmac():
+    """Standard campaign encounter 1153, the fan's cost: the intruder's turn is detected 6 s before its closest
+    approach with the UAV heading into it, the roll-outs cover everything ahead, and the least-risk fallback turns
+    to the side the intruder then turns to. Measured 42.2 m (77.8 m without the fan; ``docs/kinematic-planner.md``,
+    "Roll-outs between the line and the arc"). Held here above the NMAC distance, so that it cannot slide further
+    unnoticed."""
+    from uavcosim.campaign.fly import arm_metrics
+    from uavcosim.campaign.model import encounter_scenarios
+    from uavcosim.campaign.spec import load_campaign
+    from uavcosim.resources import SHIPPED_SCENARIO_DIR
+
+    c = load_campaign(SHIPPED_SCENARIO_DIR / "campaigns" / "campaign_standard.toml")
+    on, _, d = encounter_scenarios(c, 1153)
+    m = arm_metrics(simulate(on, plant="simplified", progress=False), d.document, c.campaign.nmac_m)
+    assert m["reached"] and not m["nmac"], m
+    assert m["min_sep_m"] > 40.0, m["min_sep_m"]

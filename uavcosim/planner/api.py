@@ -111,7 +111,7 @@ class PlanResult:
     value0: np.ndarray             # (nx, ny) float64: V at layer 0
     static_blocked: np.ndarray     # (nx, ny) bool: inflated forbidden rectangles
     blocked: np.ndarray            # (T+1, nx, ny) bool
-    intruder_tracks_m: np.ndarray  # (T+1, K, 2) predicted intruder positions per layer
+    intruder_tracks_m: np.ndarray  # (T+1, M, 2) predicted intruder positions per layer: lines, then arcs
     target_track_m: np.ndarray     # (T+1, 2) predicted target position per layer
     target_cells: np.ndarray       # (T+1, 2) target cell per layer (-1 off the grid)
     expansions: int

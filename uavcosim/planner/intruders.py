@@ -310,8 +310,8 @@ def predict_tracks(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.nda
     if max_turn_rad is None:
         t_arc = tau
     else:
-        if not np.all(np.asarray(max_turn_rad) >= 0):
-            raise ValueError(f"max_turn_rad must be >= 0, got {max_turn_rad!r}")
+        if np.shape(max_turn_rad) not in ((), (len(p),)) or not np.all(np.asarray(max_turn_rad) >= 0):
+            raise ValueError(f"max_turn_rad must be >= 0, one value or one per intruder, got {max_turn_rad!r}")
         aw = np.abs(w)
         t_roll = np.divide(max_turn_rad, aw, out=np.full_like(aw, np.inf), where=aw > 0)   # (K,)
         t_arc = np.minimum(tau, t_roll[None, :])                     # (L, K) time spent turning
@@ -334,12 +334,12 @@ class Hypotheses(NamedTuple):
 
     tracks_m: np.ndarray   # (L, M, 2) positions (m) at the requested times
     intruder: np.ndarray   # (M,) index of the intruder each hypothesis belongs to
-    turning: np.ndarray    # (M,) bool: the arc (True) or the constant-velocity line (False)
+    turning: np.ndarray    # (M,) bool: an arc or a roll-out of the fan (True), or the constant-velocity line
 
 
 def hypotheses(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.ndarray, times_s: np.ndarray,
                min_turn_rps: float = MIN_TURN_RATE_RPS, max_turn_rad: float | None = math.pi,
-               fan_step_rad: float | None = None, fan_window_s: float = 0.0) -> Hypotheses:
+               fan_step_rad: float | None = None, fan_window_s: float | None = None) -> Hypotheses:
     """Every intruder's constant-velocity line (Eq. 7-10's assumption), and the arc of each turning intruder, with
     its roll-outs in between when ``fan_step_rad`` is given.
 
@@ -359,8 +359,11 @@ def hypotheses(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.ndarray
             within the line's occupancy over the horizon and within the estimate's noise.
         max_turn_rad: the arc rolls out after this much turn (rad) and continues straight (default π: a
             reversal at most, not circles over a long horizon); None: constant turn rate over the whole horizon.
-        fan_step_rad: None: no fan. Else the turn (rad) between two roll-outs of the fan (needs ``max_turn_rad``).
-        fan_window_s: the fan's roll-outs are their own tracks up to this time from now (s), the arc after it.
+        fan_step_rad: None: no fan. Else the turn (rad) between two roll-outs of the fan (needs ``max_turn_rad``),
+            for each turning intruder whose |ω| also exceeds :data:`MIN_TURN_RATE_RPS` (below it the roll-outs lie
+            within the line's and the arc's discs: the arc departs from the line by about 0.5 ω V t²).
+        fan_window_s: the fan's roll-outs are their own tracks up to this time from now (s), the arc after it
+            (required with a fan).
 
     Returns:
         :class:`Hypotheses` (unpacks as ``tracks_m, intruder, turning``): M = K lines (hypothesis k is intruder
@@ -368,13 +371,16 @@ def hypotheses(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.ndarray
         intruder's roll-outs in intruder order; ``tracks_m`` is (L, M, 2).
 
     Raises:
-        ValueError: for inconsistent shapes, a negative ``min_turn_rps``, or a fan step that is not positive or
-            has no ``max_turn_rad``.
+        ValueError: for inconsistent shapes, a negative ``min_turn_rps``, or a fan step that is not positive, has
+            no ``max_turn_rad`` or no finite ``fan_window_s`` >= 0.
     """
     if not min_turn_rps >= 0:
         raise ValueError(f"min_turn_rps must be >= 0, got {min_turn_rps!r}")
     if fan_step_rad is not None and not (fan_step_rad > 0 and max_turn_rad is not None):
         raise ValueError(f"fan_step_rad must be > 0 with a max_turn_rad, got {fan_step_rad!r}, {max_turn_rad!r}")
+    if fan_step_rad is not None and not (fan_window_s is not None and math.isfinite(fan_window_s)
+                                         and fan_window_s >= 0):
+        raise ValueError(f"fan_window_s must be a finite number >= 0, got {fan_window_s!r}")
     p = np.asarray(pos_m, dtype=float).reshape(-1, 2)
     v = np.asarray(vel_mps, dtype=float).reshape(-1, 2)
     w = np.asarray(turn_rate_rps, dtype=float).reshape(-1)
@@ -385,13 +391,16 @@ def hypotheses(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rate_rps: np.ndarray
     owner = np.concatenate([np.arange(k), turning]).astype(int)
     rates = np.concatenate([np.zeros(k), w[turning]])
     tracks = predict_tracks(p[owner], v[owner], rates, times_s, max_turn_rad)
-    n_fan = 0 if fan_step_rad is None or max_turn_rad is None else max(0, math.ceil(max_turn_rad / fan_step_rad) - 1)
-    if n_fan and turning.size:
+    n_fan = 0 if fan_step_rad is None or max_turn_rad is None else max(
+        0, math.ceil(max_turn_rad / fan_step_rad - 1e-9) - 1)   # the last roll-out short of the arc's own
+    fanned = turning[np.abs(w[turning]) > MIN_TURN_RATE_RPS]      # below it the roll-outs are the line's and arc's
+    if n_fan and fanned.size:
         late = np.asarray(times_s, dtype=float).reshape(-1) > fan_window_s
-        fan_of = np.repeat(turning, n_fan)                               # each turning intruder's n_fan roll-outs
-        turns = np.tile(np.arange(1, n_fan + 1) * fan_step_rad, len(turning))
+        fan_of = np.repeat(fanned, n_fan)                                # each turning intruder's n_fan roll-outs
+        turns = np.tile(np.arange(1, n_fan + 1) * fan_step_rad, len(fanned))
         fan = predict_tracks(p[fan_of], v[fan_of], w[fan_of], times_s, turns)
-        fan[late] = np.repeat(tracks[late][:, k:], n_fan, axis=1)           # beyond the window: the arc itself
+        arcs = k + np.searchsorted(turning, fanned)                       # the arcs' columns
+        fan[late] = np.repeat(tracks[late][:, arcs], n_fan, axis=1)       # beyond the window: the arc itself
         tracks = np.concatenate([tracks, fan], axis=1)
         owner = np.concatenate([owner, fan_of]).astype(int)
     return Hypotheses(tracks_m=tracks, intruder=owner, turning=np.arange(len(owner)) >= k)

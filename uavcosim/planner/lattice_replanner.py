@@ -89,8 +89,8 @@ def _passing_sides(points, times, t, intr_pos, intr_vel, r_safe) -> np.ndarray:
 
 
 def _clear(points, times, t, intr_pos, intr_vel, omega, r_safe, rects, margin_m) -> bool:
-    """The path keeps the safety distance from every intruder hypothesis (line, and arc when turning) and the
-    margin from every forbidden rectangle."""
+    """The path keeps the safety distance from every intruder hypothesis (line, and arc and roll-outs when
+    turning: :func:`~uavcosim.planner.pose_search.intruder_tracks`) and the margin from every forbidden rectangle."""
     tracks = intruder_tracks(intr_pos, intr_vel, omega, times - t)
     if tracks is not None and np.min(np.hypot(tracks[..., 0] - points[:, None, 0],
                                               tracks[..., 1] - points[:, None, 1])) <= r_safe:
@@ -152,7 +152,8 @@ def _plan_kinematic(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel, ta
 
 LOOP_LENGTH_FACTOR = 2.0
 """A reaching plan longer than this many times the straight distance to the target, plus one turn circle, loops:
-:func:`_unloop` then tries the path search (whose path must be under half as long). It was 3 until session 16:
+:func:`_unloop` then tries the path search (whose path must be under half as long, or a turn circle shorter:
+:data:`LOOP_SHORTER_BY_TURNS`). It was 3 until session 16:
 after an avoidance a plan flew a 4.3 km loop to the grid's edge and back (3.4 times the distance) and timed out
 (standard campaign encounter 6). At 2, over the standard campaign's 2000 encounters, 7 captures came sooner by more
 than 1 s (6 from a timeout, three by 45-50 s), none later, with the same separations lost
@@ -322,7 +323,7 @@ def _plan_from_landing(planner, t_land, cell, heading, prefix, prefix_t, t, intr
     start_xy = (np.asarray(cell, dtype=float) + 0.5) * planner.cell_m
     if omega is not None and np.any(omega != 0.0):   # the intruders where they will be at the landing
         ip = predict_tracks(intr_pos, intr_vel, omega, np.array([lead]), max_turn_rad=ARC_MAX_TURN_RAD)[0]
-        ang = omega * lead
+        ang = np.clip(omega * lead, -ARC_MAX_TURN_RAD, ARC_MAX_TURN_RAD)   # rolled out with the position
         c, s_ = np.cos(ang), np.sin(ang)
         iv = np.column_stack([c * intr_vel[:, 0] - s_ * intr_vel[:, 1], s_ * intr_vel[:, 0] + c * intr_vel[:, 1]])
     else:
@@ -574,7 +575,8 @@ def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, tar
     """The last resort when no connector lands on a lattice state with a path: the shortest bank-limited path from
     the measured pose into the target's capture disc (less the tracking allowance), clear of the forbidden regions
     by ``planner.margin_m``, inside the grid, and :data:`SEARCH_SAFETY_FACTOR` times ``r_safe`` plus half a cell
-    diagonal from every predicted intruder position (the line and, when the intruder turns, the arc) at the time it
+    diagonal from every predicted intruder position (the line and, when the intruder turns, the arc and the
+    roll-outs between them) at the time it
     passes there (:func:`~uavcosim.planner.pose_search.search_path`, on :data:`SEARCH_RADIUS_FACTORS`), after the
     connectors' straight roll-in lead, then on an emergency roll limit (:data:`SEARCH_EMERGENCY_ROLL_FRACTION`),
     then as an escape (:data:`SEARCH_ESCAPE_ROLL_MARGIN_DEG`: nearly the aircraft's limit, a faster roll-in, and up

@@ -130,7 +130,9 @@ class Occupancy:
     """Blocked cells per layer and the target's cell per layer.
 
     ``blocked`` (T+1, nx, ny) bool; ``target_ij`` (T+1, 2) int64, (-1, -1) when off the grid;
-    ``intruder_xy`` (T+1, K, 2) m: the predicted intruder tracks; ``target_xy`` (T+1, 2) m.
+    ``intruder_xy`` (T+1, M, 2) m: the predicted intruder tracks, every line and arc (M = K plus one arc per
+    turning intruder; the roll-outs between them are in ``blocked`` but not here, which is a record for the plan
+    figures); ``target_xy`` (T+1, 2) m.
     """
 
     blocked: np.ndarray
@@ -148,8 +150,10 @@ def build_occupancy(static: np.ndarray, n_layers: int, step_s: float, cell_m: fl
     """Occupancy for ``n_layers`` (= T + 1) layers, from the current measured intruder and target states.
 
     ``intr_turn_rps`` (K,), optional: estimated turn rates; an intruder turning faster than
-    :data:`~uavcosim.planner.intruders.MIN_TURN_RATE_RPS` occupies its arc as well as its constant-velocity line
-    (:func:`~uavcosim.planner.intruders.hypotheses`); ``intruder_xy`` then holds every hypothesis (T+1, M, 2).
+    :data:`~uavcosim.planner.intruders.MIN_TURN_RATE_RPS` occupies its arc as well as its constant-velocity line,
+    and its roll-outs between them over the next :data:`ROLL_OUT_FAN_WINDOW_S`
+    (:func:`~uavcosim.planner.intruders.hypotheses`); ``intruder_xy`` then holds the lines and the arcs
+    (T+1, M, 2).
     """
     nx, ny = static.shape
     times = np.arange(n_layers, dtype=float) * step_s
@@ -158,8 +162,9 @@ def build_occupancy(static: np.ndarray, n_layers: int, step_s: float, cell_m: fl
     if intr_turn_rps is not None and p.shape[0] and np.any(np.abs(intr_turn_rps) > MIN_TURN_RATE_RPS):
         tracks = hypotheses(p, v, np.asarray(intr_turn_rps, dtype=float), times, max_turn_rad=ARC_MAX_TURN_RAD,
                             fan_step_rad=ROLL_OUT_FAN_STEP_RAD, fan_window_s=ROLL_OUT_FAN_WINDOW_S).tracks_m
+        recorded = tracks[:, :len(p) + int(np.count_nonzero(np.abs(intr_turn_rps) > MIN_TURN_RATE_RPS))]
     else:
-        tracks = p[None, :, :] + times[:, None, None] * v[None, :, :]        # (T+1, K, 2)
+        tracks = recorded = p[None, :, :] + times[:, None, None] * v[None, :, :]        # (T+1, K, 2)
     blocked = np.empty((n_layers, nx, ny), dtype=bool)
     blocked[:] = static[None, :, :]
     radius = intruder_disc_radius_m(safety_m, cell_m)
@@ -170,5 +175,5 @@ def build_occupancy(static: np.ndarray, n_layers: int, step_s: float, cell_m: fl
     tij = cell_of(txy, cell_m)
     off = (tij[:, 0] < 0) | (tij[:, 0] >= nx) | (tij[:, 1] < 0) | (tij[:, 1] >= ny)
     tij[off] = -1
-    return Occupancy(blocked=blocked, target_ij=tij, intruder_xy=tracks, target_xy=txy, static=static,
+    return Occupancy(blocked=blocked, target_ij=tij, intruder_xy=recorded, target_xy=txy, static=static,
                      intruder_radius_m=radius)

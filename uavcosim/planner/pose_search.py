@@ -61,9 +61,11 @@ class SearchResult:
 def intruder_tracks(pos_m: np.ndarray, vel_mps: np.ndarray, turn_rps: np.ndarray | None,
                     times_s: np.ndarray) -> np.ndarray | None:
     """The predicted intruder positions a search checks: (T, M, 2) m at ``times_s`` (s from now), a column per
-    intruder along its constant-velocity line (Eq. 7) and one more per turning intruder along its arc (rolled out
-    after :data:`~uavcosim.planner.occupancy.ARC_MAX_TURN_RAD`, as the MDP's occupancy); None without intruders.
-    (:func:`~uavcosim.planner.intruders.hypotheses`, every non-zero turn rate an arc.)
+    intruder along its constant-velocity line (Eq. 7), one more per turning intruder along its arc (rolled out
+    after :data:`~uavcosim.planner.occupancy.ARC_MAX_TURN_RAD`, as the MDP's occupancy), and its roll-outs in between
+    over the next :data:`~uavcosim.planner.occupancy.ROLL_OUT_FAN_WINDOW_S`; None without intruders.
+    (:func:`~uavcosim.planner.intruders.hypotheses`: every non-zero turn rate an arc, a rate above
+    :data:`~uavcosim.planner.intruders.MIN_TURN_RATE_RPS` its roll-outs too.)
 
     Args:
         pos_m: (K, 2) positions now (m); ``vel_mps`` (K, 2) velocities (m/s).
