@@ -11,9 +11,9 @@ fallback instead scores short manoeuvres, flown as the aircraft would fly them, 
   follows the program through the reference's roll shaping (Eq. 27 with Eq. 31's natural frequency, critically
   damped), the heading turns at g tan(roll) / V, at the scenario's speed. A reversal from a bank the other way,
   or a turn from wings level, costs the seconds it takes;
-* score: the smaller of (the least predicted separation to any intruder hypothesis, lines, arcs and roll-outs, minus the
-  safety distance) and (the least clearance to the forbidden rectangles minus ``margin_m``); the highest score is
-  flown (ties: the earlier candidate, straight first).
+* score: the smaller of (the least predicted separation to any intruder hypothesis, lines, arcs and roll-outs,
+  minus the safety distance) and (the least clearance to the forbidden rectangles minus ``margin_m``); the highest
+  score is flown (ties: the earlier candidate, straight first).
 
 It is a local, myopic choice by design: it runs only when the MDP has no admissible path, and the next replan
 (one period later) tries the MDP again.
@@ -49,8 +49,7 @@ def risk_score(points_m: np.ndarray, times_s: np.ndarray, intr_pos: np.ndarray, 
                intr_turn_rps: np.ndarray | None, rects: tuple[Rect, ...], safety_m: float, margin_m: float) -> float:
     """The least-risk score of a path flown through ``points_m`` (n, 2) at ``times_s`` (n,) s from now: the
     smaller of (the least predicted separation to any intruder hypothesis, lines, arcs and roll-outs, minus
-    ``safety_m``) and
-    (the least clearance to ``rects`` minus ``margin_m``), in metres; inf with neither."""
+    ``safety_m``) and (the least clearance to ``rects`` minus ``margin_m``), in metres; inf with neither."""
     return float(_scores(np.asarray(points_m, dtype=float)[None], np.asarray(times_s, dtype=float), intr_pos,
                          intr_vel, intr_turn_rps, rects, safety_m, margin_m)[0])
 

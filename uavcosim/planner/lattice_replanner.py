@@ -216,10 +216,10 @@ def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omeg
             target_vel=(0.0, 0.0)):
     """A reaching plan that loops: the searched path (:func:`_continue_search`, else :func:`_search_rescue`) as the
     plan, when it is less than :data:`LOOP_SHORTER_FRACTION` of the plan's length or shorter by
-    :data:`LOOP_SHORTER_BY_TURNS` turn circles; else None. A searched path in
-    flight (:func:`_continue_search`) is kept on the same condition whether the new plan loops or not. A plan that
-    passes near the target before it reaches it (:data:`NEAR_PASS_RADII`) is searched too, and the searched path
-    replaces it when it reaches the target :data:`NEAR_PASS_GAIN_S` sooner.
+    :data:`LOOP_SHORTER_BY_TURNS` turn circles; else None. A searched path in flight (:func:`_continue_search`) is
+    kept on the same condition whether the new plan loops or not. A plan that passes near the target before it
+    reaches it (:data:`NEAR_PASS_RADII`) is searched too, and the searched path replaces it when it reaches the
+    target :data:`NEAR_PASS_GAIN_S` sooner.
 
     The MDP's slip into a blocked neighbour is an obstacle, and with the paper's discount (0.6 per second) a route
     through a gap one or two cells wide is worth less than a loop that never gets there: a target behind gaps of
@@ -576,8 +576,8 @@ def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, tar
     the measured pose into the target's capture disc (less the tracking allowance), clear of the forbidden regions
     by ``planner.margin_m``, inside the grid, and :data:`SEARCH_SAFETY_FACTOR` times ``r_safe`` plus half a cell
     diagonal from every predicted intruder position (the line and, when the intruder turns, the arc and the
-    roll-outs between them) at the time it
-    passes there (:func:`~uavcosim.planner.pose_search.search_path`, on :data:`SEARCH_RADIUS_FACTORS`), after the
+    roll-outs between them) at the time it passes there (:func:`~uavcosim.planner.pose_search.search_path`, on
+    :data:`SEARCH_RADIUS_FACTORS`), after the
     connectors' straight roll-in lead, then on an emergency roll limit (:data:`SEARCH_EMERGENCY_ROLL_FRACTION`),
     then as an escape (:data:`SEARCH_ESCAPE_ROLL_MARGIN_DEG`: nearly the aircraft's limit, a faster roll-in, and up
     to a turn radius outside the grid).
