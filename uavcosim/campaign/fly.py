@@ -24,6 +24,7 @@ import numpy as np
 from uavcosim.campaign.model import EncounterDraw, encounter_scenarios, straight_reference
 from uavcosim.campaign.spec import Campaign
 from uavcosim.encounters import flight_metrics
+from uavcosim.planner.threads import solver_threads
 
 __all__ = ["fly_encounter", "arm_metrics", "RECORD_VERSION"]
 
@@ -110,12 +111,13 @@ def fly_encounter(c: Campaign, k: int) -> dict[str, Any]:
     try:
         on, off, d = encounter_scenarios(c, k)
         rec["geometry"] = d.geometry
-        stage = "flying with avoidance on"
-        rec["on"], rec["timing"]["on"] = _fly(on, d.document, c.campaign.plant, c.campaign.nmac_m)
-        if off is not None:
-            stage = "flying with avoidance off"
-            rec["off"], rec["timing"]["off"] = _fly(off, EncounterDraw.avoidance_off(d), c.campaign.plant,
-                                                    c.campaign.nmac_m)
+        with solver_threads(1):   # the campaign's workers already use the cores
+            stage = "flying with avoidance on"
+            rec["on"], rec["timing"]["on"] = _fly(on, d.document, c.campaign.plant, c.campaign.nmac_m)
+            if off is not None:
+                stage = "flying with avoidance off"
+                rec["off"], rec["timing"]["off"] = _fly(off, EncounterDraw.avoidance_off(d), c.campaign.plant,
+                                                        c.campaign.nmac_m)
     except Exception as e:   # an encounter must never stop a campaign: record why and go on
         rec["status"] = "error"
         last = traceback.extract_tb(e.__traceback__)[-1] if e.__traceback__ else None

@@ -37,16 +37,17 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from uavcosim.planner.backtrack import PlanStatus
 from uavcosim.planner.mdp import FlatMDP, Solution, as_floats, policy_iteration_flat
 from uavcosim.planner.primitives import N_PRIMITIVES, TIE_ORDER, PrimitiveSet
+from uavcosim.planner.threads import parallel_slot, solve_threads
 from uavcosim.scenario import PlannerSpec, TerminalValue
 
 __all__ = ["KinematicModel", "KinematicPath", "TailSolver", "solve_kinematic", "solve_kinematic_pi",
            "flatten_kinematic", "extract_kinematic", "kinematic_terminal_values", "static_masks", "layer_masks",
-           "dynamic_masks", "sweep_groups", "q_kinematic"]
+           "dynamic_masks", "sweep_groups", "q_kinematic", "compile_kernels"]
 
 
 # --------------------------------------------------------------------------- masks of blocked / capturing moves
@@ -397,6 +398,107 @@ def _q_landed(Y0, Z0, Y1, Z1, d, rs, z0, z1, c0, c1, g, m, bit, r_tgt, r_obs):
 
 
 @njit(cache=True)
+def _sweep_heading(LY, LZ, Vf, bpf, M, TM, ci, cf, bits, tie, lat_i, lat_j, p, q, r_tgt, r_obs, pol, pad, last, n1,
+                   t, h, arg):
+    """Layer t, heading h of :func:`_backward_kin`: the five primitives' Q at every cell with a running maximum,
+    the value into V[t, h] (through its flat view ``Vf``) and the argument into pol[t, h], then the landing terms
+    of V[t, h] into ring slot t (while they are in cache). Reads only the layers above t and writes only heading
+    h's slices of layer t, so the headings of a layer can be swept in any order or at once
+    (:func:`_backward_kin_threads`). ``arg`` is a scratch row of V's flat layer width."""
+    nx = pol.shape[2]
+    ny = pol.shape[3]
+    R = LY.shape[0]
+    D = nx * n1                      # destination cells in rows of the padded width (columns >= ny unused)
+    base = pad * n1                  # flat index of interior cell (0, 0) in V's padded layer
+    off, h1, fl = ci[0, h], ci[1, h], ci[2, h]
+    c0, c1, z0, z1, rs = cf[0, h], cf[1, h], cf[2, h], cf[3, h], cf[4, h]
+    bit = bits[h]
+    u0 = (t + fl[0], t + fl[1], t + fl[2], t + fl[3], t + fl[4])
+    Ya0, Za0, Ya1, Za1 = _landing_slices(LY, LZ, u0[0], h1[0], off[0], D)
+    Yb0, Zb0, Yb1, Zb1 = _landing_slices(LY, LZ, u0[1], h1[1], off[1], D)
+    Yc0, Zc0, Yc1, Zc1 = _landing_slices(LY, LZ, u0[2], h1[2], off[2], D)
+    Yd0, Zd0, Yd1, Zd1 = _landing_slices(LY, LZ, u0[3], h1[3], off[3], D)
+    Ye0, Ze0, Ye1, Ze1 = _landing_slices(LY, LZ, u0[4], h1[4], off[4], D)
+    ra, rb, rc, rd, re = rs[0], rs[1], rs[2], rs[3], rs[4]
+    ga, gb, gc, gd, ge = c0[0], c0[1], c0[2], c0[3], c0[4]
+    ka, kb, kc, kd, ke = c1[0], c1[1], c1[2], c1[3], c1[4]
+    ya, yb, yc, yd, ye = z0[0], z0[1], z0[2], z0[3], z0[4]
+    wa, wb, wc, wd, we = z1[0], z1[1], z1[2], z1[3], z1[4]
+    ba, bb, bc, bd, be = bit[0], bit[1], bit[2], bit[3], bit[4]
+    pa, pb, pc, pd, pe = (np.int8(tie[0]), np.int8(tie[1]), np.int8(tie[2]), np.int8(tie[3]),
+                          np.int8(tie[4]))
+    Vo = Vf[t, h, base:base + D]
+    for d in range(D):
+        g = TM[d]
+        m = M[d]
+        best = _q_landed(Ya0, Za0, Ya1, Za1, d, ra, ya, wa, ga, ka, g, m, ba, r_tgt, r_obs)
+        a = pa
+        best, a = _keep_max(_q_landed(Yb0, Zb0, Yb1, Zb1, d, rb, yb, wb, gb, kb, g, m, bb, r_tgt, r_obs), best,
+                            a, pb)
+        best, a = _keep_max(_q_landed(Yc0, Zc0, Yc1, Zc1, d, rc, yc, wc, gc, kc, g, m, bc, r_tgt, r_obs), best,
+                            a, pc)
+        best, a = _keep_max(_q_landed(Yd0, Zd0, Yd1, Zd1, d, rd, yd, wd, gd, kd, g, m, bd, r_tgt, r_obs), best,
+                            a, pd)
+        Vo[d], arg[d] = _keep_max(_q_landed(Ye0, Ze0, Ye1, Ze1, d, re, ye, we, ge, ke, g, m, be, r_tgt, r_obs),
+                                  best, a, pe)
+    for i in range(nx):
+        pr = pol[t, h, i]
+        ar = arg[i * n1:i * n1 + ny]
+        for j in range(ny):
+            pr[j] = ar[j]
+    _landing_terms(Vf, bpf, lat_i, lat_j, p, q, t, last, LY, LZ, t % R, n1, h, h + 1)  # V[t, h] in cache
+
+
+@njit(cache=True)
+def _prim_constants(di_t, dj_t, h1_t, fl_t, fr_t, dur_t, tie, q, r_obs, r_step, gamma, pad, n1):
+    """The constants of :func:`_sweep_heading` per heading h and primitive in tie order k: ci (3, H, 5) int64
+    [the flat offset of the end cell, the end heading, floor(d)], cf (5, H, 5) [the landing coefficients
+    c0 = (1 - fr) gamma^f and c1 = fr gamma^(f+1), the blocked-neighbour coefficients z0, z1, the step reward rs]
+    and the move-mask bits (H, 5) uint64."""
+    H = di_t.shape[0]
+    B = di_t.shape[1]
+    ci = np.empty((3, H, 5), dtype=np.int64)
+    cf = np.empty((5, H, 5))
+    bit = np.empty((H, 5), dtype=np.uint64)
+    off, h1, fl = ci[0], ci[1], ci[2]
+    c0, c1, z0, z1, rs = cf[0], cf[1], cf[2], cf[3], cf[4]
+    for h in range(H):
+        for k in range(5):       # in tie order
+            b = tie[k]
+            off[h, k] = (di_t[h, b] + pad) * n1 + dj_t[h, b]
+            h1[h, k] = h1_t[h, b]
+            f = fl_t[h, b]
+            fl[h, k] = f
+            fr = fr_t[h, b]
+            c0[h, k] = (1.0 - fr) * gamma**f
+            c1[h, k] = fr * gamma ** (f + 1)
+            rs[h, k] = step_reward(r_step, gamma, dur_t[h, b])
+            ro = r_obs - rs[h, k]
+            z0[h, k] = (1.0 - fr) * ro * q   # times the blocked count: q n exactly as q (n = 1) or 2 q (n = 2)
+            z1[h, k] = fr * ro * q
+            bit[h, k] = np.uint64(1) << np.uint64(h * B + b)
+    return ci, cf, bit
+
+
+@njit(cache=True)
+def _kin_setup(bp, V, lat_i, lat_j, p, q, T, H, t_top):
+    """The flat views, the landing-term ring (filled for the layers at and above ``t_top``) and the mask rows of
+    :func:`_backward_kin`."""
+    last = bp.shape[0] - 1
+    R = V.shape[0] - T + 1
+    n1 = V.shape[3]
+    N = V.shape[2] * n1
+    Vf = V.reshape((V.shape[0], H, N))
+    bpf = bp.reshape((bp.shape[0], N))
+    LY = np.zeros((R, H, N))
+    LZ = np.zeros((R, H, N), dtype=np.uint8)
+    top = min(t_top, T)
+    for u in range(top, min(top + R, V.shape[0])):
+        _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, u % R, n1, 0, H)
+    return Vf, bpf, LY, LZ, last, n1, top
+
+
+@njit(cache=True)
 def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, lat_j, tie, p, q, r_tgt, r_obs,
                   r_step, gamma, V, pol, pad, t_bot, t_top):
     """Backward induction on padded arrays (:data:`PAD`): V (T+D, H, nx+2P, ny+P) with V[t_top:] (interior)
@@ -425,87 +527,42 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
     loaded once per state (2.1x faster than one sweep per primitive with the maximum kept in memory)."""
     T = pol.shape[0]
     H = pol.shape[1]
-    nx = pol.shape[2]
-    ny = pol.shape[3]
-    B = di_t.shape[1]
-    if B != 5:
+    if di_t.shape[1] != 5:
         raise ValueError("the fused kinematic kernel takes exactly five primitives per heading")
-    last = bp.shape[0] - 1
-    R = V.shape[0] - T + 1
-    n0 = V.shape[2]
-    n1 = V.shape[3]
-    N = n0 * n1
-    Vf = V.reshape((V.shape[0], H, N))
-    bpf = bp.reshape((bp.shape[0], N))
-    LY = np.zeros((R, H, N))
-    LZ = np.zeros((R, H, N), dtype=np.uint8)
-    top = min(t_top, T)
-    for u in range(top, min(top + R, V.shape[0])):
-        _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, u % R, n1, 0, H)
-    D = nx * n1                      # destination cells in rows of the padded width (columns >= ny unused)
-    base = pad * n1                  # flat index of interior cell (0, 0) in V's padded layer
+    Vf, bpf, LY, LZ, last, n1, top = _kin_setup(bp, V, lat_i, lat_j, p, q, T, H, t_top)
+    ci, cf, bits = _prim_constants(di_t, dj_t, h1_t, fl_t, fr_t, dur_t, tie, q, r_obs, r_step, gamma, pad, n1)
+    D = pol.shape[2] * n1
     M = np.zeros(D, dtype=np.uint64)
     TM = np.zeros(D, dtype=np.uint64)
     arg = np.empty(D, dtype=np.int8)
-    off = np.empty(5, dtype=np.int64)
-    u0 = np.empty(5, dtype=np.int64)
-    h1 = np.empty(5, dtype=np.int64)
-    c0 = np.empty(5)
-    c1 = np.empty(5)
-    z0 = np.empty(5)
-    z1 = np.empty(5)
-    rs = np.empty(5)
-    bit = np.empty(5, dtype=np.uint64)
     for t in range(top - 1, t_bot - 1, -1):
         _layer_masks(sm, dm, tm, t, n1, M, TM)
         for h in range(H):
-            for k in range(5):       # the primitives' constants, in tie order
-                b = tie[k]
-                off[k] = (di_t[h, b] + pad) * n1 + dj_t[h, b]
-                h1[k] = h1_t[h, b]
-                f = fl_t[h, b]
-                u0[k] = t + f
-                fr = fr_t[h, b]
-                c0[k] = (1.0 - fr) * gamma**f
-                c1[k] = fr * gamma ** (f + 1)
-                rs[k] = step_reward(r_step, gamma, dur_t[h, b])
-                ro = r_obs - rs[k]
-                z0[k] = (1.0 - fr) * ro * q   # times the blocked count: q n exactly as q (n = 1) or 2 q (n = 2)
-                z1[k] = fr * ro * q
-                bit[k] = np.uint64(1) << np.uint64(h * B + b)
-            Ya0, Za0, Ya1, Za1 = _landing_slices(LY, LZ, u0[0], h1[0], off[0], D)
-            Yb0, Zb0, Yb1, Zb1 = _landing_slices(LY, LZ, u0[1], h1[1], off[1], D)
-            Yc0, Zc0, Yc1, Zc1 = _landing_slices(LY, LZ, u0[2], h1[2], off[2], D)
-            Yd0, Zd0, Yd1, Zd1 = _landing_slices(LY, LZ, u0[3], h1[3], off[3], D)
-            Ye0, Ze0, Ye1, Ze1 = _landing_slices(LY, LZ, u0[4], h1[4], off[4], D)
-            ra, rb, rc, rd, re = rs[0], rs[1], rs[2], rs[3], rs[4]
-            ga, gb, gc, gd, ge = c0[0], c0[1], c0[2], c0[3], c0[4]
-            ka, kb, kc, kd, ke = c1[0], c1[1], c1[2], c1[3], c1[4]
-            ya, yb, yc, yd, ye = z0[0], z0[1], z0[2], z0[3], z0[4]
-            wa, wb, wc, wd, we = z1[0], z1[1], z1[2], z1[3], z1[4]
-            ba, bb, bc, bd, be = bit[0], bit[1], bit[2], bit[3], bit[4]
-            pa, pb, pc, pd, pe = (np.int8(tie[0]), np.int8(tie[1]), np.int8(tie[2]), np.int8(tie[3]),
-                                  np.int8(tie[4]))
-            Vo = Vf[t, h, base:base + D]
-            for d in range(D):
-                g = TM[d]
-                m = M[d]
-                best = _q_landed(Ya0, Za0, Ya1, Za1, d, ra, ya, wa, ga, ka, g, m, ba, r_tgt, r_obs)
-                a = pa
-                best, a = _keep_max(_q_landed(Yb0, Zb0, Yb1, Zb1, d, rb, yb, wb, gb, kb, g, m, bb, r_tgt, r_obs), best,
-                                    a, pb)
-                best, a = _keep_max(_q_landed(Yc0, Zc0, Yc1, Zc1, d, rc, yc, wc, gc, kc, g, m, bc, r_tgt, r_obs), best,
-                                    a, pc)
-                best, a = _keep_max(_q_landed(Yd0, Zd0, Yd1, Zd1, d, rd, yd, wd, gd, kd, g, m, bd, r_tgt, r_obs), best,
-                                    a, pd)
-                Vo[d], arg[d] = _keep_max(_q_landed(Ye0, Ze0, Ye1, Ze1, d, re, ye, we, ge, ke, g, m, be, r_tgt, r_obs),
-                                          best, a, pe)
-            for i in range(nx):
-                pr = pol[t, h, i]
-                ar = arg[i * n1:i * n1 + ny]
-                for j in range(ny):
-                    pr[j] = ar[j]
-            _landing_terms(Vf, bpf, lat_i, lat_j, p, q, t, last, LY, LZ, t % R, n1, h, h + 1)  # V[t, h] in cache
+            _sweep_heading(LY, LZ, Vf, bpf, M, TM, ci, cf, bits, tie, lat_i, lat_j, p, q, r_tgt, r_obs, pol, pad, last,
+                           n1, t, h, arg)
+
+
+@njit(cache=True, parallel=True)
+def _backward_kin_threads(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, lat_j, tie, p, q, r_tgt,
+                          r_obs, r_step, gamma, V, pol, pad, t_bot, t_top):
+    """:func:`_backward_kin` with the headings of each layer swept on numba's threads (``prange``): the same
+    arithmetic in the same order for every state, so the values and the policy are the same to the bit; only the
+    order in which the headings of a layer are done differs, and no heading reads another's layer."""
+    T = pol.shape[0]
+    H = pol.shape[1]
+    if di_t.shape[1] != 5:
+        raise ValueError("the fused kinematic kernel takes exactly five primitives per heading")
+    Vf, bpf, LY, LZ, last, n1, top = _kin_setup(bp, V, lat_i, lat_j, p, q, T, H, t_top)
+    ci, cf, bits = _prim_constants(di_t, dj_t, h1_t, fl_t, fr_t, dur_t, tie, q, r_obs, r_step, gamma, pad, n1)
+    D = pol.shape[2] * n1
+    M = np.zeros(D, dtype=np.uint64)
+    TM = np.zeros(D, dtype=np.uint64)
+    args = np.empty((H, D), dtype=np.int8)
+    for t in range(top - 1, t_bot - 1, -1):
+        _layer_masks(sm, dm, tm, t, n1, M, TM)
+        for h in prange(H):
+            _sweep_heading(LY, LZ, Vf, bpf, M, TM, ci, cf, bits, tie, lat_i, lat_j, p, q, r_tgt, r_obs, pol, pad, last,
+                           n1, t, h, args[h])
 
 
 def _padded_blocked(blocked: np.ndarray, pad: int) -> np.ndarray:
@@ -534,10 +591,34 @@ def _interior(Vp: np.ndarray, nx: int, ny: int) -> np.ndarray:
 
 def _kernel(model: KinematicModel, bp: np.ndarray, sm: np.ndarray, dm: np.ndarray, tm: np.ndarray, Vp: np.ndarray,
             pol: np.ndarray, t_bot: int, t_top: int) -> None:
+    """Layers [t_bot, t_top) of the backward induction, on the threads :mod:`uavcosim.planner.threads` allows (a
+    solve that finds another thread's parallel solve running sweeps on its own thread: the same result)."""
+    args = _kernel_args(model, bp, sm, dm, tm, Vp, pol, t_bot, t_top)
+    with parallel_slot(solve_threads(model.n_headings * model.shape[0] * model.shape[1])) as parallel:
+        (_backward_kin_threads if parallel else _backward_kin)(*args)
+
+
+def _kernel_args(model: KinematicModel, bp: np.ndarray, sm: np.ndarray, dm: np.ndarray, tm: np.ndarray,
+                 Vp: np.ndarray, pol: np.ndarray, t_bot: int, t_top: int) -> tuple:
+    """The arguments of :func:`_backward_kin` and :func:`_backward_kin_threads` for ``model``."""
     ps = model.prims
-    _backward_kin(bp, sm, dm, tm, ps.di, ps.dj, ps.h1, ps.floor_layers, ps.frac, ps.duration_layers, ps.lat_i,
-                  ps.lat_j, ps.tie_order, model.p_forward, 0.5 * (1.0 - model.p_forward), model.reward_target,
-                  model.reward_obstacle, model.reward_step, model.discount, Vp, pol, PAD, int(t_bot), int(t_top))
+    return (bp, sm, dm, tm, ps.di, ps.dj, ps.h1, ps.floor_layers, ps.frac, ps.duration_layers, ps.lat_i, ps.lat_j,
+            ps.tie_order, model.p_forward, 0.5 * (1.0 - model.p_forward), model.reward_target, model.reward_obstacle,
+            model.reward_step, model.discount, Vp, pol, PAD, int(t_bot), int(t_top))
+
+
+def compile_kernels(model: KinematicModel) -> None:
+    """Load (or compile) both backward-induction kernels, the serial and the threaded one, on ``model`` (a small
+    one): which of the two a solve runs depends on the threads it may use (:mod:`uavcosim.planner.threads`), and
+    both must be in numba's cache for a run to start without a compile."""
+    sm, dm, tm = model.masks()
+    nx, ny = model.shape
+    T = model.horizon
+    for kern in (_backward_kin, _backward_kin_threads):
+        Vp = _padded_values(T, model.prims.max_layers, model.n_headings, nx, ny)
+        pol = np.empty((T, model.n_headings, nx, ny), dtype=np.int8)
+        with parallel_slot(1, wait=True):   # one thread: this may be one of a campaign's workers
+            kern(*_kernel_args(model, _padded_blocked(model.blocked, PAD), sm, dm, tm, Vp, pol, 0, T))
 
 
 def solve_kinematic(model: KinematicModel) -> Solution:

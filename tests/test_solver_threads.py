@@ -1,0 +1,143 @@
+"""The kinematic solve on numba's threads: the same values and policy to the bit as on one thread, safe when two
+Python threads solve at once, and one thread inside a campaign's encounters (uavcosim.planner.threads)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from tests.conftest import ROOT
+from tests.test_planner_kinematic import _random_model, _tail_model, _tail_world
+from uavcosim.errors import UsageError
+from uavcosim.planner import kinematic as K
+from uavcosim.planner import threads
+
+# Runs in a child process with NUMBA_NUM_THREADS=4, so that the threaded kernel really splits the headings over
+# several threads whatever the machine's cores (numba allows more threads than cores).
+_CHILD = textwrap.dedent("""
+    import sys, threading
+    import numpy as np
+    import numba
+    from uavcosim.planner import kinematic as K
+    from uavcosim.planner.threads import solver_threads
+    from tests.test_planner_kinematic import _random_model
+
+    assert numba.config.NUMBA_NUM_THREADS == 4
+    models = [_random_model(np.random.default_rng(s), nx=30, ny=26, T=30, moving=s % 2 == 1) for s in range(4)]
+    with solver_threads(1):
+        want = [K.solve_kinematic(m) for m in models]
+    with solver_threads(4):
+        got = [K.solve_kinematic(m) for m in models]
+    same = all(np.array_equal(a.value, b.value) and np.array_equal(a.policy, b.policy) for a, b in zip(want, got))
+    print("threaded", same)
+
+    # two Python threads solving at once: one gets the parallel kernel, the other sweeps on its own thread
+    bad = []
+    def run(i):
+        with solver_threads(4):
+            for _ in range(15):
+                s = K.solve_kinematic(models[i])
+                if not (np.array_equal(s.value, want[i].value) and np.array_equal(s.policy, want[i].policy)):
+                    bad.append(i)
+    ts = [threading.Thread(target=run, args=(i,)) for i in (0, 1, 2)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    print("concurrent", not bad)
+""")
+
+
+def test_the_threaded_solve_equals_the_serial_one_and_two_python_threads_may_solve_at_once():
+    env = {**os.environ, "NUMBA_NUM_THREADS": "4"}
+    r = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True, timeout=300, env=env,
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.split() == ["threaded", "True", "concurrent", "True"], (r.stdout, r.stderr[-3000:])
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_both_kernels_give_the_same_solution_in_this_process(seed):
+    m = _random_model(np.random.default_rng(seed), nx=22, ny=18, T=20, moving=seed == 1)
+    sm, dm, tm = m.masks()
+    nx, ny = m.shape
+    out = []
+    for kern in (K._backward_kin, K._backward_kin_threads):
+        Vp = K._padded_values(m.horizon, m.prims.max_layers, 8, nx, ny)
+        K._interior(Vp, nx, ny)[m.horizon:] = m.terminal[None, None]
+        pol = np.empty((m.horizon, 8, nx, ny), dtype=np.int8)
+        kern(*K._kernel_args(m, K._padded_blocked(m.blocked, K.PAD), sm, dm, tm, Vp, pol, 0, m.horizon))
+        out.append((K._interior(Vp, nx, ny).copy(), pol))
+    assert np.array_equal(out[0][0], out[1][0])
+    assert np.array_equal(out[0][1], out[1][1])
+
+
+def test_tail_solves_on_threads_equal_full_serial_solves():
+    rng = np.random.default_rng(7)
+    world = _tail_world(rng, nx=24, ny=20, T=24)
+    tail = K.TailSolver()
+    for first, last in ((4, 9), (2, 6), (6, 14)):
+        m = _tail_model(rng, world, first, last)
+        with threads.solver_threads(2):
+            a = tail.solve(m)
+            a = (a.value.copy(), a.policy.copy())
+        with threads.solver_threads(1):
+            b = K.solve_kinematic(m)
+        assert np.array_equal(a[0], b.value) and np.array_equal(a[1], b.policy)
+
+
+def test_the_thread_count_follows_the_block_caps_at_numbas_and_leaves_toy_grids_serial():
+    import numba
+
+    big = threads.PARALLEL_MIN_STATES
+    assert threads.solve_threads(big) == min(threads.default_solver_threads(), numba.config.NUMBA_NUM_THREADS)
+    with threads.solver_threads(1):
+        assert threads.solve_threads(big) == 1
+        with threads.solver_threads(64):
+            assert threads.solve_threads(big) == numba.config.NUMBA_NUM_THREADS
+        assert threads.solve_threads(big) == 1
+    assert threads.solve_threads(big - 1) == 1
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2", None])
+def test_a_bad_thread_count_is_refused(bad):
+    with pytest.raises(UsageError, match="solver threads"):
+        with threads.solver_threads(bad):
+            pass
+
+
+def test_the_slot_is_taken_by_one_parallel_solve_at_a_time():
+    with threads.parallel_slot(2) as first:
+        with threads.parallel_slot(2) as second:
+            assert first and not second
+    with threads.parallel_slot(1) as one:
+        assert not one
+    with threads.parallel_slot(2) as again:
+        assert again
+
+
+def test_a_campaigns_encounters_solve_on_one_thread(monkeypatch, tmp_path):
+    """Each worker process of a campaign already has a core: the solves inside fly_encounter ask for 1 thread."""
+    from uavcosim.campaign.fly import fly_encounter
+    from uavcosim.campaign.spec import load_campaign
+
+    asked: list[int | None] = []   # the calling thread's requested count at each solve (None: not set)
+    real = K.solve_threads
+
+    def spy(n_states):
+        asked.append(getattr(threads._local, "n", None))
+        return real(n_states)
+
+    monkeypatch.setattr(K, "solve_threads", spy)
+    c = load_campaign(ROOT / "uavcosim" / "scenarios" / "campaigns" / "campaign_smoke.toml")
+    rec = fly_encounter(c, 0)
+    assert rec["status"] == "ok", rec["reason"]
+    assert asked and set(asked) == {1}
+    asked.clear()
+    K.solve_kinematic(_random_model(np.random.default_rng(0)))   # outside a campaign: nothing requested
+    assert asked == [None]
