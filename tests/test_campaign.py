@@ -428,6 +428,21 @@ def test_an_unreachable_dask_scheduler_is_a_usage_error(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_an_interrupt_inside_compiled_code_stops_the_campaign_and_is_not_an_encounter_failure(monkeypatch):
+    """SIGINT landing in a numba call surfaces as a SystemError whose cause is the KeyboardInterrupt: fly_encounter
+    must stop (the encounter is flown again on resume), not record the encounter as failed."""
+    import uavcosim.campaign.fly as fly
+    from tests.test_outputs import _interrupt_in_compiled_code
+
+    c = _tiny()
+    monkeypatch.setattr(fly, "_fly", lambda *a, **k: _interrupt_in_compiled_code())
+    with pytest.raises(KeyboardInterrupt):
+        fly.fly_encounter(c, 0)
+    monkeypatch.setattr(fly, "_fly", lambda *a, **k: (_ for _ in ()).throw(SystemError("a real failure")))
+    rec = fly.fly_encounter(c, 0)
+    assert rec["status"] == "error" and "a real failure" in rec["reason"]
+
+
 def test_a_killed_campaign_resumes_to_the_same_result(serial, tmp_path):
     """A real ``uavcosim campaign`` interrupted by SIGINT once its first encounter is recorded, a torn line appended
     as a crash mid-write would leave, then rerun: the same records and the same campaign.json as the uninterrupted

@@ -236,6 +236,45 @@ def test_an_interrupt_python_swallows_still_stops_the_run(tmp_path, short_file, 
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
+def _interrupt_in_compiled_code():
+    """What Python raises when SIGINT lands inside a numba call: the interrupt is pending when the call returns."""
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt as ki:
+        raise SystemError("CPUDispatcher(<function _path_curve>) returned a result with an exception set") from ki
+
+
+def test_an_interrupt_inside_compiled_code_stops_the_run_as_an_interrupt(tmp_path, short_file, monkeypatch,
+                                                                         capsys):
+    """A campaign once recorded a Ctrl-C as a failed encounter ("SystemError: CPUDispatcher(_path_curve) returned a
+    result with an exception set"), and a run would end with a traceback: both are an interrupt (exit 130)."""
+    from uavcosim import cli, stop
+    from uavcosim.sim import ClosedLoop
+
+    assert stop.interrupted(SystemError("x").with_traceback(None)) is False
+    try:
+        _interrupt_in_compiled_code()
+    except SystemError as e:
+        assert stop.interrupted(e)
+    calls = []
+
+    def pace(self, t):
+        calls.append(t)
+        if len(calls) == 3:
+            _interrupt_in_compiled_code()
+
+    monkeypatch.setattr(ClosedLoop, "pace", pace)
+    out = tmp_path / "run"
+    code = cli.main(["run", str(short_file), "--plant", "simplified", "--out", str(out), "--quiet", "--no-plots"])
+    err = capsys.readouterr().err
+    assert code == 130, err
+    assert "Traceback" not in err and "interrupted" in err, err
+    assert len(calls) == 3
+    monkeypatch.setattr(ClosedLoop, "pace", lambda self, t: (_ for _ in ()).throw(SystemError("a real failure")))
+    with pytest.raises(SystemError, match="a real failure"):   # not an interrupt: not turned into one
+        cli.main(["run", str(short_file), "--plant", "simplified", "--out", str(out), "--quiet", "--no-plots"])
+
+
 def test_a_failing_figure_does_not_lose_the_run(tmp_path, monkeypatch, capsys):
     import uavcosim.io.plots as plots
 

@@ -31,7 +31,7 @@ _CHILD = textwrap.dedent("""
     models = [_random_model(np.random.default_rng(s), nx=30, ny=26, T=30, moving=s % 2 == 1) for s in range(4)]
     with solver_threads(1):
         want = [K.solve_kinematic(m) for m in models]
-    with solver_threads(4):
+    with solver_threads(4, adaptive=False):
         got = [K.solve_kinematic(m) for m in models]
     same = all(np.array_equal(a.value, b.value) and np.array_equal(a.policy, b.policy) for a, b in zip(want, got))
     print("threaded", same)
@@ -39,7 +39,7 @@ _CHILD = textwrap.dedent("""
     # two Python threads solving at once: one gets the parallel kernel, the other sweeps on its own thread
     bad = []
     def run(i):
-        with solver_threads(4):
+        with solver_threads(4, adaptive=False):
             for _ in range(15):
                 s = K.solve_kinematic(models[i])
                 if not (np.array_equal(s.value, want[i].value) and np.array_equal(s.policy, want[i].policy)):
@@ -83,7 +83,7 @@ def test_tail_solves_on_threads_equal_full_serial_solves():
     tail = K.TailSolver()
     for first, last in ((4, 9), (2, 6), (6, 14)):
         m = _tail_model(rng, world, first, last)
-        with threads.solver_threads(2):
+        with threads.solver_threads(2, adaptive=False):
             a = tail.solve(m)
             a = (a.value.copy(), a.policy.copy())
         with threads.solver_threads(1):
@@ -112,13 +112,64 @@ def test_a_bad_thread_count_is_refused(bad):
 
 
 def test_the_slot_is_taken_by_one_parallel_solve_at_a_time():
-    with threads.parallel_slot(2) as first:
-        with threads.parallel_slot(2) as second:
-            assert first and not second
-    with threads.parallel_slot(1) as one:
-        assert not one
-    with threads.parallel_slot(2) as again:
-        assert again
+    with threads.solver_threads(2, adaptive=False):
+        with threads.parallel_slot(2) as first:
+            with threads.parallel_slot(2) as second:
+                assert first and not second
+        with threads.parallel_slot(1) as one:
+            assert not one
+        with threads.parallel_slot(2) as again:
+            assert again
+
+
+@pytest.fixture
+def fresh_pace():
+    threads.reset_pace()
+    yield
+    threads.reset_pace()
+
+
+@pytest.mark.parametrize("threaded_faster", [True, False])
+def test_the_faster_kernel_is_chosen_and_the_other_tried_every_tenth_time(fresh_pace, threaded_faster):
+    assert threads.prefer_parallel()            # never timed: the threaded kernel is tried first
+    threads.record_pace(True, 4e-3 if threaded_faster else 9e-3, 1_000_000)
+    assert not threads.prefer_parallel()        # the serial one has not been timed yet
+    threads.record_pace(False, 6e-3, 1_000_000)
+    picks = [threads.prefer_parallel() for _ in range(40)]
+    others = [k for k, p in enumerate(picks) if p != threaded_faster]
+    assert len(others) == 4 and set(np.diff(others)) == {threads.EXPLORE_EVERY}
+
+
+def test_the_pace_follows_a_change_of_load(fresh_pace):
+    threads.record_pace(True, 4e-3, 1_000_000)
+    threads.record_pace(False, 6e-3, 1_000_000)
+    assert threads.prefer_parallel()
+    for _ in range(4):                          # a busy core: the threaded kernel slows to 1.6x the serial time
+        threads.record_pace(True, 9.6e-3, 1_000_000)
+    assert not threads.prefer_parallel()
+    threads.record_pace(True, float("nan"), 1_000_000)   # ignored, as is a solve of no states
+    threads.record_pace(True, 1e-9, 0)
+    assert not threads.prefer_parallel()
+
+
+def test_an_adaptive_solve_runs_the_kernel_the_pace_prefers(fresh_pace, monkeypatch):
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("numba has one thread here: every solve is serial")
+    ran = []
+    for name in ("_backward_kin", "_backward_kin_threads"):
+        real = getattr(K, name)
+        monkeypatch.setattr(K, name, lambda *a, _r=real, _n=name: (ran.append(_n), _r(*a))[1])
+    m = _random_model(np.random.default_rng(3))
+    threads.record_pace(True, 9e-3, 1_000_000)
+    threads.record_pace(False, 6e-3, 1_000_000)
+    with threads.solver_threads(2):
+        K.solve_kinematic(m)
+        assert ran[-1] == "_backward_kin"
+        with threads.solver_threads(2, adaptive=False):
+            K.solve_kinematic(m)
+            assert ran[-1] == "_backward_kin_threads"
 
 
 def test_a_campaigns_encounters_solve_on_one_thread(monkeypatch, tmp_path):

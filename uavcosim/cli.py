@@ -647,6 +647,9 @@ def _quiet_swallowed_interrupt(previous_hook: Callable[[Any], None]) -> Callable
     return hook
 
 
+_INTERRUPTED = "interrupted (outputs are written as one set: the directory holds the previous set or the new one)"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The ``uavcosim`` command.
 
@@ -671,8 +674,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         _err(e)
         code = EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        _err(getattr(args, "interrupted", None) or "interrupted (outputs are written as one set: the directory holds "
-                                                   "the previous set or the new one)")
+        _err(getattr(args, "interrupted", None) or _INTERRUPTED)
+        code = 130
+    except Exception as e:
+        if not stop.interrupted(e):   # a Ctrl-C that landed in compiled code surfaces as a SystemError
+            raise
+        _err(getattr(args, "interrupted", None) or _INTERRUPTED)
         code = 130
     finally:
         restore_logging()

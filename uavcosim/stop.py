@@ -36,3 +36,25 @@ def check() -> None:
     """
     if _requested:
         raise KeyboardInterrupt
+
+
+def interrupted(e: BaseException) -> bool:
+    """Whether exception ``e`` is an interrupt in disguise: a stop was asked for, or a ``KeyboardInterrupt`` is in
+    its chain. A signal that lands while a compiled (numba) function runs leaves the interrupt pending when the
+    function returns, and Python raises ``SystemError: ... returned a result with an exception set`` from it (the
+    interrupt as its cause); such an error is the stop, not a failure of the run or the encounter.
+
+    Args:
+        e: the exception caught.
+
+    Returns:
+        True when the caller should stop as for a ``KeyboardInterrupt``.
+    """
+    seen: set[int] = set()
+    x: BaseException | None = e
+    while x is not None and id(x) not in seen:
+        if isinstance(x, KeyboardInterrupt):
+            return True
+        seen.add(id(x))
+        x = x.__cause__ or x.__context__
+    return requested()

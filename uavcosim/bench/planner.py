@@ -263,15 +263,18 @@ def _replan_scenario(side: int, layers: int, model: str, target_vel: tuple[float
 
 
 def _bench_replan(side: int, layers: int, reps: int, model: str = "paper", reuse: bool = False,
-                  static_target: bool = False, tail: bool = True) -> dict[str, Any]:
+                  static_target: bool = False, tail: bool = True, threads: int | None = None) -> dict[str, Any]:
     """A whole replan (occupancy, solve, path extraction) through :class:`Planner` on a scenario.
 
     ``reuse`` False: the intruder's velocity changes a little at every replan (more than the kinematic model's
     reuse tolerance), so every plan re-solves; True (kinematic): the world moves as predicted, so the solution
     is reused and a replan is occupancy-free path extraction. ``static_target``: the target holds still (the
     kinematic solver then reuses the layers above the intruder's, :class:`~uavcosim.planner.kinematic.TailSolver`;
-    ``tail`` False turns that off)."""
+    ``tail`` False turns that off). ``threads``: the solver's threads (:func:`~uavcosim.planner.threads.solver_threads`;
+    None: numba's thread count, the kernel chosen by its measured pace, as a single run solves; 1: as a campaign's
+    encounters do)."""
     from uavcosim.planner.api import Planner
+    from uavcosim.planner.threads import solve_threads, solver_threads
 
     ext = side * CELL_M
     tv = np.zeros(2) if static_target else np.array([0.0, 6.0])
@@ -280,24 +283,30 @@ def _bench_replan(side: int, layers: int, reps: int, model: str = "paper", reuse
     ip = np.array([[0.9 * ext, 0.5 * ext]])
     iv = np.array([[-30.0, 0.0]])
     uav, tgt = np.array(sc.uav.position_m), np.array(sc.target.position_m)
-    res = planner.plan(0.0, uav, 0.0, ip, iv, tgt, tv)   # warm-up
+    n_thr = threads if threads is not None else solve_threads(8 * side * side)
     totals, solves, reused, tails = [], [], 0, []
-    for k in range(reps):  # a replan sequence: the intruder and target move on
-        t = float(k + 1)
-        v = iv if reuse else iv + np.array([[0.0, 0.5 * (-1) ** k]])
-        res = planner.plan(t, uav, 0.0, ip + t * iv, v, tgt + t * tv, tv)
-        if res.reused_solution and not reuse:
-            raise RuntimeError("replan benchmark: the planner reused a solution; the inputs must change")
-        reused += bool(res.reused_solution)
-        totals.append(res.total_ms)
-        solves.append(res.solve_ms)
-        if planner._tail is not None:
-            tails.append(planner._tail.last_tail_layer)
+    with solver_threads(n_thr):
+        res = planner.plan(0.0, uav, 0.0, ip, iv, tgt, tv)   # warm-up
+        for k in range(reps):  # a replan sequence: the intruder and target move on
+            t = float(k + 1)
+            v = iv if reuse else iv + np.array([[0.0, 0.5 * (-1) ** k]])
+            res = planner.plan(t, uav, 0.0, ip + t * iv, v, tgt + t * tv, tv)
+            if res.reused_solution and not reuse:
+                raise RuntimeError("replan benchmark: the planner reused a solution; the inputs must change")
+            reused += bool(res.reused_solution)
+            totals.append(res.total_ms)
+            solves.append(res.solve_ms)
+            if planner._tail is not None:
+                tails.append(planner._tail.last_tail_layer)
     ms = statistics.median(totals)
     name = "replan" if model == "paper" else ("replan-kinematic-reuse" if reuse else "replan-kinematic")
     if static_target:
         name += "-static-target" + ("" if tail else "-full")
+    if threads == 1 and model != "paper":
+        name += "-1-thread"
     extra = {"tail_layer_median": statistics.median(tails)} if tails else {}
+    if model != "paper":
+        extra["threads"] = n_thr
     h = 1 if model == "paper" else 8
     b = N_ACTIONS if model == "paper" else 5
     return _row(name, side, layers, ms, layers * side * side * h * b, None,
@@ -310,7 +319,9 @@ def _bench_kinematic(side: int, layers: int, reps: int, with_pi: bool) -> list[d
     on small instances (agreement reported)."""
     from uavcosim.bench.kernel_floor import floor_solve, kernel_solve, solver_arrays
     from uavcosim.planner.api import Planner
-    from uavcosim.planner.kinematic import _interior, solve_kinematic, solve_kinematic_pi
+    from uavcosim.planner.kinematic import _interior, _padded_shape, solve_kinematic, solve_kinematic_pi
+    from uavcosim.planner.mdp import Solution
+    from uavcosim.planner.threads import solve_threads, solver_threads
 
     sc = _replan_scenario(side, layers, "kinematic")
     planner = Planner(sc)
@@ -319,39 +330,56 @@ def _bench_kinematic(side: int, layers: int, reps: int, with_pi: bool) -> list[d
                                         np.array([[-30.0, 0.0]]), np.array(sc.target.position_m),
                                         np.array([0.0, 6.0]), np.zeros(1))
     model.masks()
-    solve_kinematic(model)   # compile / load
-    times = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        sol = solve_kinematic(model)
-        times.append((time.perf_counter() - t0) * 1e3)
-    sa = model.n_state_actions
-    policy_mb = sol.policy.nbytes / 1e6
-    value_mb = sol.value.base.nbytes / 1e6 if sol.value.base is not None else sol.value.nbytes / 1e6
-    rows = [_row("kinematic", side, layers + 1, statistics.median(times), sa, None, headings=8, primitives=5,
-                 policy_table_mb=round(policy_mb, 1), value_table_mb=round(value_mb, 1))]
+    n_thr = solve_threads(model.n_headings * side * side)
+    with solver_threads(1, adaptive=False):
+        sol = solve_kinematic(model)   # compile / load, and the 1-thread result the others are checked against
+        sol = Solution(sol.value.copy(), sol.policy.copy(), sol.solver)
+    solve_kinematic(model)
     arrays = solver_arrays(model)
-    runs = {"kernel": lambda: kernel_solve(model, arrays), "floor": lambda: floor_solve(model, arrays, False),
-            "resident": lambda: floor_solve(model, arrays, True)}
+
+    def on(n: int, f: Callable[[], Any]) -> Callable[[], Any]:
+        def run() -> Any:
+            with solver_threads(n, adaptive=False):   # this kernel, whatever the measured pace
+                return f()
+        return run
+
+    runs = {"solve": on(n_thr, lambda: solve_kinematic(model)), "solve-1": on(1, lambda: solve_kinematic(model)),
+            "kernel": on(n_thr, lambda: kernel_solve(model, arrays)),
+            "kernel-1": on(1, lambda: kernel_solve(model, arrays)),
+            "floor": lambda: floor_solve(model, arrays, False), "resident": lambda: floor_solve(model, arrays, True)}
     warm: dict[str, list[float]] = {k: [] for k in runs}
     for f in runs.values():
         f()   # compile / load
-    for _ in range(reps):   # interleaved: the machine's load moves all three alike
+    for _ in range(reps):   # interleaved: the machine's load moves them all alike
         for k, f in runs.items():
             t0 = time.perf_counter()
-            f()
+            out = f()
             warm[k].append((time.perf_counter() - t0) * 1e3)
-    k_ms = statistics.median(warm["kernel"])
+            if k == "solve":
+                same_solve = bool(np.array_equal(out.value, sol.value) and np.array_equal(out.policy, sol.policy))
+    sa = model.n_state_actions
+    policy_mb = sol.policy.nbytes / 1e6
+    value_mb = float(np.prod(_padded_shape(model.horizon, model.prims.max_layers, 8, side, side))) * 8 / 1e6
+    thr = {"threads": n_thr}
+    rows = [_row("kinematic", side, layers + 1, statistics.median(warm["solve"]), sa, None, headings=8, primitives=5,
+                 policy_table_mb=round(policy_mb, 1), value_table_mb=round(value_mb, 1), bit_identical=same_solve,
+                 **thr, note="solve_kinematic on numba's threads (a fresh value table)"),
+            _row("kinematic-1-thread", side, layers + 1, statistics.median(warm["solve-1"]), sa, None, headings=8,
+                 primitives=5, threads=1, note="solve_kinematic on one thread, as in a campaign's encounters")]
+    k_ms = statistics.median(warm["kernel-1"])
     kernel_solve(model, arrays)   # the floor overwrote the arrays: the kernel's own result, against the solver's
     same = bool(np.array_equal(_interior(arrays[4], side, side), sol.value) and np.array_equal(arrays[5], sol.policy))
-    rows.append(_row("kinematic-kernel-warm", side, layers + 1, k_ms, sa, None, headings=8, primitives=5,
-                     bit_identical=same,
+    rows.append(_row("kinematic-kernel-warm", side, layers + 1, statistics.median(warm["kernel"]), sa, None,
+                     headings=8, primitives=5, bit_identical=same, **thr,
                      note="the same kernel on kept arrays (no allocation), as the planner's TailSolver runs it"))
+    rows.append(_row("kinematic-kernel-warm-1-thread", side, layers + 1, k_ms, sa, None, headings=8, primitives=5,
+                     threads=1, note="the kernel on kept arrays, on one thread"))
     for k, name, what in (("floor", "kinematic-load-floor", "its loads and stores, one add per load"),
                           ("resident", "kinematic-load-floor-resident", "its loads at one offset, cache-resident")):
         f_ms = statistics.median(warm[k])
         rows.append(_row(name, side, layers + 1, f_ms, sa, None, headings=8, primitives=5,
-                         kernel_over_floor=round(k_ms / f_ms, 2), note=f"{what} (uavcosim.bench.kernel_floor)"))
+                         kernel_over_floor=round(k_ms / f_ms, 2),
+                         note=f"{what}, one thread (uavcosim.bench.kernel_floor)"))
     rows.append(_bench_tail(planner, sc, side, layers, max(reps, 10), sol))
     if with_pi:
         ms, peak, pi_sol = _peak_mb(lambda: solve_kinematic_pi(model))
@@ -413,13 +441,13 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _print_table(rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
-    hdr = f"{'solver':<36}{'grid':>9}{'layers':>7}{'median ms':>12}{'ns/(s,a)':>10}{'peak MB':>9}  note"
+    hdr = f"{'solver':<40}{'grid':>9}{'layers':>7}{'median ms':>12}{'ns/(s,a)':>10}{'peak MB':>9}  note"
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
         grid = f"{r['nx']}x{r['ny']}"
         if r["median_ms"] is None:
-            print(f"{r['solver']:<36}{grid:>9}{r['layers']:>7}{'-':>12}{'-':>10}{'-':>9}  skipped: {r['skipped']}")
+            print(f"{r['solver']:<40}{grid:>9}{r['layers']:>7}{'-':>12}{'-':>10}{'-':>9}  skipped: {r['skipped']}")
             continue
         peak = "-" if r["peak_mb"] is None else f"{r['peak_mb']:.1f}"
         note = []
@@ -440,10 +468,12 @@ def _print_table(rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
         if "value_table_mb" in r:
             note.append(f"value table {r['value_table_mb']:.1f} MB")
         if "kernel_over_floor" in r:
-            note.append(f"{r['note']}: the warm kernel takes {r['kernel_over_floor']:.2f} x this")
-        elif r["solver"] == "kinematic-kernel-warm":
+            note.append(f"{r['note']}: the warm kernel on one thread takes {r['kernel_over_floor']:.2f} x this")
+        elif r["solver"].startswith(("kinematic-kernel-warm", "kinematic-1-thread")) or r["solver"] == "kinematic":
             note.append(r["note"])
-        print(f"{r['solver']:<36}{grid:>9}{r['layers']:>7}{r['median_ms']:>12.3f}{r['ns_per_state_action']:>10.3f}"
+        if "threads" in r and r["threads"] > 1:
+            note.append(f"{r['threads']} threads")
+        print(f"{r['solver']:<40}{grid:>9}{r['layers']:>7}{r['median_ms']:>12.3f}{r['ns_per_state_action']:>10.3f}"
               f"{peak:>9}  {', '.join(note)}")
     for k, v in summary.items():
         print(f"{k}: {v}")
@@ -466,11 +496,12 @@ def run_planner_bench(out_json: Path, quick: bool = False) -> list[dict[str, Any
         rows += _bench_kinematic(side, layers, 3 if quick else 5, with_pi=quick)
     k_side = 12 if quick else 50
     k_layers = 12 if quick else layers_for(50)
-    rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic"))
+    for n in (None, 1):
+        rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic", threads=n))
     rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic", reuse=True))
-    for tail in (False, True):
+    for tail, n in ((False, None), (True, None), (True, 1)):
         rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic", static_target=True,
-                                  tail=tail))
+                                  tail=tail, threads=n))
     summary = _summary(rows)
     _print_table(rows, summary)
     out = Path(out_json)

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from uavcosim import stop
 from uavcosim.campaign.model import EncounterDraw, encounter_scenarios, straight_reference
 from uavcosim.campaign.spec import Campaign
 from uavcosim.encounters import flight_metrics
@@ -103,6 +104,10 @@ def fly_encounter(c: Campaign, k: int) -> dict[str, Any]:
 
     Returns:
         The record (module docstring). Never raises for a failing encounter: the record carries the reason.
+
+    Raises:
+        KeyboardInterrupt: interrupted (also when the interrupt landed in compiled code and surfaced as another
+            exception, :func:`uavcosim.stop.interrupted`): the encounter is not recorded, and is flown on resume.
     """
     t0 = time.perf_counter()
     rec: dict[str, Any] = {"v": RECORD_VERSION, "k": int(k), "status": "ok", "reason": "", "geometry": None,
@@ -119,6 +124,8 @@ def fly_encounter(c: Campaign, k: int) -> dict[str, Any]:
                 rec["off"], rec["timing"]["off"] = _fly(off, EncounterDraw.avoidance_off(d), c.campaign.plant,
                                                         c.campaign.nmac_m)
     except Exception as e:   # an encounter must never stop a campaign: record why and go on
+        if stop.interrupted(e):   # a Ctrl-C in compiled code: the campaign stops, the encounter has not failed
+            raise KeyboardInterrupt from e
         rec["status"] = "error"
         last = traceback.extract_tb(e.__traceback__)[-1] if e.__traceback__ else None
         where = f" ({last.filename.rsplit('/', 1)[-1]}:{last.lineno})" if last else ""

@@ -42,7 +42,7 @@ from numba import njit, prange
 from uavcosim.planner.backtrack import PlanStatus
 from uavcosim.planner.mdp import FlatMDP, Solution, as_floats, policy_iteration_flat
 from uavcosim.planner.primitives import N_PRIMITIVES, TIE_ORDER, PrimitiveSet
-from uavcosim.planner.threads import parallel_slot, solve_threads
+from uavcosim.planner.threads import parallel_slot, record_pace, solve_threads
 from uavcosim.scenario import PlannerSpec, TerminalValue
 
 __all__ = ["KinematicModel", "KinematicPath", "TailSolver", "solve_kinematic", "solve_kinematic_pi",
@@ -591,11 +591,15 @@ def _interior(Vp: np.ndarray, nx: int, ny: int) -> np.ndarray:
 
 def _kernel(model: KinematicModel, bp: np.ndarray, sm: np.ndarray, dm: np.ndarray, tm: np.ndarray, Vp: np.ndarray,
             pol: np.ndarray, t_bot: int, t_top: int) -> None:
-    """Layers [t_bot, t_top) of the backward induction, on the threads :mod:`uavcosim.planner.threads` allows (a
-    solve that finds another thread's parallel solve running sweeps on its own thread: the same result)."""
+    """Layers [t_bot, t_top) of the backward induction, on the threaded or the serial kernel as
+    :mod:`uavcosim.planner.threads` decides (by the threads allowed and the kernels' measured pace; the same result
+    either way), its time reported back to that choice."""
     args = _kernel_args(model, bp, sm, dm, tm, Vp, pol, t_bot, t_top)
-    with parallel_slot(solve_threads(model.n_headings * model.shape[0] * model.shape[1])) as parallel:
+    n_states = model.n_headings * model.shape[0] * model.shape[1]
+    with parallel_slot(solve_threads(n_states)) as parallel:
+        t0 = time.perf_counter()
         (_backward_kin_threads if parallel else _backward_kin)(*args)
+        record_pace(parallel, time.perf_counter() - t0, n_states * (min(t_top, model.horizon) - t_bot))
 
 
 def _kernel_args(model: KinematicModel, bp: np.ndarray, sm: np.ndarray, dm: np.ndarray, tm: np.ndarray,

@@ -1,13 +1,19 @@
-"""How many threads a planner solve may use: numba's thread count by default, 1 inside a campaign's encounters.
+"""How many threads a planner solve may use, and whether threads pay on this machine right now.
 
 A solver that can split its work (the kinematic backward induction sweeps the headings of a layer on numba's
-threads, :func:`uavcosim.planner.kinematic._backward_kin_threads`) asks :func:`solve_threads` how many threads to
-use and holds :func:`parallel_slot` while it runs. The result of a solve never depends on either: only its speed
-does.
+threads, :func:`uavcosim.planner.kinematic._backward_kin_threads`) asks :func:`solve_threads` how many threads it
+may use, runs inside :func:`parallel_slot`, which says whether to run the threaded kernel or the serial one, and
+reports its time with :func:`record_pace`. The result of a solve never depends on any of this: only its speed does.
 
 * :func:`solver_threads` sets the count for the calling thread while a block runs (thread-local, so the threads of
   a Dask worker each keep their own). A campaign flies its encounters with 1: its worker processes already use the
   machine's cores, and a second thread per process would only compete with them.
+* Threads pay only on idle cores. The threaded kernel meets its threads at the end of every layer (121 times a
+  solve at 50 x 50 cells), so one thread that shares its core with another process holds all of them up: measured
+  at 50 x 50 x 121 x 8 on 2 cores, 2 threads took 0.6x the serial time on an idle machine and 1.6x with one busy
+  process beside them. So the choice is measured as it goes (:func:`prefer_parallel`): a moving average of each
+  kernel's seconds per state, the faster one chosen, the other tried every :data:`EXPLORE_EVERY` th solve so that
+  a change of load is noticed.
 * numba's default threading layer (workqueue) must not be entered by two threads at once. The kernels hold the GIL
   (they are not ``nogil``), so today two Python threads cannot be inside them together; :func:`parallel_slot`
   still lets only one parallel solve in at a time, and tells any other to sweep on its own thread, so that a kernel
@@ -17,6 +23,7 @@ does.
 from __future__ import annotations
 
 import contextlib
+import math
 import threading
 from collections.abc import Iterator
 
@@ -24,15 +31,24 @@ import numba
 
 from uavcosim.errors import UsageError
 
-__all__ = ["solver_threads", "default_solver_threads", "solve_threads", "parallel_slot", "PARALLEL_MIN_STATES"]
+__all__ = ["solver_threads", "default_solver_threads", "solve_threads", "parallel_slot", "record_pace",
+           "prefer_parallel", "PARALLEL_MIN_STATES", "EXPLORE_EVERY", "PACE_WEIGHT"]
 
 PARALLEL_MIN_STATES = 1_000
 """Layers of fewer states (headings x cells) than this are swept on the calling thread. Measured (kinematic kernel,
-2 threads against 1 on a 2-core machine): already 1.7x faster at 12 x 12 cells x 8 headings (a parallel launch costs
-a few microseconds a layer), so only toy grids stay serial."""
+2 threads against 1 on an idle 2-core machine): already 1.7x faster at 12 x 12 cells x 8 headings (a parallel launch
+costs a few microseconds a layer), so only toy grids stay serial."""
+
+EXPLORE_EVERY = 10
+"""Every this many choices between the kernels, the slower one (by the moving average) is run again."""
+
+PACE_WEIGHT = 0.3
+"""Weight of the newest solve in each kernel's moving average of seconds per state."""
 
 _local = threading.local()
 _lock = threading.Lock()
+_pace = {False: math.nan, True: math.nan}   # seconds per state-layer, serial and threaded kernel
+_choices = [0]
 
 
 def default_solver_threads() -> int:
@@ -42,23 +58,25 @@ def default_solver_threads() -> int:
 
 
 @contextlib.contextmanager
-def solver_threads(n: int) -> Iterator[None]:
+def solver_threads(n: int, adaptive: bool = True) -> Iterator[None]:
     """Solve with at most ``n`` threads on the calling thread while the block runs (other threads keep theirs).
 
     Args:
         n: threads, >= 1 (more than numba's thread count are not used).
+        adaptive: choose between the threaded and the serial kernel by their measured pace
+            (:func:`prefer_parallel`); False: always the threaded one when ``n`` > 1 (tests, benchmarks).
 
     Raises:
         UsageError: ``n`` is not a positive integer.
     """
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise UsageError(f"solver threads must be a positive integer, got {n!r}")
-    old = getattr(_local, "n", None)
-    _local.n = n
+    old = getattr(_local, "n", None), getattr(_local, "adaptive", True)
+    _local.n, _local.adaptive = n, bool(adaptive)
     try:
         yield
     finally:
-        _local.n = old
+        _local.n, _local.adaptive = old
 
 
 def solve_threads(n_states: int) -> int:
@@ -69,22 +87,57 @@ def solve_threads(n_states: int) -> int:
     return 1 if n_states < PARALLEL_MIN_STATES else max(1, min(n, int(numba.config.NUMBA_NUM_THREADS)))
 
 
+def prefer_parallel() -> bool:
+    """Whether the next solve should run the threaded kernel: the one whose moving average of seconds per state is
+    lower (a kernel never timed is tried first), except every :data:`EXPLORE_EVERY` th call, which runs the other
+    one, so that the averages follow the machine's load."""
+    _choices[0] += 1
+    serial, threaded = _pace[False], _pace[True]
+    if math.isnan(threaded):
+        return True
+    if math.isnan(serial):
+        return False
+    faster = threaded < serial
+    return (not faster) if _choices[0] % EXPLORE_EVERY == 0 else faster
+
+
+def record_pace(parallel: bool, seconds: float, states: int) -> None:
+    """Add one solve to its kernel's moving average (:data:`PACE_WEIGHT`): ``seconds`` for ``states`` state-layers
+    (headings x cells x layers computed). Solves of no states are not counted."""
+    if states <= 0 or not math.isfinite(seconds) or seconds < 0.0:
+        return
+    x = seconds / states
+    old = _pace[bool(parallel)]
+    _pace[bool(parallel)] = x if math.isnan(old) else old + PACE_WEIGHT * (x - old)
+
+
+def reset_pace() -> None:
+    """Forget the measured paces (tests)."""
+    _pace[False] = _pace[True] = math.nan
+    _choices[0] = 0
+
+
 @contextlib.contextmanager
 def parallel_slot(n: int, wait: bool = False) -> Iterator[bool]:
-    """Hold the process's one parallel-solve slot, with numba set to ``n`` threads on this thread meanwhile.
+    """Decide between the threaded and the serial kernel, and hold the process's one parallel-solve slot (with numba
+    set to ``n`` threads on this thread) while the threaded one runs.
 
     Args:
-        n: threads for the parallel kernel.
-        wait: wait for the slot (a kernel's first call, :func:`uavcosim.planner.kinematic.compile_kernels`, with
-            ``n`` = 1); otherwise take it only if it is free and ``n`` > 1.
+        n: threads for the threaded kernel.
+        wait: wait for the slot and take it whatever the pace (a kernel's first call,
+            :func:`uavcosim.planner.kinematic.compile_kernels`, with ``n`` = 1). Otherwise the threaded kernel runs
+            only if ``n`` > 1, the calling thread's choice is not adaptive or :func:`prefer_parallel` says so, and
+            the slot is free.
 
     Yields:
-        True when the slot is held (run the parallel kernel), False otherwise (run the serial one).
+        True when the slot is held (run the threaded kernel), False otherwise (run the serial one).
     """
-    if not (wait or (n > 1 and _lock.acquire(blocking=False))):
-        yield False
-        return
-    if wait:
+    if not wait:
+        want = n > 1 and (not getattr(_local, "adaptive", True) or prefer_parallel())
+        if not (want and _lock.acquire(blocking=False)):
+            yield False
+            return
+    else:
         _lock.acquire()
     old = numba.get_num_threads()
     try:
