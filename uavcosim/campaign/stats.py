@@ -25,7 +25,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.stats import beta, norm
 
 __all__ = ["Interval", "clopper_pearson", "paired_counts", "risk_ratio_paired", "wilson"]
 
@@ -90,6 +89,8 @@ def _check_counts(k: int, n: int) -> tuple[int, int]:
 @lru_cache(maxsize=64)
 def _z(confidence: float) -> float:
     """The standard normal quantile of a two-sided interval at ``confidence`` (1.959963984540054 for 0.95)."""
+    from scipy.stats import norm  # here, not at import: 0.7 s that a campaign's workers never need
+
     return float(norm.ppf(0.5 + 0.5 * confidence))
 
 
@@ -153,6 +154,8 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> Interval:
     k, n = _check_counts(k, n)
     if n == 0:
         return Interval(None, None, None, "clopper-pearson", c)
+    from scipy.stats import beta  # see _z
+
     alpha = 1.0 - c
     low = 0.0 if k == 0 else float(beta.ppf(alpha / 2.0, k, n - k + 1))
     high = 1.0 if k == n else float(beta.ppf(1.0 - alpha / 2.0, k + 1, n - k))
