@@ -129,27 +129,49 @@ def fresh_pace():
     threads.reset_pace()
 
 
+def _timed(threaded_s, serial_s, n=threads.PACE_MIN_SAMPLES):
+    for _ in range(n):
+        threads.record_pace(True, threaded_s, 1_000_000, 100)
+        threads.record_pace(False, serial_s, 1_000_000, 100)
+
+
+def test_both_kernels_are_timed_alternately_before_either_is_preferred(fresh_pace):
+    picks = []
+    for _ in range(2 * threads.PACE_MIN_SAMPLES):
+        p = threads.prefer_parallel()
+        picks.append(p)
+        threads.record_pace(p, 1e-3 if p else 9e-3, 1_000_000, 100)   # the threaded one much faster
+    assert picks == [True, False] * threads.PACE_MIN_SAMPLES
+    assert threads.prefer_parallel()
+
+
+def test_a_slow_first_call_does_not_condemn_a_kernel(fresh_pace):
+    threads.record_pace(True, 50e-3, 1_000_000, 100)   # the first threaded call starts numba's threads
+    threads.record_pace(False, 6e-3, 1_000_000, 100)
+    _timed(4e-3, 6e-3, threads.PACE_MIN_SAMPLES - 1)
+    assert threads.prefer_parallel()
+
+
 @pytest.mark.parametrize("threaded_faster", [True, False])
 def test_the_faster_kernel_is_chosen_and_the_other_tried_every_tenth_time(fresh_pace, threaded_faster):
-    assert threads.prefer_parallel()            # never timed: the threaded kernel is tried first
-    threads.record_pace(True, 4e-3 if threaded_faster else 9e-3, 1_000_000)
-    assert not threads.prefer_parallel()        # the serial one has not been timed yet
-    threads.record_pace(False, 6e-3, 1_000_000)
+    _timed(4e-3 if threaded_faster else 9e-3, 6e-3)
     picks = [threads.prefer_parallel() for _ in range(40)]
     others = [k for k, p in enumerate(picks) if p != threaded_faster]
     assert len(others) == 4 and set(np.diff(others)) == {threads.EXPLORE_EVERY}
 
 
 def test_the_pace_follows_a_change_of_load(fresh_pace):
-    threads.record_pace(True, 4e-3, 1_000_000)
-    threads.record_pace(False, 6e-3, 1_000_000)
+    _timed(4e-3, 6e-3)
     assert threads.prefer_parallel()
     for _ in range(4):                          # a busy core: the threaded kernel slows to 1.6x the serial time
-        threads.record_pace(True, 9.6e-3, 1_000_000)
+        threads.record_pace(True, 9.6e-3, 1_000_000, 100)
     assert not threads.prefer_parallel()
-    threads.record_pace(True, float("nan"), 1_000_000)   # ignored, as is a solve of no states
-    threads.record_pace(True, 1e-9, 0)
+    threads.record_pace(True, float("nan"), 1_000_000, 100)   # ignored, as are a solve of no states and a short one
+    threads.record_pace(True, 1e-9, 0, 100)
+    threads.record_pace(True, 1e-9, 1_000_000, threads.PACE_MIN_LAYERS - 1)
     assert not threads.prefer_parallel()
+    threads.record_pace(True, 1e-9, 1_000_000, threads.PACE_MIN_LAYERS)
+    assert threads.prefer_parallel()
 
 
 def test_an_adaptive_solve_runs_the_kernel_the_pace_prefers(fresh_pace, monkeypatch):
@@ -162,8 +184,7 @@ def test_an_adaptive_solve_runs_the_kernel_the_pace_prefers(fresh_pace, monkeypa
         real = getattr(K, name)
         monkeypatch.setattr(K, name, lambda *a, _r=real, _n=name: (ran.append(_n), _r(*a))[1])
     m = _random_model(np.random.default_rng(3))
-    threads.record_pace(True, 9e-3, 1_000_000)
-    threads.record_pace(False, 6e-3, 1_000_000)
+    _timed(9e-3, 6e-3)
     with threads.solver_threads(2):
         K.solve_kinematic(m)
         assert ran[-1] == "_backward_kin"

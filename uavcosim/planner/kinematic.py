@@ -599,7 +599,8 @@ def _kernel(model: KinematicModel, bp: np.ndarray, sm: np.ndarray, dm: np.ndarra
     with parallel_slot(solve_threads(n_states)) as parallel:
         t0 = time.perf_counter()
         (_backward_kin_threads if parallel else _backward_kin)(*args)
-        record_pace(parallel, time.perf_counter() - t0, n_states * (min(t_top, model.horizon) - t_bot))
+        layers = min(t_top, model.horizon) - t_bot
+        record_pace(parallel, time.perf_counter() - t0, n_states * layers, layers)
 
 
 def _kernel_args(model: KinematicModel, bp: np.ndarray, sm: np.ndarray, dm: np.ndarray, tm: np.ndarray,

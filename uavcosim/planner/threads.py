@@ -10,7 +10,7 @@ reports its time with :func:`record_pace`. The result of a solve never depends o
   machine's cores, and a second thread per process would only compete with them.
 * Threads pay only on idle cores. The threaded kernel meets its threads at the end of every layer (121 times a
   solve at 50 x 50 cells), so one thread that shares its core with another process holds all of them up: measured
-  at 50 x 50 x 121 x 8 on 2 cores, 2 threads took 0.6x the serial time on an idle machine and 1.6x with one busy
+  at 50 x 50 x 121 x 8 on 2 cores, 2 threads took 0.6x the serial time on an idle machine and 1.4-1.6x with one busy
   process beside them. So the choice is measured as it goes (:func:`prefer_parallel`): a moving average of each
   kernel's seconds per state, the faster one chosen, the other tried every :data:`EXPLORE_EVERY` th solve so that
   a change of load is noticed.
@@ -32,7 +32,8 @@ import numba
 from uavcosim.errors import UsageError
 
 __all__ = ["solver_threads", "default_solver_threads", "solve_threads", "parallel_slot", "record_pace",
-           "prefer_parallel", "PARALLEL_MIN_STATES", "EXPLORE_EVERY", "PACE_WEIGHT"]
+           "prefer_parallel", "PARALLEL_MIN_STATES", "EXPLORE_EVERY", "PACE_WEIGHT", "PACE_MIN_LAYERS",
+           "PACE_MIN_SAMPLES"]
 
 PARALLEL_MIN_STATES = 1_000
 """Layers of fewer states (headings x cells) than this are swept on the calling thread. Measured (kinematic kernel,
@@ -45,9 +46,17 @@ EXPLORE_EVERY = 10
 PACE_WEIGHT = 0.3
 """Weight of the newest solve in each kernel's moving average of seconds per state."""
 
+PACE_MIN_LAYERS = 20
+"""Solves of fewer layers than this do not enter the moving averages (:func:`record_pace`)."""
+
+PACE_MIN_SAMPLES = 3
+"""Each kernel is timed this many times before the faster is chosen; its pace is the fastest of those (a first call
+may pay for starting numba's threads, or land on a busy moment), then the moving average."""
+
 _local = threading.local()
 _lock = threading.Lock()
 _pace = {False: math.nan, True: math.nan}   # seconds per state-layer, serial and threaded kernel
+_samples = {False: 0, True: 0}               # timed solves of each kernel
 _choices = [0]
 
 
@@ -88,32 +97,38 @@ def solve_threads(n_states: int) -> int:
 
 
 def prefer_parallel() -> bool:
-    """Whether the next solve should run the threaded kernel: the one whose moving average of seconds per state is
-    lower (a kernel never timed is tried first), except every :data:`EXPLORE_EVERY` th call, which runs the other
-    one, so that the averages follow the machine's load."""
+    """Whether the next solve should run the threaded kernel: while either kernel has fewer than
+    :data:`PACE_MIN_SAMPLES` timed solves, the one with fewer (the threaded one first); then the one whose moving
+    average of seconds per state is lower, except every :data:`EXPLORE_EVERY` th call, which runs the other one, so
+    that the averages follow the machine's load."""
     _choices[0] += 1
-    serial, threaded = _pace[False], _pace[True]
-    if math.isnan(threaded):
-        return True
-    if math.isnan(serial):
-        return False
-    faster = threaded < serial
+    if min(_samples.values()) < PACE_MIN_SAMPLES:
+        return _samples[True] <= _samples[False]
+    faster = _pace[True] < _pace[False]
     return (not faster) if _choices[0] % EXPLORE_EVERY == 0 else faster
 
 
-def record_pace(parallel: bool, seconds: float, states: int) -> None:
+def record_pace(parallel: bool, seconds: float, states: int, layers: int) -> None:
     """Add one solve to its kernel's moving average (:data:`PACE_WEIGHT`): ``seconds`` for ``states`` state-layers
-    (headings x cells x layers computed). Solves of no states are not counted."""
-    if states <= 0 or not math.isfinite(seconds) or seconds < 0.0:
+    (headings x cells x ``layers`` layers computed). Solves of fewer than :data:`PACE_MIN_LAYERS` layers are not
+    counted: their fixed cost (the kernel's set-up fills landing terms for as many layers as a primitive lasts)
+    would be spread over few layers and make whichever kernel ran them look slow."""
+    if layers < PACE_MIN_LAYERS or states <= 0 or not math.isfinite(seconds) or seconds < 0.0:
         return
     x = seconds / states
-    old = _pace[bool(parallel)]
-    _pace[bool(parallel)] = x if math.isnan(old) else old + PACE_WEIGHT * (x - old)
+    k = bool(parallel)
+    old = _pace[k]
+    _samples[k] += 1
+    if math.isnan(old) or _samples[k] <= PACE_MIN_SAMPLES:   # the first ones: the fastest (a first call may pay
+        _pace[k] = x if math.isnan(old) else min(old, x)     # for starting numba's threads)
+    else:
+        _pace[k] = old + PACE_WEIGHT * (x - old)
 
 
 def reset_pace() -> None:
     """Forget the measured paces (tests)."""
     _pace[False] = _pace[True] = math.nan
+    _samples[False] = _samples[True] = 0
     _choices[0] = 0
 
 
