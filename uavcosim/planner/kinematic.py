@@ -481,9 +481,15 @@ def _prim_constants(di_t, dj_t, h1_t, fl_t, fr_t, dur_t, tie, q, r_obs, r_step, 
 
 
 @njit(cache=True)
-def _kin_setup(bp, V, lat_i, lat_j, p, q, T, H, t_top):
-    """The flat views, the landing-term ring (filled for the layers at and above ``t_top``) and the mask rows of
-    :func:`_backward_kin`."""
+def _kin_setup(bp, V, pol, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, lat_j, tie, p, q, r_obs, r_step, gamma, pad,
+               t_top):
+    """What :func:`_backward_kin` and :func:`_backward_kin_threads` share before their layer loop: the flat views,
+    the landing-term ring (filled for the layers at and above ``t_top``), the primitives' constants
+    (:func:`_prim_constants`) and the two mask rows; the top layer computed is ``top``."""
+    if di_t.shape[1] != 5:
+        raise ValueError("the fused kinematic kernel takes exactly five primitives per heading")
+    T = pol.shape[0]
+    H = pol.shape[1]
     last = bp.shape[0] - 1
     R = V.shape[0] - T + 1
     n1 = V.shape[3]
@@ -495,7 +501,11 @@ def _kin_setup(bp, V, lat_i, lat_j, p, q, T, H, t_top):
     top = min(t_top, T)
     for u in range(top, min(top + R, V.shape[0])):
         _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, u % R, n1, 0, H)
-    return Vf, bpf, LY, LZ, last, n1, top
+    ci, cf, bits = _prim_constants(di_t, dj_t, h1_t, fl_t, fr_t, dur_t, tie, q, r_obs, r_step, gamma, pad, n1)
+    D = pol.shape[2] * n1
+    M = np.zeros(D, dtype=np.uint64)
+    TM = np.zeros(D, dtype=np.uint64)
+    return Vf, bpf, LY, LZ, last, n1, top, ci, cf, bits, M, TM
 
 
 @njit(cache=True)
@@ -525,15 +535,11 @@ def _backward_kin(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, la
     a non-negative loop counter: numba then adds no wrap-around test and the loop vectorises. All five primitives
     of a heading are fused into one sweep, so the maximum and its argument stay in registers and the masks are
     loaded once per state (2.1x faster than one sweep per primitive with the maximum kept in memory)."""
-    T = pol.shape[0]
+    Vf, bpf, LY, LZ, last, n1, top, ci, cf, bits, M, TM = _kin_setup(bp, V, pol, di_t, dj_t, h1_t, fl_t, fr_t, dur_t,
+                                                                     lat_i, lat_j, tie, p, q, r_obs, r_step, gamma,
+                                                                     pad, t_top)
     H = pol.shape[1]
-    if di_t.shape[1] != 5:
-        raise ValueError("the fused kinematic kernel takes exactly five primitives per heading")
-    Vf, bpf, LY, LZ, last, n1, top = _kin_setup(bp, V, lat_i, lat_j, p, q, T, H, t_top)
-    ci, cf, bits = _prim_constants(di_t, dj_t, h1_t, fl_t, fr_t, dur_t, tie, q, r_obs, r_step, gamma, pad, n1)
-    D = pol.shape[2] * n1
-    M = np.zeros(D, dtype=np.uint64)
-    TM = np.zeros(D, dtype=np.uint64)
+    D = M.shape[0]
     arg = np.empty(D, dtype=np.int8)
     for t in range(top - 1, t_bot - 1, -1):
         _layer_masks(sm, dm, tm, t, n1, M, TM)
@@ -548,15 +554,11 @@ def _backward_kin_threads(bp, sm, dm, tm, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, l
     """:func:`_backward_kin` with the headings of each layer swept on numba's threads (``prange``): the same
     arithmetic in the same order for every state, so the values and the policy are the same to the bit; only the
     order in which the headings of a layer are done differs, and no heading reads another's layer."""
-    T = pol.shape[0]
+    Vf, bpf, LY, LZ, last, n1, top, ci, cf, bits, M, TM = _kin_setup(bp, V, pol, di_t, dj_t, h1_t, fl_t, fr_t, dur_t,
+                                                                     lat_i, lat_j, tie, p, q, r_obs, r_step, gamma,
+                                                                     pad, t_top)
     H = pol.shape[1]
-    if di_t.shape[1] != 5:
-        raise ValueError("the fused kinematic kernel takes exactly five primitives per heading")
-    Vf, bpf, LY, LZ, last, n1, top = _kin_setup(bp, V, lat_i, lat_j, p, q, T, H, t_top)
-    ci, cf, bits = _prim_constants(di_t, dj_t, h1_t, fl_t, fr_t, dur_t, tie, q, r_obs, r_step, gamma, pad, n1)
-    D = pol.shape[2] * n1
-    M = np.zeros(D, dtype=np.uint64)
-    TM = np.zeros(D, dtype=np.uint64)
+    D = M.shape[0]
     args = np.empty((H, D), dtype=np.int8)
     for t in range(top - 1, t_bot - 1, -1):
         _layer_masks(sm, dm, tm, t, n1, M, TM)
