@@ -53,6 +53,57 @@ _CHILD = textwrap.dedent("""
 """)
 
 
+_FORK_CHILD = textwrap.dedent("""
+    import multiprocessing as mp
+    import numpy as np
+    import numba
+    from uavcosim.planner import kinematic as K
+    from tests.test_planner_kinematic import _random_model
+
+    m = _random_model(np.random.default_rng(0), nx=30, ny=26, T=30)
+    K.compile_kernels(_random_model(np.random.default_rng(1)))   # as every Planner does
+    a = K.solve_kinematic(m)
+    try:
+        layer = numba.threading_layer()
+    except ValueError:   # no threading layer was ever started
+        layer = "none"
+
+    def child(q):
+        b = K.solve_kinematic(m)
+        q.put(bool(np.array_equal(b.value, a.value) and np.array_equal(b.policy, a.policy)))
+
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=child, args=(q,))
+    p.start()
+    p.join(120)
+    print(layer, p.exitcode, q.get(timeout=10) if p.exitcode == 0 else None)
+""")
+
+
+def test_a_run_that_asks_for_no_threads_starts_no_threading_layer_and_may_fork():
+    """GNU OpenMP, numba's threading layer where it is found, kills a process forked after a parallel call: a user's
+    own multiprocessing pool (fork on Linux) after a run would die. Without UAVCOSIM_SOLVER_THREADS no parallel
+    kernel runs, not even to warm up, and a forked child solves."""
+    env = {k: v for k, v in os.environ.items() if k != threads.THREADS_ENV}
+    env["NUMBA_NUM_THREADS"] = "2"
+    r = subprocess.run([sys.executable, "-c", _FORK_CHILD], capture_output=True, text=True, timeout=300, env=env,
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.split() == ["none", "0", "True"], (r.stdout, r.stderr[-2000:])
+
+
+def test_threads_are_asked_for_in_the_environment(monkeypatch):
+    monkeypatch.delenv(threads.THREADS_ENV, raising=False)
+    assert threads.default_solver_threads() == 1
+    monkeypatch.setenv(threads.THREADS_ENV, " 3 ")
+    assert threads.default_solver_threads() == 3
+    for bad in ("0", "-2", "two", "1.5"):
+        monkeypatch.setenv(threads.THREADS_ENV, bad)
+        with pytest.raises(UsageError, match=threads.THREADS_ENV):
+            threads.default_solver_threads()
+
+
 def test_the_threaded_solve_equals_the_serial_one_and_two_python_threads_may_solve_at_once():
     env = {**os.environ, "NUMBA_NUM_THREADS": "4"}
     r = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True, timeout=300, env=env,
@@ -213,3 +264,12 @@ def test_a_campaigns_encounters_solve_on_one_thread(monkeypatch, tmp_path):
     asked.clear()
     K.solve_kinematic(_random_model(np.random.default_rng(0)))   # outside a campaign: nothing requested
     assert asked == [None]
+
+
+def test_a_bad_thread_count_in_the_environment_is_refused_by_the_cli_in_one_line(tmp_path):
+    env = {**os.environ, threads.THREADS_ENV: "many"}
+    r = subprocess.run([sys.executable, "-m", "uavcosim", "plan", "case1_static", "--out", str(tmp_path / "p"),
+                        "--no-plots"], capture_output=True, text=True, timeout=300, env=env, cwd=ROOT)
+    assert r.returncode == 2, r.stderr[-2000:]
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip() and not ln.startswith("uavcosim: compiling")]
+    assert len(lines) == 1 and threads.THREADS_ENV in lines[0] and "Traceback" not in r.stderr, r.stderr

@@ -415,6 +415,18 @@ MUTATIONS: tuple[Mutation, ...] = (
              "    if layers < PACE_MIN_LAYERS or states <= 0",
              "    if states <= 0",
              ("tests/test_solver_threads.py",)),
+    Mutation("threaded-kernel-warmed-unasked", "uavcosim/planner/kinematic.py",
+             "every planner warms the threaded kernel up, starting numba's threading layer (GNU OpenMP kills a "
+             "process forked afterwards)",
+             "    kernels = (_backward_kin, _backward_kin_threads) if solve_threads(PARALLEL_MIN_STATES) > 1 else "
+             "(_backward_kin,)",
+             "    kernels = (_backward_kin, _backward_kin_threads)",
+             ("tests/test_solver_threads.py",)),
+    Mutation("solver-threads-by-default", "uavcosim/planner/threads.py",
+             "a solve uses numba's threads without being asked",
+             "    if not raw:\n        return 1",
+             "    if not raw:\n        return int(numba.config.NUMBA_NUM_THREADS)",
+             ("tests/test_solver_threads.py",)),
     Mutation("campaign-solves-on-all-threads", "uavcosim/campaign/fly.py",
              "a campaign's encounters solve on numba's threads, competing with the other worker processes",
              "        with solver_threads(1):   # the campaign's workers already use the cores",

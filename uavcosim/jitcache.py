@@ -31,7 +31,7 @@ COMPILE_NOTICE = ("uavcosim: compiling the planner and plant kernels with numba 
 KERNELS: dict[str, tuple[str, ...]] = {
     "planner": ("uavcosim.planner.mdp:_backward", "uavcosim.planner.backtrack:_backtrack",
                 "uavcosim.planner.occupancy:_stamp_discs"),
-    "model:kinematic": ("uavcosim.planner.kinematic:_backward_kin", "uavcosim.planner.kinematic:_backward_kin_threads"),
+    "model:kinematic": ("uavcosim.planner.kinematic:_backward_kin",),
     "model:paper": (),
     "reference:kinematic": ("uavcosim.planner.flatness:_simulate_ff",),
     "reference:paper": ("uavcosim.planner.flatness:_simulate",),

@@ -270,9 +270,9 @@ def _bench_replan(side: int, layers: int, reps: int, model: str = "paper", reuse
     reuse tolerance), so every plan re-solves; True (kinematic): the world moves as predicted, so the solution
     is reused and a replan is occupancy-free path extraction. ``static_target``: the target holds still (the
     kinematic solver then reuses the layers above the intruder's, :class:`~uavcosim.planner.kinematic.TailSolver`;
-    ``tail`` False turns that off). ``threads``: the solver's threads (:func:`~uavcosim.planner.threads.solver_threads`;
-    None: numba's thread count, the kernel chosen by its measured pace, as a single run solves; 1: as a campaign's
-    encounters do)."""
+    ``tail`` False turns that off). ``threads``: the solver's threads (:func:`~uavcosim.planner.threads.solver_threads`,
+    the kernel chosen by its measured pace; None: as a run solves unless asked, 1; 1: as a campaign's encounters
+    do)."""
     from uavcosim.planner.api import Planner
     from uavcosim.planner.threads import solve_threads, solver_threads
 
@@ -314,6 +314,14 @@ def _bench_replan(side: int, layers: int, reps: int, model: str = "paper", reuse
                 status=str(res.status), path_steps=len(res.grid_path) - 1, reused=reused, headings=h, **extra)
 
 
+def _all_threads() -> int:
+    """The threads the bench's threaded rows ask for: all of numba's (a run uses 1 unless asked,
+    :mod:`uavcosim.planner.threads`)."""
+    import numba
+
+    return int(numba.config.NUMBA_NUM_THREADS)
+
+
 def _bench_kinematic(side: int, layers: int, reps: int, with_pi: bool) -> list[dict[str, Any]]:
     """The kinematic solver on the replan scenario's MDP (8 headings, 5 primitives); policy iteration beside it
     on small instances (agreement reported)."""
@@ -321,7 +329,7 @@ def _bench_kinematic(side: int, layers: int, reps: int, with_pi: bool) -> list[d
     from uavcosim.planner.api import Planner
     from uavcosim.planner.kinematic import _interior, _padded_shape, solve_kinematic, solve_kinematic_pi
     from uavcosim.planner.mdp import Solution
-    from uavcosim.planner.threads import solve_threads, solver_threads
+    from uavcosim.planner.threads import solver_threads
 
     sc = _replan_scenario(side, layers, "kinematic")
     planner = Planner(sc)
@@ -330,7 +338,7 @@ def _bench_kinematic(side: int, layers: int, reps: int, with_pi: bool) -> list[d
                                         np.array([[-30.0, 0.0]]), np.array(sc.target.position_m),
                                         np.array([0.0, 6.0]), np.zeros(1))
     model.masks()
-    n_thr = solve_threads(model.n_headings * side * side)
+    n_thr = _all_threads()
     with solver_threads(1, adaptive=False):
         sol = solve_kinematic(model)   # compile / load, and the 1-thread result the others are checked against
         sol = Solution(sol.value.copy(), sol.policy.copy(), sol.solver)
@@ -496,10 +504,11 @@ def run_planner_bench(out_json: Path, quick: bool = False) -> list[dict[str, Any
         rows += _bench_kinematic(side, layers, 3 if quick else 5, with_pi=quick)
     k_side = 12 if quick else 50
     k_layers = 12 if quick else layers_for(50)
-    for n in (None, 1):
+    n_all = _all_threads()
+    for n in (n_all, 1):
         rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic", threads=n))
     rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic", reuse=True))
-    for tail, n in ((False, None), (True, None), (True, 1)):
+    for tail, n in ((False, n_all), (True, n_all), (True, 1)):
         rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic", static_target=True,
                                   tail=tail, threads=n))
     summary = _summary(rows)

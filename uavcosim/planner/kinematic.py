@@ -42,7 +42,7 @@ from numba import njit, prange
 from uavcosim.planner.backtrack import PlanStatus
 from uavcosim.planner.mdp import FlatMDP, Solution, as_floats, policy_iteration_flat
 from uavcosim.planner.primitives import N_PRIMITIVES, TIE_ORDER, PrimitiveSet
-from uavcosim.planner.threads import parallel_slot, record_pace, solve_threads
+from uavcosim.planner.threads import PARALLEL_MIN_STATES, parallel_slot, record_pace, solve_threads
 from uavcosim.scenario import PlannerSpec, TerminalValue
 
 __all__ = ["KinematicModel", "KinematicPath", "TailSolver", "solve_kinematic", "solve_kinematic_pi",
@@ -615,17 +615,22 @@ def _kernel_args(model: KinematicModel, bp: np.ndarray, sm: np.ndarray, dm: np.n
 
 
 def compile_kernels(model: KinematicModel) -> None:
-    """Load (or compile) both backward-induction kernels, the serial and the threaded one, on ``model`` (a small
-    one): which of the two a solve runs depends on the threads it may use (:mod:`uavcosim.planner.threads`), and
-    both must be in numba's cache for a run to start without a compile."""
+    """Load (or compile) the backward-induction kernels a solve may run, on ``model`` (a small one): the serial one,
+    and the threaded one only when the calling thread may use more than one (:mod:`uavcosim.planner.threads`): a
+    process that never asks for threads never starts numba's threading layer (GNU OpenMP's kills a forked child)."""
     sm, dm, tm = model.masks()
     nx, ny = model.shape
     T = model.horizon
-    for kern in (_backward_kin, _backward_kin_threads):
+    kernels = (_backward_kin, _backward_kin_threads) if solve_threads(PARALLEL_MIN_STATES) > 1 else (_backward_kin,)
+    for kern in kernels:
         Vp = _padded_values(T, model.prims.max_layers, model.n_headings, nx, ny)
         pol = np.empty((T, model.n_headings, nx, ny), dtype=np.int8)
+        args = _kernel_args(model, _padded_blocked(model.blocked, PAD), sm, dm, tm, Vp, pol, 0, T)
+        if kern is _backward_kin:
+            kern(*args)   # not through the slot: numba's thread count would start its threading layer
+            continue
         with parallel_slot(1, wait=True):   # one thread: this may be one of a campaign's workers
-            kern(*_kernel_args(model, _padded_blocked(model.blocked, PAD), sm, dm, tm, Vp, pol, 0, T))
+            kern(*args)
 
 
 def solve_kinematic(model: KinematicModel) -> Solution:

@@ -1,20 +1,29 @@
-"""How many threads a planner solve may use, and whether threads pay on this machine right now.
+"""How many threads a planner solve may use (1 unless asked for more), and whether threads pay right now.
 
 A solver that can split its work (the kinematic backward induction sweeps the headings of a layer on numba's
 threads, :func:`uavcosim.planner.kinematic._backward_kin_threads`) asks :func:`solve_threads` how many threads it
 may use, runs inside :func:`parallel_slot`, which says whether to run the threaded kernel or the serial one, and
 reports its time with :func:`record_pace`. The result of a solve never depends on any of this: only its speed does.
 
+* **Threads are asked for, never assumed.** A solve uses 1 thread unless the environment variable
+  ``UAVCOSIM_SOLVER_THREADS`` (:data:`THREADS_ENV`) or :func:`solver_threads` asks for more. Two reasons:
+  the threaded kernel gains only on numba's OpenMP layer (on 2 idle cores, 50 x 50 x 121 x 8 cells: 0.6-0.7x the
+  serial time on OpenMP; the same time as serial on numba's own workqueue layer, whose launch costs as much as a
+  layer's work), and GNU OpenMP is not fork-safe: once a process has run a parallel kernel on it, a process it
+  forks is killed ("Terminating: fork() called from a process already using GNU OpenMP"), and fork is how Python's
+  ``multiprocessing`` starts processes on Linux. A run that never asks for threads never starts numba's threading
+  layer, so a user's own pool after it works. Ask for threads in a process that will not fork afterwards (or whose
+  pools use ``spawn``, as the campaign's does).
 * :func:`solver_threads` sets the count for the calling thread while a block runs (thread-local, so the threads of
-  a Dask worker each keep their own). A campaign flies its encounters with 1: its worker processes already use the
-  machine's cores, and a second thread per process would only compete with them.
+  a Dask worker each keep their own). A campaign flies its encounters with 1 whatever the environment: its worker
+  processes already use the machine's cores.
 * Threads pay only on idle cores. The threaded kernel meets its threads at the end of every layer (121 times a
   solve at 50 x 50 cells), so one thread that shares its core with another process holds all of them up: measured
   at 50 x 50 x 121 x 8 on 2 cores, 2 threads took 0.6x the serial time on an idle machine and 1.4-1.6x with one busy
   process beside them. So the choice is measured as it goes (:func:`prefer_parallel`): a moving average of each
   kernel's seconds per state, the faster one chosen, the other tried every :data:`EXPLORE_EVERY` th solve so that
   a change of load is noticed.
-* numba's default threading layer (workqueue) must not be entered by two threads at once. The kernels hold the GIL
+* numba's workqueue layer must not be entered by two threads at once. The kernels hold the GIL
   (they are not ``nogil``), so today two Python threads cannot be inside them together; :func:`parallel_slot`
   still lets only one parallel solve in at a time, and tells any other to sweep on its own thread, so that a kernel
   made ``nogil`` later, or a free-threaded interpreter, cannot abort the process.
@@ -24,6 +33,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import threading
 from collections.abc import Iterator
 
@@ -31,7 +41,7 @@ import numba
 
 from uavcosim.errors import UsageError
 
-__all__ = ["solver_threads", "default_solver_threads", "solve_threads", "parallel_slot", "record_pace",
+__all__ = ["solver_threads", "default_solver_threads", "solve_threads", "THREADS_ENV", "parallel_slot", "record_pace",
            "prefer_parallel", "PARALLEL_MIN_STATES", "EXPLORE_EVERY", "PACE_WEIGHT", "PACE_MIN_LAYERS",
            "PACE_MIN_SAMPLES"]
 
@@ -53,6 +63,9 @@ PACE_MIN_SAMPLES = 3
 """Each kernel is timed this many times before the faster is chosen; its pace is the fastest of those (a first call
 may pay for starting numba's threads, or land on a busy moment), then the moving average."""
 
+THREADS_ENV = "UAVCOSIM_SOLVER_THREADS"
+"""The environment variable that asks for more than one solver thread (a positive integer; unset: 1)."""
+
 _local = threading.local()
 _lock = threading.Lock()
 _pace = {False: math.nan, True: math.nan}   # seconds per state-layer, serial and threaded kernel
@@ -61,9 +74,22 @@ _choices = [0]
 
 
 def default_solver_threads() -> int:
-    """The threads a solve uses outside :func:`solver_threads`: numba's thread count (``NUMBA_NUM_THREADS``, by
-    default the machine's cores)."""
-    return int(numba.config.NUMBA_NUM_THREADS)
+    """The threads a solve uses outside :func:`solver_threads`: ``UAVCOSIM_SOLVER_THREADS`` (:data:`THREADS_ENV`),
+    1 when it is unset or empty.
+
+    Raises:
+        UsageError: the variable is set to something other than a positive integer.
+    """
+    raw = os.environ.get(THREADS_ENV, "").strip()
+    if not raw:
+        return 1
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise UsageError(f"{THREADS_ENV} must be a positive integer (the planner's solver threads), got {raw!r}")
+    return n
 
 
 @contextlib.contextmanager
