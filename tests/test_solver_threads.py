@@ -61,7 +61,7 @@ _FORK_CHILD = textwrap.dedent("""
     from tests.test_planner_kinematic import _random_model
 
     m = _random_model(np.random.default_rng(0), nx=30, ny=26, T=30)
-    K.compile_kernels(_random_model(np.random.default_rng(1)))   # as every Planner does
+    K.warm_threaded_kernel(_random_model(np.random.default_rng(1)))   # as every Planner does
     a = K.solve_kinematic(m)
     try:
         layer = numba.threading_layer()

@@ -406,8 +406,8 @@ MUTATIONS: tuple[Mutation, ...] = (
              ("tests/test_campaign.py",)),
     Mutation("interrupt-in-compiled-code-tracebacks-the-run", "uavcosim/cli.py",
              "a Ctrl-C that lands in a numba call ends a run with a traceback instead of exit 130",
-             "        if not stop.interrupted(e):   # a Ctrl-C that landed in compiled code surfaces as a SystemError",
-             "        if True:",
+             "        if not (isinstance(e, KeyboardInterrupt) or stop.interrupted(e)):",
+             "        if not isinstance(e, KeyboardInterrupt):",
              ("tests/test_outputs.py",)),
     Mutation("solver-pace-short-solves-counted", "uavcosim/planner/threads.py",
              "solves of a few layers enter the kernels' paces (their fixed set-up cost makes the kernel that ran them "
@@ -418,9 +418,8 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("threaded-kernel-warmed-unasked", "uavcosim/planner/kinematic.py",
              "every planner warms the threaded kernel up, starting numba's threading layer (GNU OpenMP kills a "
              "process forked afterwards)",
-             "    kernels = (_backward_kin, _backward_kin_threads) if solve_threads(PARALLEL_MIN_STATES) > 1 else "
-             "(_backward_kin,)",
-             "    kernels = (_backward_kin, _backward_kin_threads)",
+             "    if solve_threads(PARALLEL_MIN_STATES) <= 1:\n        return\n    sm, dm, tm = model.masks()",
+             "    sm, dm, tm = model.masks()",
              ("tests/test_solver_threads.py",)),
     Mutation("solver-threads-by-default", "uavcosim/planner/threads.py",
              "a solve uses numba's threads without being asked",

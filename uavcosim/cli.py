@@ -673,11 +673,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as e:   # scenario, usage and set-up errors (an unknown aircraft, an untrimmable condition)
         _err(e)
         code = EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        _err(getattr(args, "interrupted", None) or _INTERRUPTED)
-        code = 130
-    except Exception as e:
-        if not stop.interrupted(e):   # a Ctrl-C that landed in compiled code surfaces as a SystemError
+    except (KeyboardInterrupt, Exception) as e:
+        # a Ctrl-C that landed in compiled code surfaces as a SystemError caused by it (uavcosim.stop.interrupted)
+        if not (isinstance(e, KeyboardInterrupt) or stop.interrupted(e)):
             raise
         _err(getattr(args, "interrupted", None) or _INTERRUPTED)
         code = 130

@@ -20,11 +20,11 @@ from uavcosim.planner.intruders import MIN_TURN_RATE_RPS
 from uavcosim.planner.kinematic import (
     KinematicModel,
     TailSolver,
-    compile_kernels,
     extract_kinematic,
     kinematic_terminal_values,
     solve_kinematic,
     static_masks,
+    warm_threaded_kernel,
 )
 from uavcosim.planner.mdp import (
     Model,
@@ -513,7 +513,7 @@ def _warm_up_kinematic(prims) -> None:
     blocked[2, 8, 8] = True
     static = np.zeros((n, n), dtype=bool)
     model = KinematicModel(blocked, static, np.full((T + 1, 2), 12, dtype=np.int64), np.zeros((n, n)), prims)
-    compile_kernels(model)
+    warm_threaded_kernel(model)
     sol = solve_kinematic(model)
     extract_kinematic(model, sol.value, (2, 8), 0, True)
 

@@ -47,7 +47,7 @@ from uavcosim.scenario import PlannerSpec, TerminalValue
 
 __all__ = ["KinematicModel", "KinematicPath", "TailSolver", "solve_kinematic", "solve_kinematic_pi",
            "flatten_kinematic", "extract_kinematic", "kinematic_terminal_values", "static_masks", "layer_masks",
-           "dynamic_masks", "sweep_groups", "q_kinematic", "compile_kernels"]
+           "dynamic_masks", "sweep_groups", "q_kinematic", "warm_threaded_kernel"]
 
 
 # --------------------------------------------------------------------------- masks of blocked / capturing moves
@@ -614,23 +614,20 @@ def _kernel_args(model: KinematicModel, bp: np.ndarray, sm: np.ndarray, dm: np.n
             model.reward_step, model.discount, Vp, pol, PAD, int(t_bot), int(t_top))
 
 
-def compile_kernels(model: KinematicModel) -> None:
-    """Load (or compile) the backward-induction kernels a solve may run, on ``model`` (a small one): the serial one,
-    and the threaded one only when the calling thread may use more than one (:mod:`uavcosim.planner.threads`): a
-    process that never asks for threads never starts numba's threading layer (GNU OpenMP's kills a forked child)."""
+def warm_threaded_kernel(model: KinematicModel) -> None:
+    """Load (or compile) the threaded backward-induction kernel on ``model`` (a small one), when the calling thread
+    may use more than one thread (:mod:`uavcosim.planner.threads`); otherwise nothing: a process that never asks for
+    threads never starts numba's threading layer (GNU OpenMP's kills a forked child). The serial kernel is loaded
+    by the first solve."""
+    if solve_threads(PARALLEL_MIN_STATES) <= 1:
+        return
     sm, dm, tm = model.masks()
     nx, ny = model.shape
     T = model.horizon
-    kernels = (_backward_kin, _backward_kin_threads) if solve_threads(PARALLEL_MIN_STATES) > 1 else (_backward_kin,)
-    for kern in kernels:
-        Vp = _padded_values(T, model.prims.max_layers, model.n_headings, nx, ny)
-        pol = np.empty((T, model.n_headings, nx, ny), dtype=np.int8)
-        args = _kernel_args(model, _padded_blocked(model.blocked, PAD), sm, dm, tm, Vp, pol, 0, T)
-        if kern is _backward_kin:
-            kern(*args)   # not through the slot: numba's thread count would start its threading layer
-            continue
-        with parallel_slot(1, wait=True):   # one thread: this may be one of a campaign's workers
-            kern(*args)
+    Vp = _padded_values(T, model.prims.max_layers, model.n_headings, nx, ny)
+    pol = np.empty((T, model.n_headings, nx, ny), dtype=np.int8)
+    with parallel_slot(1, wait=True):   # one thread: this may be one of a campaign's workers
+        _backward_kin_threads(*_kernel_args(model, _padded_blocked(model.blocked, PAD), sm, dm, tm, Vp, pol, 0, T))
 
 
 def solve_kinematic(model: KinematicModel) -> Solution:

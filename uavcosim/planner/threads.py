@@ -166,7 +166,7 @@ def parallel_slot(n: int, wait: bool = False) -> Iterator[bool]:
     Args:
         n: threads for the threaded kernel.
         wait: wait for the slot and take it whatever the pace (a kernel's first call,
-            :func:`uavcosim.planner.kinematic.compile_kernels`, with ``n`` = 1). Otherwise the threaded kernel runs
+            :func:`uavcosim.planner.kinematic.warm_threaded_kernel`, with ``n`` = 1). Otherwise the threaded kernel runs
             only if ``n`` > 1, the calling thread's choice is not adaptive or :func:`prefer_parallel` says so, and
             the slot is free.
 
