@@ -235,3 +235,112 @@ def test_with_the_hold_fallback_no_plan_is_failed_for_a_least_risk_manoeuvre_tha
         lr.plan(Sensed(t, np.array([150.0 + V * t, 450.0]), 0.2, 0.0, 0.0, 0.0, np.array([V, 0.0])),
                 WorldView(t, np.array([[400.0 - V * t, 455.0]]), np.array([[-30.0, 0.0]]), None,
                           np.array([1100.0, 450.0]), np.zeros(2)))
+
+
+def _review_setup(intruder_xy, intruder_vel, fallback="least-risk"):
+    """A replanner on the head-on scenario, a straight plan east from (150, 450) m at heading 0, its reference as
+    the loop builds it from that state, and the world with one intruder."""
+    from test_sim_kinematic import FALLBACK
+
+    import uavcosim.planner.lattice_replanner as LR
+    from uavcosim.planner.api import PlanStatus
+    from uavcosim.planner.flatness import ReferenceStart
+    from uavcosim.planner.protocol import Plan, WorldView
+    from uavcosim.scenario import parse_scenario
+    from uavcosim.sim import default_reference_builder
+
+    sc = parse_scenario({**FALLBACK, "planner": {"fallback": fallback}}, "flown-check")
+    lr = LR.LatticeReplanner(sc)
+    build = default_reference_builder(sc)
+    start = ReferenceStart(150.0, 450.0, 0.0, 0.0, 0.0, 0.0)
+    wp = np.column_stack([np.linspace(150.0, 1100.0, 96), np.full(96, 450.0)])
+    plan = Plan(t_s=5.0, waypoints_m=wp, status=PlanStatus.REACHED, curvature_feedforward=True)
+    ref = build(wp, 5.0, start, curvature_feedforward=True)
+    world = WorldView(5.0, np.array([intruder_xy], dtype=float), np.array([intruder_vel], dtype=float), None,
+                      np.array([1100.0, 450.0]), np.zeros(2))
+    return lr, plan, ref, start, world, build
+
+
+def _least_separation_m(ref, world, t_s, span_s=10.0):
+    ts = np.arange(0.0, span_s + 1e-9, 0.25)
+    xy = ref.flown_xy_many(t_s + ts)
+    ip = world.intruder_pos_m[0] + ts[:, None] * world.intruder_vel_mps[0]
+    return float(np.min(np.hypot(*(xy - ip).T)))
+
+
+def test_the_flown_check_replaces_a_plan_whose_reference_would_lose_separation():
+    """A plan is checked as the aircraft will fly it, from its own state: a reference straight at a head-on
+    intruder (8 s to the encounter, 5 m off the line) loses separation, the least-risk manoeuvre from the same
+    state does better, and it is flown instead, as a failed replan's fallback is."""
+    lr, plan, ref, start, world, build = _review_setup((870.0, 455.0), (-60.0, 0.0))
+    assert _least_separation_m(ref, world, plan.t_s) < 10.0
+    p2, ref2 = lr.review(plan, ref, start, world, build)
+    assert p2.failed and p2.fallback and p2.curvature_feedforward and p2.timed_points_m is None
+    assert ref2 is not ref and p2.waypoints_m is not plan.waypoints_m
+    assert _least_separation_m(ref2, world, plan.t_s) > _least_separation_m(ref, world, plan.t_s) + 20.0
+    assert lr._flown is None and lr._fallback is not None   # the next replan keeps the manoeuvre (or plans anew)
+    # the reference of the manoeuvre starts from the aircraft's state
+    s0 = ref2.sample(plan.t_s)
+    assert (s0.x_m, s0.y_m, s0.yaw_rad) == pytest.approx((150.0, 450.0, 0.0), abs=1e-9)
+
+
+def test_the_flown_check_keeps_a_plan_whose_reference_keeps_separation():
+    """An intruder that passes 300 m to the side: the reference keeps the safety distance, the plan and its
+    reference are returned as they are (the least-risk manoeuvre is not even asked for)."""
+    lr, plan, ref, start, world, build = _review_setup((870.0, 750.0), (-60.0, 0.0))
+    p2, ref2 = lr.review(plan, ref, start, world, build)
+    assert p2 is plan and ref2 is ref
+
+
+def test_the_flown_check_needs_the_least_risk_fallback_and_a_clearly_better_manoeuvre(monkeypatch):
+    """With ``planner.fallback = "hold"`` there is nothing to fly instead; and a manoeuvre less than
+    FLOWN_CHECK_MARGIN_M better than the reference is not flown."""
+    import uavcosim.planner.lattice_replanner as LR
+
+    lr, plan, ref, start, world, build = _review_setup((870.0, 455.0), (-60.0, 0.0), fallback="hold")
+    p2, ref2 = lr.review(plan, ref, start, world, build)
+    assert p2 is plan and ref2 is ref
+    lr, plan, ref, start, world, build = _review_setup((870.0, 455.0), (-60.0, 0.0))
+    monkeypatch.setattr(LR, "FLOWN_CHECK_MARGIN_M", 1e6)
+    p2, ref2 = lr.review(plan, ref, start, world, build)
+    assert p2 is plan and ref2 is ref
+
+
+def test_the_flown_check_leaves_a_plan_that_is_as_close_on_its_own_clock():
+    """The same head-on plan, timed as the MDP timed it (straight on at V from the aircraft): it comes as close on
+    its own clock as its reference does, so the loss is the MDP's choice among the hypotheses, not the flight from
+    the aircraft's state, and the plan is flown as it is. When the plan's own curve lies 80 m to the side (a plan
+    that starts where the aircraft is not, as one from the vehicle's cell or a continuation can), it is clear on its
+    own clock and the check acts."""
+    import dataclasses
+
+    lr, plan, ref, start, world, build = _review_setup((870.0, 455.0), (-60.0, 0.0))
+    tms = plan.t_s + (plan.waypoints_m[:, 0] - 150.0) / V
+    timed = dataclasses.replace(plan, timed_points_m=plan.waypoints_m, timed_times_s=tms)
+    p2, ref2 = lr.review(timed, ref, start, world, build)
+    assert p2 is timed and ref2 is ref
+    late = dataclasses.replace(plan, timed_points_m=plan.waypoints_m + [0.0, 80.0], timed_times_s=tms)
+    p3, _ = lr.review(late, ref, start, world, build)
+    assert p3.failed and p3.fallback
+
+
+def test_a_manoeuvre_dominates_a_reference_only_if_no_hypothesis_comes_nearer():
+    """Two intruders, two hypotheses: A head-on on the reference's line, B 150 m to its south, still. A candidate
+    straight along y = 450 m dominates the reference (itself); one that dodges A to the north (y = 520 m) comes
+    no nearer to B and dominates; one that dodges south to y = 330 m is farther from A but 30 m from B, where
+    the reference kept 150 m: it does not."""
+    import dataclasses
+
+    lr, plan, ref, start, world, build = _review_setup((870.0, 455.0), (-60.0, 0.0))
+    world = dataclasses.replace(world, intruder_pos_m=np.array([[870.0, 455.0], [400.0, 300.0]]),
+                                intruder_vel_mps=np.array([[-60.0, 0.0], [0.0, 0.0]]))
+    tms = np.arange(0.0, 30.0 + 1e-9, 5.0 / V)
+    x = 150.0 + V * tms
+
+    def cand(y_end):
+        y = 450.0 + (y_end - 450.0) * np.clip(tms / 3.0, 0.0, 1.0)
+        return np.column_stack([x, y]), tms, 0.0
+
+    assert lr._dominates(cand(450.0), ref, plan.t_s, world)
+    assert lr._dominates(cand(520.0), ref, plan.t_s, world)
+    assert not lr._dominates(cand(330.0), ref, plan.t_s, world)

@@ -303,3 +303,39 @@ def test_boxed_in_needs_every_way_out_blocked():
     assert not _boxed_in((0.0, 0.0), 0.0, 25.7, r_em, np.zeros((0, 4)), bounds)
     # the grid's edge counts: the same narrow wall with the edge 60 m to the left
     assert _boxed_in((0.0, 0.0), 0.0, 25.7, r_em, wall(140.0, -90.0, 10.0), (-1e4, -1e4, 1e4, 60.0))
+
+
+def _moving_target_search(monkeypatch, searches: int):
+    """The last-resort search from (150, 450) m heading east toward a target at (1100, 450) m moving north at
+    8 m/s (no intruder): (the planner, the found path's points and absolute times, the target's velocity)."""
+    from uavcosim.planner import lattice_replanner as LR
+
+    monkeypatch.setattr(LR, "MOVING_TARGET_SEARCHES", searches)
+    sc = parse_scenario({"grid": {"size": [40, 30]}, "uav": {"position_m": [150.0, 450.0], "heading_deg": 0.0},
+                         "target": {"position_m": [1100.0, 450.0], "velocity_mps": [0.0, 8.0]}}, "moving")
+    core = LR.LatticeReplanner(sc).core
+    tv = np.array([0.0, 8.0])
+    got = LR._search_rescue(core, 0.0, np.array([150.0, 450.0]), 0.0, np.zeros((0, 2)), np.zeros((0, 2)), None,
+                            np.array([1100.0, 450.0]), 50.0, tv)
+    assert got is not None
+    return core, got, tv
+
+
+def test_the_last_resort_search_aims_at_where_a_moving_target_will_be(monkeypatch):
+    """Aimed at the target where it is now, the path arrives (about 32 s later) some 250 m from it; aimed again at
+    where it is predicted at that arrival, the path ends inside its capture radius (less the tracking allowance) at
+    its own arrival. The kept searched path is dropped once its end no longer meets the target's prediction."""
+    from uavcosim.planner import lattice_replanner as LR
+    from uavcosim.planner.occupancy import TRACKING_ALLOWANCE_M
+
+    core, (pts, times, *_), tv = _moving_target_search(monkeypatch, 1)
+    stale = math.hypot(*(pts[-1] - (np.array([1100.0, 450.0]) + times[-1] * tv)))
+    assert stale > 200.0
+    stale_path = (pts, times, None, None, False)
+    core, (pts, times, *_), tv = _moving_target_search(monkeypatch, 2)
+    capture = core.scenario.target.capture_radius_m - TRACKING_ALLOWANCE_M
+    assert math.hypot(*(pts[-1] - (np.array([1100.0, 450.0]) + times[-1] * tv))) <= capture
+    args = (core, stale_path, 0.0, np.array([150.0, 450.0]), 0.0, np.zeros((0, 2)), np.zeros((0, 2)), None, 50.0,
+            np.array([1100.0, 450.0]))
+    assert LR._continue_search(*args, np.zeros(2)) is not None   # a still target: the path still ends in its disc
+    assert LR._continue_search(*args, tv) is None

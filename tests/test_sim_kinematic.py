@@ -106,3 +106,18 @@ def test_kinematic_plans_are_recorded_with_their_true_times():
         ok = dt > 1e-9
         assert np.allclose(step[ok] / dt[ok], sc.uav.speed_mps, rtol=0.02)
     assert timed[0].plan_times_s[0] == pytest.approx(0.0)
+
+
+def test_the_flown_check_flies_no_fallback_that_comes_nearer_to_another_hypothesis(monkeypatch):
+    """Turning encounter seed 3, k = 36, on JSBSim: the intruder turns at 9.7 deg/s toward the UAV 7 s before a
+    24 m closest approach. At 21.6 s the plan's reference, flown from a 22.5 deg bank, came within 23 m of one of
+    the intruder's hypotheses (its plan, on its own clock, kept 131 m); the least-risk manoeuvre scored 12 m better
+    against its own nearest hypothesis, but came nearer to another one, the one the intruder flew. The flown check
+    flies the plan (74.4 m); flying the manoeuvre lost separation (45.8 m)."""
+    import uavcosim.planner.lattice_replanner as LR
+    from uavcosim.encounters import EncounterParams, generate
+
+    sc = parse_scenario(generate(EncounterParams(turns=True), 3, 36).document, "encounter seed 3 k=36")
+    assert simulate(sc, plant="jsbsim", progress=False).summary.min_intruder_separation_m >= 50.0
+    monkeypatch.setattr(LR.LatticeReplanner, "_dominates", lambda *a: True)
+    assert simulate(sc, plant="jsbsim", progress=False).summary.min_intruder_separation_m < 50.0

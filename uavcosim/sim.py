@@ -728,11 +728,11 @@ class ClosedLoop:
         t1 = time.perf_counter()
         self.log.replan_ms.append((t1 - t0) * 1e3)
         self.log.wall["planner"] += t1 - t0
+        if not (plan.hold and self.reference is not None):   # no new path: keep the reference being flown
+            plan, self.reference = self.make_reference(plan, sensed, world)
         self.failures += bool(plan.failed)
         self.on_fallback = plan.fallback
         self.on_search = plan.searched
-        if not (plan.hold and self.reference is not None):   # no new path: keep the reference being flown
-            self.reference = self.make_reference(plan, sensed, world)
         self.log.wall["reference"] += time.perf_counter() - t1
         return meas
 
@@ -765,7 +765,7 @@ class ClosedLoop:
             world: the world it was planned in.
 
         Returns:
-            The reference to fly.
+            (plan, reference) to fly: the plan as the planner's review left it.
         """
         xy = sensed.xy_m
         start = ReferenceStart(float(xy[0]), float(xy[1]), sensed.yaw_rad, sensed.yaw_rate_rps, sensed.roll_rad,
@@ -777,7 +777,7 @@ class ClosedLoop:
         if self.replan:
             plan, reference = self.planner.review(plan, reference, start, world, self.build)
         self.log.plans.append(plan.record())
-        return reference
+        return plan, reference
 
     def control(self, t: float, meas: Measured, state: VehicleState) -> Command | AttitudeCommand:
         """The command of this tick (and its record), sent to the outputs.

@@ -241,7 +241,8 @@ def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omeg
     if near:   # a loop or not, a near pass ahead: searched, and flown when NEAR_PASS_GAIN_S sooner
         looping = True
         limit = max(limit, length - NEAR_PASS_GAIN_S * sc.uav.speed_mps)
-    got = _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe)
+    got = _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe, target_xy,
+                           target_vel)
     if got is not None and searched[4]:
         # a searched path into the capture disc in flight, begun for a near pass: kept unless the plan is shorter
         # (the plan's next pass may again miss the disc: a reaching plan's end is only its target's cell)
@@ -249,7 +250,7 @@ def _unloop(planner, res, prefix, t, meas_xy, meas_yaw, intr_pos, intr_vel, omeg
     if got is None and not looping:
         return None
     if got is None:
-        got = _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe)
+        got = _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe, target_vel)
     if got is None:
         return None
     g_pts = got[0]
@@ -437,9 +438,11 @@ def _plan_kinematic_new(planner, flown, t, meas_xy, meas_yaw, intr_pos, intr_vel
             break
     if best is not None:
         return best
-    rescued = _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe)
+    rescued = _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe, target_xy,
+                               target_vel)
     if rescued is None:
-        rescued = _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe)
+        rescued = _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe,
+                                 target_vel)
     step = math.pi / 4.0
     lo = math.floor(meas_yaw / step) * step
     near_first = (lo, lo + step) if meas_yaw - lo <= 0.5 * step else (lo + step, lo)
@@ -517,11 +520,14 @@ SEARCH_MAX_BINS = 4_000_000
 """Most bins of the last-resort search's table (16 MB): a large grid is binned more coarsely to fit."""
 
 
-def _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe):
+def _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, r_safe, target_xy=None,
+                     target_vel=None):
     """The rest of the previous searched path (points, times re-based to ``t``), while the vehicle is within
     :data:`COMMIT_TOLERANCE_M` and :data:`COMMIT_HEADING_TOLERANCE_RAD` of it and it stays clear of the intruders
-    and the forbidden regions; else None. (Searched again from a pose that lags it, the path would start with a
-    straight roll-in lead each time and could find the turn it is in the middle of infeasible.)"""
+    and the forbidden regions, and, for a moving target (``target_vel``), while it still ends within the capture
+    radius of where the target is predicted at its end; else None. (Searched again from a pose that lags it, the
+    path would start with a straight roll-in lead each time and could find the turn it is in the middle of
+    infeasible.)"""
     if searched is None:
         return None
     pts, _, roll, settle, _ = searched
@@ -537,6 +543,10 @@ def _continue_search(planner, searched, t, meas_xy, meas_yaw, intr_pos, intr_vel
     if len(rest) < 2 or not _clear(rest, times, t, intr_pos, intr_vel, omega, r_safe, planner.scenario.forbidden,
                                    planner.margin_m):
         return None
+    if target_vel is not None and np.any(np.asarray(target_vel) != 0.0):
+        end = np.asarray(target_xy, dtype=float) + (times[-1] - t) * np.asarray(target_vel, dtype=float)
+        if math.hypot(*(rest[-1] - end)) > planner.scenario.target.capture_radius_m:
+            return None
     return rest, times, roll, settle
 
 
@@ -571,7 +581,44 @@ def _boxed_in(xy, yaw_rad, lead_m, radius_m, rects, bounds, step_m=4.0) -> bool:
     return True
 
 
-def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe):
+MOVING_TARGET_SEARCHES = 2
+"""How many times the last-resort search (:func:`_search_rescue`) aims at a moving target: at it now, then at where
+it is predicted when the first path arrives, each time into :data:`MOVING_TARGET_CAPTURE_FRACTION` of its capture
+radius. Aimed at the target now alone, a searched path for a target moving at 7.3 m/s arrived 44 m from it and the
+run timed out (standard campaign encounter 141, after the flown check changed its avoidance)."""
+MOVING_TARGET_CAPTURE_FRACTION = 0.5
+"""A path searched for a moving target ends within this fraction of the capture radius of the point aimed at: it
+arrives at the disc's edge, and the target moves on meanwhile (into the capture radius less the tracking allowance,
+a path for a target moving across it at 8 m/s ended 27 m from it)."""
+
+
+def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe, target_vel=None):
+    """:func:`_search_rescue_at` the target; a moving one (``target_vel``, m/s) is aimed at where it is predicted
+    when the path arrives (:data:`MOVING_TARGET_SEARCHES`), and the path that ends nearest the target's predicted
+    position is returned."""
+    tv = np.zeros(2) if target_vel is None else np.asarray(target_vel, dtype=float)
+    target_xy = np.asarray(target_xy, dtype=float)
+    if not np.any(tv != 0.0):
+        return _search_rescue_at(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe)
+    aim, best, best_miss = target_xy, None, math.inf
+    capture = planner.scenario.target.capture_radius_m - TRACKING_ALLOWANCE_M
+    for _ in range(MOVING_TARGET_SEARCHES):
+        got = _search_rescue_at(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, aim, r_safe,
+                                MOVING_TARGET_CAPTURE_FRACTION * planner.scenario.target.capture_radius_m)
+        if got is None:
+            break
+        pts, times = got[0], got[1]
+        arrive = target_xy + (times[-1] - t) * tv
+        miss = math.hypot(*(pts[-1] - arrive))
+        if miss < best_miss:
+            best, best_miss = got, miss
+        if miss <= capture:
+            break
+        aim = arrive
+    return best
+
+
+def _search_rescue_at(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, target_xy, r_safe, capture_m=None):
     """The last resort when no connector lands on a lattice state with a path: the shortest bank-limited path from
     the measured pose into the target's capture disc (less the tracking allowance), clear of the forbidden regions
     by ``planner.margin_m``, inside the grid, and :data:`SEARCH_SAFETY_FACTOR` times ``r_safe`` plus half a cell
@@ -591,7 +638,8 @@ def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, tar
     rects = inflate_rects(sc.forbidden, margin)
     ip = np.asarray(intr_pos, dtype=float).reshape(-1, 2)
     w, h = planner.nx * planner.cell_m, planner.ny * planner.cell_m
-    capture = max(sc.target.capture_radius_m - TRACKING_ALLOWANCE_M, 0.5 * sc.target.capture_radius_m)
+    capture = (max(sc.target.capture_radius_m - TRACKING_ALLOWANCE_M, 0.5 * sc.target.capture_radius_m)
+               if capture_m is None else capture_m)
     u = np.array([math.cos(meas_yaw), math.sin(meas_yaw)])
     c = sc.controller
     # (radius, roll bound, settling time, how far outside the grid) in turn
@@ -640,6 +688,19 @@ def _search_rescue(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, tar
 
 FALLBACK_WINDOW_S = 30.0
 """The window (s) over which the least-risk fallback scores its candidates, and the way back onto the grid."""
+
+
+FLOWN_CHECK_S = FALLBACK_WINDOW_S
+"""The longest window (s) over which the flown check (:meth:`LatticeReplanner.review`) scores a plan's reference:
+the reference's own span when shorter (the loop's 10 s; past its end a reference goes straight on, where the
+next replans will have flown the plan's turns)."""
+FLOWN_CHECK_DT_S = 0.25
+"""Spacing (s) of the reference's points the flown check scores."""
+FLOWN_CHECK_MARGIN_M = 5.0
+"""The flown check's margin (m): it acts on a reference that scores this much worse than its plan on the plan's own
+clock, and the least-risk manoeuvre replaces it only when it scores this much better. (Acting on every reference
+that lost separation, it also replaced plans that came as close on their own clock, where the MDP had weighed the
+intruder's hypotheses: a turning encounter of the sweeps went from 73.7 to 45.7 m.)"""
 
 
 FALLBACK_SWITCH_MARGIN_M = 5.0
@@ -720,6 +781,7 @@ class LatticeReplanner:
         # the last-resort path being flown: (points, times, roll bound, settling time, begun for a near pass)
         self._searched: tuple | None = None
         self._fallback: tuple | None = None   # the least-risk path being flown: (points, absolute times)
+        self._least_risk_now: tuple = (math.nan, None)   # (t, the cached least-risk call of the last plan)
 
     def plan(self, sensed: Sensed, world: WorldView) -> Plan:
         """Continue the plan in flight, or connect onto the lattice; the least-risk path when nothing is free."""
@@ -733,6 +795,7 @@ class LatticeReplanner:
             core.prims, meas_xy, meas_yaw, world.intruder_pos_m, world.intruder_vel_mps, omega, sc.forbidden, r_safe,
             core.margin_m, window_s=FALLBACK_WINDOW_S, roll_rad=sensed.roll_rad, roll_rate_rps=sensed.roll_rate_rps))
         with_least_risk = sc.planner.fallback is Fallback.LEAST_RISK
+        self._least_risk_now = (sensed.t_s, fallback_path)   # the flown check (review) asks for the same
         result, prefix, new_flown = _plan_kinematic(core, self._flown, sensed.t_s, meas_xy, meas_yaw,
                                                     world.intruder_pos_m, world.intruder_vel_mps, world.target_xy_m,
                                                     world.target_vel_mps, r_safe, omega, self._searched,
@@ -748,11 +811,7 @@ class LatticeReplanner:
             self._flown = new_flown
             self._fallback = None
         elif with_least_risk:
-            fb, fb_t, score = fallback_path()
-            kept = _fallback_rest(self._fallback, sensed.t_s, meas_xy, world, omega, sc, core.margin_m)
-            if kept is not None and kept[2] >= score - FALLBACK_SWITCH_MARGIN_M:
-                fb, fb_t, score = kept
-            self._fallback = (fb, sensed.t_s + fb_t)
+            fb, score = self._least_risk(sensed.t_s, meas_xy, world, fallback_path())
             result = dataclasses.replace(result, waypoints_m=fb)
             self._flown = None
             least_risk = not off_grid or _fallback_beats_recovery(score, meas_xy, meas_yaw, self._free_centres,
@@ -769,9 +828,111 @@ class LatticeReplanner:
                     max_roll_rad=result.settings.get("searched_max_roll_rad"),
                     roll_settling_s=result.settings.get("searched_roll_settling_s"), result=result)
 
+    def _least_risk(self, t_s, meas_xy, world: WorldView, candidate):
+        """The least-risk path to fly now: the rest of the one being flown while it scores within
+        :data:`FALLBACK_SWITCH_MARGIN_M` of ``candidate`` (points, times from now, score: :func:`least_risk_path`),
+        else the candidate; kept as the path being flown. Returns (points (n, 2) m, score m)."""
+        sc = self.scenario
+        fb, fb_t, score = candidate
+        kept = _fallback_rest(self._fallback, t_s, meas_xy, world, world.intruder_turn_rps, sc, self.core.margin_m)
+        if kept is not None and kept[2] >= score - FALLBACK_SWITCH_MARGIN_M:
+            fb, fb_t, score = kept
+        self._fallback = (fb, t_s + fb_t)
+        return fb, score
+
     def review(self, plan: Plan, reference, start, world: WorldView, build: ReferenceBuilder):
-        """Nothing to review: the plan is flyable by construction."""
-        return plan, reference
+        """The flown check (``planner.fallback = "least-risk"``): a plan is flown from the aircraft's own state, and
+        its reference (built from that state: position, heading, roll and roll rate) is where the aircraft will be.
+        A plan from the vehicle's cell starts up to half a cell diagonal and 45 deg from it, a continuation up to
+        :data:`COMMIT_TOLERANCE_M` and :data:`COMMIT_HEADING_TOLERANCE_RAD`, and the reference may not converge onto
+        the plan in time: after an intruder's late course change a plan from the cell passed the intruder 106 m off
+        on its own clock where the aircraft, flying it, would have come within 15 m.
+
+        When the reference comes within the safety distance of a predicted intruder (its line, arc or roll-outs)
+        over its span (at most :data:`FLOWN_CHECK_S`), scored by :func:`~uavcosim.planner.fallback.risk_score`, and
+        scores at least :data:`FLOWN_CHECK_MARGIN_M` worse than the plan itself on its own clock (the loss comes from
+        flying it from where the aircraft is; a plan that comes as close on its own clock is the MDP's choice among
+        the hypotheses, which the myopic fallback does not improve on), the least-risk manoeuvre from the same state
+        is flown instead when it scores that margin better over its own, longer, window and comes no nearer than
+        the reference to any one hypothesis (:meth:`_dominates`), as when no path was found (``Plan.failed`` and
+        ``Plan.fallback``). ``docs/kinematic-planner.md``, "The flown check".
+
+        Returns:
+            (plan, reference) to fly.
+        """
+        sc = self.scenario
+        if (plan.failed or sc.planner.fallback is not Fallback.LEAST_RISK or not len(world.intruder_pos_m)
+                or len(plan.waypoints_m) < 2):
+            return plan, reference
+        flown = self._flown_score(reference, plan.t_s, world, with_rects=False)
+        if flown >= 0.0 or flown >= self._own_score(plan, reference, world) - FLOWN_CHECK_MARGIN_M:
+            return plan, reference
+        score = self._flown_score(reference, plan.t_s, world)
+        t_now, fallback_path = self._least_risk_now
+        xy0 = np.array([start.x_m, start.y_m])
+        if t_now == plan.t_s:
+            candidate = fallback_path()
+        else:   # reviewing a plan this planner did not just make
+            candidate = least_risk_path(self.core.prims, xy0, start.yaw_rad, world.intruder_pos_m,
+                                        world.intruder_vel_mps, world.intruder_turn_rps, sc.forbidden,
+                                        sc.planner.safety_distance_m, self.core.margin_m, window_s=FALLBACK_WINDOW_S,
+                                        roll_rad=start.roll_rad, roll_rate_rps=start.roll_rate_rps)
+        if candidate[2] < score + FLOWN_CHECK_MARGIN_M or not self._dominates(candidate, reference, plan.t_s, world):
+            return plan, reference
+        fb, _ = self._least_risk(plan.t_s, xy0, world, candidate)
+        self._flown = None
+        self._searched = None
+        plan = dataclasses.replace(plan, waypoints_m=fb, failed=True, fallback=True, curvature_feedforward=True,
+                                   timed_points_m=None, timed_times_s=None, searched=False, max_roll_rad=None,
+                                   roll_settling_s=None, hold=False)
+        return plan, build(fb, plan.t_s, start, curvature_feedforward=True)
+
+    def _dominates(self, candidate, reference, t_s: float, world: WorldView) -> bool:
+        """Whether the least-risk ``candidate`` (points, times from now, score) comes no nearer than ``reference``
+        to any intruder hypothesis inside the safety distance over the reference's span: per hypothesis, the least
+        separation less the safety distance, capped at 0, is no lower. (A worst case over several hypotheses is
+        not a prediction: a candidate that scored 12 m better than the reference against its nearest hypothesis
+        came nearer to another one, which the intruder flew, and a turning encounter went from 74.4 to 45.8 m.)"""
+        span_s = min(FLOWN_CHECK_S, reference.t_end_s - t_s)
+        pts, tms, _ = candidate
+        keep = tms <= span_s + 1e-9
+        gaps = []
+        for xy, ts in ((reference.flown_xy_many(t_s + tms[keep]), tms[keep]), (pts[keep], tms[keep])):
+            tracks = intruder_tracks(world.intruder_pos_m, world.intruder_vel_mps, world.intruder_turn_rps, ts)
+            sep = np.hypot(tracks[..., 0] - xy[:, None, 0], tracks[..., 1] - xy[:, None, 1]).min(axis=0)
+            gaps.append(np.minimum(sep - self.scenario.planner.safety_distance_m, 0.0))
+        return bool(np.all(gaps[1] >= gaps[0]))
+
+    def _own_score(self, plan: Plan, reference, world: WorldView) -> float:
+        """The intruder part of :func:`~uavcosim.planner.fallback.risk_score` of ``plan`` on its own clock (its timed
+        curve, or a searched path's times) over its reference's span (m); inf when it has no clock."""
+        if plan.timed_points_m is not None:
+            pts, tms = plan.timed_points_m, plan.timed_times_s
+        elif plan.searched and plan.result is not None and plan.result.times_s is not None:
+            pts, tms = np.asarray(plan.result.waypoints_m, dtype=float), np.asarray(plan.result.times_s, dtype=float)
+        else:
+            return math.inf
+        span_s = min(FLOWN_CHECK_S, reference.t_end_s - plan.t_s)
+        if span_s <= 0.0 or len(pts) < 2:
+            return math.inf
+        ts = np.arange(0.0, span_s + 1e-9, FLOWN_CHECK_DT_S)
+        xy = np.column_stack([np.interp(plan.t_s + ts, tms, pts[:, 0]), np.interp(plan.t_s + ts, tms, pts[:, 1])])
+        return risk_score(xy, ts, world.intruder_pos_m, world.intruder_vel_mps, world.intruder_turn_rps, (),
+                          self.scenario.planner.safety_distance_m, 0.0)
+
+    def _flown_score(self, reference, t_s: float, world: WorldView, with_rects: bool = True) -> float:
+        """:func:`~uavcosim.planner.fallback.risk_score` of where the aircraft flies on ``reference`` from ``t_s``
+        over its span (at most :data:`FLOWN_CHECK_S`), against the intruders alone or with the forbidden regions
+        (m; inf for a reference with no span left)."""
+        sc = self.scenario
+        span_s = min(FLOWN_CHECK_S, reference.t_end_s - t_s)
+        if span_s <= 0.0:
+            return math.inf
+        ts = np.arange(0.0, span_s + 1e-9, FLOWN_CHECK_DT_S)
+        xy = reference.flown_xy_many(t_s + ts)
+        return risk_score(xy, ts, world.intruder_pos_m, world.intruder_vel_mps, world.intruder_turn_rps,
+                          sc.forbidden if with_rects else (), sc.planner.safety_distance_m,
+                          self.core.margin_m if with_rects else 0.0)
 
 
 def make(sc: Scenario) -> LatticeReplanner:
