@@ -585,7 +585,7 @@ MOVING_TARGET_SEARCHES = 2
 """How many times the last-resort search (:func:`_search_rescue`) aims at a moving target: at it now, then at where
 it is predicted when the first path arrives, each time into :data:`MOVING_TARGET_CAPTURE_FRACTION` of its capture
 radius. Aimed at the target now alone, a searched path for a target moving at 7.3 m/s arrived 44 m from it and the
-run timed out (standard campaign encounter 141, after the flown check changed its avoidance)."""
+run timed out (standard campaign encounter 141, as a first version of the flown check had changed its avoidance)."""
 MOVING_TARGET_CAPTURE_FRACTION = 0.5
 """A path searched for a moving target ends within this fraction of the capture radius of the point aimed at: it
 arrives at the disc's edge, and the target moves on meanwhile (into the capture radius less the tracking allowance,
