@@ -6,7 +6,7 @@ import math
 import tomllib
 
 import pytest
-from hypothesis import HealthCheck, assume, event, given, settings
+from hypothesis import HealthCheck, assume, event, example, given, settings
 from hypothesis import strategies as st
 
 from tests.conftest import SCENARIOS
@@ -157,7 +157,11 @@ def _mutate(doc, path, value, delete):
 # a problem reported under the first section may be caused by a change in the second (cross-checks of validate)
 _COUPLED = {("uav", "grid"), ("target", "grid"), ("grid", "planner"), ("plant", "controller"),
             ("planner", "controller"), ("forbidden", "uav"), ("forbidden", "target"), ("intruders", "uav"),
-            ("intruders", "planner")}
+            ("intruders", "planner"),
+            # the kinematic tables' memory grows with the layers (planner.step_s, planner.horizon_steps) and the
+            # primitives' length (uav.speed_mps): the memory problem names uav.speed_mps (a CI run found
+            # planner.step_s = 1.2e-22 reported that way)
+            ("uav", "planner")}
 
 
 def _top(key) -> str:
@@ -177,6 +181,7 @@ def _doc_within(doc, full) -> bool:
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(mutations=st.lists(st.tuples(st.sampled_from(ALL_PATHS), _values, st.booleans()), min_size=1, max_size=3))
+@example(mutations=[(("planner", "step_s"), 1.237975942197784e-22, False)])
 def test_random_mutations_load_or_raise_scenario_error(mutations):
     """Any mutation of a valid document either loads into a valid scenario holding the values written, or raises
     a ScenarioError whose every problem names a key the mutations touched (or one that a touched key is
