@@ -791,9 +791,9 @@ class LatticeReplanner:
         meas_xy, meas_yaw = sensed.xy_m, sensed.yaw_rad
         # the least-risk manoeuvre from the measured state, computed at most once a replan (the cell-plan rule and
         # the fallback both ask for it)
-        fallback_path = functools.cache(lambda: least_risk_path(
-            core.prims, meas_xy, meas_yaw, world.intruder_pos_m, world.intruder_vel_mps, omega, sc.forbidden, r_safe,
-            core.margin_m, window_s=FALLBACK_WINDOW_S, roll_rad=sensed.roll_rad, roll_rate_rps=sensed.roll_rate_rps))
+        # (kept in self._least_risk_now: it must not hold self, or every planner would sit in a reference cycle)
+        fallback_path = functools.cache(lambda: _least_risk_from(core, meas_xy, meas_yaw, sensed.roll_rad,
+                                                                 sensed.roll_rate_rps, world))
         with_least_risk = sc.planner.fallback is Fallback.LEAST_RISK
         self._least_risk_now = (sensed.t_s, fallback_path)   # the flown check (review) asks for the same
         result, prefix, new_flown = _plan_kinematic(core, self._flown, sensed.t_s, meas_xy, meas_yaw,
@@ -870,13 +870,9 @@ class LatticeReplanner:
         score = self._flown_score(reference, plan.t_s, world)
         t_now, fallback_path = self._least_risk_now
         xy0 = np.array([start.x_m, start.y_m])
-        if t_now == plan.t_s:
-            candidate = fallback_path()
-        else:   # reviewing a plan this planner did not just make
-            candidate = least_risk_path(self.core.prims, xy0, start.yaw_rad, world.intruder_pos_m,
-                                        world.intruder_vel_mps, world.intruder_turn_rps, sc.forbidden,
-                                        sc.planner.safety_distance_m, self.core.margin_m, window_s=FALLBACK_WINDOW_S,
-                                        roll_rad=start.roll_rad, roll_rate_rps=start.roll_rate_rps)
+        # the same call as the plan's own when reviewing the plan this planner just made
+        candidate = (fallback_path() if t_now == plan.t_s else
+                     _least_risk_from(self.core, xy0, start.yaw_rad, start.roll_rad, start.roll_rate_rps, world))
         if candidate[2] < score + FLOWN_CHECK_MARGIN_M or not self._dominates(candidate, reference, plan.t_s, world):
             return plan, reference
         fb, _ = self._least_risk(plan.t_s, xy0, world, candidate)
@@ -893,12 +889,11 @@ class LatticeReplanner:
         separation less the safety distance, capped at 0, is no lower. (A worst case over several hypotheses is
         not a prediction: a candidate that scored 12 m better than the reference against its nearest hypothesis
         came nearer to another one, which the intruder flew, and a turning encounter went from 74.4 to 45.8 m.)"""
-        span_s = min(FLOWN_CHECK_S, reference.t_end_s - t_s)
         pts, tms, _ = candidate
-        keep = tms <= span_s + 1e-9
+        ts = tms[tms <= min(FLOWN_CHECK_S, reference.t_end_s - t_s) + 1e-9]
+        tracks = intruder_tracks(world.intruder_pos_m, world.intruder_vel_mps, world.intruder_turn_rps, ts)
         gaps = []
-        for xy, ts in ((reference.flown_xy_many(t_s + tms[keep]), tms[keep]), (pts[keep], tms[keep])):
-            tracks = intruder_tracks(world.intruder_pos_m, world.intruder_vel_mps, world.intruder_turn_rps, ts)
+        for xy in (reference.flown_xy_many(t_s + ts), pts[:len(ts)]):
             sep = np.hypot(tracks[..., 0] - xy[:, None, 0], tracks[..., 1] - xy[:, None, 1]).min(axis=0)
             gaps.append(np.minimum(sep - self.scenario.planner.safety_distance_m, 0.0))
         return bool(np.all(gaps[1] >= gaps[0]))
@@ -912,10 +907,9 @@ class LatticeReplanner:
             pts, tms = np.asarray(plan.result.waypoints_m, dtype=float), np.asarray(plan.result.times_s, dtype=float)
         else:
             return math.inf
-        span_s = min(FLOWN_CHECK_S, reference.t_end_s - plan.t_s)
-        if span_s <= 0.0 or len(pts) < 2:
+        ts = _check_times(reference, plan.t_s)
+        if ts is None or len(pts) < 2:
             return math.inf
-        ts = np.arange(0.0, span_s + 1e-9, FLOWN_CHECK_DT_S)
         xy = np.column_stack([np.interp(plan.t_s + ts, tms, pts[:, 0]), np.interp(plan.t_s + ts, tms, pts[:, 1])])
         return risk_score(xy, ts, world.intruder_pos_m, world.intruder_vel_mps, world.intruder_turn_rps, (),
                           self.scenario.planner.safety_distance_m, 0.0)
@@ -925,14 +919,28 @@ class LatticeReplanner:
         over its span (at most :data:`FLOWN_CHECK_S`), against the intruders alone or with the forbidden regions
         (m; inf for a reference with no span left)."""
         sc = self.scenario
-        span_s = min(FLOWN_CHECK_S, reference.t_end_s - t_s)
-        if span_s <= 0.0:
+        ts = _check_times(reference, t_s)
+        if ts is None:
             return math.inf
-        ts = np.arange(0.0, span_s + 1e-9, FLOWN_CHECK_DT_S)
         xy = reference.flown_xy_many(t_s + ts)
         return risk_score(xy, ts, world.intruder_pos_m, world.intruder_vel_mps, world.intruder_turn_rps,
                           sc.forbidden if with_rects else (), sc.planner.safety_distance_m,
                           self.core.margin_m if with_rects else 0.0)
+
+
+def _least_risk_from(core: Planner, xy_m, yaw_rad: float, roll_rad: float, roll_rate_rps: float, world: WorldView):
+    """:func:`least_risk_path` from this state in ``world`` for ``core``'s scenario, over :data:`FALLBACK_WINDOW_S`."""
+    sc = core.scenario
+    return least_risk_path(core.prims, xy_m, yaw_rad, world.intruder_pos_m, world.intruder_vel_mps,
+                           world.intruder_turn_rps, sc.forbidden, sc.planner.safety_distance_m, core.margin_m,
+                           window_s=FALLBACK_WINDOW_S, roll_rad=roll_rad, roll_rate_rps=roll_rate_rps)
+
+
+def _check_times(reference, t_s: float) -> np.ndarray | None:
+    """The times (s from ``t_s``, every :data:`FLOWN_CHECK_DT_S`) at which the flown check scores: the reference's
+    span, at most :data:`FLOWN_CHECK_S`; None when none is left."""
+    span_s = min(FLOWN_CHECK_S, reference.t_end_s - t_s)
+    return np.arange(0.0, span_s + 1e-9, FLOWN_CHECK_DT_S) if span_s > 0.0 else None
 
 
 def make(sc: Scenario) -> LatticeReplanner:
