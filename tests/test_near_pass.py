@@ -121,3 +121,51 @@ def test_a_loop_a_turn_circle_longer_than_the_searched_path_gives_way_to_it(monk
     assert s.min_intruder_separation_m >= 50.0
     monkeypatch.setattr(lattice, "LOOP_SHORTER_BY_TURNS", 1e9)   # the half alone
     assert simulate(on, plant="simplified", progress=False).summary.outcome == "timeout"
+
+
+def _polyline_distance_m(w: np.ndarray, p: np.ndarray) -> float:
+    a, d = w[:-1], np.diff(w, axis=0)
+    u = np.clip(((p - a) * d).sum(axis=1) / np.maximum((d**2).sum(axis=1), 1e-12), 0.0, 1.0)
+    return float(np.min(np.hypot(*(a + u[:, None] * d - p).T)))
+
+
+def test_a_plan_ended_by_a_chord_to_the_target_keeps_the_target_point(monkeypatch):
+    """A reaching plan whose curve misses the capture disc's inner half, when the terminal search does not act, ends
+    with a chord to the target and 60 m on (``Planner._plan_kinematic``). The plan's waypoints are its dense curve
+    thinned to every fifth point; the thinning dropped the chord's target point four times in five, and the
+    polyline then cut from the curve to the chord's end, passing the target as far off as the curve did (standard
+    campaign encounter 1685: a plan 26.7 m off, flown 36.9 m off, a 30 m capture radius missed, a timeout). Targets
+    at 16 offsets from their cell's centre, straight ahead of case 1's start; the terminal search switched off."""
+    import dataclasses
+    import math
+
+    import uavcosim.planner.api as api
+    from uavcosim.resources import scenario_path
+    from uavcosim.scenario import replace
+
+    monkeypatch.setattr(api, "TERMINAL_SEARCH_WITHIN_S", -1.0)
+    sc = load_scenario(scenario_path("case1_static"))
+    chords = 0
+    for dx in (-13.0, -9.0, 9.0, 13.0):
+        for dy in (-13.0, -6.0, 6.0, 13.0):
+            tgt = np.array([2055.0 + dx, 315.0 + dy])   # cell (68, 10) of 30 m cells, off its centre
+            s2 = replace(sc, target=dataclasses.replace(sc.target, position_m=tuple(tgt)))
+            r = api.Planner(s2).plan(0.0, np.array(s2.uav.position_m), math.radians(s2.uav.heading_deg),
+                                     np.zeros((0, 2)), np.zeros((0, 2)), tgt, np.zeros(2))
+            assert r.reached_target
+            w = r.waypoints_m
+            if abs(math.hypot(*(w[-1] - tgt)) - 60.0) < 1e-9:   # the chord's end: 60 m on from the target
+                chords += 1
+                assert _polyline_distance_m(w, tgt) < 1e-6, (dx, dy, _polyline_distance_m(w, tgt))
+            else:   # the curve kept: it passes within half the capture radius
+                assert _polyline_distance_m(w, tgt) <= api.TERMINAL_CAPTURE_FRACTION * s2.target.capture_radius_m
+    assert chords >= 4, chords
+
+
+def test_standard_encounter_1685_is_captured_on_its_first_pass():
+    """The encounter of the chord's dropped target point: it timed out at 146 s after missing its target by 6.9 m
+    at 109 s and starting a lap; with the point kept it is captured at about 109 s."""
+    on, _, _ = encounter_scenarios(load_campaign(STANDARD), 1685)
+    s = simulate(on, plant="simplified", progress=False).summary
+    assert s.outcome == "reached_target" and s.time_to_target_s < 115.0, (s.outcome, s.time_to_target_s)
+    assert s.min_intruder_separation_m >= 50.0

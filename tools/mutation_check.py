@@ -394,6 +394,11 @@ MUTATIONS: tuple[Mutation, ...] = (
              "            self.reference = self.make_reference(plan, sensed, world)[1]\n"
              "        self.failures += bool(plan.failed)",
              ("tests/test_late_manoeuvre_losses.py",)),
+    Mutation("chord-target-point-thinned", "uavcosim/planner/api.py",
+             "the thinning of a plan's curve may drop the target point of its closing chord",
+             "        if chord_at is not None:\n            keep[chord_at] = True",
+             "        if False:\n            keep[chord_at] = True",
+             ("tests/test_near_pass.py",)),
     Mutation("random-sweep-flies-unflyable", "tools/random_sweep.py",
              "--flyable-only flies an unflyable scenario instead of drawing another",
              "        if args.flyable_only and not can.reachable:", "        if False:",

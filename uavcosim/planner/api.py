@@ -439,6 +439,7 @@ class Planner:
         layers = np.rint(path.tau_layers).astype(int)
         grid_path = [(int(c[0]), int(c[1]), int(k)) for c, k in zip(path.cells, layers, strict=True)]
         pts, tms = path.points_m, path.times_s
+        chord_at = None   # index of the target point a chord ends the plan at (kept by the thinning below)
         if path.reached:
             # the MDP captures the target's cell; the run captures within capture_radius_m of the target itself,
             # which may sit on a cell corner: end the plan at the target, where the curve passes nearest to it
@@ -465,10 +466,15 @@ class Planner:
                 t_tgt = tms[m] + math.hypot(*(tgt - pts[m])) / v
                 pts = np.vstack([pts[:m + 1], tgt, tgt + 60.0 * u])
                 tms = np.concatenate([tms[:m + 1], [t_tgt, t_tgt + 60.0 / v]])
-        # the dense curve, thinned to ~5 m: the reference follows it, the figures draw it
+                chord_at = m + 1
+        # the dense curve, thinned to ~5 m: the reference follows it, the figures draw it; a chord's target point
+        # is kept, or the polyline would cut from the curve to the chord's end and pass the target as far off as
+        # the curve did
         keep = np.zeros(len(tms), dtype=bool)
         keep[::5] = True
         keep[-1] = True
+        if chord_at is not None:
+            keep[chord_at] = True
         l0 = min(int(round(tau0)), sol.policy.shape[0] - 1)
         return PlanResult(
             grid_path=grid_path, waypoints_m=pts[keep], times_s=t_s + tms[keep],
