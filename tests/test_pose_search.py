@@ -145,8 +145,8 @@ def test_where_the_lattice_has_no_path_the_searched_path_is_flown(name):
     assert s.summary.collision_free and s.summary.min_forbidden_clearance_m > 0.0
     assert s.summary.search_s > 0.0
     ch = s.channels
-    emergency = 25.0 + 0.5 * (30.0 - 25.0)
-    assert np.max(np.abs(ch["roll_ref_deg"])) <= emergency + 1e-6
+    emergency = 25.0 + 0.5 * (30.0 - 25.0)   # the emergency path's radius; its reference may bank 1.5 deg more
+    assert np.max(np.abs(ch["roll_ref_deg"])) <= emergency + 1.5 + 1e-6
     if name == "emergency_roll":
         assert np.max(np.abs(ch["roll_ref_deg"])) > 25.0 + 0.5
 
@@ -244,6 +244,36 @@ def test_an_escape_brings_back_a_start_that_the_grids_edge_boxes_in(monkeypatch)
     assert s.max_abs_roll_deg <= sc.controller.max_roll_deg
     monkeypatch.setattr(lattice_replanner, "SEARCH_ESCAPE_ROLL_MARGIN_DEG", 2.5)
     assert not simulate(sc, plant="simplified", progress=False).summary.collision_free
+
+
+EMERGENCY = Path(__file__).parent / "data" / "emergency_clearance.toml"
+
+
+@pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
+def test_an_emergency_path_keeps_roll_to_track_it_with_and_clears_the_block(plant):
+    """Boxed in by three rectangles at the start (a stress campaign's encounter), no path exists at the reference
+    limits and the emergency path (on the turn radius of 27.5°) passes 5.1 m from a rectangle. Its reference may
+    bank 1.5° further (29°): it tracks the path, the rectangle is cleared, and the flown roll stays within the
+    aircraft's 30°."""
+    from uavcosim.scenario import load_scenario
+
+    sc = load_scenario(EMERGENCY)
+    r = simulate(sc, plant=plant, progress=False)
+    s = r.summary
+    assert s.outcome == "reached_target" and s.collision_free and s.min_forbidden_clearance_m > 1.0, s
+    assert 27.5 + 0.1 < np.max(np.abs(r.channels["roll_ref_deg"])) <= 29.0 + 1e-6
+    assert s.max_abs_roll_deg <= sc.controller.max_roll_deg
+
+
+def test_an_emergency_path_bounded_at_its_own_limit_is_flown_into_the_block(monkeypatch):
+    """The same start with the emergency reference bounded at the path's own 27.5°: no roll is left to correct,
+    the reference runs wide in the turn, and the flight enters the rectangle (1.7 m)."""
+    from uavcosim.planner import lattice_replanner
+    from uavcosim.scenario import load_scenario
+
+    monkeypatch.setattr(lattice_replanner, "SEARCH_EMERGENCY_TRACKING_DEG", 0.0)
+    s = simulate(load_scenario(EMERGENCY), plant="simplified", progress=False).summary
+    assert s.min_forbidden_clearance_m < 0.0 and not s.collision_free, s.min_forbidden_clearance_m
 
 
 def test_a_plans_roll_shaping_reaches_the_reference_builders():

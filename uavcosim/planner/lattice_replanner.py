@@ -485,8 +485,15 @@ R_min itself (the reference roll limit, no authority left to correct)."""
 SEARCH_EMERGENCY_ROLL_FRACTION = 0.5
 """When no path exists at the reference roll limit, the search tries once more on the turn radius of an emergency
 roll limit this fraction of the way from ``controller.reference_max_roll_deg`` to ``controller.max_roll_deg``
-(27.5° for 25° and 30°), and the reference of that path is bounded by it (``Plan.max_roll_rad``): the tracking
-margin is halved rather than the block hit."""
+(27.5° for 25° and 30°), and the reference of that path is bounded by it plus :data:`SEARCH_EMERGENCY_TRACKING_DEG`
+(``Plan.max_roll_rad``): the tracking margin is halved rather than the block hit."""
+SEARCH_EMERGENCY_TRACKING_DEG = 1.5
+"""The emergency path's reference may bank this far (deg) beyond the emergency limit whose radius the path turns on
+(29° for 27.5°, never beyond ``controller.max_roll_deg`` less :data:`SEARCH_ESCAPE_ROLL_MARGIN_DEG`), so that it keeps
+roll to correct its tracking error with, as the escape does (:data:`SEARCH_ESCAPE_TRACKING_DEG`). Bounded at the
+emergency limit itself, the reference ran wide in the turns: an emergency path 5.1 m from a forbidden region was
+flown 1.7 m into it (a stress campaign's encounter, three intruders in dense clutter; ``docs/kinematic-planner.md``,
+"An emergency path's tracking authority"). With 1° it passed 0.4 m outside, with 1.5° 1.5 m (JSBSim 1.8 m)."""
 SEARCH_ESCAPE_ROLL_MARGIN_DEG = 1.0
 """When the emergency limit finds no path either and the vehicle is boxed in (:func:`_boxed_in`), the search tries
 an *escape*: roll up to this far below ``controller.max_roll_deg`` (29° for 30°), a faster roll-in
@@ -647,11 +654,14 @@ def _search_rescue_at(planner, t, meas_xy, meas_yaw, intr_pos, intr_vel, omega, 
     if c.max_roll_deg > c.reference_max_roll_deg:
         emergency = math.radians(c.reference_max_roll_deg
                                  + SEARCH_EMERGENCY_ROLL_FRACTION * (c.max_roll_deg - c.reference_max_roll_deg))
-        tries.append((turn_radius_m(sc.uav.speed_mps, emergency), emergency, None, 0.0))
+        r_em = turn_radius_m(sc.uav.speed_mps, emergency)
+        em_bound = max(emergency, min(emergency + math.radians(SEARCH_EMERGENCY_TRACKING_DEG),
+                                      math.radians(c.max_roll_deg - SEARCH_ESCAPE_ROLL_MARGIN_DEG)))
+        tries.append((r_em, em_bound, None, 0.0))
         escape = math.radians(c.max_roll_deg - SEARCH_ESCAPE_ROLL_MARGIN_DEG)
         if escape > emergency and _boxed_in(meas_xy, meas_yaw, sc.uav.speed_mps * 2.0
                                             / omega_from_settling_time(DEFAULT_ROLL_SETTLING_S),
-                                            turn_radius_m(sc.uav.speed_mps, emergency), rects, (0.0, 0.0, w, h)):
+                                            r_em, rects, (0.0, 0.0, w, h)):
             settle = max(SEARCH_ESCAPE_SETTLING_S, 1.5 * EQ31_CONSTANT / c.roll_natural_freq_rps)
             radius = turn_radius_m(sc.uav.speed_mps, escape - math.radians(SEARCH_ESCAPE_TRACKING_DEG))
             tries.append((radius, escape, settle, radius))
