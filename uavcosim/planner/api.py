@@ -63,6 +63,12 @@ TERMINAL_CAPTURE_FRACTION = 0.5
 radius of the target; otherwise its end is searched again into that disc (:meth:`Planner._terminal_search`). The
 other half is the room for the reference's and the vehicle's deviation near the end, where consecutive replans'
 approaches differ (a curve 24.7 m from the target was flown 35 m from it on JSBSim, in a sustained turn)."""
+CHORD_RUN_PER_OFFSET = 5.0
+"""Kinematic model: a reaching plan that ends with a chord to the target leaves its curve this many metres back per
+metre by which the curve misses the target (11° off the curve), and runs on straight through the target. From the
+curve's closest point the chord was a sideways step (the curve's closest point lies square to the target), which
+the paper's reference (Sec. 3.4, a heading transition at each waypoint) could not fly: with the chord's point kept
+(session 20), Case 1 on that reference timed out."""
 TERMINAL_SEARCH_LEAD_RADII = 1.5
 """Kinematic model: a reaching plan that misses the capture disc is searched again from this many minimum turn
 radii of path before its closest approach to the target (room for a turn of about 90 degrees)."""
@@ -459,14 +465,17 @@ class Planner:
             elif (TERMINAL_SEARCH_FROM_S <= tms[m] <= TERMINAL_SEARCH_WITHIN_S
                   and (tail := self._terminal_search(pts, tms, m, txy[m], intr_pos, intr_vel, omega)) is not None):
                 pts, tms = tail
-            else:
-                u = pts[min(m + 1, len(pts) - 1)] - pts[max(m - 1, 0)]
+            else:   # a chord to the target from CHORD_RUN_PER_OFFSET times its offset back along the curve
+                off = float(dist[m])
+                s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts[:m + 1], axis=0).T))])
+                j = min(max(int(np.searchsorted(s, s[m] - CHORD_RUN_PER_OFFSET * off, side="right")) - 1, 0), m)
+                tgt = txy[m] + target_vel * (off / v)
+                u = tgt - pts[j]
                 u = u / max(float(np.hypot(*u)), 1e-9)
-                tgt = txy[m] + target_vel * (math.hypot(*(txy[m] - pts[m])) / v)
-                t_tgt = tms[m] + math.hypot(*(tgt - pts[m])) / v
-                pts = np.vstack([pts[:m + 1], tgt, tgt + 60.0 * u])
-                tms = np.concatenate([tms[:m + 1], [t_tgt, t_tgt + 60.0 / v]])
-                chord_at = m + 1
+                t_tgt = tms[j] + math.hypot(*(tgt - pts[j])) / v
+                pts = np.vstack([pts[:j + 1], tgt, tgt + 60.0 * u])
+                tms = np.concatenate([tms[:j + 1], [t_tgt, t_tgt + 60.0 / v]])
+                chord_at = j + 1
         # the dense curve, thinned to ~5 m: the reference follows it, the figures draw it; a chord's target point
         # is kept, or the polyline would cut from the curve to the chord's end and pass the target as far off as
         # the curve did
