@@ -63,12 +63,13 @@ TERMINAL_CAPTURE_FRACTION = 0.5
 radius of the target; otherwise its end is searched again into that disc (:meth:`Planner._terminal_search`). The
 other half is the room for the reference's and the vehicle's deviation near the end, where consecutive replans'
 approaches differ (a curve 24.7 m from the target was flown 35 m from it on JSBSim, in a sustained turn)."""
-CHORD_RUN_PER_OFFSET = 5.0
+CHORD_RUN_PER_OFFSET = 2.0
 """Kinematic model: a reaching plan that ends with a chord to the target leaves its curve this many metres back per
-metre by which the curve misses the target (11° off the curve), and runs on straight through the target. From the
+metre by which the curve misses the target (27° off the curve), and runs on straight through the target. From the
 curve's closest point the chord was a sideways step (the curve's closest point lies square to the target), which
 the paper's reference (Sec. 3.4, a heading transition at each waypoint) could not fly: with the chord's point kept
-(session 20), Case 1 on that reference timed out."""
+(session 20), Case 1 on that reference timed out. At 5 (11°) the standard campaign's encounter 1899 chose another
+connector's plan on the changed arrival times and came within 23.8 m of its intruder (74.3 m at 0, 1 and 2)."""
 TERMINAL_SEARCH_LEAD_RADII = 1.5
 """Kinematic model: a reaching plan that misses the capture disc is searched again from this many minimum turn
 radii of path before its closest approach to the target (room for a turn of about 90 degrees)."""
