@@ -449,11 +449,11 @@ class Planner:
         chord_at = None   # index of the target point a chord ends the plan at (kept by the thinning below)
         if path.reached:
             # the MDP captures the target's cell; the run captures within capture_radius_m of the target itself,
-            # which may sit on a cell corner: end the plan at the target, where the curve passes nearest to it
-            # (and on through it along the curve's direction there, where the reference's straight extension goes)
-            # -- unless the curve itself passes within the capture radius less the tracking allowance: then the
-            # curve is kept (a chord to the target point is a kink the reference cannot follow), and runs on
-            # straight along its last tangent
+            # which may sit on a cell corner: end the plan with a chord through the target, leaving the curve
+            # before its closest approach (CHORD_RUN_PER_OFFSET) and running on straight past the target, where the
+            # reference's straight extension goes -- unless the curve itself passes within half the capture radius
+            # (then the curve is kept and runs on straight along its last tangent) or the terminal search finds a
+            # path into that half
             txy = target_xy[None, :] + tms[:, None] * target_vel[None, :]
             dist = np.hypot(*(pts - txy).T)
             m = int(np.argmin(dist))
@@ -478,8 +478,8 @@ class Planner:
                 tms = np.concatenate([tms[:j + 1], [t_tgt, t_tgt + 60.0 / v]])
                 chord_at = j + 1
         # the dense curve, thinned to ~5 m: the reference follows it, the figures draw it; a chord's target point
-        # is kept, or the polyline would cut from the curve to the chord's end and pass the target as far off as
-        # the curve did
+        # is kept, or the polyline could miss the target (with the sideways chord of before, as far off as the
+        # curve did)
         keep = np.zeros(len(tms), dtype=bool)
         keep[::5] = True
         keep[-1] = True
