@@ -55,6 +55,7 @@ __all__ = [
     "NoiseSpec",
     "TerminalValue",
     "Solver",
+    "ValueDtype",
     "PlannerModel",
     "Fallback",
     "ReferenceKind",
@@ -207,6 +208,13 @@ class ReferenceKind(enum.Enum):
 
     GUIDANCE = "guidance"      # a look-ahead guidance law (curvature feed-forward on kinematic plans), simulated
     PAPER = "paper"            # the paper's Eq. 27-39: Eq. 27 heading transitions timed by Eq. 35, Eq. 37 positions
+
+
+class ValueDtype(enum.Enum):
+    """Precision of the kinematic solver's value table (``planner.value_dtype``)."""
+
+    FLOAT64 = "float64"        # double precision: the values and policy of the policy-iteration reference
+    FLOAT32 = "float32"        # single precision: a 1.4x faster solve, half the memory, near-ties decided in float32
 
 
 class Solver(enum.Enum):
@@ -611,6 +619,8 @@ class PlannerSpec:
     model: PlannerModel = spec(PlannerModel.KINEMATIC, convert=_enum(PlannerModel), doc="motion model")
     headings: int = spec(8, convert=_int, allowed=(8,), note="the only heading lattice built: k * 45 deg",
                          doc="kinematic model: number of discrete headings")
+    value_dtype: ValueDtype = spec(ValueDtype.FLOAT64, convert=_enum(ValueDtype),
+                                   doc="kinematic model: precision of the solver's value table")
     turning_intruders: bool = spec(True, convert=_bool,
                                    doc="also predict each intruder along an arc at its estimated turn rate")
     keep_side: bool = spec(True, convert=_bool,

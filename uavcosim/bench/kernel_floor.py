@@ -108,7 +108,7 @@ def solver_arrays(model: KinematicModel) -> tuple[np.ndarray, ...]:
     sm, dm, tm = model.masks()
     T = model.horizon
     nx, ny = model.shape
-    Vp = _padded_values(T, model.prims.max_layers, model.n_headings, nx, ny)
+    Vp = _padded_values(T, model.prims.max_layers, model.n_headings, nx, ny, model.value_dtype)
     _interior(Vp, nx, ny)[T:] = model.terminal[None, None]
     pol = np.empty((T, model.n_headings, nx, ny), dtype=np.int8)
     return _padded_blocked(model.blocked, PAD), sm, dm, tm, Vp, pol

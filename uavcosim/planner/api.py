@@ -185,7 +185,7 @@ class Planner:
             self._solver = lambda model, buffers: tail.solve(model)
         _warm_up()
         if self.kinematic:
-            _warm_up_kinematic(self.prims)
+            _warm_up_kinematic(self.prims, sp.value_dtype.value)
 
     def _free_target_cell(self, scenario: Scenario) -> None:
         """A static target outside every forbidden rectangle keeps its cell free, though the cell overlaps a
@@ -232,7 +232,8 @@ class Planner:
             "solver_used": ("kinematic-" + self.solver_used if self.kinematic else
                             "fast-heading" if sp.heading_in_state else self.solver_used),
             "model": sp.model.value,
-            **({"r_min_m": self.r_min_m, "headings": self.prims.n_headings} if self.kinematic else {}),
+            **({"r_min_m": self.r_min_m, "headings": self.prims.n_headings, "value_dtype": sp.value_dtype.value}
+               if self.kinematic else {}),
         }
 
     def _terminal(self, target_ij: tuple[int, int]) -> np.ndarray:
@@ -522,13 +523,15 @@ def _warm_up() -> None:
     terminal_values(TerminalValue.COST_TO_GO, blocked[0], (1, 1), 1.0, 0.5)
 
 
-def _warm_up_kinematic(prims) -> None:
-    """Load (or compile) the kinematic model's numba kernels on a tiny problem, outside the plan timings."""
+def _warm_up_kinematic(prims, value_dtype: str = "float64") -> None:
+    """Load (or compile) the kinematic model's numba kernels, for values in ``value_dtype``, on a tiny problem,
+    outside the plan timings."""
     n, T = 16, 4
     blocked = np.zeros((T + 1, n, n), dtype=bool)
     blocked[2, 8, 8] = True
     static = np.zeros((n, n), dtype=bool)
-    model = KinematicModel(blocked, static, np.full((T + 1, 2), 12, dtype=np.int64), np.zeros((n, n)), prims)
+    model = KinematicModel(blocked, static, np.full((T + 1, 2), 12, dtype=np.int64), np.zeros((n, n)), prims,
+                           value_dtype=value_dtype)
     warm_threaded_kernel(model)
     sol = solve_kinematic(model)
     extract_kinematic(model, sol.value, (2, 8), 0, True)

@@ -35,6 +35,7 @@ import heapq
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numba import njit, prange
@@ -254,8 +255,9 @@ class KinematicModel:
 
     ``blocked`` (T+1, nx, ny) bool per layer (static and intruders); ``static`` (nx, ny) the static part;
     ``target_ij`` (T+1, 2) int64 (-1 off the grid); ``terminal`` (nx, ny) V beyond the horizon; ``prims`` the
-    primitive set; the rewards and probabilities of the paper (Table 1). The masks (:func:`static_masks`,
-    :func:`layer_masks`) are built on demand and cached.
+    primitive set; the rewards and probabilities of the paper (Table 1); ``value_dtype`` the solver's value
+    precision, float64 or float32 (``planner.value_dtype``: :func:`solve_kinematic`). The masks
+    (:func:`static_masks`, :func:`layer_masks`) are built on demand and cached.
     """
 
     blocked: np.ndarray
@@ -269,10 +271,15 @@ class KinematicModel:
     reward_obstacle: float = -20.0
     reward_step: float = -1e-10
     static_mask: np.ndarray | None = None   # precomputed static_masks(static, prims), optional
+    value_dtype: Any = np.float64
     _masks: list = field(default_factory=list, repr=False)   # cache of masks()
 
     def __post_init__(self) -> None:
         as_floats(self)
+        dt = np.dtype(self.value_dtype)
+        if dt not in VALUE_DTYPES:
+            raise ValueError(f"value_dtype must be float64 or float32, not {dt}")
+        object.__setattr__(self, "value_dtype", dt)
 
     @property
     def horizon(self) -> int:
@@ -296,7 +303,8 @@ class KinematicModel:
                   prims: PrimitiveSet, spec: PlannerSpec, static_mask: np.ndarray | None = None) -> KinematicModel:
         return cls(blocked=blocked, static=static, target_ij=target_ij, terminal=terminal, prims=prims,
                    p_forward=spec.p_forward, discount=spec.discount, reward_target=spec.reward_target,
-                   reward_obstacle=spec.reward_obstacle, reward_step=spec.reward_step, static_mask=static_mask)
+                   reward_obstacle=spec.reward_obstacle, reward_step=spec.reward_step, static_mask=static_mask,
+                   value_dtype=spec.value_dtype.value)
 
     def masks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(static (nx, ny), dynamic (T, nx, ny), target (T, nx, ny)) uint64 move masks (computed once)."""
@@ -317,6 +325,11 @@ class KinematicModel:
 # --------------------------------------------------------------------------- backward induction (compiled)
 
 
+VALUE_DTYPES = (np.dtype(np.float64), np.dtype(np.float32))
+"""The value precisions of the kinematic solver. In float32 every value and landing term of the backward induction
+is single precision and so is its arithmetic (its scalars are cast, so numba compiles a float32 kernel): a sweep
+of 8 AVX2 lanes (16 on AVX-512) instead of 4 (8), with half the bytes. Policy iteration stays float64."""
+
 PAD = 8
 """Cells of padding in the solver's value and occupancy arrays (>= the largest landing offset plus one sideward
 cell), so that the compiled sweep needs no bounds tests: the padding is blocked. PAD rows above and below the grid,
@@ -334,6 +347,7 @@ def _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, s, n1, h_lo, h_
     slices by a non-negative index, so that numba adds no wrap-around test and the loop vectorises; a blocked
     neighbour is selected out (not multiplied by 0: the same sum, up to the sign of a zero, and one multiply less)."""
     N = Vf.shape[2]
+    zero = p - p                     # 0 in the values' precision
     b = min(u, last)
     Bu = bpf[b]
     for h1 in range(h_lo, h_hi):
@@ -351,8 +365,8 @@ def _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, s, n1, h_lo, h_
         for k in range(n):
             ba = Ba[k]
             bc = Bc[k]
-            xa = 0.0 if ba else Va[k]
-            xc = 0.0 if bc else Vc[k]
+            xa = zero if ba else Va[k]
+            xc = zero if bc else Vc[k]
             Yd[k] = p * V0[k] + q * (xa + xc)
             Zd[k] = np.uint8(ba) + np.uint8(bc)
 
@@ -450,15 +464,15 @@ def _sweep_heading(LY, LZ, Vf, bpf, M, TM, ci, cf, bits, tie, lat_i, lat_j, p, q
 
 
 @njit(cache=True)
-def _prim_constants(di_t, dj_t, h1_t, fl_t, fr_t, dur_t, tie, q, r_obs, r_step, gamma, pad, n1):
+def _prim_constants(di_t, dj_t, h1_t, fl_t, fr_t, dur_t, tie, q, r_obs, r_step, gamma, pad, n1, like):
     """The constants of :func:`_sweep_heading` per heading h and primitive in tie order k: ci (3, H, 5) int64
     [the flat offset of the end cell, the end heading, floor(d)], cf (5, H, 5) [the landing coefficients
     c0 = (1 - fr) gamma^f and c1 = fr gamma^(f+1), the blocked-neighbour coefficients z0, z1, the step reward rs]
-    and the move-mask bits (H, 5) uint64."""
+    and the move-mask bits (H, 5) uint64. cf is in the precision of ``like`` (the values), computed in float64."""
     H = di_t.shape[0]
     B = di_t.shape[1]
     ci = np.empty((3, H, 5), dtype=np.int64)
-    cf = np.empty((5, H, 5))
+    cf = np.empty((5, H, 5), dtype=like.dtype)
     bit = np.empty((H, 5), dtype=np.uint64)
     off, h1, fl = ci[0], ci[1], ci[2]
     c0, c1, z0, z1, rs = cf[0], cf[1], cf[2], cf[3], cf[4]
@@ -496,12 +510,12 @@ def _kin_setup(bp, V, pol, di_t, dj_t, h1_t, fl_t, fr_t, dur_t, lat_i, lat_j, ti
     N = V.shape[2] * n1
     Vf = V.reshape((V.shape[0], H, N))
     bpf = bp.reshape((bp.shape[0], N))
-    LY = np.zeros((R, H, N))
+    LY = np.zeros((R, H, N), dtype=V.dtype)
     LZ = np.zeros((R, H, N), dtype=np.uint8)
     top = min(t_top, T)
     for u in range(top, min(top + R, V.shape[0])):
         _landing_terms(Vf, bpf, lat_i, lat_j, p, q, u, last, LY, LZ, u % R, n1, 0, H)
-    ci, cf, bits = _prim_constants(di_t, dj_t, h1_t, fl_t, fr_t, dur_t, tie, q, r_obs, r_step, gamma, pad, n1)
+    ci, cf, bits = _prim_constants(di_t, dj_t, h1_t, fl_t, fr_t, dur_t, tie, q, r_obs, r_step, gamma, pad, n1, V)
     D = pol.shape[2] * n1
     M = np.zeros(D, dtype=np.uint64)
     TM = np.zeros(D, dtype=np.uint64)
@@ -581,9 +595,9 @@ def _padded_shape(T: int, D: int, H: int, nx: int, ny: int) -> tuple[int, int, i
     return (T + D, H, nx + 2 * PAD, ny + PAD)
 
 
-def _padded_values(T: int, D: int, H: int, nx: int, ny: int) -> np.ndarray:
-    """Zeroed padded values of :func:`_padded_shape`."""
-    return np.zeros(_padded_shape(T, D, H, nx, ny))
+def _padded_values(T: int, D: int, H: int, nx: int, ny: int, dtype: Any = np.float64) -> np.ndarray:
+    """Zeroed padded values of :func:`_padded_shape`, in ``dtype`` (:data:`VALUE_DTYPES`)."""
+    return np.zeros(_padded_shape(T, D, H, nx, ny), dtype=dtype)
 
 
 def _interior(Vp: np.ndarray, nx: int, ny: int) -> np.ndarray:
@@ -607,11 +621,14 @@ def _kernel(model: KinematicModel, bp: np.ndarray, sm: np.ndarray, dm: np.ndarra
 
 def _kernel_args(model: KinematicModel, bp: np.ndarray, sm: np.ndarray, dm: np.ndarray, tm: np.ndarray,
                  Vp: np.ndarray, pol: np.ndarray, t_bot: int, t_top: int) -> tuple:
-    """The arguments of :func:`_backward_kin` and :func:`_backward_kin_threads` for ``model``."""
+    """The arguments of :func:`_backward_kin` and :func:`_backward_kin_threads` for ``model``: the probabilities
+    and the target and obstacle rewards in the values' precision (``Vp``'s), so that the kernel's arithmetic is."""
     ps = model.prims
+    p, q, r_tgt, r_obs = model.p_forward, 0.5 * (1.0 - model.p_forward), model.reward_target, model.reward_obstacle
+    if Vp.dtype != np.float64:
+        p, q, r_tgt, r_obs = (Vp.dtype.type(x) for x in (p, q, r_tgt, r_obs))
     return (bp, sm, dm, tm, ps.di, ps.dj, ps.h1, ps.floor_layers, ps.frac, ps.duration_layers, ps.lat_i, ps.lat_j,
-            ps.tie_order, model.p_forward, 0.5 * (1.0 - model.p_forward), model.reward_target, model.reward_obstacle,
-            model.reward_step, model.discount, Vp, pol, PAD, int(t_bot), int(t_top))
+            ps.tie_order, p, q, r_tgt, r_obs, model.reward_step, model.discount, Vp, pol, PAD, int(t_bot), int(t_top))
 
 
 def warm_threaded_kernel(model: KinematicModel) -> None:
@@ -624,22 +641,24 @@ def warm_threaded_kernel(model: KinematicModel) -> None:
     sm, dm, tm = model.masks()
     nx, ny = model.shape
     T = model.horizon
-    Vp = _padded_values(T, model.prims.max_layers, model.n_headings, nx, ny)
+    Vp = _padded_values(T, model.prims.max_layers, model.n_headings, nx, ny, model.value_dtype)
     pol = np.empty((T, model.n_headings, nx, ny), dtype=np.int8)
     with parallel_slot(1, wait=True):   # one thread: this may be one of a campaign's workers
         _backward_kin_threads(*_kernel_args(model, _padded_blocked(model.blocked, PAD), sm, dm, tm, Vp, pol, 0, T))
 
 
 def solve_kinematic(model: KinematicModel) -> Solution:
-    """Exact backward induction (compiled). Values (T+D, H, nx, ny): layers >= T hold the terminal value (a view
-    into the solver's padded array); policy (T, H, nx, ny) int8, the primitive index
-    (:data:`~uavcosim.planner.primitives.PRIM_NAMES`)."""
+    """Exact backward induction (compiled). Values (T+D, H, nx, ny) in ``model.value_dtype``: layers >= T hold the
+    terminal value (a view into the solver's padded array); policy (T, H, nx, ny) int8, the primitive index
+    (:data:`~uavcosim.planner.primitives.PRIM_NAMES`). In float32 the induction is exact in single precision: the
+    values are within about 1e-6 of float64's and the policy differs where two primitives' Q are that close
+    (``tests/test_value_dtype.py``)."""
     t0 = time.perf_counter()
     sm, dm, tm = model.masks()
     ps = model.prims
     T = model.horizon
     nx, ny = model.shape
-    Vp = _padded_values(T, ps.max_layers, model.n_headings, nx, ny)
+    Vp = _padded_values(T, ps.max_layers, model.n_headings, nx, ny, model.value_dtype)
     _interior(Vp, nx, ny)[T:] = model.terminal[None, None]
     pol = np.empty((T, model.n_headings, nx, ny), dtype=np.int8)
     _kernel(model, _padded_blocked(model.blocked, PAD), sm, dm, tm, Vp, pol, 0, T)
@@ -711,7 +730,7 @@ class TailSolver:
     @staticmethod
     def _params(model: KinematicModel) -> tuple:
         return (model.horizon, model.shape, model.n_headings, model.p_forward, model.discount,
-                model.reward_target, model.reward_obstacle, model.reward_step)
+                model.reward_target, model.reward_obstacle, model.reward_step, model.value_dtype)
 
     def _same_world(self, model: KinematicModel) -> bool:
         w = self._w
@@ -727,15 +746,17 @@ class TailSolver:
         target = np.tile(np.asarray(model.target_ij[T], dtype=np.int64), (T + 1, 1))
         wm = KinematicModel(np.broadcast_to(static, (T + 1, nx, ny)), static, target, model.terminal, model.prims,
                             p_forward=model.p_forward, discount=model.discount, reward_target=model.reward_target,
-                            reward_obstacle=model.reward_obstacle, reward_step=model.reward_step, static_mask=sm)
+                            reward_obstacle=model.reward_obstacle, reward_step=model.reward_step, static_mask=sm,
+                            value_dtype=model.value_dtype)
         _, dmw, tmw = wm.masks()
         self._w = {"params": self._params(model), "prims": model.prims, "target": tuple(model.target_ij[T]),
                    "static": static, "terminal": np.array(model.terminal, dtype=float),
                    "bp": np.repeat(_padded_blocked(static[None], PAD), T + 1, axis=0),
                    "dm": dmw, "tm": tmw}
-        if self._V is None or self._V.shape != _padded_shape(T, model.prims.max_layers, model.n_headings, nx, ny):
+        if (self._V is None or self._V.dtype != model.value_dtype
+                or self._V.shape != _padded_shape(T, model.prims.max_layers, model.n_headings, nx, ny)):
             self._V = self._pol = None
-            self._V = _padded_values(T, model.prims.max_layers, model.n_headings, nx, ny)
+            self._V = _padded_values(T, model.prims.max_layers, model.n_headings, nx, ny, model.value_dtype)
             self._pol = np.empty((T, model.n_headings, nx, ny), dtype=np.int8)
         _interior(self._V, nx, ny)[T:] = model.terminal[None, None]
         self.tail_from = T
