@@ -22,5 +22,11 @@ def test_quick_bench(tmp_path, capsys):
     assert by["kinematic-kernel-warm"]["bit_identical"] is True
     for name in ("kinematic-load-floor", "kinematic-load-floor-resident"):
         assert by[name]["kernel_over_floor"] > 0 and by[name]["median_ms"] > 0, by[name]
+    # the float32 rows: the same problem, values within float32 resolution of float64's (20 is the largest)
+    for name in ("kinematic-float32", "kinematic-float32-1-thread"):
+        r = by[name]
+        assert r["speedup_vs_float64"] > 0 and r["max_abs_value_diff_vs_float64"] <= 4 * 20 * 1.2e-7, r
+        assert 0 <= r["policy_differs_fraction"] < 0.02, r
+    assert {"replan-kinematic-float32", "replan-kinematic-float32-1-thread"} <= solvers
     assert "fast" in capsys.readouterr().out
     assert [layers_for(s) for s in (25, 50, 100, 200)] == [60, 120, 240, 300]

@@ -21,7 +21,7 @@ from test_planner_kinematic import _random_model, _tail_model, _tail_world
 from uavcosim import load_scenario, simulate
 from uavcosim.planner import kinematic as K
 from uavcosim.planner.api import Planner, plan_scenario
-from uavcosim.scenario import ScenarioError, ValueDtype, parse_scenario
+from uavcosim.scenario import ScenarioError, ValueDtype, memory_estimate, parse_scenario
 
 EPS32 = float(np.finfo(np.float32).eps)
 
@@ -134,3 +134,17 @@ def test_the_turning_intruder_is_avoided_with_float32_values(plant):
     assert free and sep >= sc.planner.safety_distance_m, (clear, sep)
     assert r.summary.roll_reversals_in_conflict <= 2
     assert r.summary.outcome == "reached_target"
+
+
+def test_the_memory_estimate_counts_four_bytes_a_value_in_float32():
+    doc = {"grid": {"size": [100, 100]}, "uav": {"position_m": [100.0, 300.0], "heading_deg": 0.0},
+           "target": {"position_m": [800.0, 300.0]}, "planner": {"horizon_steps": 240}}
+    term = "kinematic value and policy tables"
+
+    def tables(dtype: str) -> float:
+        sc = parse_scenario({**doc, "planner": {**doc["planner"], "value_dtype": dtype}}, "s")
+        return next(t.bytes for t in memory_estimate(sc) if t.name == term)
+
+    b64, b32 = tables("float64"), tables("float32")
+    # the values are 8 bytes a state in float64 and 4 in float32, the policy 1 byte in both, over fewer layers
+    assert 0.5 < b32 / b64 < 0.57, (b32, b64)

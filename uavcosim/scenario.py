@@ -1123,7 +1123,8 @@ def memory_estimate(sc: Scenario) -> tuple[MemoryTerm, ...]:
                                     key, f"{shape}{span} x {p.headings} headings: {states:.3g} states",
                                     advice + ', or planner.solver = "fast"'))
         else:   # the new and the held solution: padded values over T + D layers, policies over T
-            tables = 2.0 * ((T + D) * H * padded * 8.0 + T * H * N)
+            value_bytes = 4.0 if p.value_dtype is ValueDtype.FLOAT32 else 8.0
+            tables = 2.0 * ((T + D) * H * padded * value_bytes + T * H * N)
             terms.append(MemoryTerm("kinematic value and policy tables", tables, key,
                                     f"{shape}{span} x {p.headings} headings, new and held", advice))
         occ = L * N * KINEMATIC_OCCUPANCY_BYTES_PER_CELL_LAYER + L * padded

@@ -20,6 +20,7 @@ pymdptoolbox 4.0b3 is used through two thin subclasses that only change its set-
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import statistics
 import time
@@ -239,7 +240,8 @@ def _bench_size(side: int, layers: int, quick: bool) -> list[dict[str, Any]]:
     return rows
 
 
-def _replan_scenario(side: int, layers: int, model: str, target_vel: tuple[float, float] = (0.0, 6.0)):
+def _replan_scenario(side: int, layers: int, model: str, target_vel: tuple[float, float] = (0.0, 6.0),
+                     value_dtype: str = "float64"):
     from uavcosim.scenario import (
         GridSpec,
         IntruderSpec,
@@ -248,6 +250,7 @@ def _replan_scenario(side: int, layers: int, model: str, target_vel: tuple[float
         Scenario,
         TargetSpec,
         UavSpec,
+        ValueDtype,
         validate,
     )
 
@@ -259,11 +262,12 @@ def _replan_scenario(side: int, layers: int, model: str, target_vel: tuple[float
         forbidden=tuple(Rect((fx * ext, fy * ext), ((fx + w) * ext, (fy + h) * ext)) for fx, fy, w, h in
                         ((0.30, 0.10, 0.08, 0.35), (0.30, 0.55, 0.08, 0.30), (0.55, 0.30, 0.10, 0.40))),
         intruders=(IntruderSpec((0.9 * ext, 0.5 * ext), (-30.0, 0.0)),),
-        planner=PlannerSpec(horizon_steps=layers, model=PlannerModel(model))))
+        planner=PlannerSpec(horizon_steps=layers, model=PlannerModel(model), value_dtype=ValueDtype(value_dtype))))
 
 
 def _bench_replan(side: int, layers: int, reps: int, model: str = "paper", reuse: bool = False,
-                  static_target: bool = False, tail: bool = True, threads: int | None = None) -> dict[str, Any]:
+                  static_target: bool = False, tail: bool = True, threads: int | None = None,
+                  value_dtype: str = "float64") -> dict[str, Any]:
     """A whole replan (occupancy, solve, path extraction) through :class:`Planner` on a scenario.
 
     ``reuse`` False: the intruder's velocity changes a little at every replan (more than the kinematic model's
@@ -272,13 +276,13 @@ def _bench_replan(side: int, layers: int, reps: int, model: str = "paper", reuse
     kinematic solver then reuses the layers above the intruder's, :class:`~uavcosim.planner.kinematic.TailSolver`;
     ``tail`` False turns that off). ``threads``: the solver's threads (:func:`~uavcosim.planner.threads.solver_threads`,
     the kernel chosen by its measured pace; None: as a run solves unless asked, 1; 1: as a campaign's encounters
-    do)."""
+    do). ``value_dtype``: ``planner.value_dtype`` (kinematic)."""
     from uavcosim.planner.api import Planner
     from uavcosim.planner.threads import solve_threads, solver_threads
 
     ext = side * CELL_M
     tv = np.zeros(2) if static_target else np.array([0.0, 6.0])
-    sc = _replan_scenario(side, layers, model, (float(tv[0]), float(tv[1])))
+    sc = _replan_scenario(side, layers, model, (float(tv[0]), float(tv[1])), value_dtype)
     planner = Planner(sc, tail_solve=tail)
     ip = np.array([[0.9 * ext, 0.5 * ext]])
     iv = np.array([[-30.0, 0.0]])
@@ -302,6 +306,8 @@ def _bench_replan(side: int, layers: int, reps: int, model: str = "paper", reuse
     name = "replan" if model == "paper" else ("replan-kinematic-reuse" if reuse else "replan-kinematic")
     if static_target:
         name += "-static-target" + ("" if tail else "-full")
+    if value_dtype != "float64":
+        name += "-" + value_dtype
     if threads == 1 and model != "paper":
         name += "-1-thread"
     extra = {"tail_layer_median": statistics.median(tails)} if tails else {}
@@ -344,6 +350,12 @@ def _bench_kinematic(side: int, layers: int, reps: int, with_pi: bool) -> list[d
         sol = Solution(sol.value.copy(), sol.policy.copy(), sol.solver)
     solve_kinematic(model)
     arrays = solver_arrays(model)
+    m32 = dataclasses.replace(model, value_dtype=np.float32, _masks=[])
+    m32.masks()
+    with solver_threads(1, adaptive=False):
+        sol32 = solve_kinematic(m32)
+    v32_err = float(np.max(np.abs(sol32.value - sol.value)))
+    pol32_differ = float(np.mean(sol32.policy != sol.policy))
 
     def on(n: int, f: Callable[[], Any]) -> Callable[[], Any]:
         def run() -> Any:
@@ -354,6 +366,7 @@ def _bench_kinematic(side: int, layers: int, reps: int, with_pi: bool) -> list[d
     runs = {"solve": on(n_thr, lambda: solve_kinematic(model)), "solve-1": on(1, lambda: solve_kinematic(model)),
             "kernel": on(n_thr, lambda: kernel_solve(model, arrays)),
             "kernel-1": on(1, lambda: kernel_solve(model, arrays)),
+            "solve32": on(n_thr, lambda: solve_kinematic(m32)), "solve32-1": on(1, lambda: solve_kinematic(m32)),
             "floor": lambda: floor_solve(model, arrays, False), "resident": lambda: floor_solve(model, arrays, True)}
     warm: dict[str, list[float]] = {k: [] for k in runs}
     for f in runs.values():
@@ -374,6 +387,13 @@ def _bench_kinematic(side: int, layers: int, reps: int, with_pi: bool) -> list[d
                  **thr, note="solve_kinematic on numba's threads (a fresh value table)"),
             _row("kinematic-1-thread", side, layers + 1, statistics.median(warm["solve-1"]), sa, None, headings=8,
                  primitives=5, threads=1, note="solve_kinematic on one thread, as in a campaign's encounters")]
+    for k, name, n in (("solve32", "kinematic-float32", n_thr), ("solve32-1", "kinematic-float32-1-thread", 1)):
+        f64 = statistics.median(warm[k.replace("32", "")])
+        ms32 = statistics.median(warm[k])
+        rows.append(_row(name, side, layers + 1, ms32, sa, None, headings=8, primitives=5, threads=n,
+                         speedup_vs_float64=round(f64 / ms32, 2), value_table_mb=round(value_mb / 2, 1),
+                         max_abs_value_diff_vs_float64=v32_err, policy_differs_fraction=round(pol32_differ, 5),
+                         note="solve_kinematic with planner.value_dtype = float32 (a fresh value table)"))
     k_ms = statistics.median(warm["kernel-1"])
     kernel_solve(model, arrays)   # the floor overwrote the arrays: the kernel's own result, against the solver's
     same = bool(np.array_equal(_interior(arrays[4], side, side), sol.value) and np.array_equal(arrays[5], sol.policy))
@@ -479,6 +499,10 @@ def _print_table(rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
             note.append(f"{r['note']}: the warm kernel on one thread takes {r['kernel_over_floor']:.2f} x this")
         elif r["solver"].startswith(("kinematic-kernel-warm", "kinematic-1-thread")) or r["solver"] == "kinematic":
             note.append(r["note"])
+        if "speedup_vs_float64" in r:
+            note.append(f"{r['speedup_vs_float64']:.2f}x float64's speed, value table {r['value_table_mb']:.1f} MB, "
+                        f"values within {r['max_abs_value_diff_vs_float64']:.1e}, policy differs at "
+                        f"{100 * r['policy_differs_fraction']:.2f} % of the states")
         if "threads" in r and r["threads"] > 1:
             note.append(f"{r['threads']} threads")
         print(f"{r['solver']:<40}{grid:>9}{r['layers']:>7}{r['median_ms']:>12.3f}{r['ns_per_state_action']:>10.3f}"
@@ -506,7 +530,9 @@ def run_planner_bench(out_json: Path, quick: bool = False) -> list[dict[str, Any
     k_layers = 12 if quick else layers_for(50)
     n_all = _all_threads()
     for n in (n_all, 1):
-        rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic", threads=n))
+        for dt in ("float64", "float32"):
+            rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic", threads=n,
+                                      value_dtype=dt))
     rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic", reuse=True))
     for tail, n in ((False, n_all), (True, n_all), (True, 1)):
         rows.append(_bench_replan(k_side, k_layers, 5 if quick else 20, model="kinematic", static_target=True,
