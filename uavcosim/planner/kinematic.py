@@ -312,14 +312,19 @@ class KinematicModel:
             return self._masks[0]
         sm = self.static_mask if self.static_mask is not None else static_masks(self.static, self.prims)
         dm = dynamic_masks(self.blocked, self.static, self.prims)
+        tm = self.target_masks()
+        self._masks.append((sm, dm, tm))
+        return sm, dm, tm
+
+    def target_masks(self) -> np.ndarray:
+        """(T, nx, ny) uint64: the moves whose sweep enters the target's cell at the layer it is there (the third
+        of :meth:`masks`; computed afresh)."""
         tl = np.flatnonzero(self.target_ij[:, 0] >= 0)
         tc = np.column_stack([tl, self.target_ij[tl]]) if tl.size else np.zeros((0, 3), dtype=np.int64)
         # a target cell that is blocked at its layer is no target there (the obstacle comes first)
         if tc.size:
             tc = tc[~self.blocked[tc[:, 0], tc[:, 1], tc[:, 2]]]
-        tm = layer_masks(tc, self.horizon + 1, self.shape, self.prims)
-        self._masks.append((sm, dm, tm))
-        return sm, dm, tm
+        return layer_masks(tc, self.horizon + 1, self.shape, self.prims)
 
 
 # --------------------------------------------------------------------------- backward induction (compiled)
@@ -707,11 +712,13 @@ class TailSolver:
 
     One padded value array (and policy) is kept across solves; its layers >= ``tail_from`` hold W of the current
     static world (:meth:`_world`: static cells, the target's last cell, the terminal value, the parameters). A
-    solve with tail layer L first completes W in place for the layers [L, tail_from) if L is lower (W's own
-    induction, on the static masks: a layer above L is never recomputed, a layer below tail_from of W only when an
-    L falls below it), then runs the induction with the model's masks for the layers [0, L) only. The first solve
-    of a static world costs one full solve (the layers above L are W's); a later one costs L layers plus the
-    layers by which L fell. A moving target (tm differs from W's up to the last layers) gives L = T: a full solve,
+    solve with tail layer L runs the induction with the model's own arrays over the layers [0, max(L, tail_from)):
+    from L up the model's masks are W's and the blocked layers it reads there are static, so the layers
+    [L, tail_from) it computes are W's (completed in place when L fell below tail_from: a layer above L is never
+    recomputed, a layer below tail_from of W only when an L falls below it), and the layers below L are the
+    model's. One call, not one for W's layers and one for the model's: the kernel's set-up (its landing-term ring,
+    8 layers deep) is paid once. The first solve of a static world costs one full solve (the layers above L are
+    W's); a later one costs L layers plus the layers by which L fell. A moving target (tm differs from W's up to the last layers) gives L = T: a full solve,
     without the allocation.
 
     The returned :class:`~uavcosim.planner.mdp.Solution` is a view of the kept arrays: it is valid until the next
@@ -720,7 +727,7 @@ class TailSolver:
 
     def __init__(self) -> None:
         self._world_key: tuple | None = None
-        self._w: dict | None = None       # the static world: static, target, terminal, bp, dm, tm of W
+        self._w: dict | None = None       # the static world: static, target, terminal, tm of W
         self._V: np.ndarray | None = None  # padded values (T+D, H, nx+2P, ny+P)
         self._pol: np.ndarray | None = None
         self.tail_from = 0                 # layers >= tail_from of the kept arrays are W's
@@ -748,11 +755,10 @@ class TailSolver:
                             p_forward=model.p_forward, discount=model.discount, reward_target=model.reward_target,
                             reward_obstacle=model.reward_obstacle, reward_step=model.reward_step, static_mask=sm,
                             value_dtype=model.value_dtype)
-        _, dmw, tmw = wm.masks()
+        tmw = wm.target_masks()
         self._w = {"params": self._params(model), "prims": model.prims, "target": tuple(model.target_ij[T]),
                    "static": static, "terminal": np.array(model.terminal, dtype=float),
-                   "bp": np.repeat(_padded_blocked(static[None], PAD), T + 1, axis=0),
-                   "dm": dmw, "tm": tmw}
+                   "tm": tmw}
         if (self._V is None or self._V.dtype != model.value_dtype
                 or self._V.shape != _padded_shape(T, model.prims.max_layers, model.n_headings, nx, ny)):
             self._V = self._pol = None
@@ -778,9 +784,9 @@ class TailSolver:
         L = self.tail_layer(model)
         V, pol, w = self._V, self._pol, self._w
         top = self.tail_from
-        if L < top:   # complete W in place down to L
-            _kernel(model, w["bp"], sm, w["dm"], w["tm"], V, pol, L, top)
-        _kernel(model, _padded_blocked(model.blocked, PAD), sm, dm, tm, V, pol, 0, L)
+        # From L up the model's masks are W's and the blocked layers it reads are static: one induction over
+        # [0, max(L, top)) on the model's arrays completes W down to L (when L < top) and solves the layers below
+        _kernel(model, _padded_blocked(model.blocked, PAD), sm, dm, tm, V, pol, 0, max(L, top))
         self.tail_from = L
         self.last_tail_layer = L
         self.last_layers_computed = L + max(0, top - L)
