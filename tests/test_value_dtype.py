@@ -1,5 +1,5 @@
-"""``planner.value_dtype = "float32"``: the kinematic solver in single precision (docs/kinematic-planner.md,
-"Single-precision values").
+"""``planner.value_dtype``: the kinematic solver in single precision (``"float32"``, the default) or double
+(``"float64"``; docs/kinematic-planner.md, "Single-precision values").
 
 float32 is exact backward induction in single precision, not an approximation of the float64 solve: its values are
 within a few float32 ulps of policy iteration's (float64), and its policy differs only where two primitives' Q
@@ -113,21 +113,23 @@ def test_a_model_refuses_another_precision():
 def test_the_scenario_field_is_validated_and_reaches_the_planner():
     base = {"grid": {"size": [30, 20]}, "uav": {"position_m": [100.0, 300.0], "heading_deg": 0.0},
             "target": {"position_m": [800.0, 300.0]}}
-    assert parse_scenario(base, "s").planner.value_dtype is ValueDtype.FLOAT64
+    assert parse_scenario(base, "s").planner.value_dtype is ValueDtype.FLOAT32
     with pytest.raises(ScenarioError, match="value_dtype"):
         parse_scenario({**base, "planner": {"value_dtype": "float16"}}, "s")
-    sc = parse_scenario({**base, "planner": {"value_dtype": "float32"}}, "s")
-    assert Planner(sc).settings()["value_dtype"] == "float32"
-    r = plan_scenario(sc)
-    assert r.value0.dtype == np.float32 and r.status.name == "REACHED", r.status
+    for dt in ("float32", "float64"):
+        sc = parse_scenario({**base, "planner": {"value_dtype": dt}}, "s")
+        assert Planner(sc).settings()["value_dtype"] == dt
+        r = plan_scenario(sc)
+        assert r.value0.dtype == np.dtype(dt) and r.status.name == "REACHED", r.status
 
 
 @pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
-def test_the_turning_intruder_is_avoided_with_float32_values(plant):
-    """The shipped turning-intruder scenario, planned in float32: separation from the true tracks at least the
-    safety distance, at most two roll-reference reversals in conflict, the target reached (the float64 tests of
-    tests/test_sim_kinematic.py, on the other precision)."""
-    sc = load_scenario("uavcosim/scenarios/turning_intruder.toml", {"planner.value_dtype": "float32"})
+def test_the_turning_intruder_is_avoided_with_float64_values(plant):
+    """The shipped turning-intruder scenario, planned in float64 (the default is float32, which
+    tests/test_sim_kinematic.py flies): separation from the true tracks at least the safety distance, at most two
+    roll-reference reversals in conflict, the target reached."""
+    sc = load_scenario("uavcosim/scenarios/turning_intruder.toml", {"planner.value_dtype": "float64"})
+    assert sc.planner.value_dtype is ValueDtype.FLOAT64
     r = simulate(sc, plant=plant, progress=False)
     assert_invariants(r)
     clear, sep, free = expected_verdict(sc, r["t_s"], r["x_m"], r["y_m"])

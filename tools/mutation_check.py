@@ -289,7 +289,7 @@ MUTATIONS: tuple[Mutation, ...] = (
              ("tests/test_regression_plants.py::test_closed_loop_golden_trace",)),
     Mutation("kinematic-side-landing-ignores-blocks", "uavcosim/planner/kinematic.py",
              "the kinematic solver's landing terms take one sideward neighbour as free even when it is blocked",
-             "            xa = 0.0 if ba else Va[k]",
+             "            xa = zero if ba else Va[k]",
              "            xa = Va[k]",
              ("tests/test_planner_kinematic.py",)),
     Mutation("kinematic-masks-forget-beyond-horizon", "uavcosim/planner/kinematic.py",

@@ -619,7 +619,7 @@ class PlannerSpec:
     model: PlannerModel = spec(PlannerModel.KINEMATIC, convert=_enum(PlannerModel), doc="motion model")
     headings: int = spec(8, convert=_int, allowed=(8,), note="the only heading lattice built: k * 45 deg",
                          doc="kinematic model: number of discrete headings")
-    value_dtype: ValueDtype = spec(ValueDtype.FLOAT64, convert=_enum(ValueDtype),
+    value_dtype: ValueDtype = spec(ValueDtype.FLOAT32, convert=_enum(ValueDtype),
                                    doc="kinematic model: precision of the solver's value table")
     turning_intruders: bool = spec(True, convert=_bool,
                                    doc="also predict each intruder along an arc at its estimated turn rate")
