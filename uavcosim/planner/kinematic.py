@@ -718,8 +718,8 @@ class TailSolver:
     recomputed, a layer below tail_from of W only when an L falls below it), and the layers below L are the
     model's. One call, not one for W's layers and one for the model's: the kernel's set-up (its landing-term ring,
     8 layers deep) is paid once. The first solve of a static world costs one full solve (the layers above L are
-    W's); a later one costs L layers plus the layers by which L fell. A moving target (tm differs from W's up to the last layers) gives L = T: a full solve,
-    without the allocation.
+    W's); a later one costs L layers plus the layers by which L fell. A moving target (tm differs from W's up to
+    the last layers) gives L = T: a full solve, without the allocation.
 
     The returned :class:`~uavcosim.planner.mdp.Solution` is a view of the kept arrays: it is valid until the next
     :meth:`solve` (the :class:`~uavcosim.planner.api.Planner` holds only its last solution).
@@ -782,7 +782,7 @@ class TailSolver:
         if not self._same_world(model):
             self._new_world(model, sm)
         L = self.tail_layer(model)
-        V, pol, w = self._V, self._pol, self._w
+        V, pol = self._V, self._pol
         top = self.tail_from
         # From L up the model's masks are W's and the blocked layers it reads are static: one induction over
         # [0, max(L, top)) on the model's arrays completes W down to L (when L < top) and solves the layers below
