@@ -176,6 +176,21 @@ def test_move_masks_are_their_definition(seed):
     assert np.array_equal(tm, want_tm)
 
 
+@pytest.mark.parametrize("first, last", [(2, 6), (0, 16), (5, 5), (0, -1), (9, 14)])
+def test_the_dynamic_extent_is_the_last_intruder_layer_and_the_last_marked_one(first, last):
+    """:meth:`KinematicModel.dynamic_extent` comes from the marking scan; here from its definition: the last layer
+    with a blocked cell the static world leaves free, and the last layer of the move masks with a bit set (the
+    tail solver's L rests on both; -1 when there is no intruder)."""
+    rng = np.random.default_rng(40 + first)
+    m = _tail_model(rng, _tail_world(rng), first, last)
+    dyn = m.blocked & ~m.static[None]
+    want_cell = int(np.flatnonzero(dyn.any(axis=(1, 2)))[-1]) if dyn.any() else -1
+    dm = m.masks()[1]
+    want_mark = int(np.flatnonzero(dm.any(axis=(1, 2)))[-1]) if dm.any() else -1
+    assert m.dynamic_extent() == (want_cell, want_mark)
+    assert (want_cell == -1) == (last < first)
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_fast_solver_equals_policy_iteration(seed):
     m = _random_model(np.random.default_rng(seed), moving=seed % 2 == 1)

@@ -549,7 +549,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     # --- issue 10 (speed)
     Mutation("tail-solver-reuses-a-dynamic-layer", "uavcosim/planner/kinematic.py",
              "the tail solver takes the static world's values one layer too low (the last intruder mask's layer)",
-             "_last_differing_layer(dm, None) + 1", "_last_differing_layer(dm, None)",
+             "max(a, last_mark + 1,", "max(a, last_mark,",
              ("tests/test_planner_kinematic.py::test_tail_solver_equals_the_full_solve_bit_for_bit",)),
     Mutation("fused-kernel-drops-the-last-primitive", "uavcosim/planner/kinematic.py",
              "the fused kinematic sweep keeps the first primitive of the tie order whatever the others are worth",

@@ -101,9 +101,11 @@ def static_masks(static: np.ndarray, ps: PrimitiveSet) -> np.ndarray:
 def _mark_cell(L, ci, cj, T, g_dl, g_di, g_dj, g_bits, max_dl, out):
     """Set, for the blocked (layer L, cell (ci, cj)), the bits of every (start layer, start cell) whose primitive
     sweeps it: the sweep offsets grouped by (layer, cell) offset (:func:`sweep_groups`), each group's bits at once.
-    A mark at layer T also stands for the layers beyond T (occupancy is held at its last layer)."""
+    A mark at layer T also stands for the layers beyond T (occupancy is held at its last layer). Returns the
+    highest start layer marked (-1 if none)."""
     n_layers, nx, ny = out.shape
     top = L if L < T else T + max_dl
+    hi = -1
     for LL in range(L, top + 1):
         for g in range(g_dl.shape[0]):
             t = LL - g_dl[g]
@@ -113,6 +115,8 @@ def _mark_cell(L, ci, cj, T, g_dl, g_di, g_dj, g_bits, max_dl, out):
             j = cj - g_dj[g]
             if 0 <= i < nx and 0 <= j < ny:
                 out[t, i, j] |= g_bits[g]
+                hi = max(hi, t)
+    return hi
 
 
 @njit(cache=True)
@@ -125,13 +129,18 @@ def _mark_layers(cells_t, cells_i, cells_j, T, g_dl, g_di, g_dj, g_bits, max_dl,
 @njit(cache=True)
 def _mark_dynamic(blocked, static, T, g_dl, g_di, g_dj, g_bits, max_dl, out):
     """:func:`_mark_cell` for each cell of ``blocked`` (T+1, nx, ny) that ``static`` (nx, ny) does not block, found
-    by one compiled scan (the same marks as listing the cells first: the bits are OR-ed, in any order)."""
+    by one compiled scan (the same marks as listing the cells first: the bits are OR-ed, in any order). Returns
+    (the last layer with such a cell, the last layer of ``out`` marked), -1 for none."""
+    last_cell = -1
+    last_mark = -1
     for L in range(blocked.shape[0]):
         bl = blocked[L]
         for ci in range(bl.shape[0]):
             for cj in range(bl.shape[1]):
                 if bl[ci, cj] and not static[ci, cj]:
-                    _mark_cell(L, ci, cj, T, g_dl, g_di, g_dj, g_bits, max_dl, out)
+                    last_cell = L
+                    last_mark = max(last_mark, _mark_cell(L, ci, cj, T, g_dl, g_di, g_dj, g_bits, max_dl, out))
+    return last_cell, last_mark
 
 
 @functools.lru_cache(maxsize=32)
@@ -171,11 +180,18 @@ def dynamic_masks(blocked: np.ndarray, static: np.ndarray, ps: PrimitiveSet) -> 
     """(T, nx, ny) uint64 masks of the primitives whose sweep passes a cell of ``blocked`` (T+1, nx, ny) that
     ``static`` (nx, ny) leaves free (the intruders' cells): :func:`layer_masks` of those cells, without listing
     them."""
+    return _dynamic_masks(blocked, static, ps)[0]
+
+
+def _dynamic_masks(blocked: np.ndarray, static: np.ndarray, ps: PrimitiveSet) -> tuple[np.ndarray, int, int]:
+    """:func:`dynamic_masks`, and from the same scan the last layer of ``blocked`` with an intruder cell and the
+    last layer of the masks marked (-1 for none): what :meth:`TailSolver.tail_layer` needs, without scanning
+    the layers again."""
     T = blocked.shape[0] - 1
     out = np.zeros((T, blocked.shape[1], blocked.shape[2]), dtype=np.uint64)
-    _mark_dynamic(np.ascontiguousarray(blocked, dtype=np.bool_), np.ascontiguousarray(static, dtype=np.bool_), T,
-                  *sweep_groups(ps), out)
-    return out
+    last_cell, last_mark = _mark_dynamic(np.ascontiguousarray(blocked, dtype=np.bool_),
+                                         np.ascontiguousarray(static, dtype=np.bool_), T, *sweep_groups(ps), out)
+    return out, int(last_cell), int(last_mark)
 
 
 # --------------------------------------------------------------------------- the model
@@ -311,10 +327,17 @@ class KinematicModel:
         if self._masks:
             return self._masks[0]
         sm = self.static_mask if self.static_mask is not None else static_masks(self.static, self.prims)
-        dm = dynamic_masks(self.blocked, self.static, self.prims)
+        dm, last_cell, last_mark = _dynamic_masks(self.blocked, self.static, self.prims)
         tm = self.target_masks()
         self._masks.append((sm, dm, tm))
+        self._masks.append((last_cell, last_mark))
         return sm, dm, tm
+
+    def dynamic_extent(self) -> tuple[int, int]:
+        """(the last layer with an intruder cell, the last layer of the intruder move masks marked), -1 for none:
+        from the scan that built :meth:`masks`."""
+        self.masks()
+        return self._masks[1]
 
     def target_masks(self) -> np.ndarray:
         """(T, nx, ny) uint64: the moves whose sweep enters the target's cell at the layer it is there (the third
@@ -672,30 +695,15 @@ def solve_kinematic(model: KinematicModel) -> Solution:
 
 
 @njit(cache=True)
-def _last_dynamic_layer(blocked, static):
-    """The last layer of ``blocked`` (T+1, nx, ny) with a cell blocked that ``static`` (nx, ny) is not; -1 if none.
-    Scanned from the top, so a world whose intruders stay to the horizon costs one layer."""
-    for t in range(blocked.shape[0] - 1, -1, -1):
-        bt = blocked[t]
-        for i in range(bt.shape[0]):
-            for j in range(bt.shape[1]):
-                if bt[i, j] and not static[i, j]:
-                    return t
-    return -1
-
-
-@njit(cache=True)
 def _last_differing_layer(masks, other):
-    """The last layer t of ``masks`` (T, nx, ny) uint64 with a cell != ``other[t]`` (nonzero when ``other`` is
-    None); -1 if none. Scanned from the top."""
+    """The last layer t of ``masks`` (T, nx, ny) uint64 with a cell != ``other[t]``; -1 if none. Scanned from the
+    top."""
     for t in range(masks.shape[0] - 1, -1, -1):
         mt = masks[t]
+        ot = other[t]
         for i in range(mt.shape[0]):
             for j in range(mt.shape[1]):
-                if other is None:
-                    if mt[i, j] != 0:
-                        return t
-                elif mt[i, j] != other[t, i, j]:
+                if mt[i, j] != ot[i, j]:
                     return t
     return -1
 
@@ -771,10 +779,10 @@ class TailSolver:
         """L: the lowest layer from which ``model`` is its static world (see the class); T if there is none.
         Requires the static world of ``model`` to be the kept one."""
         T = model.horizon
-        _, dm, tm = model.masks()
-        a = _last_dynamic_layer(model.blocked, np.ascontiguousarray(model.static, dtype=np.bool_))
+        tm = model.masks()[2]
+        a, last_mark = model.dynamic_extent()
         a = max(a, 0)                                             # bp[t + f >= t + 1] static for t >= a
-        return min(T, max(a, _last_differing_layer(dm, None) + 1, _last_differing_layer(tm, self._w["tm"]) + 1))
+        return min(T, max(a, last_mark + 1, _last_differing_layer(tm, self._w["tm"]) + 1))
 
     def solve(self, model: KinematicModel) -> Solution:
         t0 = time.perf_counter()
