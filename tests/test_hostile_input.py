@@ -345,8 +345,10 @@ def _plan_peak_bytes(sc, warm) -> int:
     (80, 40, {"model": "paper", "heading_in_state": True}),
     (40, 30, {"model": "paper", "solver": "policy-iteration"}),
     (80, 40, {}),
+    (80, 40, {"value_dtype": "float64"}),
     (12, 10, {"solver": "policy-iteration"}),
-], ids=["paper-fast", "paper-heading", "paper-policy-iteration", "kinematic-fast", "kinematic-policy-iteration"])
+], ids=["paper-fast", "paper-heading", "paper-policy-iteration", "kinematic-fast", "kinematic-fast-float64",
+        "kinematic-policy-iteration"])
 def test_the_planner_estimate_covers_what_the_planner_allocates(n, steps, planner, monkeypatch):
     import functools
 
