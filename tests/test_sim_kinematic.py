@@ -27,13 +27,15 @@ def test_a_target_inside_the_turn_circle_is_captured(plant):
     assert paper.summary.outcome == "timeout"   # the contrast: the 8-move grid plan orbits the target
 
 
+@pytest.mark.parametrize("value_dtype", ["float32", "float64"])
 @pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
-def test_the_turning_intruder_is_avoided_without_dithering(plant):
+def test_the_turning_intruder_is_avoided_without_dithering(plant, value_dtype):
     """uavcosim/scenarios/turning_intruder.toml: the intruder turns toward the UAV 14 s before the encounter. Separation
     recomputed from the true tracks >= the safety distance, and at most two sign reversals of the roll reference
     while the intruder is in conflict (measured: 156.4 m and 0 on the simplified plant, 156.2 m and 0 on JSBSim;
-    the paper model, 69 m)."""
-    sc = load_scenario("uavcosim/scenarios/turning_intruder.toml")
+    the paper model, 69 m), with the solver's values in either precision (``planner.value_dtype``)."""
+    sc = load_scenario("uavcosim/scenarios/turning_intruder.toml", {"planner.value_dtype": value_dtype})
+    assert sc.planner.value_dtype.value == value_dtype
     r = simulate(sc, plant=plant, progress=False)
     assert_invariants(r)
     clear, sep, free = expected_verdict(sc, r["t_s"], r["x_m"], r["y_m"])

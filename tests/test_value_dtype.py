@@ -13,12 +13,9 @@ import dataclasses
 
 import numpy as np
 import pytest
-from closed_loop import assert_closed_loop_bounds as assert_invariants
-from closed_loop import expected_verdict
 from numba import types
 from test_planner_kinematic import _random_model, _tail_model, _tail_world
 
-from uavcosim import load_scenario, simulate
 from uavcosim.planner import kinematic as K
 from uavcosim.planner.api import Planner, plan_scenario
 from uavcosim.scenario import ScenarioError, ValueDtype, memory_estimate, parse_scenario
@@ -121,21 +118,6 @@ def test_the_scenario_field_is_validated_and_reaches_the_planner():
         assert Planner(sc).settings()["value_dtype"] == dt
         r = plan_scenario(sc)
         assert r.value0.dtype == np.dtype(dt) and r.status.name == "REACHED", r.status
-
-
-@pytest.mark.parametrize("plant", ["simplified", "jsbsim"])
-def test_the_turning_intruder_is_avoided_with_float64_values(plant):
-    """The shipped turning-intruder scenario, planned in float64 (the default is float32, which
-    tests/test_sim_kinematic.py flies): separation from the true tracks at least the safety distance, at most two
-    roll-reference reversals in conflict, the target reached."""
-    sc = load_scenario("uavcosim/scenarios/turning_intruder.toml", {"planner.value_dtype": "float64"})
-    assert sc.planner.value_dtype is ValueDtype.FLOAT64
-    r = simulate(sc, plant=plant, progress=False)
-    assert_invariants(r)
-    clear, sep, free = expected_verdict(sc, r["t_s"], r["x_m"], r["y_m"])
-    assert free and sep >= sc.planner.safety_distance_m, (clear, sep)
-    assert r.summary.roll_reversals_in_conflict <= 2
-    assert r.summary.outcome == "reached_target"
 
 
 def test_the_memory_estimate_counts_four_bytes_a_value_in_float32():
