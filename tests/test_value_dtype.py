@@ -136,8 +136,8 @@ def test_the_memory_estimate_counts_four_bytes_a_value_in_float32():
 
 @pytest.mark.parametrize("dist_m", [3600.0, 6000.0])
 def test_a_far_target_is_planned_to_in_float32(dist_m):
-    """Far from the target the values are the step reward's offset, r_step / (1 - gamma) = -2.5e-10, and the
-    moves differ by about 1e-14 (4e-5 of it): within float32's resolution (1.2e-7 of it). A target 120 s and 200 s
+    """Far from the target the values are the step reward's offset, r_step / (1 - gamma) = -2.5e-10, and they sit
+    about 4e-14 from it (1.6e-4 of it): within float32's resolution (1.2e-7 of it). A target 120 s and 200 s
     of flight away, behind a 90 deg turn, is reached by the first plan (both also in float64)."""
     n = int(dist_m // 30) + 12
     sc = parse_scenario({"grid": {"size": [n, 30]}, "uav": {"position_m": [150.0, 450.0], "heading_deg": 90.0},
