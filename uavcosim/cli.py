@@ -21,7 +21,7 @@ from uavcosim.errors import InputError, PlantSetupError, ScenarioError, UsageErr
 from uavcosim.mavlink.link_options import add_link_flags, link_flags_given, open_link
 from uavcosim.planner import planner_models
 from uavcosim.plants import plant_kinds, plant_spec
-from uavcosim.scenario import Solver, TerminalValue, load_scenario
+from uavcosim.scenario import Solver, TerminalValue, ValueDtype, load_scenario
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -172,6 +172,8 @@ def _load_with_overrides(args: argparse.Namespace):
         changes["planner.terminal_value"] = TerminalValue(args.terminal).value
     if getattr(args, "model", None):
         changes["planner.model"] = args.model
+    if getattr(args, "value_dtype", None):
+        changes["planner.value_dtype"] = ValueDtype(args.value_dtype).value
     if getattr(args, "seed", None) is not None:
         changes["seed"] = args.seed
     return load_scenario(_scenario_file(args.scenario), overrides=changes)
@@ -502,6 +504,9 @@ def _add_planner_flags(s: argparse.ArgumentParser) -> None:
                    help="override planner.terminal_value")
     s.add_argument("--model", choices=planner_models(),
                    help="override planner.model: the kinematic MDP (default) or the paper's grid MDP")
+    s.add_argument("--value-dtype", choices=[v.value for v in ValueDtype],
+                   help="override planner.value_dtype: the kinematic solver's values in float32 (default, faster) "
+                        "or float64 (policy iteration's values)")
 
 
 AIRCRAFT_DIR_HELP = ("a directory of JSBSim models (NAME/NAME.xml) searched first for the scenario's uav.aircraft "
