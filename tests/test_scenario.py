@@ -101,17 +101,18 @@ def test_replace_revalidates_and_supports_dotted_keys():
 def test_memory_estimate_is_cells_times_layers():
     """The paper model's fast solver: value (8) + policy (1) + occupancy (4) bytes per cell and layer; the
     kinematic model holds the new and the previous solution, 8 headings over T + D padded layers (D: the
-    primitives' longest span, 12 at 30 m/s, 25 deg and 30 m cells) of 4-byte values (8 with
-    ``planner.value_dtype = "float64"``), and 40 bytes of occupancy and masks."""
+    primitives' longest span, 12 at 30 m/s, 25 deg and 30 m cells) of 8-byte values (float64, what
+    ``planner.value_dtype = "auto"`` solves in beyond float32's reach; 4 bytes with ``"float32"``), and 40 bytes of
+    occupancy and masks."""
     sc = parse_scenario({**MINIMAL, "grid": {"size": [100, 50]}, "planner": {"horizon_steps": 99, "model": "paper"}})
     assert planner_memory_bytes(sc) == 100 * 50 * 100 * (9 + 4)
     kin = parse_scenario({**MINIMAL, "grid": {"size": [100, 50]}, "planner": {"horizon_steps": 99}})
     padded = 116 * 58   # 8 rows above and below, 8 columns after each row (shared with the next row)
-    assert planner_memory_bytes(kin) == (2 * ((99 + 12) * 8 * padded * 4 + 99 * 8 * 100 * 50)
+    assert planner_memory_bytes(kin) == (2 * ((99 + 12) * 8 * padded * 8 + 99 * 8 * 100 * 50)
                                          + 100 * 100 * 50 * 40 + 100 * padded)
-    k64 = parse_scenario({**MINIMAL, "grid": {"size": [100, 50]},
-                          "planner": {"horizon_steps": 99, "value_dtype": "float64"}})
-    assert planner_memory_bytes(k64) == (2 * ((99 + 12) * 8 * padded * 8 + 99 * 8 * 100 * 50)
+    k32 = parse_scenario({**MINIMAL, "grid": {"size": [100, 50]},
+                          "planner": {"horizon_steps": 99, "value_dtype": "float32"}})
+    assert planner_memory_bytes(k32) == (2 * ((99 + 12) * 8 * padded * 4 + 99 * 8 * 100 * 50)
                                          + 100 * 100 * 50 * 40 + 100 * padded)
 
 

@@ -1,5 +1,6 @@
-"""``planner.value_dtype``: the kinematic solver in single precision (``"float32"``, the default) or double
-(``"float64"``; docs/kinematic-planner.md, "Single-precision values").
+"""``planner.value_dtype``: the kinematic solver in single precision (``"float32"``), double (``"float64"``), or
+float32 while the target is well within float32's reach and float64 beyond (``"auto"``, the default;
+docs/kinematic-planner.md, "Single-precision values").
 
 float32 is exact backward induction in single precision, not an approximation of the float64 solve: its values are
 within a few float32 ulps of policy iteration's (float64), and its policy differs only where two primitives' Q
@@ -10,6 +11,7 @@ its bit-for-bit guarantees in float32 as in float64.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -18,7 +20,8 @@ from test_planner_kinematic import _random_model, _tail_model, _tail_world
 
 from uavcosim.planner import kinematic as K
 from uavcosim.planner.api import Planner, plan_scenario
-from uavcosim.scenario import ScenarioError, ValueDtype, memory_estimate, parse_scenario
+from uavcosim.planner.primitives import build_primitives, min_turn_radius_m
+from uavcosim.scenario import ScenarioError, TerminalValue, ValueDtype, memory_estimate, parse_scenario
 
 EPS32 = float(np.finfo(np.float32).eps)
 
@@ -110,14 +113,14 @@ def test_a_model_refuses_another_precision():
 def test_the_scenario_field_is_validated_and_reaches_the_planner():
     base = {"grid": {"size": [30, 20]}, "uav": {"position_m": [100.0, 300.0], "heading_deg": 0.0},
             "target": {"position_m": [800.0, 300.0]}}
-    assert parse_scenario(base, "s").planner.value_dtype is ValueDtype.FLOAT32
+    assert parse_scenario(base, "s").planner.value_dtype is ValueDtype.AUTO
     with pytest.raises(ScenarioError, match="value_dtype"):
         parse_scenario({**base, "planner": {"value_dtype": "float16"}}, "s")
-    for dt in ("float32", "float64"):
+    for dt, used in (("float32", "float32"), ("float64", "float64"), ("auto", "float32")):   # 23 layers away
         sc = parse_scenario({**base, "planner": {"value_dtype": dt}}, "s")
         assert Planner(sc).settings()["value_dtype"] == dt
         r = plan_scenario(sc)
-        assert r.value0.dtype == np.dtype(dt) and r.status.name == "REACHED", r.status
+        assert r.value0.dtype == np.dtype(used) and r.status.name == "REACHED", r.status
 
 
 def test_the_memory_estimate_counts_four_bytes_a_value_in_float32():
@@ -134,16 +137,39 @@ def test_the_memory_estimate_counts_four_bytes_a_value_in_float32():
     assert 0.5 < b32 / b64 < 0.57, (b32, b64)
 
 
-@pytest.mark.parametrize("dist_m", [3600.0, 6000.0])
-def test_a_far_target_is_planned_to_in_float32(dist_m):
-    """Far from the target the values are the step reward's offset, r_step / (1 - gamma) = -2.5e-10, and they sit
-    about 4e-14 from it (1.6e-4 of it): within float32's resolution (1.2e-7 of it). A target 120 s and 200 s
-    of flight away, behind a 90 deg turn, is reached by the first plan (both also in float64)."""
+def test_float32_values_tell_neighbouring_cells_apart_within_the_reach_and_go_flat_beyond():
+    """:func:`float32_reach_layers`, the rule of ``"auto"``, on an open 140-cell corridor with the target at its
+    east end: at layer 0, heading east, along the target's row, no two neighbouring cells have the same float32
+    value within FLOAT32_REACH_FRACTION of the reach (measured: the first equal pair 87 cells out, the reach 79.9
+    layers), and some do not far beyond it; in float64 the first equal pair is 126 cells out."""
+    ps = build_primitives(30.0, 30.0, 1.0, min_turn_radius_m(30.0, math.radians(25.0)))
+    nx, ny, T = 140, 9, 150
+    static = np.zeros((nx, ny), dtype=bool)
+    tgt = (nx - 3, 4)
+    term = K.kinematic_terminal_values(TerminalValue.COST_TO_GO, static, tgt, 20.0, 0.6, 1.0)
+    blocked = np.repeat(static[None], T + 1, axis=0)
+    tij = np.tile(np.array(tgt), (T + 1, 1)).astype(np.int64)
+    reach = K.float32_reach_layers(20.0, -1e-10, 0.6)
+    assert 75.0 < reach < 85.0
+    d = tgt[0] - np.arange(nx)
+
+    def first_flat(dtype) -> int:
+        row = K.solve_kinematic(K.KinematicModel(blocked, static, tij, term, ps, value_dtype=dtype)).value[0, 0, :, 4]
+        return int(d[np.flatnonzero(row[:-1] == row[1:])].min())
+
+    flat32 = first_flat(np.float32)
+    assert K.FLOAT32_REACH_FRACTION * reach < reach <= flat32 <= reach + 15.0, (reach, flat32)
+    assert first_flat(np.float64) > flat32 + 30
+
+
+@pytest.mark.parametrize("dist_m, used", [(1500.0, "float32"), (3600.0, "float64")])
+def test_auto_solves_in_float32_near_the_target_and_in_float64_beyond_its_reach(dist_m, used):
+    """A target 50 s of flight away is planned in float32; one 120 s away (beyond 0.8 x 80 layers) in float64, with
+    the plan of ``value_dtype = "float64"`` itself."""
     n = int(dist_m // 30) + 12
-    sc = parse_scenario({"grid": {"size": [n, 30]}, "uav": {"position_m": [150.0, 450.0], "heading_deg": 90.0},
-                         "target": {"position_m": [150.0 + dist_m, 450.0]}, "planner": {"horizon_steps": 240}},
-                        "far")
-    assert sc.planner.value_dtype is ValueDtype.FLOAT32
-    r = plan_scenario(sc)
-    assert r.status.name == "REACHED", r.status
-    assert r.value0.dtype == np.float32
+    doc = {"grid": {"size": [n, 30]}, "uav": {"position_m": [150.0, 450.0], "heading_deg": 90.0},
+           "target": {"position_m": [150.0 + dist_m, 450.0]}, "planner": {"horizon_steps": 150}}
+    auto = plan_scenario(parse_scenario(doc, "auto"))
+    assert auto.value0.dtype == np.dtype(used) and auto.status.name == "REACHED"
+    same = plan_scenario(parse_scenario({**doc, "planner": {**doc["planner"], "value_dtype": used}}, "fixed"))
+    assert auto.grid_path == same.grid_path

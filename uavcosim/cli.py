@@ -504,9 +504,14 @@ def _add_planner_flags(s: argparse.ArgumentParser) -> None:
                    help="override planner.terminal_value")
     s.add_argument("--model", choices=planner_models(),
                    help="override planner.model: the kinematic MDP (default) or the paper's grid MDP")
+    _add_value_dtype(s)
+
+
+def _add_value_dtype(s: argparse.ArgumentParser) -> None:
     s.add_argument("--value-dtype", choices=[v.value for v in ValueDtype],
-                   help="override planner.value_dtype: the kinematic solver's values in float32 (default, faster) "
-                        "or float64 (policy iteration's values)")
+                   help="override planner.value_dtype: the kinematic solver's values in float32 (faster), float64 "
+                        "(policy iteration's values), or auto (the default: float32 while the target is within "
+                        "float32's reach)")
 
 
 AIRCRAFT_DIR_HELP = ("a directory of JSBSim models (NAME/NAME.xml) searched first for the scenario's uav.aircraft "
@@ -591,6 +596,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--aircraft-dir", type=Path, action="append", metavar="DIR", help=AIRCRAFT_DIR_HELP)
     c.add_argument("--model", choices=planner_models(),
                    help="override planner.model: the kinematic MDP (default) or the paper's grid MDP")
+    _add_value_dtype(c)
     c.set_defaults(func=cmd_compare)
 
     b = sub.add_parser("bench", help="benchmarks: planner solvers, the closed loop against bare JSBSim, campaign "

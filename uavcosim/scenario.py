@@ -213,6 +213,7 @@ class ReferenceKind(enum.Enum):
 class ValueDtype(enum.Enum):
     """Precision of the kinematic solver's value table (``planner.value_dtype``)."""
 
+    AUTO = "auto"              # float32 while the target is well within float32's reach of the vehicle, else float64
     FLOAT64 = "float64"        # double precision: the values and policy of the policy-iteration reference
     FLOAT32 = "float32"        # single precision: a 1.4x faster solve, half the memory, near-ties decided in float32
 
@@ -619,7 +620,7 @@ class PlannerSpec:
     model: PlannerModel = spec(PlannerModel.KINEMATIC, convert=_enum(PlannerModel), doc="motion model")
     headings: int = spec(8, convert=_int, allowed=(8,), note="the only heading lattice built: k * 45 deg",
                          doc="kinematic model: number of discrete headings")
-    value_dtype: ValueDtype = spec(ValueDtype.FLOAT32, convert=_enum(ValueDtype),
+    value_dtype: ValueDtype = spec(ValueDtype.AUTO, convert=_enum(ValueDtype),
                                    doc="kinematic model: precision of the solver's value table")
     turning_intruders: bool = spec(True, convert=_bool,
                                    doc="also predict each intruder along an arc at its estimated turn rate")
@@ -1123,7 +1124,7 @@ def memory_estimate(sc: Scenario) -> tuple[MemoryTerm, ...]:
                                     key, f"{shape}{span} x {p.headings} headings: {states:.3g} states",
                                     advice + ', or planner.solver = "fast"'))
         else:   # the new and the held solution: padded values over T + D layers, policies over T
-            value_bytes = 4.0 if p.value_dtype is ValueDtype.FLOAT32 else 8.0
+            value_bytes = 4.0 if p.value_dtype is ValueDtype.FLOAT32 else 8.0   # auto: float64 at worst
             tables = 2.0 * ((T + D) * H * padded * value_bytes + T * H * N)
             terms.append(MemoryTerm("kinematic value and policy tables", tables, key,
                                     f"{shape}{span} x {p.headings} headings, new and held", advice))

@@ -18,9 +18,12 @@ from uavcosim.errors import PlannerInputError
 from uavcosim.planner.backtrack import PlanStatus, extract_path
 from uavcosim.planner.intruders import MIN_TURN_RATE_RPS
 from uavcosim.planner.kinematic import (
+    FLOAT32_REACH_FRACTION,
     KinematicModel,
     TailSolver,
+    _shortest_times,
     extract_kinematic,
+    float32_reach_layers,
     kinematic_terminal_values,
     solve_kinematic,
     static_masks,
@@ -44,7 +47,7 @@ from uavcosim.planner.occupancy import (
 from uavcosim.planner.pose_search import inflate_rects, intruder_tracks, search_path
 from uavcosim.planner.primitives import build_primitives, min_turn_radius_m
 from uavcosim.planner.solvers import solver_for
-from uavcosim.scenario import PlannerModel, Scenario, TerminalValue
+from uavcosim.scenario import PlannerModel, Scenario, TerminalValue, ValueDtype
 from uavcosim.world import rect_clearance
 
 __all__ = ["Planner", "PlanResult", "PlanStatus", "plan_scenario", "PlannerInputError"]
@@ -116,7 +119,7 @@ class PlanResult:
     t_s: float
     start_action: int
     policy0: np.ndarray            # (nx, ny) int8: optimal action at layer 0 (Fig. 7b)
-    value0: np.ndarray             # (nx, ny) float64: V at layer 0
+    value0: np.ndarray             # (nx, ny): V at layer 0 (float64; the kinematic model's precision, float32 or 64)
     static_blocked: np.ndarray     # (nx, ny) bool: inflated forbidden rectangles
     blocked: np.ndarray            # (T+1, nx, ny) bool
     intruder_tracks_m: np.ndarray  # (T+1, M, 2) predicted intruder positions per layer: lines, then arcs
@@ -185,7 +188,8 @@ class Planner:
             self._solver = lambda model, buffers: tail.solve(model)
         _warm_up()
         if self.kinematic:
-            _warm_up_kinematic(self.prims, sp.value_dtype.value)
+            for dt in (("float32", "float64") if sp.value_dtype is ValueDtype.AUTO else (sp.value_dtype.value,)):
+                _warm_up_kinematic(self.prims, dt)
 
     def _free_target_cell(self, scenario: Scenario) -> None:
         """A static target outside every forbidden rectangle keeps its cell free, though the cell overlaps a
@@ -323,9 +327,31 @@ class Planner:
             settings=self.settings(), reused_solution=reused)
 
 
+    def value_dtype(self, static: np.ndarray, start_ij: tuple[int, int] | None, target_ij: tuple[int, int]) -> str:
+        """The precision of a kinematic solve (``planner.value_dtype``): as set; for ``"auto"``, float32 when the
+        shortest flight time from ``start_ij`` to the target's cell ``target_ij`` over the free cells of ``static``
+        is at most :data:`~uavcosim.planner.kinematic.FLOAT32_REACH_FRACTION` of float32's reach
+        (:func:`~uavcosim.planner.kinematic.float32_reach_layers`), float64 otherwise (no start, a start off the
+        grid or cut off from the target, a target off the grid)."""
+        sp = self.spec
+        if sp.value_dtype is not ValueDtype.AUTO:
+            return sp.value_dtype.value
+        if start_ij is None or target_ij[0] < 0:
+            return "float64"
+        i, j = int(start_ij[0]), int(start_ij[1])
+        if not (0 <= i < self.nx and 0 <= j < self.ny):
+            return "float64"
+        axis_layers = self.cell_m / (self.scenario.uav.speed_mps * sp.step_s)
+        d = _shortest_times(np.ascontiguousarray(~np.asarray(static, dtype=bool)), int(target_ij[0]),
+                            int(target_ij[1]), float(axis_layers))[i, j]
+        reach = float32_reach_layers(sp.reward_target, sp.reward_step, sp.discount)
+        return "float32" if d <= FLOAT32_REACH_FRACTION * reach else "float64"
+
     def _kinematic_world(self, t_s: float, static: np.ndarray, intr_pos: np.ndarray, intr_vel: np.ndarray,
-                         target_xy: np.ndarray, target_vel: np.ndarray, omega: np.ndarray) -> tuple:
-        """(occupancy, model) of the kinematic MDP for a plan starting at ``t_s``."""
+                         target_xy: np.ndarray, target_vel: np.ndarray, omega: np.ndarray,
+                         start_ij: tuple[int, int] | None = None) -> tuple:
+        """(occupancy, model) of the kinematic MDP for a plan starting at ``t_s`` from the cell ``start_ij`` (which
+        decides the precision when ``planner.value_dtype = "auto"``: :meth:`value_dtype`)."""
         sp = self.spec
         occ = build_occupancy(static, self.n_layers, sp.step_s, self.cell_m, intr_pos.reshape(-1, 2),
                               intr_vel.reshape(-1, 2), sp.safety_distance_m, target_xy, target_vel,
@@ -336,8 +362,9 @@ class Planner:
             t_last = occ.target_ij[on[-1]] if on.size else t_last
         terminal = self._terminal((int(t_last[0]), int(t_last[1])))
         smask = self._static_mask if static is self.static else static_masks(static, self.prims)
+        dtype = self.value_dtype(static, start_ij, (int(t_last[0]), int(t_last[1])))
         return occ, KinematicModel.from_spec(occ.blocked, static, occ.target_ij, terminal, self.prims, sp,
-                                             static_mask=smask)
+                                             static_mask=smask, value_dtype=dtype)
 
     def _still_valid(self, t_s: float, static: np.ndarray, intr_pos: np.ndarray, intr_vel: np.ndarray,
                      target_xy: np.ndarray, target_vel: np.ndarray, omega: np.ndarray) -> float | None:
@@ -365,10 +392,12 @@ class Planner:
         return dt / self.spec.step_s
 
     def _solve_afresh(self, t_s: float, static: np.ndarray, intr_pos: np.ndarray, intr_vel: np.ndarray,
-                      target_xy: np.ndarray, target_vel: np.ndarray, omega: np.ndarray) -> tuple:
-        """Solve the kinematic MDP of the world at ``t_s`` and keep it for reuse: (occ, model, sol, reused, the
-        time the solve started)."""
-        occ, model = self._kinematic_world(t_s, static, intr_pos, intr_vel, target_xy, target_vel, omega)
+                      target_xy: np.ndarray, target_vel: np.ndarray, omega: np.ndarray,
+                      start_ij: tuple[int, int] | None = None) -> tuple:
+        """Solve the kinematic MDP of the world at ``t_s`` for a plan from ``start_ij`` and keep it for reuse:
+        (occ, model, sol, reused, the time the solve started)."""
+        occ, model = self._kinematic_world(t_s, static, intr_pos, intr_vel, target_xy, target_vel, omega,
+                                           start_ij)
         t1 = time.perf_counter()
         sol, reused = self._solve(model)
         self._kin_last = {"t_s": float(t_s), "static": static, "intr_pos": intr_pos.copy(),
@@ -427,8 +456,9 @@ class Planner:
         intr_pos, intr_vel = intr_pos.reshape(-1, 2), intr_vel.reshape(-1, 2)
         tau0 = self._still_valid(t_s, static, intr_pos, intr_vel, target_xy, target_vel, omega)
         world = (t_s, static, intr_pos, intr_vel, target_xy, target_vel, omega)
+        start_ij = (int(start[0]), int(start[1]))
         if tau0 is None:
-            occ, model, sol, reused, t1 = self._solve_afresh(*world)
+            occ, model, sol, reused, t1 = self._solve_afresh(*world, start_ij)
             tau0 = 0.0
         else:
             k = self._kin_last
@@ -439,7 +469,7 @@ class Planner:
         path = extract_kinematic(model, sol.value, (int(start[0]), int(start[1])), h0, sp.backtracking, tau0=tau0)
         if reused and tau0 > 0.0 and path.status is PlanStatus.HORIZON:
             # the shortened horizon of a reused solution is what stopped the path: solve afresh
-            occ, model, sol, reused, t1 = self._solve_afresh(*world)
+            occ, model, sol, reused, t1 = self._solve_afresh(*world, start_ij)
             tau0 = 0.0
             t2 = time.perf_counter()
             path = extract_kinematic(model, sol.value, (int(start[0]), int(start[1])), h0, sp.backtracking)

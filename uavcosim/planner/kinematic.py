@@ -316,11 +316,16 @@ class KinematicModel:
 
     @classmethod
     def from_spec(cls, blocked: np.ndarray, static: np.ndarray, target_ij: np.ndarray, terminal: np.ndarray,
-                  prims: PrimitiveSet, spec: PlannerSpec, static_mask: np.ndarray | None = None) -> KinematicModel:
+                  prims: PrimitiveSet, spec: PlannerSpec, static_mask: np.ndarray | None = None,
+                  value_dtype: Any = None) -> KinematicModel:
+        """The model of ``spec``'s rewards and probabilities; ``value_dtype`` None: the spec's
+        (``planner.value_dtype``; ``"auto"`` without a start to judge by is float64)."""
+        if value_dtype is None:
+            value_dtype = "float64" if spec.value_dtype.value == "auto" else spec.value_dtype.value
         return cls(blocked=blocked, static=static, target_ij=target_ij, terminal=terminal, prims=prims,
                    p_forward=spec.p_forward, discount=spec.discount, reward_target=spec.reward_target,
                    reward_obstacle=spec.reward_obstacle, reward_step=spec.reward_step, static_mask=static_mask,
-                   value_dtype=spec.value_dtype.value)
+                   value_dtype=value_dtype)
 
     def masks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(static (nx, ny), dynamic (T, nx, ny), target (T, nx, ny)) uint64 move masks (computed once)."""
@@ -351,6 +356,34 @@ class KinematicModel:
 
 
 # --------------------------------------------------------------------------- backward induction (compiled)
+
+
+FLOAT32_REACH_FRACTION = 0.8
+"""``planner.value_dtype = "auto"`` solves in float32 when the vehicle's shortest flight time to the target is at
+most this fraction of :func:`float32_reach_layers` (a margin for detours round intruders and a moving target),
+in float64 otherwise."""
+
+
+def float32_reach_layers(reward_target: float, reward_step: float, discount: float) -> float:
+    """Layers of flight from the target within which float32 values still tell neighbouring cells apart.
+
+    Far from the target every value is about the step reward's offset, |r_step| / (1 - gamma) (2.5e-10 at the
+    defaults), and two cells a layer apart at k layers from the target differ by about the target's pull
+    U gamma^k (1 - gamma). Beyond k = ln(U (1 - gamma) / (half a float32 ulp of the offset)) / ln(1 / gamma) the
+    pull is below float32's resolution, the values are flat, and the policy is the tie order: about 80 layers at
+    the defaults (float64: about 120). With no step reward the floor is float32's smallest normal number.
+
+    Args:
+        reward_target: U (> 0).
+        reward_step: r_step per layer.
+        discount: gamma, in (0, 1).
+
+    Returns:
+        The reach in layers.
+    """
+    pull = reward_target * (1.0 - discount)
+    floor = max(abs(reward_step) / (1.0 - discount) * 2.0**-24, float(np.finfo(np.float32).tiny))
+    return math.log(pull / floor) / math.log(1.0 / discount)
 
 
 VALUE_DTYPES = (np.dtype(np.float64), np.dtype(np.float32))
@@ -496,7 +529,8 @@ def _prim_constants(di_t, dj_t, h1_t, fl_t, fr_t, dur_t, tie, q, r_obs, r_step, 
     """The constants of :func:`_sweep_heading` per heading h and primitive in tie order k: ci (3, H, 5) int64
     [the flat offset of the end cell, the end heading, floor(d)], cf (5, H, 5) [the landing coefficients
     c0 = (1 - fr) gamma^f and c1 = fr gamma^(f+1), the blocked-neighbour coefficients z0, z1, the step reward rs]
-    and the move-mask bits (H, 5) uint64. cf is in the precision of ``like`` (the values), computed in float64."""
+    and the move-mask bits (H, 5) uint64. cf is in the precision of ``like`` (the values); c0, c1 and rs are
+    computed in float64 and rounded, z0 and z1 from the rounded rs and the cast r_obs."""
     H = di_t.shape[0]
     B = di_t.shape[1]
     ci = np.empty((3, H, 5), dtype=np.int64)
