@@ -36,7 +36,7 @@ def test_the_float32_solve_agrees_with_policy_iteration_within_float32_resolutio
     a, b = K.solve_kinematic(_as32(m)), K.solve_kinematic_pi(m)
     assert a.value.dtype == np.float32 and b.value.dtype == np.float64
     scale = max(1.0, float(np.abs(b.value).max()))
-    # measured 1.30e-6 to 1.49e-6 on 20 = 1.1 float32 ulps of the largest value
+    # measured 1.30e-6 to 1.49e-6 on 20, under one float32 ulp of the largest value (1.9e-6)
     assert np.max(np.abs(a.value - b.value)) <= 4 * EPS32 * scale
     # where the policies differ, the float32 choice is within float32 resolution of the best in float64's Q
     # (measured: 7 to 180 of 18816 states differ, by at most 3.6e-12 in Q)
