@@ -313,6 +313,7 @@ def _bench_replan(side: int, layers: int, reps: int, model: str = "paper", reuse
     extra = {"tail_layer_median": statistics.median(tails)} if tails else {}
     if model != "paper":
         extra["threads"] = n_thr
+        extra["value_dtype"] = value_dtype   # the unsuffixed kinematic rows are float64, as before session 21
     h = 1 if model == "paper" else 8
     b = N_ACTIONS if model == "paper" else 5
     return _row(name, side, layers, ms, layers * side * side * h * b, None,
