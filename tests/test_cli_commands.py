@@ -40,11 +40,13 @@ def test_plan_flags_override_the_scenario(tmp_path):
     assert doc["settings"]["terminal_value"] == "cost-to-go" and doc["settings"]["solver"] == "policy-iteration"
     assert (ctg / "path.png").exists() and (ctg / "policy.png").exists()
     assert all(len(step) == 3 for step in doc["grid_path"])
-    for dt in ("float64", "float32"):
+    # case 1's start is 76 layers of flight from its target, beyond 0.8 of float32's reach: auto solves in float64
+    for dt, used in (("float64", "float64"), ("float32", "float32"), ("auto", "float64")):
         out = tmp_path / dt
         r = _run("plan", "uavcosim/scenarios/case1_static.toml", "--out", str(out), "--no-plots", "--value-dtype", dt)
         assert r.returncode == 0, r.stderr
-        assert json.loads((out / "plan.json").read_text())["settings"]["value_dtype"] == dt
+        doc = json.loads((out / "plan.json").read_text())
+        assert doc["settings"]["value_dtype"] == dt and doc["value_dtype"] == used, doc["value_dtype"]
     r = _run("plan", "uavcosim/scenarios/case1_static.toml", "--out", str(tmp_path / "bad"), "--value-dtype", "float16")
     assert r.returncode == 2 and "float16" in r.stderr
 

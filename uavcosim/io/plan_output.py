@@ -18,7 +18,8 @@ def plan_to_dict(scenario, result) -> dict:
         result: the :class:`~uavcosim.planner.api.PlanResult`.
 
     Returns:
-        The path (cells and metres), outcome, timings and the settings used, JSON-ready.
+        The path (cells and metres), outcome, timings, the precision the values were solved in (``value_dtype``:
+        what ``planner.value_dtype = "auto"`` chose) and the settings used, JSON-ready.
     """
     return {
         "scenario": scenario.name,
@@ -35,6 +36,7 @@ def plan_to_dict(scenario, result) -> dict:
         "extract_ms": float(result.extract_ms),
         "expansions": int(result.expansions),
         "revisited": bool(result.revisited),
+        "value_dtype": str(np.asarray(result.value0).dtype),
         "settings": dict(result.settings),
     }
 
