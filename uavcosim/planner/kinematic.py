@@ -288,7 +288,7 @@ class KinematicModel:
     reward_step: float = -1e-10
     static_mask: np.ndarray | None = None   # precomputed static_masks(static, prims), optional
     value_dtype: Any = np.float64
-    _masks: list = field(default_factory=list, repr=False)   # cache of masks()
+    _masks: list = field(default_factory=list, repr=False)   # cache of masks() and dynamic_extent()
 
     def __post_init__(self) -> None:
         as_floats(self)
@@ -329,20 +329,17 @@ class KinematicModel:
 
     def masks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(static (nx, ny), dynamic (T, nx, ny), target (T, nx, ny)) uint64 move masks (computed once)."""
-        if self._masks:
-            return self._masks[0]
-        sm = self.static_mask if self.static_mask is not None else static_masks(self.static, self.prims)
-        dm, last_cell, last_mark = _dynamic_masks(self.blocked, self.static, self.prims)
-        tm = self.target_masks()
-        self._masks.append((sm, dm, tm))
-        self._masks.append((last_cell, last_mark))
-        return sm, dm, tm
+        if not self._masks:
+            sm = self.static_mask if self.static_mask is not None else static_masks(self.static, self.prims)
+            dm, last_cell, last_mark = _dynamic_masks(self.blocked, self.static, self.prims)
+            self._masks.append((sm, dm, self.target_masks(), last_cell, last_mark))
+        return self._masks[0][:3]
 
     def dynamic_extent(self) -> tuple[int, int]:
         """(the last layer with an intruder cell, the last layer of the intruder move masks marked), -1 for none:
         from the scan that built :meth:`masks`."""
         self.masks()
-        return self._masks[1]
+        return self._masks[0][3:]
 
     def target_masks(self) -> np.ndarray:
         """(T, nx, ny) uint64: the moves whose sweep enters the target's cell at the layer it is there (the third
